@@ -1,0 +1,3 @@
+from hgrain.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,63 @@
+"""``hgrain`` command line: argparse subcommands, thin.
+
+Each subcommand lives in ``hgrain/commands/<name>.py`` and defines ``register(subparsers)`` (adds
+its parser and sets ``func``).  Errors a user can cause (bad values, bad files) are printed as one
+line ``hgrain <command>: error: ...`` on stderr with exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from hgrain import __version__
+
+# Subcommand modules, in the order ``--help`` lists them.
+COMMANDS = ["pack", "forces", "stats", "layers", "htheorem", "recursion", "ensemble", "demo",
+            "bench"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line (no usage dump) with exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hgrain", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"hgrain {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"hgrain.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"hgrain.commands.{name}":
+                continue  # that subcommand is not part of this build
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return 2
+    from packing._validate import InputError
+
+    try:
+        return int(args.func(args) or 0)
+    except (InputError, ValueError, OSError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"hgrain {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"hgrain {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

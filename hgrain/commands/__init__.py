@@ -1,0 +1,1 @@
+"""One module per ``hgrain`` subcommand; see :mod:`hgrain.cli`."""
