@@ -3,7 +3,7 @@
 Every ``_kernels.py`` in hgrain (``packing``, ``forces``, ``stats``, ``entropy``) decorates its
 kernels with :func:`njit` from here, so the options are the same everywhere:
 
-* ``nopython=True`` -- kernels are plain array code, no Python objects;
+* nopython mode (what ``njit`` means) -- kernels are plain array code, no Python objects;
 * ``cache=True`` -- compiled code is cached on disk next to the module, so a second process
   (a test worker, an ensemble worker) does not compile again;
 * ``fastmath=False`` -- IEEE semantics are kept: NaN propagates and comparisons keep their
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numba
 
-NUMBA_OPTIONS = dict(nopython=True, cache=True, fastmath=False, error_model="numpy", nogil=True)
+NUMBA_OPTIONS = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
 def njit(func=None, **overrides):

@@ -1,0 +1,14 @@
+"""packing: jammed 2D frictionless disk packings (DESIGN.md, "Jamming protocol").
+
+>>> import packing
+>>> p = packing.jam(packing.Scene(n=256, pressure=1e-4, seed=1))
+>>> p.converged, p.excess
+"""
+
+from packing._validate import InputError
+from packing.contacts import Contacts, find_contacts, psi6
+from packing.protocols import jam
+from packing.packing import Box, Packing
+from packing.scene import Scene
+
+__all__ = ["Box", "Contacts", "InputError", "Packing", "Scene", "find_contacts", "jam", "psi6"]

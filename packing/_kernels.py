@@ -1,0 +1,680 @@
+"""numba kernels of ``packing``: neighbour lists, contact-law forces, FIRE 2.0.
+
+Plain C-contiguous float64/int64 arrays in and out, integer status codes out, no Python objects
+(DESIGN.md, "Layout and layering").  Positions are *reduced*: s in [0, 1)² (unwrapped between
+neighbour-list rebuilds), real position x = s ∘ L with L = (L_x, L_y).  Sizes are *radii*.
+
+Contact law (DESIGN.md): a pair with σ = r_i + r_j at distance d overlaps by δ = σ − d > 0 and
+has U = (1/α) σ (δ/σ)^α, force magnitude f = −dU/dd = (δ/σ)^(α−1) (ε = 1), α = 2 (harmonic) or
+5/2 (Hertz).  A disk–wall contact uses the same law with σ replaced by the disk *diameter* 2r
+and δ = r − (distance from the centre to the wall).
+
+Neighbour-list rows are (i, j, n_x, n_y): the pair of disk i with the image of disk j shifted by
+(n_x L_x, n_y L_y).  Explicit image shifts make tiny periodic boxes (a disk touching several
+images of a neighbour, or its own image) exact rather than a minimum-image approximation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from packing._numba import njit
+
+# FIRE status codes (returned by fire_run)
+CONVERGED = 0
+CHUNK_DONE = 1
+MAX_STEPS = 2
+STAGNATED = 3
+NONFINITE = 4
+UPHILL = 5
+NL_OVERFLOW = 6
+UNJAMMED = 7
+
+# integer parameter slots (ipar)
+IP_PERIODIC, IP_SCALE_MODE, IP_NDELAY, IP_MAX_STEPS, IP_STALL, IP_NPNEG_MAX, IP_CHUNK, \
+    IP_GRAVITY = range(8)
+N_IPAR = 8
+# float parameter slots (fpar)
+FP_PT, FP_ALPHA_LAW, FP_G, FP_FTOL, FP_PTOL, FP_DT0, FP_DTMAX, FP_DTMIN, FP_FINC, FP_FDEC, \
+    FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM = range(16)
+N_FPAR = 16
+# integer state slots (istate)
+IS_STEP, IS_NPOS, IS_NNEG, IS_LAST_IMPROVE, IS_NL_COUNT, IS_REBUILDS = range(6)
+N_ISTATE = 6
+# float state slots (fstate)
+FS_DT, FS_ALPHA, FS_MARK = range(3)
+N_FSTATE = 3
+# output slots (out)
+O_U, O_P, O_FMAX, O_FBAR, O_NC, O_WXX, O_WYY, O_WXY, O_WL, O_WR, O_WB, O_WT, O_PX, O_PY, \
+    O_GY, O_RATIO = range(16)
+N_OUT = 16
+
+
+@njit
+def _law(x, alpha):
+    """(force, energy/σ) of the contact law at relative overlap x = δ/σ > 0."""
+    if alpha == 2.0:
+        return x, 0.5 * x * x
+    if alpha == 2.5:
+        r = math.sqrt(x)
+        return x * r, 0.4 * x * x * r
+    return x ** (alpha - 1.0), x ** alpha / alpha
+
+
+@njit
+def build_neighbors(s, L, rad, periodic, skin, nl):
+    """Fill ``nl`` (cap, 4) with every pair whose surfaces are closer than ``skin``.
+
+    Returns the number of rows written, or −(rows needed) if ``nl`` is too small.
+    Periodic boxes with at least 3 cells per side use a cell list (O(N)); smaller periodic
+    boxes enumerate all images explicitly (O(N²), only for tiny systems).  ``s`` must already
+    be wrapped into [0, 1) when periodic.
+    """
+    n = s.shape[0]
+    cap = nl.shape[0]
+    rmax = 0.0
+    for i in range(n):
+        if rad[i] > rmax:
+            rmax = rad[i]
+    rcut = 2.0 * rmax + skin
+    count = 0
+    ncx = int(L[0] // rcut)
+    ncy = int(L[1] // rcut)
+    if periodic and (ncx < 3 or ncy < 3):
+        kx = int(math.ceil(rcut / L[0])) + 1
+        ky = int(math.ceil(rcut / L[1])) + 1
+        for i in range(n):
+            for j in range(i, n):
+                cut = rad[i] + rad[j] + skin
+                for nx in range(-kx, kx + 1):
+                    for ny in range(-ky, ky + 1):
+                        if i == j and (nx < 0 or (nx == 0 and ny <= 0)):
+                            continue
+                        dx = (s[j, 0] + nx - s[i, 0]) * L[0]
+                        dy = (s[j, 1] + ny - s[i, 1]) * L[1]
+                        if dx * dx + dy * dy < cut * cut:
+                            if count < cap:
+                                nl[count, 0] = i
+                                nl[count, 1] = j
+                                nl[count, 2] = nx
+                                nl[count, 3] = ny
+                            count += 1
+        return count if count <= cap else -count
+    if ncx < 1:
+        ncx = 1
+    if ncy < 1:
+        ncy = 1
+    head = -np.ones(ncx * ncy, dtype=np.int64)
+    nxt = -np.ones(n, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cx = int(s[i, 0] * ncx)
+        cy = int(s[i, 1] * ncy)
+        cx = min(max(cx, 0), ncx - 1)
+        cy = min(max(cy, 0), ncy - 1)
+        c = cx * ncy + cy
+        cell_of[i] = c
+        nxt[i] = head[c]
+        head[c] = i
+    for i in range(n):
+        cx = cell_of[i] // ncy
+        cy = cell_of[i] % ncy
+        for ox in range(-1, 2):
+            rx = cx + ox
+            if periodic:
+                wx = rx % ncx
+                sx = (rx - wx) // ncx
+            else:
+                if rx < 0 or rx >= ncx:
+                    continue
+                wx = rx
+                sx = 0
+            for oy in range(-1, 2):
+                ry = cy + oy
+                if periodic:
+                    wy = ry % ncy
+                    sy = (ry - wy) // ncy
+                else:
+                    if ry < 0 or ry >= ncy:
+                        continue
+                    wy = ry
+                    sy = 0
+                j = head[wx * ncy + wy]
+                while j >= 0:
+                    if j > i:
+                        dx = (s[j, 0] + sx - s[i, 0]) * L[0]
+                        dy = (s[j, 1] + sy - s[i, 1]) * L[1]
+                        cut = rad[i] + rad[j] + skin
+                        if dx * dx + dy * dy < cut * cut:
+                            if count < cap:
+                                nl[count, 0] = i
+                                nl[count, 1] = j
+                                nl[count, 2] = sx
+                                nl[count, 3] = sy
+                            count += 1
+                    j = nxt[j]
+    return count if count <= cap else -count
+
+
+@njit
+def pair_forces(s, L, rad, nl, count, alpha, F, out):
+    """Add pair forces to F (n, 2); fill energy, virial and contact sums into ``out``.
+
+    out[O_WXX], out[O_WYY], out[O_WXY] receive Σ_c f d_a d_b / d (the virial, = V σ_ab);
+    out[O_FBAR] receives Σ_c f, out[O_NC] the number of overlapping pairs.
+    """
+    U = 0.0
+    wxx = 0.0
+    wyy = 0.0
+    wxy = 0.0
+    fsum = 0.0
+    nc = 0
+    for k in range(count):
+        i = nl[k, 0]
+        j = nl[k, 1]
+        dx = (s[j, 0] + nl[k, 2] - s[i, 0]) * L[0]
+        dy = (s[j, 1] + nl[k, 3] - s[i, 1]) * L[1]
+        sig = rad[i] + rad[j]
+        d2 = dx * dx + dy * dy
+        if d2 < sig * sig:
+            d = math.sqrt(d2)
+            if d > 0.0:
+                ux = dx / d
+                uy = dy / d
+            else:  # coincident centres: push apart along x (measure-zero start)
+                ux = 1.0
+                uy = 0.0
+            f, e = _law((sig - d) / sig, alpha)
+            U += sig * e
+            fx = f * ux
+            fy = f * uy
+            F[i, 0] -= fx
+            F[i, 1] -= fy
+            F[j, 0] += fx
+            F[j, 1] += fy
+            wxx += fx * dx
+            wyy += fy * dy
+            wxy += fx * dy
+            fsum += f
+            nc += 1
+    out[O_U] += U
+    out[O_WXX] += wxx
+    out[O_WYY] += wyy
+    out[O_WXY] += wxy
+    out[O_FBAR] += fsum
+    out[O_NC] += nc
+
+
+@njit
+def wall_forces(s, L, rad, alpha, F, out):
+    """Add the forces of the four flat frictionless walls x = 0, L_x, y = 0, L_y.
+
+    The virial gets f·(distance from centre to wall) per contact (so that, at mechanical
+    equilibrium, W_xx = L_x × (load on the right wall)); out[O_WL..O_WT] receive the total
+    load on the left, right, bottom and top walls.
+    """
+    U = 0.0
+    wxx = 0.0
+    wyy = 0.0
+    fsum = 0.0
+    nc = 0
+    for i in range(s.shape[0]):
+        r = rad[i]
+        sig = 2.0 * r
+        for w in range(4):
+            if w == 0:
+                h = s[i, 0] * L[0]
+            elif w == 1:
+                h = L[0] - s[i, 0] * L[0]
+            elif w == 2:
+                h = s[i, 1] * L[1]
+            else:
+                h = L[1] - s[i, 1] * L[1]
+            if h < r:
+                f, e = _law((r - h) / sig, alpha)
+                U += sig * e
+                if w == 0:
+                    F[i, 0] += f
+                    wxx += f * h
+                elif w == 1:
+                    F[i, 0] -= f
+                    wxx += f * h
+                elif w == 2:
+                    F[i, 1] += f
+                    wyy += f * h
+                else:
+                    F[i, 1] -= f
+                    wyy += f * h
+                out[O_WL + w] += f
+                fsum += f
+                nc += 1
+    out[O_U] += U
+    out[O_WXX] += wxx
+    out[O_WYY] += wyy
+    out[O_FBAR] += fsum
+    out[O_NC] += nc
+
+
+@njit
+def gravity_forces(s, L, rad, g, F, out):
+    """Add gravity −m g ŷ with m = π r² (unit areal density); out[O_GY] gets Σ F_y·y."""
+    U = 0.0
+    gy = 0.0
+    for i in range(s.shape[0]):
+        m = math.pi * rad[i] * rad[i]
+        y = s[i, 1] * L[1]
+        F[i, 1] -= m * g
+        U += m * g * y
+        gy -= m * g * y
+    out[O_U] += U
+    out[O_GY] += gy
+
+
+@njit
+def all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, out):
+    """Zero F and ``out``; evaluate every force term the scene has."""
+    F[:, :] = 0.0
+    out[:] = 0.0
+    pair_forces(s, L, rad, nl, count, alpha, F, out)
+    if not periodic:
+        wall_forces(s, L, rad, alpha, F, out)
+    if use_gravity:
+        gravity_forces(s, L, rad, g, F, out)
+    fmax2 = 0.0
+    for i in range(F.shape[0]):
+        a = F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1]
+        if a > fmax2 or a != a:
+            fmax2 = a
+    out[O_FMAX] = math.sqrt(fmax2)
+    if out[O_NC] > 0:
+        out[O_FBAR] = out[O_FBAR] / out[O_NC]
+    V = L[0] * L[1]
+    out[O_PX] = out[O_WXX] / V
+    out[O_PY] = (out[O_WYY] + out[O_GY]) / V
+    out[O_P] = 0.5 * (out[O_PX] + out[O_PY])
+
+
+@njit
+def _box_forces(out, L, mode, pt, Fb):
+    """Generalised forces on the log box scales: −∂(U + p_t V)/∂ ln L_a (at fixed s)."""
+    V = L[0] * L[1]
+    fx = out[O_WXX] - pt * V
+    fy = out[O_WYY] + out[O_GY] - pt * V
+    if mode == 1:
+        Fb[0] = fx + fy
+        Fb[1] = 0.0
+    elif mode == 2:
+        Fb[0] = fx
+        Fb[1] = fy
+    else:
+        Fb[0] = 0.0
+        Fb[1] = 0.0
+
+
+@njit
+def _ratio(out, mode, periodic, pt, ftol, ptol, unjam_u, n):
+    """Convergence measure r: converged when r <= 1 (and the pressure is on target)."""
+    fbar = out[O_FBAR]
+    if out[O_NC] == 0:
+        if mode == 0:
+            return 0.0
+        return np.inf
+    if mode == 0 and out[O_U] <= unjam_u * n:
+        return 0.0
+    r = out[O_FMAX] / (ftol * fbar)
+    if mode == 1:
+        rp = abs(out[O_P] - pt) / (ptol * pt)
+        if rp > r:
+            r = rp
+    elif mode == 2:
+        rp = abs(out[O_PX] - pt) / (ptol * pt)
+        if rp > r:
+            r = rp
+        rp = abs(out[O_PY] - pt) / (ptol * pt)
+        if rp > r:
+            r = rp
+    return r
+
+
+@njit
+def _wrap_and_rebuild(s, L, rad, periodic, skin, nl, s_ref, L_ref, istate):
+    if periodic:
+        for i in range(s.shape[0]):
+            for a in range(2):
+                s[i, a] -= math.floor(s[i, a])
+                if s[i, a] >= 1.0:  # floor rounding at −tiny values
+                    s[i, a] = 0.0
+    count = build_neighbors(s, L, rad, periodic, skin, nl)
+    s_ref[:, :] = s
+    L_ref[:] = L
+    istate[IS_NL_COUNT] = count
+    istate[IS_REBUILDS] += 1
+    return count
+
+
+@njit
+def _list_valid(s, L, s_ref, L_ref, sigmax, skin):
+    lam = min(L[0] / L_ref[0], L[1] / L_ref[1])
+    d2max = 0.0
+    for i in range(s.shape[0]):
+        dx = (s[i, 0] - s_ref[i, 0]) * L[0]
+        dy = (s[i, 1] - s_ref[i, 1]) * L[1]
+        d2 = dx * dx + dy * dy
+        if d2 > d2max:
+            d2max = d2
+    D = math.sqrt(d2max)
+    return (lam * (sigmax + skin) - sigmax - 2.0 * D >= 0.0) and (lam * skin - 2.0 * D >= 0.0)
+
+
+@njit
+def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fstate, out):
+    """Run FIRE 2.0 (Guénolé et al. 2020, semi-implicit Euler) on U + p_t·V.
+
+    Degrees of freedom: the disk positions and, by ``ipar[IP_SCALE_MODE]``, none (fixed box),
+    one common log scale of both box lengths, or one log scale per axis (walls as pistons).
+    Moving a scale keeps the reduced positions s fixed (affine).  Particle mass 1; scale mass
+    ``fpar[FP_MASS]``·V.  Runs at most ``ipar[IP_CHUNK]`` steps and returns a status code; all
+    state lives in the arrays, so calling again continues bitwise as if uninterrupted.
+
+    Stops when max_i |F_i| <= ftol · (mean contact force) and the pressure (per axis for two
+    scales) is within ptol·p_t (status CONVERGED); at a fixed box also when the system has
+    unjammed (status UNJAMMED).  Stagnation: if the convergence measure has not halved in
+    ``ipar[IP_STALL]`` steps the run stops with STAGNATED (e.g. the double-precision floor).
+    """
+    n = s.shape[0]
+    periodic = ipar[IP_PERIODIC] != 0
+    mode = ipar[IP_SCALE_MODE]
+    use_gravity = ipar[IP_GRAVITY] != 0
+    ndelay = ipar[IP_NDELAY]
+    pt = fpar[FP_PT]
+    alpha_law = fpar[FP_ALPHA_LAW]
+    g = fpar[FP_G]
+    ftol = fpar[FP_FTOL]
+    ptol = fpar[FP_PTOL]
+    skin = fpar[FP_SKIN]
+    dmax = fpar[FP_DMAX]
+    sigmax = 0.0
+    for i in range(n):
+        if 2.0 * rad[i] > sigmax:
+            sigmax = 2.0 * rad[i]
+
+    count = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, s_ref, L_ref, istate)
+    if count < 0:
+        return NL_OVERFLOW
+    all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha_law, g, F, out)
+    _box_forces(out, L, mode, pt, Fb)
+
+    for _ in range(ipar[IP_CHUNK]):
+        r = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
+        out[O_RATIO] = r
+        if not (out[O_FMAX] == out[O_FMAX]) or not math.isfinite(L[0] * L[1]):
+            return NONFINITE
+        if r <= 1.0:
+            if mode == 0 and (out[O_NC] == 0 or out[O_U] <= fpar[FP_UNJAM] * n):
+                return UNJAMMED
+            return CONVERGED
+        step = istate[IS_STEP]
+        if step >= ipar[IP_MAX_STEPS]:
+            return MAX_STEPS
+        if r < 0.5 * fstate[FS_MARK]:
+            fstate[FS_MARK] = r
+            istate[IS_LAST_IMPROVE] = step
+        elif step - istate[IS_LAST_IMPROVE] > ipar[IP_STALL]:
+            return STAGNATED
+
+        V = L[0] * L[1]
+        M = fpar[FP_MASS] * V
+        dt = fstate[FS_DT]
+        a = fstate[FS_ALPHA]
+        P = 0.0
+        for i in range(n):
+            P += F[i, 0] * vel[i, 0] + F[i, 1] * vel[i, 1]
+        P += Fb[0] * vb[0] + Fb[1] * vb[1]
+        if P > 0.0:
+            istate[IS_NPOS] += 1
+            istate[IS_NNEG] = 0
+            if istate[IS_NPOS] > ndelay:
+                dt = min(dt * fpar[FP_FINC], fpar[FP_DTMAX])
+                a *= fpar[FP_FALPHA]
+        else:
+            istate[IS_NNEG] += 1
+            istate[IS_NPOS] = 0
+            if istate[IS_NNEG] > ipar[IP_NPNEG_MAX]:
+                return UPHILL
+            if step >= ndelay:
+                if dt * fpar[FP_FDEC] >= fpar[FP_DTMIN]:
+                    dt *= fpar[FP_FDEC]
+                a = fpar[FP_ASTART]
+            # half step back, stop
+            for i in range(n):
+                s[i, 0] -= 0.5 * dt * vel[i, 0] / L[0]
+                s[i, 1] -= 0.5 * dt * vel[i, 1] / L[1]
+                vel[i, 0] = 0.0
+                vel[i, 1] = 0.0
+            if mode == 1:
+                e = math.exp(-0.5 * dt * vb[0])
+                L[0] *= e
+                L[1] *= e
+            elif mode == 2:
+                L[0] *= math.exp(-0.5 * dt * vb[0])
+                L[1] *= math.exp(-0.5 * dt * vb[1])
+            vb[0] = 0.0
+            vb[1] = 0.0
+        # semi-implicit Euler: velocities first, then FIRE mixing, then positions
+        v2 = 0.0
+        f2 = 0.0
+        for i in range(n):
+            vel[i, 0] += dt * F[i, 0]
+            vel[i, 1] += dt * F[i, 1]
+            v2 += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+            f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1]
+        for k in range(2):
+            vb[k] += dt * Fb[k] / M
+            v2 += M * vb[k] * vb[k]
+            f2 += Fb[k] * Fb[k] / M
+        if f2 > 0.0:
+            c = a * math.sqrt(v2 / f2)
+            vmax2 = 0.0
+            for i in range(n):
+                vel[i, 0] = (1.0 - a) * vel[i, 0] + c * F[i, 0]
+                vel[i, 1] = (1.0 - a) * vel[i, 1] + c * F[i, 1]
+                q = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+                if q > vmax2:
+                    vmax2 = q
+            for k in range(2):
+                vb[k] = (1.0 - a) * vb[k] + c * Fb[k] / M
+        else:
+            vmax2 = 0.0
+            for i in range(n):
+                q = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+                if q > vmax2:
+                    vmax2 = q
+        # cap the largest displacement of a disk or a box edge at dmax per step
+        vlim = math.sqrt(vmax2)
+        edge = max(abs(vb[0]), abs(vb[1])) * max(L[0], L[1])
+        if edge > vlim:
+            vlim = edge
+        if vlim * dt > dmax:
+            c = dmax / (vlim * dt)
+            for i in range(n):
+                vel[i, 0] *= c
+                vel[i, 1] *= c
+            vb[0] *= c
+            vb[1] *= c
+        for i in range(n):
+            s[i, 0] += dt * vel[i, 0] / L[0]
+            s[i, 1] += dt * vel[i, 1] / L[1]
+        if mode == 1:
+            e = math.exp(dt * vb[0])
+            L[0] *= e
+            L[1] *= e
+        elif mode == 2:
+            L[0] *= math.exp(dt * vb[0])
+            L[1] *= math.exp(dt * vb[1])
+        fstate[FS_DT] = dt
+        fstate[FS_ALPHA] = a
+        istate[IS_STEP] = step + 1
+
+        if not _list_valid(s, L, s_ref, L_ref, sigmax, skin):
+            count = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, s_ref, L_ref, istate)
+            if count < 0:
+                return NL_OVERFLOW
+        all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha_law, g, F, out)
+        _box_forces(out, L, mode, pt, Fb)
+    out[O_RATIO] = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
+    return CHUNK_DONE
+
+
+@njit
+def evaluate(s, L, rad, periodic, use_gravity, alpha, g, skin, F, out):
+    """Forces and sums at one configuration (builds its own neighbour list).  Returns the
+    neighbour list actually used (rows, 4)."""
+    cap = 16 * s.shape[0] + 64
+    while True:
+        nl = np.empty((cap, 4), dtype=np.int64)
+        count = build_neighbors(s, L, rad, periodic, skin, nl)
+        if count >= 0:
+            break
+        cap = -count + 64
+    all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, out)
+    return nl[:count].copy()
+
+
+@njit
+def contact_list(s, L, rad, periodic, gap, nl, count):
+    """Contacts among neighbour-list rows: pairs with d < r_i + r_j + gap, and disk–wall
+    contacts (walls only) with distance to the wall < r_i + gap/2.
+
+    Returns (a, b, shift, normal, dist) with a, b the disks (b = −1 − w for wall w = 0..3:
+    left, right, bottom, top), shift (m, 2) the image of b, normal (m, 2) the unit vector from
+    a towards b (towards the wall), dist the centre distance (centre–wall distance for walls).
+    """
+    m = 0
+    sel = np.empty(count, dtype=np.int64)
+    for k in range(count):
+        i = nl[k, 0]
+        j = nl[k, 1]
+        dx = (s[j, 0] + nl[k, 2] - s[i, 0]) * L[0]
+        dy = (s[j, 1] + nl[k, 3] - s[i, 1]) * L[1]
+        cut = rad[i] + rad[j] + gap
+        if dx * dx + dy * dy < cut * cut:
+            sel[m] = k
+            m += 1
+    nw = 0
+    n = s.shape[0]
+    if not periodic:
+        for i in range(n):
+            for w in range(4):
+                h = _wall_distance(s, L, i, w)
+                if h < rad[i] + 0.5 * gap:
+                    nw += 1
+    a = np.empty(m + nw, dtype=np.int64)
+    b = np.empty(m + nw, dtype=np.int64)
+    shift = np.zeros((m + nw, 2), dtype=np.int64)
+    normal = np.empty((m + nw, 2))
+    dist = np.empty(m + nw)
+    for c in range(m):
+        k = sel[c]
+        i = nl[k, 0]
+        j = nl[k, 1]
+        dx = (s[j, 0] + nl[k, 2] - s[i, 0]) * L[0]
+        dy = (s[j, 1] + nl[k, 3] - s[i, 1]) * L[1]
+        d = math.sqrt(dx * dx + dy * dy)
+        a[c] = i
+        b[c] = j
+        shift[c, 0] = nl[k, 2]
+        shift[c, 1] = nl[k, 3]
+        if d > 0.0:
+            normal[c, 0] = dx / d
+            normal[c, 1] = dy / d
+        else:
+            normal[c, 0] = 1.0
+            normal[c, 1] = 0.0
+        dist[c] = d
+    c = m
+    if not periodic:
+        for i in range(n):
+            for w in range(4):
+                h = _wall_distance(s, L, i, w)
+                if h < rad[i] + 0.5 * gap:
+                    a[c] = i
+                    b[c] = -1 - w
+                    normal[c, 0] = -1.0 if w == 0 else (1.0 if w == 1 else 0.0)
+                    normal[c, 1] = -1.0 if w == 2 else (1.0 if w == 3 else 0.0)
+                    dist[c] = h
+                    c += 1
+    return a, b, shift, normal, dist
+
+
+@njit
+def _wall_distance(s, L, i, w):
+    if w == 0:
+        return s[i, 0] * L[0]
+    if w == 1:
+        return L[0] - s[i, 0] * L[0]
+    if w == 2:
+        return s[i, 1] * L[1]
+    return L[1] - s[i, 1] * L[1]
+
+
+@njit
+def rattler_mask(n, a, b, normal):
+    """Iteratively mark rattlers (DESIGN.md, "Contact network and rattlers").
+
+    A disk is a rattler if it has fewer than 3 contacts with non-rattlers (walls count), or if
+    all those contacts lie in one half-plane (largest gap between contact angles > π).  Removing
+    a rattler may make its neighbours rattlers; repeat until nothing changes.
+    Returns (mask (n,) bool, iterations).
+    """
+    m = a.shape[0]
+    rattler = np.zeros(n, dtype=np.bool_)
+    # contacts per disk (CSR): each contact appears at both of its disk ends
+    deg = np.zeros(n + 1, dtype=np.int64)
+    for c in range(m):
+        deg[a[c] + 1] += 1
+        if b[c] >= 0:
+            deg[b[c] + 1] += 1
+    for i in range(n):
+        deg[i + 1] += deg[i]
+    fill = deg[:-1].copy()
+    other = np.empty(deg[n], dtype=np.int64)
+    ang = np.empty(deg[n])
+    for c in range(m):
+        i = a[c]
+        other[fill[i]] = b[c]
+        ang[fill[i]] = math.atan2(normal[c, 1], normal[c, 0])
+        fill[i] += 1
+        j = b[c]
+        if j >= 0:
+            other[fill[j]] = i
+            ang[fill[j]] = math.atan2(-normal[c, 1], -normal[c, 0])
+            fill[j] += 1
+    iterations = 0
+    buf = np.empty(deg[n] + 1)
+    changed = True
+    while changed:
+        changed = False
+        iterations += 1
+        for i in range(n):
+            if rattler[i]:
+                continue
+            k = 0
+            for q in range(deg[i], deg[i + 1]):
+                o = other[q]
+                if o < 0 or not rattler[o]:
+                    buf[k] = ang[q]
+                    k += 1
+            bad = k < 3
+            if not bad:
+                t = np.sort(buf[:k])
+                gap = t[0] + 2.0 * math.pi - t[k - 1]
+                for q in range(1, k):
+                    if t[q] - t[q - 1] > gap:
+                        gap = t[q] - t[q - 1]
+                bad = gap > math.pi
+            if bad:
+                rattler[i] = True
+                changed = True
+    return rattler, iterations

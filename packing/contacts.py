@@ -1,0 +1,163 @@
+"""Contacts, rattlers and the isostatic count of a packing (DESIGN.md, "Contact network and
+rattlers").
+
+This is the geometric contact detection that ``forces.contact_network`` builds on; it lives here
+so that a :class:`~packing.Packing` can report its own isostaticity.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from packing import _kernels as K
+from packing import _validate as v
+
+WALL_NAMES = ("left", "right", "bottom", "top")
+
+
+@dataclasses.dataclass(frozen=True)
+class Contacts:
+    """Geometric contacts of a packing.
+
+    Attributes
+    ----------
+    a, b : ndarray of int64, shape (m,)
+        The two bodies of each contact: disks a < b (a == b for a disk touching its own periodic
+        image), or b = −1 − w for wall w (0 left, 1 right, 2 bottom, 3 top).
+    shift : ndarray of int64, shape (m, 2)
+        Periodic image of b: the branch vector is x_b + shift ∘ L − x_a.
+    normal : ndarray, shape (m, 2)
+        Unit contact normal from a towards b (towards the wall for wall contacts).
+    distance : ndarray, shape (m,)
+        Centre–centre distance (centre–wall distance for wall contacts).
+    overlap : ndarray, shape (m,)
+        δ = r_a + r_b − d (r_a − d for walls); negative within ``gap_tol`` of touching.
+    rattler : ndarray of bool, shape (n,)
+        Rattlers, removed iteratively (fewer than 3 contacts, or all in one half-plane).
+    z : ndarray of int64, shape (n,)
+        Contacts of each disk with non-rattlers and walls (0 for rattlers).
+    backbone : ndarray of bool, shape (m,)
+        Contacts between non-rattlers (or a non-rattler and a wall).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    shift: np.ndarray
+    normal: np.ndarray
+    distance: np.ndarray
+    overlap: np.ndarray
+    rattler: np.ndarray
+    z: np.ndarray
+    backbone: np.ndarray
+    periodic: bool
+    gap_tol: float
+
+    @property
+    def n_backbone(self) -> int:
+        """N′: disks that are not rattlers."""
+        return int(np.count_nonzero(~self.rattler))
+
+    @property
+    def n_contacts(self) -> int:
+        """N_c: contacts of the backbone (wall contacts included)."""
+        return int(np.count_nonzero(self.backbone))
+
+    @property
+    def n_rattlers(self) -> int:
+        return int(np.count_nonzero(self.rattler))
+
+    @property
+    def isostatic_count(self) -> int:
+        """Contacts an isostatic backbone has.
+
+        Periodic box of fixed shape: 2(N′ − 1) + 1 (two global translations are not
+        constrained, one scale is fixed by the pressure; Goodrich, Liu, Nagel 2012).  Rigid
+        container of fixed shape: 2N′ + 1 (walls take the net force; one scale).
+        """
+        if self.n_backbone == 0:
+            return 0
+        if self.periodic:
+            return 2 * (self.n_backbone - 1) + 1
+        return 2 * self.n_backbone + 1
+
+    @property
+    def excess(self) -> int:
+        """N_c minus the isostatic count (0 for an isostatic backbone)."""
+        return self.n_contacts - self.isostatic_count
+
+
+def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0) -> Contacts:
+    """Contacts (overlapping pairs and disk–wall overlaps) and rattlers.
+
+    Parameters
+    ----------
+    positions : array_like, shape (n, 2)
+        Real disk centres (periodic: any image; walls: inside [0, L_x] × [0, L_y]).
+    radii : array_like, shape (n,)
+        Disk *radii*, > 0.
+    box : (L_x, L_y)
+    boundary : {"periodic", "walls"}
+    gap_tol : float
+        Pairs with surface gap below ``gap_tol`` (in small diameters) count as contacts, so that
+        hard-disk packings made by other programs, whose contacts touch to rounding, can be
+        read.  Default 0: strict overlap, as for soft packings.
+    """
+    x = v.array("positions", positions, shape=(None, 2))
+    n = x.shape[0]
+    r = v.array("radii", radii, shape=(n,), positive=True)
+    L = v.array("box", box, shape=(2,), positive=True)
+    v.choice("boundary", boundary, ("periodic", "walls"))
+    gap_tol = v.real("gap_tol", gap_tol, nonnegative=True)
+    periodic = boundary == "periodic"
+    s = x / L
+    if periodic:
+        s = s - np.floor(s)
+        s[s >= 1.0] = 0.0
+    s = np.ascontiguousarray(s)
+    cap = 16 * n + 64
+    while True:
+        nl = np.empty((cap, 4), dtype=np.int64)
+        count = K.build_neighbors(s, L, r, periodic, max(gap_tol, 1e-12), nl)
+        if count >= 0:
+            break
+        cap = -count + 64
+    a, b, shift, normal, dist = K.contact_list(s, L, r, periodic, gap_tol, nl, count)
+    rb = np.where(b >= 0, r[np.maximum(b, 0)], 0.0)
+    overlap = r[a] + rb - dist
+    rattler, _ = K.rattler_mask(n, a, b, normal)
+    backbone = ~rattler[a] & ((b < 0) | ~rattler[np.maximum(b, 0)])
+    z = np.zeros(n, dtype=np.int64)
+    np.add.at(z, a[backbone], 1)
+    bb = b[backbone]
+    np.add.at(z, bb[bb >= 0], 1)
+    for arr in (a, b, shift, normal, dist, overlap, rattler, z, backbone):
+        arr.setflags(write=False)
+    return Contacts(a=a, b=b, shift=shift, normal=normal, distance=dist, overlap=overlap,
+                    rattler=rattler, z=z, backbone=backbone, periodic=periodic, gap_tol=gap_tol)
+
+
+def psi6(positions, radii, box, boundary="periodic", *, contacts: Contacts | None = None):
+    """Bond-orientational order of the contact network.
+
+    ψ6_i = (1/z_i) Σ_c exp(6iθ_c) over disk i's contacts with other disks (rattlers excluded).
+    Returns (|⟨ψ6⟩| global, ⟨|ψ6_i|⟩ local): both near 1 for a triangular crystal, near
+    0 / ~0.3–0.5 for an amorphous packing.
+    """
+    c = contacts if contacts is not None else find_contacts(positions, radii, box, boundary)
+    n = len(c.rattler)
+    sel = c.backbone & (c.b >= 0) & (c.a != c.b)
+    th = np.arctan2(c.normal[sel, 1], c.normal[sel, 0])
+    e = np.exp(6j * th)
+    acc = np.zeros(n, dtype=complex)
+    cnt = np.zeros(n)
+    np.add.at(acc, c.a[sel], e)
+    np.add.at(acc, c.b[sel], e)  # exp(6i(θ+π)) = exp(6iθ)
+    np.add.at(cnt, c.a[sel], 1)
+    np.add.at(cnt, c.b[sel], 1)
+    ok = cnt > 0
+    if not np.any(ok):
+        return 0.0, 0.0
+    local = acc[ok] / cnt[ok]
+    return float(abs(local.mean())), float(np.abs(local).mean())

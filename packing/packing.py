@@ -1,0 +1,271 @@
+"""The :class:`Packing`: a jammed (or imported) configuration of disks, with its diagnostics."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+
+import numpy as np
+
+from packing import _validate as v
+from packing.contacts import Contacts, find_contacts, psi6
+from packing.scene import Scene
+
+
+@dataclasses.dataclass(frozen=True)
+class Box:
+    """Simulation box in the attribute layout freud and HOOMD read (``freud.Box.from_box``)."""
+
+    Lx: float
+    Ly: float
+    Lz: float = 0.0
+    xy: float = 0.0
+    xz: float = 0.0
+    yz: float = 0.0
+    dimensions: int = 2
+
+    def __iter__(self):  # (Lx, Ly), so that ``Lx, Ly = packing.box`` works
+        return iter((self.Lx, self.Ly))
+
+    def __array__(self, dtype=None, copy=None):
+        return np.array([self.Lx, self.Ly], dtype=dtype)
+
+    @property
+    def area(self) -> float:
+        return self.Lx * self.Ly
+
+
+def _frozen(a):
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Packing:
+    """A packing of disks in a periodic box or a walled rectangle.
+
+    Attributes
+    ----------
+    positions : ndarray, shape (n, 2)
+        Disk centres in [0, L_x) × [0, L_y) (real units: small diameter = 1).
+    radii : ndarray, shape (n,)
+        Disk *radii* (the small disks of the default mixture have radius 0.5).
+    box : Box
+        ``box.Lx``, ``box.Ly``; walls lie at x = 0, L_x and y = 0, L_y.
+    boundary : {"periodic", "walls"}
+    scene : Scene or None
+        The scene it was jammed from (None for packings made elsewhere).
+    contact_law : {"harmonic", "hertz"}
+    pressure : float
+        Virial pressure (1/2V) Σ_c f_c d_c (DESIGN.md; walls: mean wall load per length).
+    energy : float
+        Total contact (and gravitational) energy.
+    residual : float
+        max_i |F_i| / ⟨f⟩ at the end of the minimisation.
+    converged : bool
+        Whether both the force and the pressure tolerance were met.
+    status : str
+        ``converged`` or why not (``stagnated at the double-precision floor …``, ``step cap
+        reached``, …).
+    steps : int
+        FIRE steps taken (all stages).
+    seconds : float
+        Wall time of ``jam``.
+    ftol, ptol : float
+        Tolerances it was jammed with (NaN for imported packings).
+    wall_loads : ndarray, shape (4,) or None
+        Load per length on the left, right, bottom and top walls.
+    """
+
+    positions: np.ndarray
+    radii: np.ndarray
+    box: Box
+    boundary: str = "periodic"
+    scene: Scene | None = None
+    contact_law: str = "harmonic"
+    pressure: float = math.nan
+    energy: float = math.nan
+    residual: float = math.nan
+    converged: bool = False
+    status: str = "imported"
+    steps: int = 0
+    seconds: float = 0.0
+    ftol: float = math.nan
+    ptol: float = math.nan
+    wall_loads: np.ndarray | None = None
+    bisection: dict | None = dataclasses.field(default=None, repr=False)
+
+    # -- construction --------------------------------------------------------------------
+    @classmethod
+    def from_arrays(cls, positions, radii, box, boundary="periodic", *, contact_law="harmonic"):
+        """Wrap a packing made by another program so the rest of hgrain can analyse it.
+
+        Parameters
+        ----------
+        positions : array_like, shape (n, 2)
+            Disk centres (periodic: any image, wrapped here; walls: inside the box).
+        radii : array_like, shape (n,)
+            Disk *radii* > 0 (pass diameters / 2 if your program stores diameters).
+        box : (L_x, L_y)
+        boundary : {"periodic", "walls"}
+        contact_law : {"harmonic", "hertz"}
+            The law used to turn overlaps into forces (``forces.contact_network``).
+        """
+        x = v.array("positions", positions, shape=(None, 2))
+        n = x.shape[0]
+        if n < 2:
+            raise v.InputError(f"positions must hold at least 2 disks, got {n}")
+        r = v.array("radii", radii, shape=(n,), positive=True)
+        try:
+            L = v.array("box", tuple(box), shape=(2,), positive=True)
+        except TypeError:
+            raise v.InputError(f"box must be (Lx, Ly), got {box!r}") from None
+        v.choice("boundary", boundary, ("periodic", "walls"))
+        v.choice("contact_law", contact_law, ("harmonic", "hertz"))
+        if boundary == "periodic":
+            x = x - np.floor(x / L) * L
+            x[x >= L] = 0.0
+        else:
+            bad = np.flatnonzero(~((x >= 0) & (x <= L)).all(axis=1))
+            if bad.size:
+                raise v.InputError(f"positions must lie inside the walls [0, Lx] x [0, Ly], got "
+                                   f"{tuple(x[bad[0]])} at index {bad[0]}")
+        p = cls(positions=_frozen(x), radii=_frozen(r), box=Box(float(L[0]), float(L[1])),
+                boundary=boundary, contact_law=contact_law)
+        object.__setattr__(p, "pressure", p._virial_pressure())
+        return p
+
+    @classmethod
+    def _from_jam(cls, *, positions, radii, box, wall_loads, scene, **kw):
+        wl = None if wall_loads is None else _frozen(np.asarray(wall_loads, dtype=float))
+        return cls(positions=_frozen(positions), radii=_frozen(radii), box=Box(*box),
+                   boundary=scene.boundary, scene=scene, contact_law=scene.contact_law,
+                   wall_loads=wl, **kw)
+
+    # -- geometry ------------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def diameters(self) -> np.ndarray:
+        return 2.0 * self.radii
+
+    @property
+    def phi(self) -> float:
+        """Packing fraction Σ π r² / (L_x L_y)."""
+        return float(math.pi * np.sum(self.radii ** 2) / self.box.area)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n, 3) centres with z = 0, shifted to [−L/2, L/2) as freud expects."""
+        pts = np.zeros((self.n, 3))
+        pts[:, 0] = self.positions[:, 0] - 0.5 * self.box.Lx
+        pts[:, 1] = self.positions[:, 1] - 0.5 * self.box.Ly
+        return pts
+
+    @functools.cached_property
+    def contacts(self) -> Contacts:
+        """Contacts and rattlers (strict overlap; see :func:`packing.contacts.find_contacts`)."""
+        return find_contacts(self.positions, self.radii, tuple(self.box), self.boundary)
+
+    @property
+    def n_contacts(self) -> int:
+        """N_c: backbone contacts (wall contacts included)."""
+        return self.contacts.n_contacts
+
+    @property
+    def n_backbone(self) -> int:
+        """N′: non-rattler disks."""
+        return self.contacts.n_backbone
+
+    @property
+    def n_rattlers(self) -> int:
+        return self.contacts.n_rattlers
+
+    @property
+    def excess(self) -> int:
+        """N_c − 2(N′ − 1) − 1 in a periodic box (N_c − 2N′ − 1 with walls)."""
+        return self.contacts.excess
+
+    @property
+    def z_backbone(self) -> float:
+        """Mean coordination of the backbone, 2 N_c / N′ (disk–disk contacts counted twice)."""
+        c = self.contacts
+        if c.n_backbone == 0:
+            return 0.0
+        return float(np.sum(c.z[~c.rattler]) / c.n_backbone)
+
+    def psi6(self):
+        """(global |⟨ψ6⟩|, mean local |ψ6|) of the backbone: crystallinity of the packing."""
+        return psi6(self.positions, self.radii, tuple(self.box), self.boundary,
+                    contacts=self.contacts)
+
+    def _virial_pressure(self) -> float:
+        c = self.contacts
+        alpha = 2.0 if self.contact_law == "harmonic" else 2.5
+        sig = np.where(c.b >= 0, self.radii[c.a] + self.radii[np.maximum(c.b, 0)],
+                       2.0 * self.radii[c.a])
+        x = np.clip(c.overlap / sig, 0.0, None)
+        f = x ** (alpha - 1.0)
+        return float(np.sum(f * c.distance) / (2.0 * self.box.area))
+
+    def summary(self) -> dict:
+        """Plain-dict summary (the ``hgrain pack --json`` fields)."""
+        return dict(
+            n=self.n, boundary=self.boundary, phi=self.phi, pressure=self.pressure,
+            target_pressure=None if self.scene is None else self.scene.pressure,
+            converged=bool(self.converged), status=self.status, steps=int(self.steps),
+            residual=self.residual, energy=self.energy, n_contacts=self.n_contacts,
+            n_backbone=self.n_backbone, n_rattlers=self.n_rattlers,
+            rattler_fraction=self.n_rattlers / self.n, excess=self.excess,
+            z_backbone=self.z_backbone, box=[self.box.Lx, self.box.Ly],
+            wall_loads=None if self.wall_loads is None else [float(w) for w in self.wall_loads],
+            seconds=self.seconds,
+        )
+
+    # -- files ---------------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write the master copy as .npz (no pickle, versioned, atomic)."""
+        from packing import io
+
+        io.save_packing(self, path)
+
+    @classmethod
+    def load(cls, path) -> "Packing":
+        """Read a file written by :meth:`save` (checked: format, version, shapes, values)."""
+        from packing import io
+
+        return io.load_packing(path)
+
+    def to_gsd(self, path) -> None:
+        """Export to GSD (HOOMD's format; OVITO reads it).  Needs the ``gsd`` extra."""
+        from packing import io
+
+        io.write_gsd(self, path)
+
+    def to_extxyz(self, path) -> None:
+        """Export to extended XYZ (OVITO, ASE)."""
+        from packing import io
+
+        io.write_extxyz(self, path)
+
+    def plot(self, ax=None, **kw):
+        """Draw the disks (rattlers grey); see :func:`packing.plot.draw_packing`."""
+        from packing import plot
+
+        return plot.draw_packing(self, ax=ax, **kw)
+
+    def meta(self) -> dict:
+        """JSON-able metadata stored beside the arrays."""
+        return dict(
+            boundary=self.boundary, contact_law=self.contact_law, pressure=self.pressure,
+            energy=self.energy, residual=self.residual, converged=bool(self.converged),
+            status=self.status, steps=int(self.steps), seconds=float(self.seconds),
+            ftol=self.ftol, ptol=self.ptol,
+            wall_loads=None if self.wall_loads is None else [float(w) for w in self.wall_loads],
+            scene=None if self.scene is None else json.loads(self.scene.to_json()),
+        )

@@ -1,0 +1,322 @@
+"""Jam a :class:`~packing.Scene` into a :class:`~packing.Packing` (DESIGN.md, "Jamming protocol").
+
+Three protocols share one FIRE 2.0 kernel (:func:`packing._kernels.fire_run`):
+
+``enthalpy`` (default)
+    FIRE on H = U + p_t·V with the box scale as an extra degree of freedom (periodic: one common
+    log scale of L_x and L_y at fixed aspect; walls: the two wall positions x = L_x and y = L_y as
+    pistons, the walls at x = 0 and y = 0 fixed).  Reaches p_t in one minimisation.
+``bisection``
+    O'Hern et al. (PRE 68, 011306, 2003): minimise U at fixed φ, compress while p < p_t and
+    decompress while p > p_t, halving the step in log φ at each reversal, until
+    |p − p_t| <= ptol·p_t.  The cross-check of ``enthalpy``.
+``grow``
+    Inflate the disks in a container of fixed shape (one common scale of all lengths), as the
+    simulation of the paper did (rigid walls, no gravity).  In reduced units growing the disks
+    at fixed box and growing the box at fixed disks are the same motion; what differs from
+    ``enthalpy`` with walls is that the container keeps its shape, so the two wall loads may
+    differ and only their mean equals p_t.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from packing import _kernels as K
+from packing import _validate as v
+from packing.scene import Scene, box_for
+
+#: FIRE 2.0 parameters (Guénolé et al., Comput. Mater. Sci. 175, 109584, 2020, Table 1 values
+#: where they apply; time unit sqrt(m/ε) with m = 1 and stiffness ε = 1).
+FIRE_DEFAULTS = dict(
+    dt0=0.05, dt_max_factor=10.0, dt_min_factor=0.02, n_delay=20, f_inc=1.1, f_dec=0.5,
+    alpha_start=0.25, f_alpha=0.99, n_uphill_max=2000, dmax=0.1, skin=0.3, box_mass=1.0,
+)
+#: steps per kernel call: fixed, so that the result never depends on how it is reported
+CHUNK_STEPS = 2000
+#: pressure ladder (see _ladder): first stage and the force tolerance of intermediate stages
+LADDER_START = 1e-3
+LADDER_FTOL = 1e-4
+#: energy per disk below which a fixed-box state counts as unjammed (U = 0 up to rounding)
+UNJAM_ENERGY = 1e-28
+
+STATUS_TEXT = {
+    K.CONVERGED: "converged",
+    K.MAX_STEPS: "step cap reached",
+    K.STAGNATED: "stagnated",
+    K.NONFINITE: "non-finite forces or box",
+    K.UPHILL: "too many uphill FIRE steps",
+    K.UNJAMMED: "unjammed",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """Outcome of one FIRE minimisation (internal)."""
+
+    s: np.ndarray
+    L: np.ndarray
+    status: int
+    steps: int
+    out: np.ndarray
+    rebuilds: int
+
+
+def double_precision_floor(L, mean_force) -> float:
+    """Smallest attainable max|F| / ⟨f⟩ from rounding alone.
+
+    A position of magnitude ~L carries an absolute rounding error ~ε_mach·L; an overlap δ is
+    the difference of two such numbers, so each contact force f = δ/σ carries an absolute error
+    of order 4·ε_mach·L (a few contacts summed per disk).  Relative to the mean force this is the
+    floor below which ``ftol`` cannot be met (DESIGN.md: overlaps near 1e-16/p relative).
+    """
+    if not mean_force > 0:
+        return math.inf
+    return 4.0 * np.finfo(float).eps * float(max(L)) / float(mean_force)
+
+
+def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
+          fire, progress_cb=None):
+    n = s.shape[0]
+    ipar = np.zeros(K.N_IPAR, dtype=np.int64)
+    ipar[K.IP_PERIODIC] = 1 if periodic else 0
+    ipar[K.IP_SCALE_MODE] = scale_mode
+    ipar[K.IP_NDELAY] = fire["n_delay"]
+    ipar[K.IP_MAX_STEPS] = max_steps
+    ipar[K.IP_STALL] = stall
+    ipar[K.IP_NPNEG_MAX] = fire["n_uphill_max"]
+    ipar[K.IP_CHUNK] = CHUNK_STEPS
+    ipar[K.IP_GRAVITY] = 1 if scene.gravity > 0 else 0
+    fpar = np.zeros(K.N_FPAR)
+    fpar[K.FP_PT] = pressure
+    fpar[K.FP_ALPHA_LAW] = scene.law_exponent
+    fpar[K.FP_G] = scene.gravity
+    fpar[K.FP_FTOL] = ftol
+    fpar[K.FP_PTOL] = ptol
+    dt0 = fire["dt0"]
+    fpar[K.FP_DT0] = dt0
+    fpar[K.FP_DTMAX] = dt0 * fire["dt_max_factor"]
+    fpar[K.FP_DTMIN] = dt0 * fire["dt_min_factor"]
+    fpar[K.FP_FINC] = fire["f_inc"]
+    fpar[K.FP_FDEC] = fire["f_dec"]
+    fpar[K.FP_ASTART] = fire["alpha_start"]
+    fpar[K.FP_FALPHA] = fire["f_alpha"]
+    fpar[K.FP_DMAX] = fire["dmax"]
+    fpar[K.FP_SKIN] = fire["skin"]
+    fpar[K.FP_MASS] = fire["box_mass"]
+    fpar[K.FP_UNJAM] = UNJAM_ENERGY
+    istate = np.zeros(K.N_ISTATE, dtype=np.int64)
+    fstate = np.array([dt0, fire["alpha_start"], np.inf])
+    out = np.zeros(K.N_OUT)
+    vel = np.zeros_like(s)
+    vb = np.zeros(2)
+    F = np.zeros_like(s)
+    Fb = np.zeros(2)
+    s_ref = np.empty_like(s)
+    L_ref = np.empty(2)
+    nl = np.empty((12 * n + 64, 4), dtype=np.int64)
+    while True:
+        status = K.fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate,
+                            fstate, out)
+        if status == K.NL_OVERFLOW:
+            nl = np.empty((2 * nl.shape[0] + abs(int(istate[K.IS_NL_COUNT])), 4), dtype=np.int64)
+            continue
+        if progress_cb is not None:
+            progress_cb(int(istate[K.IS_STEP]), float(out[K.O_RATIO]))
+        if status != K.CHUNK_DONE:
+            break
+    if periodic:
+        s -= np.floor(s)
+        s[s >= 1.0] = 0.0
+    return _Run(s=s, L=L, status=int(status), steps=int(istate[K.IS_STEP]), out=out.copy(),
+                rebuilds=int(istate[K.IS_REBUILDS]))
+
+
+def _check_tolerances(ftol, ptol, max_steps, stall):
+    v.real("ftol", ftol, positive=True)
+    if ftol >= 1:
+        raise v.InputError(f"ftol must be < 1 (relative to the mean contact force), got {ftol!r}")
+    v.real("ptol", ptol, positive=True)
+    if ptol >= 1:
+        raise v.InputError(f"ptol must be < 1 (relative to the target pressure), got {ptol!r}")
+    v.integer("max_steps", max_steps, minimum=1)
+    v.integer("stall_steps", stall, minimum=100)
+
+
+def jam(scene: Scene | None = None, *, ftol: float = 1e-9, ptol: float = 1e-4,
+        max_steps: int = 2_000_000, stall_steps: int = 50_000, progress: bool = False,
+        positions=None, box=None):
+    """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
+
+    Parameters
+    ----------
+    scene : Scene
+        What to jam (default ``Scene()``: 1024 bidisperse disks, periodic, p_t = 1e-4).
+    ftol : float
+        Force tolerance: converged when max_i |F_i| <= ftol × (mean contact force).  Below the
+        double-precision floor (:func:`double_precision_floor`, ~1e-16·L/p) it cannot be met:
+        the run then stops as ``stagnated`` with ``converged=False`` and its residual.
+    ptol : float
+        Pressure tolerance: |p − p_t| <= ptol·p_t (per wall with two pistons).
+    max_steps : int
+        Cap on FIRE steps in total (all bisection stages together).
+    stall_steps : int
+        Stop as ``stagnated`` when the convergence measure has not halved in this many steps.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    positions, box : array_like, optional
+        Start from these *real* positions (n, 2) and box (L_x, L_y) instead of a random state
+        (e.g. to re-jam a packing at another pressure).  Radii come from the scene's seed.
+
+    Returns
+    -------
+    Packing
+        With ``converged``, ``status``, ``steps``, ``residual`` (max|F|/⟨f⟩) and ``seconds``.
+    """
+    from packing.packing import Packing
+
+    scene = Scene() if scene is None else scene
+    if not isinstance(scene, Scene):
+        raise v.InputError(f"scene must be a packing.Scene, got {type(scene).__name__}")
+    _check_tolerances(ftol, ptol, max_steps, stall_steps)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(scene.seed)
+    diam = scene.diameters(rng)
+    rad = 0.5 * diam
+    if positions is None:
+        Lx, Ly = box_for(diam, scene.phi_init, scene.aspect)
+        L = np.array([Lx, Ly])
+        s = rng.random((scene.n, 2))
+        if scene.boundary == "walls":  # keep centres inside the container
+            s = 0.02 + 0.96 * s
+    else:
+        L = v.array("box", box, shape=(2,), positive=True)
+        x = v.array("positions", positions, shape=(scene.n, 2))
+        s = x / L
+    periodic = scene.boundary == "periodic"
+    fire = dict(FIRE_DEFAULTS)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=None, desc=f"jam N={scene.n}", unit="step", leave=False)
+
+    def cb(steps, ratio):
+        if bar is not None:
+            bar.n = steps
+            bar.set_postfix_str(f"r={ratio:.2e}", refresh=True)
+
+    common = dict(periodic=periodic, scene=scene, ftol=ftol, ptol=ptol, stall=stall_steps,
+                  fire=fire, progress_cb=cb)
+    try:
+        if scene.protocol in ("enthalpy", "grow"):
+            mode = 2 if (scene.protocol == "enthalpy" and not periodic) else 1
+            run, total_steps = _ladder(s, L, rad, scale_mode=mode, pressure=scene.pressure,
+                                       max_steps=max_steps, common=common)
+            bisect_info = None
+        else:
+            run, total_steps, bisect_info = _bisection(s, L, rad, scene=scene, ptol=ptol,
+                                                       max_steps=max_steps, common=common)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    out = run.out
+    residual = float(out[K.O_FMAX] / out[K.O_FBAR]) if out[K.O_FBAR] > 0 else math.inf
+    status = STATUS_TEXT.get(run.status, f"status {run.status}")
+    if scene.protocol == "bisection" and bisect_info is not None and not bisect_info["ok"]:
+        status = bisect_info["why"]
+    converged = status == "converged"
+    floor = double_precision_floor(run.L, out[K.O_FBAR])
+    if not converged and status == "stagnated" and residual < 100 * floor:
+        status = (f"stagnated at the double-precision floor (max|F|/<f> = {residual:.2e}; "
+                  f"floor ~{floor:.1e} for this box and pressure; raise ftol)")
+    seconds = time.perf_counter() - t0
+    x = run.s * run.L
+    walls = None
+    if not periodic:
+        walls = np.array([out[K.O_WL] / run.L[1], out[K.O_WR] / run.L[1],
+                          out[K.O_WB] / run.L[0], out[K.O_WT] / run.L[0]])
+    return Packing._from_jam(
+        positions=x, radii=rad, box=(float(run.L[0]), float(run.L[1])),
+        scene=scene, pressure=float(out[K.O_P]), energy=float(out[K.O_U]), residual=residual,
+        converged=converged, status=status, steps=total_steps, seconds=seconds,
+        ftol=ftol, ptol=ptol, wall_loads=walls, bisection=bisect_info,
+    )
+
+
+def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common):
+    """Enthalpy minimisations at p_t·10^k, k = K … 0, each started from the last.
+
+    A random start relaxed directly at a very low p_t overshoots below jamming (the box and the
+    disks carry momentum when the packing unjams) and then recompresses under a force ∝ p_t,
+    which takes ~1/√p_t steps.  Coming down a decade at a time from ``LADDER_START`` keeps every
+    stage jammed; intermediate stages stop at the looser ``LADDER_FTOL``.  Only the last stage is
+    held to the caller's ftol and ptol.
+    """
+    stages = []
+    p = pressure
+    while p < LADDER_START * (1 - 1e-12):
+        stages.append(p)
+        p *= 10.0
+    stages.append(p)
+    stages.reverse()
+    total = 0
+    run = None
+    for k, pk in enumerate(stages):
+        last = k == len(stages) - 1
+        opts = dict(common)
+        if not last:
+            opts["ftol"] = max(common["ftol"], LADDER_FTOL)
+            opts["ptol"] = max(common["ptol"], 1e-2)
+        run = _fire(s, L, rad, scale_mode=scale_mode, pressure=pk, max_steps=max_steps - total,
+                    **opts)
+        total += run.steps
+        s, L = run.s, run.L
+        if run.status != K.CONVERGED:
+            break
+    return run, total
+
+
+def _bisection(s, L, rad, *, scene, ptol, max_steps, common):
+    """O'Hern-style compress/decompress on φ at fixed box (see the module docstring)."""
+    pt = scene.pressure
+    area = math.pi * float(np.sum(rad ** 2))
+    phi = area / (L[0] * L[1])
+    # log-φ step: start coarse, halve at each reversal of direction
+    step = 0.02
+    direction = 0
+    total = 0
+    history = []
+    run = None
+    for _ in range(400):
+        budget = max_steps - total
+        if budget <= 0:
+            return run, total, dict(ok=False, why="step cap reached", history=history)
+        run = _fire(s, L, rad, scale_mode=0, pressure=pt, max_steps=budget, **common)
+        total += run.steps
+        s, L = run.s, run.L
+        if run.status not in (K.CONVERGED, K.UNJAMMED):
+            return run, total, dict(ok=False, why=STATUS_TEXT.get(run.status, "failed"),
+                                    history=history)
+        p = float(run.out[K.O_P]) if run.status == K.CONVERGED else 0.0
+        history.append((phi, p, run.steps))
+        if abs(p - pt) <= ptol * pt:
+            return run, total, dict(ok=True, why="converged", history=history)
+        want = 1 if p < pt else -1  # +1: compress
+        if direction and want != direction:
+            step *= 0.5
+        direction = want
+        if step < 1e-15:
+            return run, total, dict(ok=False, why="bisection step below double precision",
+                                    history=history)
+        factor = math.exp(-want * step)  # box length factor per axis for Δ ln φ = 2·step
+        phi *= factor ** -2
+        L = L * factor
+    return run, total, dict(ok=False, why="bisection did not bracket p_t in 400 stages",
+                            history=history)

@@ -1,0 +1,150 @@
+"""The :class:`Scene`: what system to jam, naming only the effects it wants.
+
+Units (DESIGN.md, "The physics, precisely"): lengths in units of the small-disk *diameter*;
+contact stiffness ε = 1; forces and pressure in those units.  Sizes are given as *diameters*
+here and stored as *radii* in a :class:`~packing.Packing`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+
+from packing import _validate as v
+
+DISPERSITIES = ("bidisperse", "monodisperse", "polydisperse")
+BOUNDARIES = ("periodic", "walls")
+PROTOCOLS = ("enthalpy", "bisection", "grow")
+CONTACT_LAWS = ("harmonic", "hertz")
+#: contact-law exponent α of U = (ε/α) σ (δ/σ)^α (DESIGN.md)
+LAW_EXPONENT = {"harmonic": 2.0, "hertz": 2.5}
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """A system to jam and the effects it has; nothing else enters the simulation.
+
+    Parameters
+    ----------
+    n : int
+        Number of disks, >= 2.
+    dispersity : {"bidisperse", "monodisperse", "polydisperse"}
+        ``bidisperse``: 50:50 mixture of diameters 1 and ``ratio`` (O'Hern et al. 2003).
+        ``monodisperse``: all diameters 1 (crystallises; see ``Packing.psi6``).
+        ``polydisperse``: diameters uniform on [1, 1 + 2·``spread``] ... i.e. mean 1 + spread,
+        half-width ``spread`` relative to the smallest possible diameter 1.
+    ratio : float
+        Large-to-small diameter ratio of the bidisperse mixture, > 0 (default 1.4).
+    spread : float
+        Polydisperse half-width, >= 0 (diameters uniform on [1, 1 + 2·spread]).
+    boundary : {"periodic", "walls"}
+        Periodic box, or a rectangle of flat, rigid, frictionless walls.
+    aspect : float
+        L_x / L_y of the box or container, > 0.
+    pressure : float
+        Target pressure p_t > 0 in units of ε per small diameter (virial pressure in a periodic
+        box; the load per length on each wall with walls).
+    contact_law : {"harmonic", "hertz"}
+        U = (ε/α) σ (δ/σ)^α with α = 2 or 5/2, σ = r_i + r_j, δ = σ − d (DESIGN.md).
+    gravity : float
+        Acceleration g >= 0 along −y acting on disks of unit areal mass density (m = π r²).
+        Only with walls.
+    protocol : {"enthalpy", "bisection", "grow"}
+        How p_t is reached: FIRE on U + p_t·V with the box scale (walls: both wall positions) as
+        extra degrees of freedom; O'Hern compress/decompress bisection on φ at fixed box;
+        inflate the disks in a container of fixed shape (one scale degree of freedom).
+    phi_init : float
+        Packing fraction of the random initial state (0 < phi_init < 2; above ~0.84 the start
+        has large overlaps, which is fine).
+    seed : int
+        Seed of the random initial state (numpy PCG64).  Same seed, scene → bitwise same packing.
+    """
+
+    n: int = 1024
+    dispersity: str = "bidisperse"
+    ratio: float = 1.4
+    spread: float = 0.2
+    boundary: str = "periodic"
+    aspect: float = 1.0
+    pressure: float = 1e-4
+    contact_law: str = "harmonic"
+    gravity: float = 0.0
+    protocol: str = "enthalpy"
+    phi_init: float = 0.80
+    seed: int = 0
+
+    def __post_init__(self):
+        v.integer("n", self.n, minimum=2)
+        v.choice("dispersity", self.dispersity, DISPERSITIES)
+        v.real("ratio", self.ratio, positive=True)
+        v.real("spread", self.spread, nonnegative=True)
+        if self.dispersity == "polydisperse" and self.spread > 10:
+            raise v.InputError(f"spread must be <= 10 (diameters 1 … 21), got {self.spread!r}")
+        if self.dispersity == "bidisperse" and not (0.1 <= self.ratio <= 10):
+            raise v.InputError(f"ratio must be in [0.1, 10] for a bidisperse mixture, got {self.ratio!r}")
+        v.choice("boundary", self.boundary, BOUNDARIES)
+        v.real("aspect", self.aspect, positive=True)
+        if not (0.01 <= self.aspect <= 100):
+            raise v.InputError(f"aspect must be in [0.01, 100], got {self.aspect!r}")
+        v.real("pressure", self.pressure, positive=True)
+        if self.pressure > 1.0:
+            raise v.InputError(f"pressure must be <= 1 (overlaps comparable to diameters beyond), got {self.pressure!r}")
+        v.choice("contact_law", self.contact_law, CONTACT_LAWS)
+        v.real("gravity", self.gravity, nonnegative=True)
+        if self.gravity > 0 and self.boundary != "walls":
+            raise v.InputError(f"gravity needs boundary='walls', got gravity={self.gravity!r} with boundary={self.boundary!r}")
+        v.choice("protocol", self.protocol, PROTOCOLS)
+        v.real("phi_init", self.phi_init, positive=True, maximum=2.0)
+        v.integer("seed", self.seed, minimum=0, maximum=2**63 - 1)
+
+    # -- derived -------------------------------------------------------------------------
+    @property
+    def law_exponent(self) -> float:
+        """α of the contact law (2 harmonic, 2.5 Hertz)."""
+        return LAW_EXPONENT[self.contact_law]
+
+    def diameters(self, rng: np.random.Generator) -> np.ndarray:
+        """Draw the N disk *diameters* (shape (n,), small diameter 1) for this scene.
+
+        Bidisperse: exactly n//2 small and n − n//2 large, in random order.
+        """
+        n = self.n
+        if self.dispersity == "monodisperse":
+            return np.ones(n)
+        if self.dispersity == "bidisperse":
+            d = np.ones(n)
+            d[n // 2:] = self.ratio
+            rng.shuffle(d)
+            # the small-disk diameter is the unit even when ratio < 1
+            return d / d.min()
+        return 1.0 + 2.0 * self.spread * rng.random(n)
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> "Scene":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise v.InputError(f"scene record is not valid JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise v.InputError("scene record must be a JSON object")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise v.InputError(f"scene record has unknown fields {unknown}; allowed: {sorted(known)}")
+        return cls(**data)
+
+    def replace(self, **changes) -> "Scene":
+        return dataclasses.replace(self, **changes)
+
+
+def box_for(diameters: np.ndarray, phi: float, aspect: float) -> tuple[float, float]:
+    """(L_x, L_y) of a box of aspect L_x/L_y holding disks of these *diameters* at fraction φ."""
+    area = math.pi * float(np.sum(diameters ** 2)) / 4.0
+    ly = math.sqrt(area / (phi * aspect))
+    return aspect * ly, ly
