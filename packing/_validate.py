@@ -72,12 +72,12 @@ def array(name, value, *, shape, dtype=np.float64, finite=True, positive=False):
         raise InputError(f"{name} must have shape {want}, got {arr.shape}")
     if finite and arr.size and not np.all(np.isfinite(arr)):
         bad = np.flatnonzero(~np.isfinite(arr.ravel()))[0]
-        idx = np.unravel_index(bad, arr.shape)
+        idx = tuple(int(k) for k in np.unravel_index(bad, arr.shape))
         idx = idx[0] if len(idx) == 1 else idx
-        raise InputError(f"{name} must be finite, got {arr.ravel()[bad]!r} at index {idx}")
+        raise InputError(f"{name} must be finite, got {arr.ravel()[bad].item()!r} at index {idx}")
     if positive and arr.size and not np.all(arr > 0):
         bad = np.flatnonzero(~(arr.ravel() > 0))[0]
-        idx = np.unravel_index(bad, arr.shape)
+        idx = tuple(int(k) for k in np.unravel_index(bad, arr.shape))
         idx = idx[0] if len(idx) == 1 else idx
-        raise InputError(f"{name} must be > 0, got {arr.ravel()[bad]!r} at index {idx}")
+        raise InputError(f"{name} must be > 0, got {arr.ravel()[bad].item()!r} at index {idx}")
     return np.ascontiguousarray(arr)

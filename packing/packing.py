@@ -260,12 +260,15 @@ class Packing:
         return plot.draw_packing(self, ax=ax, **kw)
 
     def meta(self) -> dict:
-        """JSON-able metadata stored beside the arrays."""
+        """JSON-able metadata stored beside the arrays.
+
+        Wall time (``seconds``) is left out on purpose: the same seed and scene must give
+        bitwise the same file.
+        """
         return dict(
             boundary=self.boundary, contact_law=self.contact_law, pressure=self.pressure,
             energy=self.energy, residual=self.residual, converged=bool(self.converged),
-            status=self.status, steps=int(self.steps), seconds=float(self.seconds),
-            ftol=self.ftol, ptol=self.ptol,
+            status=self.status, steps=int(self.steps), ftol=self.ftol, ptol=self.ptol,
             wall_loads=None if self.wall_loads is None else [float(w) for w in self.wall_loads],
             scene=None if self.scene is None else json.loads(self.scene.to_json()),
         )

@@ -147,7 +147,24 @@ def _check_tolerances(ftol, ptol, max_steps, stall):
     v.integer("stall_steps", stall, minimum=100)
 
 
-def jam(scene: Scene | None = None, *, ftol: float = 1e-9, ptol: float = 1e-4,
+def default_ftol(scene: Scene) -> float:
+    """The default force tolerance: 1e-9, or the double-precision floor where that is higher.
+
+    The floor is estimated before the run from the box the scene will have near jamming
+    (φ ≈ 0.84) and a mean contact force ≈ p_t/2 (periodic 2D packings near jamming), with
+    :func:`double_precision_floor`; the estimate is a few times above the floor measured at
+    N = 1024 (8e-9 at p = 1e-6, 1e-7 at p = 1e-7), so the default can always be met.
+    """
+    diam = np.where(np.arange(scene.n) < scene.n // 2, 1.0, scene.ratio)
+    if scene.dispersity == "monodisperse":
+        diam = np.ones(scene.n)
+    elif scene.dispersity == "polydisperse":
+        diam = np.full(scene.n, 1.0 + scene.spread)
+    L = box_for(diam / diam.min(), 0.84, scene.aspect)
+    return max(1e-9, double_precision_floor(L, 0.5 * scene.pressure))
+
+
+def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 2_000_000, stall_steps: int = 50_000, progress: bool = False,
         positions=None, box=None):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
@@ -156,10 +173,11 @@ def jam(scene: Scene | None = None, *, ftol: float = 1e-9, ptol: float = 1e-4,
     ----------
     scene : Scene
         What to jam (default ``Scene()``: 1024 bidisperse disks, periodic, p_t = 1e-4).
-    ftol : float
-        Force tolerance: converged when max_i |F_i| <= ftol × (mean contact force).  Below the
-        double-precision floor (:func:`double_precision_floor`, ~1e-16·L/p) it cannot be met:
-        the run then stops as ``stagnated`` with ``converged=False`` and its residual.
+    ftol : float, optional
+        Force tolerance: converged when max_i |F_i| <= ftol × (mean contact force).  Default
+        :func:`default_ftol` (1e-9, or the double-precision floor where that is higher).  Below
+        the floor (:func:`double_precision_floor`, ~1e-16·L/p) it cannot be met: the run then
+        stops as ``stagnated`` with ``converged=False`` and its residual.
     ptol : float
         Pressure tolerance: |p − p_t| <= ptol·p_t (per wall with two pistons).
     max_steps : int
@@ -182,6 +200,8 @@ def jam(scene: Scene | None = None, *, ftol: float = 1e-9, ptol: float = 1e-4,
     scene = Scene() if scene is None else scene
     if not isinstance(scene, Scene):
         raise v.InputError(f"scene must be a packing.Scene, got {type(scene).__name__}")
+    if ftol is None:
+        ftol = default_ftol(scene)
     _check_tolerances(ftol, ptol, max_steps, stall_steps)
     t0 = time.perf_counter()
     rng = np.random.default_rng(scene.seed)
@@ -206,9 +226,14 @@ def jam(scene: Scene | None = None, *, ftol: float = 1e-9, ptol: float = 1e-4,
 
         bar = tqdm(total=None, desc=f"jam N={scene.n}", unit="step", leave=False)
 
-    def cb(steps, ratio):
+    tally = {"base": 0, "last": 0}
+
+    def cb(steps, ratio):  # steps restart at 0 in each stage of a ladder or bisection
+        if steps < tally["last"]:
+            tally["base"] += tally["last"]
+        tally["last"] = steps
         if bar is not None:
-            bar.n = steps
+            bar.n = tally["base"] + steps
             bar.set_postfix_str(f"r={ratio:.2e}", refresh=True)
 
     common = dict(periodic=periodic, scene=scene, ftol=ftol, ptol=ptol, stall=stall_steps,

@@ -1,0 +1,403 @@
+"""numba kernels of the recursion solver (plain arrays in and out, status counters, no objects).
+
+One call of :func:`mc_iterate` performs the Monte Carlo part of one recursion step,
+Eqs. (conneqn) and (colleq) of the paper: for every angle set drawn from the fabric it builds the
+cone of balanced non-negative forces, draws ``loads_per_set`` points of that cone, weights each by
+the stosszahlansatz factor Upsilon = prod_i sqrt(P(f_i)) (Eq. (symmAMC)), the Boltzmann factor
+exp(-beta_x w_x - beta_y w_y) and the Jacobian of the cone coordinates, and histograms the four
+forces.
+
+Determinism: the samples are cut into chunks of ``chunk_sets`` angle sets.  Chunk ``c`` of
+iteration ``it`` draws its random numbers from its own splitmix64 stream seeded by
+(seed, it, c), and writes its own histogram row; the caller sums the rows in chunk order
+(:func:`sum_rows`).  The result is bitwise the same for a given seed whatever the thread count,
+and whether the chunks run here (``prange``) or in other processes.
+
+Force recovery (the stable route).  For contact directions phi_1..phi_4 in counterclockwise order
+with gaps D_1..D_4 (D_i from contact i to contact i+1, sum 2 pi), the balanced forces form a 2-D
+subspace; its non-negative part is a cone with two extreme rays, each supported on three contacts.
+By the identity a (b x c) + b (c x a) + c (a x b) = 0, the three forces of the ray that omits
+contact i are the sines of the gaps opposite each contact.  Omitting contact 1 merges D_4 + D_1,
+omitting 3 merges D_2 + D_3 (these two sum to 2 pi, so the smaller is <= pi and gives the
+admissible ray); likewise contacts 2 / 4 with D_1 + D_2 / D_3 + D_4.  Each ray is scaled to unit
+force sum, so f = a r1 + b r2 with a, b >= 0 and sum_i f_i = a + b.  On the singular families
+(two antipodal pairs, e.g. theta = (alpha, pi - alpha, pi + alpha, -alpha)) the rays stay finite
+and the Jacobian |det dw/d(a,b)| goes to 0 continuously, where the naive 4x4 solve of
+(balance, w_x, w_y) is singular.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import prange
+
+from packing._numba import njit
+
+TWO_PI = 2.0 * np.pi
+
+# columns of the per-chunk statistics array
+ST_W = 0          # sum of weights (sample level)
+ST_WSET2 = 1      # sum over angle sets of (sum of the set's weights)^2
+ST_WSAMP2 = 2     # sum of squared sample weights
+ST_Y = 3          # sum over sets of y = sum_j w_j * mean_i f_ij
+ST_Y2 = 4         # sum of y^2
+ST_YW = 5         # sum of y * w_set
+ST_F2 = 6         # sum_j w_j * mean_i f_ij^2
+ST_OVER = 7       # histogram mass (weight/4 per force) beyond the grid
+ST_WX = 8         # sum_j w_j w_x
+ST_WY = 9         # sum_j w_j w_y
+ST_NOCONE = 10    # angle sets with no stable force cone (a gap >= pi, or degenerate)
+ST_ZERO = 11      # samples whose weight underflowed to 0 (incl. zero Jacobian)
+ST_BAD = 12       # samples with a non-finite or overflowing log weight (dropped; must stay 0)
+ST_MAXLOG = 13    # largest log weight seen (after the reference shift)
+ST_NSETS = 14     # angle sets drawn
+ST_NSAMP = 15     # samples (angle set, load) drawn
+NSTAT = 16
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30 = np.uint64(30)
+_S27 = np.uint64(27)
+_S31 = np.uint64(31)
+_S11 = np.uint64(11)
+_ONE = np.uint64(1)
+_INV53 = 1.0 / 9007199254740992.0  # 2**-53
+
+
+@njit(inline="always")
+def _mix(z):
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@njit(inline="always")
+def _uniform(state):
+    """splitmix64 step: returns (new state, u) with u uniform on (0, 1]."""
+    state = state + _GOLDEN
+    z = _mix(state)
+    return state, (np.float64(z >> _S11) + 1.0) * _INV53
+
+
+@njit
+def chunk_seed(seed, iteration, chunk):
+    """Seed of one chunk's stream from (seed, iteration, chunk) (all non-negative ints)."""
+    s = _mix(np.uint64(seed) + _GOLDEN)
+    s = _mix(s ^ (np.uint64(iteration) * _M1 + _GOLDEN))
+    s = _mix(s ^ (np.uint64(chunk) * _M2 + _GOLDEN))
+    return s
+
+
+@njit(inline="always")
+def _logp_at(f, logp, inv_h, tail_a, tail_s):
+    k = int(f * inv_h)
+    if k < logp.shape[0]:
+        return logp[k]
+    return tail_a + tail_s * f
+
+
+@njit
+def cone_rays(d1, d2, d3, d4, r1, r2):
+    """Extreme rays of the stable force cone from the four ccw gaps (radians).
+
+    Writes the two rays (unit force sum) into ``r1``, ``r2`` (length-4 arrays, contact order
+    1..4) and returns 0, or returns 1 when there is no two-dimensional stable cone (a gap >= pi,
+    or a degenerate set whose ray vanishes).
+    """
+    if d1 >= np.pi or d2 >= np.pi or d3 >= np.pi or d4 >= np.pi:
+        return 1
+    s1 = np.sin(d1)
+    s2 = np.sin(d2)
+    s3 = np.sin(d3)
+    s4 = np.sin(d4)
+    ma = d4 + d1
+    mb = d2 + d3
+    if ma <= mb:  # omit contact 1
+        r1[0] = 0.0
+        r1[1] = s3
+        r1[2] = max(np.sin(ma), 0.0)
+        r1[3] = s2
+    else:         # omit contact 3
+        r1[0] = max(np.sin(mb), 0.0)
+        r1[1] = s4
+        r1[2] = 0.0
+        r1[3] = s1
+    ma = d1 + d2
+    mb = d3 + d4
+    if ma <= mb:  # omit contact 2
+        r2[0] = s3
+        r2[1] = 0.0
+        r2[2] = s4
+        r2[3] = max(np.sin(ma), 0.0)
+    else:         # omit contact 4
+        r2[0] = s2
+        r2[1] = max(np.sin(mb), 0.0)
+        r2[2] = s1
+        r2[3] = 0.0
+    t1 = r1[0] + r1[1] + r1[2] + r1[3]
+    t2 = r2[0] + r2[1] + r2[2] + r2[3]
+    if not (t1 > 1e-12 and t2 > 1e-12):
+        return 1
+    for i in range(4):
+        r1[i] /= t1
+        r2[i] /= t2
+    return 0
+
+
+@njit
+def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, beta_x, beta_y,
+           lam, log_ref, matched, set0, set1, loads_per_set, seed, iteration, coarse_of,
+           hist, histc, stat, keep_g, keep_f, keep_w):
+    """One chunk of angle sets [set0, set1); see :func:`mc_iterate`."""
+    nb = logp.shape[0]
+    K = loads_per_set
+    state = chunk_seed(seed, iteration, chunk)
+    span = TWO_PI - 4.0 * theta_min
+    log_lam2 = 2.0 * np.log(lam)
+    r1 = np.empty(4)
+    r2 = np.empty(4)
+    cs = np.empty(4)
+    sn = np.empty(4)
+    th = np.empty(4)
+    fw = np.empty((K, 4))
+    wj = np.empty(K)
+    wxj = np.empty(K)
+    wyj = np.empty(K)
+    acc = np.zeros(nb)
+    mark = np.zeros(nb, dtype=np.int64)
+    touched = np.empty(4 * K, dtype=np.int64)
+    nc = histc.shape[1]
+    accc = np.zeros(nc)
+    markc = np.zeros(nc, dtype=np.int64)
+    touchedc = np.empty(4 * K, dtype=np.int64)
+    nkeep_max = keep_w.shape[0]
+    nkeep = 0
+    maxlog = -np.inf
+    n_rows = rows.shape[0]
+    for _s in range(set0, set1):
+        stat[ST_NSETS] += 1.0
+        stat[ST_NSAMP] += K
+        # ---- angle set --------------------------------------------------------------
+        if fabric_kind == 0:
+            state, u1 = _uniform(state)
+            state, u2 = _uniform(state)
+            state, u3 = _uniform(state)
+            state, u4 = _uniform(state)
+            # sort three uniforms; their spacings are Dirichlet(1,1,1,1)
+            if u1 > u2:
+                u1, u2 = u2, u1
+            if u2 > u3:
+                u2, u3 = u3, u2
+            if u1 > u2:
+                u1, u2 = u2, u1
+            d1 = theta_min + span * u1
+            d2 = theta_min + span * (u2 - u1)
+            d3 = theta_min + span * (u3 - u2)
+            d4 = TWO_PI - d1 - d2 - d3
+            phi = TWO_PI * u4
+        else:
+            state, u1 = _uniform(state)
+            state, u2 = _uniform(state)
+            r = min(int(u1 * n_rows), n_rows - 1)
+            st = min(int(u2 * 4.0), 3)
+            a0 = rows[r, st]
+            a1 = rows[r, (st + 1) % 4]
+            a2 = rows[r, (st + 2) % 4]
+            a3 = rows[r, (st + 3) % 4]
+            d1 = (a1 - a0) % TWO_PI
+            d2 = (a2 - a1) % TWO_PI
+            d3 = (a3 - a2) % TWO_PI
+            d4 = TWO_PI - d1 - d2 - d3
+            phi = a0 % TWO_PI
+        if cone_rays(d1, d2, d3, d4, r1, r2) != 0:
+            stat[ST_NOCONE] += 1.0
+            stat[ST_ZERO] += K
+            continue
+        th[0] = phi
+        th[1] = phi + d1
+        th[2] = th[1] + d2
+        th[3] = th[2] + d3
+        for i in range(4):
+            cs[i] = np.cos(th[i])
+            sn[i] = np.sin(th[i])
+        u1x = 0.0
+        u1y = 0.0
+        u2x = 0.0
+        u2y = 0.0
+        for i in range(4):
+            u1x += 0.5 * r1[i] * abs(cs[i])
+            u1y += 0.5 * r1[i] * abs(sn[i])
+            u2x += 0.5 * r2[i] * abs(cs[i])
+            u2y += 0.5 * r2[i] * abs(sn[i])
+        det = abs(u1x * u2y - u1y * u2x)
+        if not det > 0.0:
+            stat[ST_ZERO] += K
+            continue
+        logdet = np.log(det)
+        # ---- loads in cone coordinates: a, b iid Exp(lam) ---------------------------
+        wset = 0.0
+        for j in range(K):
+            state, v1 = _uniform(state)
+            state, v2 = _uniform(state)
+            state, v3 = _uniform(state)
+            T = -np.log(v1 * v2) / lam
+            a = v3 * T
+            b = T - a
+            lp = 0.0
+            for i in range(4):
+                f = a * r1[i] + b * r2[i]
+                fw[j, i] = f
+                lp += _logp_at(f, logp, inv_h, tail_a, tail_s)
+            wx = a * u1x + b * u2x
+            wy = a * u1y + b * u2y
+            lw = logdet + 0.5 * lp - beta_x * wx - beta_y * wy - log_lam2 + lam * T - log_ref
+            if lw != lw or lw > 700.0:
+                stat[ST_BAD] += 1.0
+                w = 0.0
+            elif lw < -745.0:
+                w = 0.0
+            else:
+                w = np.exp(lw)
+                if lw > maxlog:
+                    maxlog = lw
+            if w == 0.0:
+                stat[ST_ZERO] += 1.0
+            wj[j] = w
+            wxj[j] = wx
+            wyj[j] = wy
+            wset += w
+        if not wset > 0.0:
+            continue
+        if matched:  # the set's loads share unit weight: the solution keeps the given fabric
+            for j in range(K):
+                wj[j] /= wset
+            wset = 1.0
+        # ---- accumulate ----------------------------------------------------------------
+        nt = 0
+        ntc = 0
+        y = 0.0
+        for j in range(K):
+            w = wj[j]
+            if w == 0.0:
+                continue
+            stat[ST_WSAMP2] += w * w
+            stat[ST_WX] += w * wxj[j]
+            stat[ST_WY] += w * wyj[j]
+            sf = 0.0
+            sf2 = 0.0
+            for i in range(4):
+                f = fw[j, i]
+                sf += f
+                sf2 += f * f
+                k = int(f * inv_h)
+                if k < nb:
+                    if mark[k] == 0:
+                        mark[k] = 1
+                        touched[nt] = k
+                        nt += 1
+                    acc[k] += 0.25 * w
+                    kc = coarse_of[k]
+                else:
+                    stat[ST_OVER] += 0.25 * w
+                    kc = nc - 1
+                if markc[kc] == 0:
+                    markc[kc] = 1
+                    touchedc[ntc] = kc
+                    ntc += 1
+                accc[kc] += 0.25 * w
+            y += 0.25 * w * sf
+            stat[ST_F2] += 0.25 * w * sf2
+            if nkeep < nkeep_max:
+                keep_g[nkeep, 0] = wxj[j]
+                keep_g[nkeep, 1] = wyj[j]
+                for i in range(4):
+                    keep_g[nkeep, 2 + i] = th[i] % TWO_PI
+                    keep_f[nkeep, i] = fw[j, i]
+                keep_w[nkeep] = w
+                nkeep += 1
+        for t in range(nt):
+            k = touched[t]
+            x = acc[k]
+            hist[0, k] += x
+            hist[1, k] += x * x
+            hist[2, k] += x * wset
+            acc[k] = 0.0
+            mark[k] = 0
+        for t in range(ntc):
+            k = touchedc[t]
+            x = accc[k]
+            histc[0, k] += x
+            histc[1, k] += x * x
+            histc[2, k] += x * wset
+            accc[k] = 0.0
+            markc[k] = 0
+        stat[ST_W] += wset
+        stat[ST_WSET2] += wset * wset
+        stat[ST_Y] += y
+        stat[ST_Y2] += y * y
+        stat[ST_YW] += y * wset
+    stat[ST_MAXLOG] = maxlog
+    return nkeep
+
+
+@njit(parallel=True)
+def mc_iterate(fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, beta_x, beta_y, lam,
+               log_ref, matched, n_sets, loads_per_set, chunk_sets, chunk_start, chunk_stop,
+               seed, iteration, coarse_of, hist, histc, stat, keep_g, keep_f, keep_w, keep_n):
+    """Monte Carlo of one recursion step over chunks [chunk_start, chunk_stop).
+
+    Parameters
+    ----------
+    fabric_kind : int
+        0 isotropic (gaps theta_min + (2 pi - 4 theta_min) Dirichlet(1,1,1,1), uniform
+        rotation); 1 resample ``rows`` uniformly with a random cyclic relabelling.
+    rows : (n, 4) float64
+        ccw angle sets (radians); unused for kind 0.
+    logp : (nb,) float64
+        log of the current P(f) on bins [k h, (k+1) h), h = 1 / inv_h, forces in units of <f>;
+        beyond the grid log P = tail_a + tail_s f.
+    beta_x, beta_y : float
+        Boltzmann factor exp(-beta . w) of Eq. (conneqn), in units of 1/<f>.
+    lam : float
+        rate of the Exp(lam) proposal of each cone coordinate.
+    log_ref : float
+        constant subtracted from every log weight (keeps exp() in range; Z = e^log_ref * mean w).
+    matched : bool
+        normalise the weights of each angle set's loads to 1 (the solution's fabric is then the
+        sampled one) instead of letting the partition function of the set weight it.
+    n_sets, loads_per_set, chunk_sets : int
+        angle sets in the whole iteration, loads per set, sets per chunk.
+    coarse_of : (nb,) int64
+        coarse bin of each fine bin (0..nc-1); forces beyond the grid go to coarse bin nc - 1.
+    hist : (nchunks, 3, nb) float64, zeroed
+        per chunk and bin: sum over sets of a (= sum of w/4 over the set's forces in the bin),
+        of a^2, and of a * w_set.
+    histc : (nchunks, 3, nc) float64, zeroed
+        the same on the coarse bins (their variances include the covariance of fine bins).
+    stat : (nchunks, NSTAT) float64, zeroed
+        per chunk scalars (see the ST_* columns).
+    keep_g : (nchunks, m, 6), keep_f : (nchunks, m, 4), keep_w : (nchunks, m)
+        the first m non-zero-weight samples of each chunk: g = (w_x, w_y, theta_1..theta_4),
+        the four forces, and the weight; ``keep_n[c]`` says how many were written.
+    """
+    nchunks = chunk_stop - chunk_start
+    for c in prange(nchunks):
+        chunk = chunk_start + c
+        set0 = chunk * chunk_sets
+        set1 = min(set0 + chunk_sets, n_sets)
+        keep_n[c] = _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s,
+                           beta_x, beta_y, lam, log_ref, matched, set0, set1, loads_per_set,
+                           seed, iteration, coarse_of, hist[c], histc[c], stat[c], keep_g[c],
+                           keep_f[c], keep_w[c])
+    return 0
+
+
+@njit
+def sum_rows(a):
+    """Sum a (n, m) array over its rows in row order (a fixed summation order)."""
+    out = np.zeros(a.shape[1])
+    for r in range(a.shape[0]):
+        for i in range(a.shape[1]):
+            out[i] += a[r, i]
+    return out

@@ -1,0 +1,135 @@
+"""Input checks for ``forces`` (the one validation helper of this package).
+
+Every public function of ``forces`` validates its arguments here and raises
+:class:`packing._validate.InputError` (a ``ValueError``) with a one-line message naming the
+argument, the offending value and what is allowed.  A network that cannot carry the load (too few
+contacts, a floppy mode, a numerically singular equilibrium matrix) raises :class:`NotRigidError`,
+a subclass of ``InputError``: the command line prints it as one line like any other bad input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from packing._validate import InputError, array, choice, integer, real
+
+__all__ = ["InputError", "NotRigidError", "array", "choice", "integer", "real", "packing_arg",
+           "network_arg", "gap_tol", "method", "pressure", "stress", "forces_for", "tolerance"]
+
+#: solve_forces methods (see forces.solve.solve_forces)
+METHODS = ("auto", "splu", "min_norm", "lsmr", "lsqr", "contact_law")
+
+
+class NotRigidError(InputError):
+    """The backbone cannot carry the load: hypostatic, floppy, or numerically singular.
+
+    Attributes
+    ----------
+    n_contacts : int
+        Backbone contacts N_c (unknowns).
+    n_equations : int
+        Independent equations a rigid backbone needs (rows of the equilibrium matrix).
+    missing : int or None
+        n_equations − n_contacts when the count alone is short; None when the count suffices
+        but the matrix is (numerically) singular.
+    """
+
+    def __init__(self, message, *, n_contacts=0, n_equations=0, missing=None):
+        super().__init__(message)
+        self.n_contacts = n_contacts
+        self.n_equations = n_equations
+        self.missing = missing
+
+
+def packing_arg(p):
+    """The ``packing`` argument of :func:`forces.contact_network`: a packing.Packing with finite
+    positions and positive radii."""
+    from packing.packing import Packing
+
+    if not isinstance(p, Packing):
+        raise InputError(f"packing must be a packing.Packing (use Packing.from_arrays for "
+                         f"arrays), got {type(p).__name__}")
+    n = p.positions.shape[0] if np.ndim(p.positions) == 2 else -1
+    array("packing.positions", p.positions, shape=(None, 2))
+    array("packing.radii", p.radii, shape=(n,), positive=True)
+    if n < 2:
+        raise InputError(f"packing must hold at least 2 disks, got {n}")
+    return p
+
+
+def network_arg(net):
+    from forces.network import ContactNetwork
+
+    if not isinstance(net, ContactNetwork):
+        raise InputError(f"network must be a forces.ContactNetwork (from forces.contact_network), "
+                         f"got {type(net).__name__}")
+    return net
+
+
+def gap_tol(value):
+    value = real("gap_tol", value, nonnegative=True)
+    if value > 0.5:
+        raise InputError(f"gap_tol must be <= 0.5 (in small-disk diameters; it counts near "
+                         f"misses as contacts), got {value!r}")
+    return value
+
+
+def method(value):
+    return choice("method", value, METHODS)
+
+
+def pressure(value):
+    if value is None:
+        return None
+    return real("pressure", value, positive=True)
+
+
+def stress(value):
+    """A symmetric, finite (2, 2) target stress with positive trace, or None."""
+    if value is None:
+        return None
+    s = array("stress", value, shape=(2, 2))
+    if abs(s[0, 1] - s[1, 0]) > 1e-12 * max(1.0, float(np.abs(s).max())):
+        raise InputError(f"stress must be symmetric, got xy = {s[0, 1]!r} and yx = {s[1, 0]!r}")
+    if not s[0, 0] + s[1, 1] > 0:
+        raise InputError(f"stress must have a positive trace (compression), got "
+                         f"{s[0, 0] + s[1, 1]!r}")
+    return s
+
+
+def tolerance(name, value):
+    value = real(name, value, positive=True)
+    if value >= 1:
+        raise InputError(f"{name} must be < 1, got {value!r}")
+    return value
+
+
+def forces_for(net, forces):
+    """Forces as an (m,) array over all contacts of ``net`` (accepts a ForceSolution, an (m,)
+    array, or an (N_c,) array over the backbone contacts)."""
+    from forces.solve import ForceSolution
+
+    if isinstance(forces, ForceSolution):
+        return np.asarray(forces.forces)
+    m = net.i.shape[0]
+    f = array("forces", forces, shape=(None,))
+    if f.shape[0] == m:
+        return f
+    if f.shape[0] == net.n_contacts:
+        full = np.zeros(m)
+        full[net.backbone_contacts] = f
+        return full
+    raise InputError(f"forces must have length {m} (all contacts) or {net.n_contacts} "
+                     f"(backbone contacts), got {f.shape[0]}")
+
+
+def finite_or_raise(name, x):
+    if not np.all(np.isfinite(x)):
+        raise InputError(f"{name} is not finite (got {x[~np.isfinite(x)][0]!r})")
+    return x
+
+
+def _isfinite(x):
+    return x is not None and math.isfinite(x)

@@ -1,0 +1,100 @@
+"""``hgrain pack``: jam one packing and save it."""
+
+from __future__ import annotations
+
+import os
+
+from hgrain.commands._common import emit_json, log, save_figure
+
+
+def add_scene_arguments(p) -> None:
+    """The Scene options shared by ``pack``, ``ensemble`` and ``demo``."""
+    p.add_argument("--n", type=int, default=1024, help="number of disks (default 1024)")
+    p.add_argument("--pressure", type=float, default=1e-4, help="target pressure p_t (default 1e-4)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--boundary", default="periodic", help="periodic (default) or walls")
+    p.add_argument("--dispersity", default="bidisperse",
+                   help="bidisperse (default, 50:50, ratio 1.4), monodisperse or polydisperse")
+    p.add_argument("--ratio", type=float, default=1.4, help="bidisperse diameter ratio (default 1.4)")
+    p.add_argument("--spread", type=float, default=0.2,
+                   help="polydisperse half-width: diameters uniform on [1, 1+2*spread]")
+    p.add_argument("--aspect", type=float, default=1.0, help="Lx/Ly (default 1)")
+    p.add_argument("--protocol", default="enthalpy", help="enthalpy (default), bisection or grow")
+    p.add_argument("--contact-law", default="harmonic", help="harmonic (default) or hertz")
+    p.add_argument("--gravity", type=float, default=0.0, help="gravity along -y (walls only)")
+    p.add_argument("--ftol", type=float, default=None, help="force tolerance (default: jam's)")
+    p.add_argument("--ptol", type=float, default=None, help="pressure tolerance (default: jam's)")
+
+
+def scene_from_args(args):
+    from packing import Scene
+
+    return Scene(n=args.n, pressure=args.pressure, seed=args.seed, boundary=args.boundary,
+                 dispersity=args.dispersity, ratio=args.ratio, spread=args.spread,
+                 aspect=args.aspect, protocol=args.protocol, contact_law=args.contact_law,
+                 gravity=args.gravity)
+
+
+def jam_options(args) -> dict:
+    opts = {}
+    if args.ftol is not None:
+        opts["ftol"] = args.ftol
+    if args.ptol is not None:
+        opts["ptol"] = args.ptol
+    return opts
+
+
+def register(sub) -> None:
+    p = sub.add_parser("pack", help="jam a packing at a target pressure and save it (.npz)")
+    add_scene_arguments(p)
+    p.add_argument("--out", required=True, help="output .npz file")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.add_argument("--plot", metavar="FILE", help="save a picture of the packing")
+    p.add_argument("--gsd", metavar="FILE", help="also export GSD (needs the gsd extra)")
+    p.add_argument("--xyz", metavar="FILE", help="also export extended XYZ")
+    p.set_defaults(func=run)
+
+
+def check_output_path(path, exts=(".npz",)) -> None:
+    from packing import InputError
+
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(f"output folder {folder!r} does not exist")
+    if exts and os.path.splitext(path)[1].lower() not in exts:
+        raise InputError(f"output file must end in {' or '.join(exts)}, got {path!r}")
+
+
+def run(args) -> int:
+    import packing
+
+    scene = scene_from_args(args)  # validates every option before any work
+    opts = jam_options(args)
+    check_output_path(args.out)
+    if args.plot:
+        check_output_path(args.plot, exts=(".png", ".pdf", ".svg"))
+    p = packing.jam(scene, progress=not args.json, **opts)
+    p.save(args.out)
+    if args.gsd:
+        p.to_gsd(args.gsd)
+    if args.xyz:
+        p.to_extxyz(args.xyz)
+    if args.plot:
+        import matplotlib.pyplot as plt
+
+        ax = p.plot()
+        save_figure(ax.figure, args.plot)
+        plt.close(ax.figure)
+    s = p.summary()
+    if args.json:
+        emit_json(s)
+    else:
+        print(f"{'converged' if p.converged else 'NOT converged: ' + p.status}: N={p.n} "
+              f"phi={p.phi:.5f} p={p.pressure:.4e} steps={p.steps} residual={p.residual:.2e} "
+              f"N_c={p.n_contacts} N'={p.n_backbone} rattlers={p.n_rattlers} "
+              f"excess={p.excess} ({p.seconds:.1f} s) -> {args.out}")
+    if not p.converged:
+        log(f"hgrain pack: warning: not converged ({p.status}); the file was written with "
+            f"converged=False")
+        return 1
+    return 0

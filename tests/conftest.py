@@ -1,0 +1,25 @@
+"""Session fixtures: small packings built once and shared by every test module."""
+
+from __future__ import annotations
+
+import pytest
+
+import packing
+
+
+@pytest.fixture(scope="session")
+def periodic_256():
+    """256 bidisperse disks, periodic, p = 1e-4 (converged, ftol 1e-9)."""
+    return packing.jam(packing.Scene(n=256, pressure=1e-4, seed=11))
+
+
+@pytest.fixture(scope="session")
+def periodic_256_low():
+    """256 bidisperse disks, periodic, p = 1e-6 (near isostatic)."""
+    return packing.jam(packing.Scene(n=256, pressure=1e-6, seed=12), ftol=1e-8)
+
+
+@pytest.fixture(scope="session")
+def walls_128():
+    """128 bidisperse disks in a walled box, each piston at p = 1e-4."""
+    return packing.jam(packing.Scene(n=128, pressure=1e-4, seed=13, boundary="walls"))
