@@ -10,8 +10,11 @@ forces.
 Determinism: the samples are cut into chunks of ``chunk_sets`` angle sets.  Chunk ``c`` of
 iteration ``it`` draws its random numbers from its own splitmix64 stream seeded by
 (seed, it, c), and writes its own histogram row; the caller sums the rows in chunk order
-(:func:`sum_rows`).  The result is bitwise the same for a given seed whatever the thread count,
-and whether the chunks run here (``prange``) or in other processes.
+(:func:`sum_rows`).  The result is bitwise the same for a given seed whatever the number of
+threads or processes that run the chunks.  The kernels are serial and release the GIL
+(``nogil``): the caller runs blocks of chunks on Python threads.  (numba's ``parallel=True``
+would pick the GNU OpenMP layer here, which kills any later ``fork`` -- i.e. the default
+``ProcessPoolExecutor`` on Linux -- so it is not used.)
 
 Force recovery (the stable route).  For contact directions phi_1..phi_4 in counterclockwise order
 with gaps D_1..D_4 (D_i from contact i to contact i+1, sum 2 pi), the balanced forces form a 2-D
@@ -29,19 +32,17 @@ and the Jacobian |det dw/d(a,b)| goes to 0 continuously, where the naive 4x4 sol
 from __future__ import annotations
 
 import numpy as np
-from numba import prange
-
 from packing._numba import njit
 
 TWO_PI = 2.0 * np.pi
 
 # columns of the per-chunk statistics array
 ST_W = 0          # sum of weights (sample level)
-ST_WSET2 = 1      # sum over angle sets of (sum of the set's weights)^2
+ST_WSET2 = 1      # sum over batches of (sum of the batch's weights)^2
 ST_WSAMP2 = 2     # sum of squared sample weights
-ST_Y = 3          # sum over sets of y = sum_j w_j * mean_i f_ij
-ST_Y2 = 4         # sum of y^2
-ST_YW = 5         # sum of y * w_set
+ST_Y = 3          # sum of y = sum_j w_j * mean_i f_ij
+ST_Y2 = 4         # sum over batches of y_batch^2
+ST_YW = 5         # sum over batches of y_batch * w_batch
 ST_F2 = 6         # sum_j w_j * mean_i f_ij^2
 ST_OVER = 7       # histogram mass (weight/4 per force) beyond the grid
 ST_WX = 8         # sum_j w_j w_x
@@ -52,7 +53,12 @@ ST_BAD = 12       # samples with a non-finite or overflowing log weight (dropped
 ST_MAXLOG = 13    # largest log weight seen (after the reference shift)
 ST_NSETS = 14     # angle sets drawn
 ST_NSAMP = 15     # samples (angle set, load) drawn
-NSTAT = 16
+ST_WN = 16        # sum over batches of W_batch * n_batch (n_batch: samples in the batch)
+ST_N2 = 17        # sum over batches of n_batch^2
+ST_SING = 18      # angle sets within SINGULAR_DET of a singular family (|det dw/d(a,b)| tiny)
+NSTAT = 19
+SINGULAR_DET = 1e-10  # |det| of the unit-sum rays' loads is at most 1/4; below this: singular
+BATCH_SETS = 64   # angle sets per batch (the independent unit of the error estimates)
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -89,50 +95,51 @@ def chunk_seed(seed, iteration, chunk):
     return s
 
 
-@njit(inline="always")
-def _logp_at(f, logp, inv_h, tail_a, tail_s):
-    k = int(f * inv_h)
-    if k < logp.shape[0]:
-        return logp[k]
-    return tail_a + tail_s * f
-
-
 @njit
-def cone_rays(d1, d2, d3, d4, r1, r2):
+def _cone_rays(d1, d2, d3, d4, r1, r2, sc):
     """Extreme rays of the stable force cone from the four ccw gaps (radians).
 
-    Writes the two rays (unit force sum) into ``r1``, ``r2`` (length-4 arrays, contact order
-    1..4) and returns 0, or returns 1 when there is no two-dimensional stable cone (a gap >= pi,
-    or a degenerate set whose ray vanishes).
+    Writes the two rays (unit force sum) into ``r1``, ``r2`` (contact order 1..4) and
+    (sin, cos) of d1, d2, d3 into ``sc`` (for the caller's absolute angles); returns 0, or 1 when
+    there is no two-dimensional stable cone (a gap >= pi, or a degenerate set whose ray
+    vanishes).  Only six trigonometric calls: the other sines follow by angle addition.
     """
     if d1 >= np.pi or d2 >= np.pi or d3 >= np.pi or d4 >= np.pi:
         return 1
     s1 = np.sin(d1)
+    c1 = np.cos(d1)
     s2 = np.sin(d2)
+    c2 = np.cos(d2)
     s3 = np.sin(d3)
-    s4 = np.sin(d4)
-    ma = d4 + d1
-    mb = d2 + d3
-    if ma <= mb:  # omit contact 1
+    c3 = np.cos(d3)
+    sc[0] = s1
+    sc[1] = c1
+    sc[2] = s2
+    sc[3] = c2
+    sc[4] = s3
+    sc[5] = c3
+    s12 = s1 * c2 + c1 * s2          # sin(d1 + d2)
+    c12 = c1 * c2 - s1 * s2
+    s23 = s2 * c3 + c2 * s3          # sin(d2 + d3)
+    s4 = -(s12 * c3 + c12 * s3)      # sin(d4) = -sin(d1 + d2 + d3)
+    if d4 + d1 <= d2 + d3:  # omit contact 1: merged gap d4 + d1, sin = -sin(d2 + d3)
         r1[0] = 0.0
         r1[1] = s3
-        r1[2] = max(np.sin(ma), 0.0)
+        r1[2] = max(-s23, 0.0)
         r1[3] = s2
-    else:         # omit contact 3
-        r1[0] = max(np.sin(mb), 0.0)
+    else:                   # omit contact 3: merged gap d2 + d3
+        r1[0] = max(s23, 0.0)
         r1[1] = s4
         r1[2] = 0.0
         r1[3] = s1
-    ma = d1 + d2
-    mb = d3 + d4
-    if ma <= mb:  # omit contact 2
+    if d1 + d2 <= d3 + d4:  # omit contact 2: merged gap d1 + d2
         r2[0] = s3
         r2[1] = 0.0
         r2[2] = s4
-        r2[3] = max(np.sin(ma), 0.0)
-    else:         # omit contact 4
+        r2[3] = max(s12, 0.0)
+    else:                   # omit contact 4: merged gap d3 + d4, sin = -sin(d1 + d2)
         r2[0] = s2
-        r2[1] = max(np.sin(mb), 0.0)
+        r2[1] = max(-s12, 0.0)
         r2[2] = s1
         r2[3] = 0.0
     t1 = r1[0] + r1[1] + r1[2] + r1[3]
@@ -146,11 +153,24 @@ def cone_rays(d1, d2, d3, d4, r1, r2):
 
 
 @njit
+def cone_rays(d1, d2, d3, d4, r1, r2):
+    """:func:`_cone_rays` without the trigonometric scratch output (for tests and callers)."""
+    sc = np.empty(6)
+    return _cone_rays(d1, d2, d3, d4, r1, r2, sc)
+
+
+@njit
 def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, beta_x, beta_y,
            lam, log_ref, matched, set0, set1, loads_per_set, seed, iteration, coarse_of,
            hist, histc, stat, keep_g, keep_f, keep_w):
-    """One chunk of angle sets [set0, set1); see :func:`mc_iterate`."""
+    """One chunk of angle sets [set0, set1); see :func:`mc_iterate`.
+
+    Monte Carlo errors come from batch means: the chunk's sets are cut into batches of
+    BATCH_SETS; each batch's histogram A_b and weight W_b are independent, and the caller forms
+    Var(A/W) ~ sum_b (A_b - p W_b)^2 / W^2 from sum A_b, sum A_b^2 and sum A_b W_b.
+    """
     nb = logp.shape[0]
+    nc = histc.shape[1]
     K = loads_per_set
     state = chunk_seed(seed, iteration, chunk)
     span = TWO_PI - 4.0 * theta_min
@@ -160,24 +180,39 @@ def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, bet
     cs = np.empty(4)
     sn = np.empty(4)
     th = np.empty(4)
+    sc = np.empty(6)
     fw = np.empty((K, 4))
     wj = np.empty(K)
     wxj = np.empty(K)
     wyj = np.empty(K)
-    acc = np.zeros(nb)
-    mark = np.zeros(nb, dtype=np.int64)
-    touched = np.empty(4 * K, dtype=np.int64)
-    nc = histc.shape[1]
-    accc = np.zeros(nc)
-    markc = np.zeros(nc, dtype=np.int64)
-    touchedc = np.empty(4 * K, dtype=np.int64)
+    bacc = np.zeros(nb)
+    bacc_c = np.zeros(nc)
     nkeep_max = keep_w.shape[0]
     nkeep = 0
     maxlog = -np.inf
     n_rows = rows.shape[0]
+    # local accumulators (kept in registers, flushed at the end)
+    s_w = 0.0
+    s_wset2 = 0.0
+    s_wsamp2 = 0.0
+    s_y = 0.0
+    s_y2 = 0.0
+    s_yw = 0.0
+    s_f2 = 0.0
+    s_over = 0.0
+    s_wx = 0.0
+    s_wy = 0.0
+    s_wn = 0.0
+    s_n2 = 0.0
+    n_nocone = 0
+    n_sing = 0
+    n_zero = 0
+    n_bad = 0
+    b_w = 0.0
+    b_y = 0.0
+    b_over = 0.0
+    in_batch = 0
     for _s in range(set0, set1):
-        stat[ST_NSETS] += 1.0
-        stat[ST_NSAMP] += K
         # ---- angle set --------------------------------------------------------------
         if fabric_kind == 0:
             state, u1 = _uniform(state)
@@ -210,138 +245,163 @@ def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, bet
             d3 = (a3 - a2) % TWO_PI
             d4 = TWO_PI - d1 - d2 - d3
             phi = a0 % TWO_PI
-        if cone_rays(d1, d2, d3, d4, r1, r2) != 0:
-            stat[ST_NOCONE] += 1.0
-            stat[ST_ZERO] += K
-            continue
-        th[0] = phi
-        th[1] = phi + d1
-        th[2] = th[1] + d2
-        th[3] = th[2] + d3
-        for i in range(4):
-            cs[i] = np.cos(th[i])
-            sn[i] = np.sin(th[i])
-        u1x = 0.0
-        u1y = 0.0
-        u2x = 0.0
-        u2y = 0.0
-        for i in range(4):
-            u1x += 0.5 * r1[i] * abs(cs[i])
-            u1y += 0.5 * r1[i] * abs(sn[i])
-            u2x += 0.5 * r2[i] * abs(cs[i])
-            u2y += 0.5 * r2[i] * abs(sn[i])
-        det = abs(u1x * u2y - u1y * u2x)
-        if not det > 0.0:
-            stat[ST_ZERO] += K
-            continue
-        logdet = np.log(det)
-        # ---- loads in cone coordinates: a, b iid Exp(lam) ---------------------------
         wset = 0.0
-        for j in range(K):
-            state, v1 = _uniform(state)
-            state, v2 = _uniform(state)
-            state, v3 = _uniform(state)
-            T = -np.log(v1 * v2) / lam
-            a = v3 * T
-            b = T - a
-            lp = 0.0
+        if _cone_rays(d1, d2, d3, d4, r1, r2, sc) != 0:
+            n_nocone += 1
+            n_zero += K
+        else:
+            th[0] = phi
+            th[1] = phi + d1
+            th[2] = th[1] + d2
+            th[3] = th[2] + d3
+            cs[0] = np.cos(phi)
+            sn[0] = np.sin(phi)
+            for i in range(3):  # rotate by the gaps (angle addition)
+                cs[i + 1] = cs[i] * sc[2 * i + 1] - sn[i] * sc[2 * i]
+                sn[i + 1] = sn[i] * sc[2 * i + 1] + cs[i] * sc[2 * i]
+            u1x = 0.0
+            u1y = 0.0
+            u2x = 0.0
+            u2y = 0.0
             for i in range(4):
-                f = a * r1[i] + b * r2[i]
-                fw[j, i] = f
-                lp += _logp_at(f, logp, inv_h, tail_a, tail_s)
-            wx = a * u1x + b * u2x
-            wy = a * u1y + b * u2y
-            lw = logdet + 0.5 * lp - beta_x * wx - beta_y * wy - log_lam2 + lam * T - log_ref
-            if lw != lw or lw > 700.0:
-                stat[ST_BAD] += 1.0
-                w = 0.0
-            elif lw < -745.0:
-                w = 0.0
+                u1x += 0.5 * r1[i] * abs(cs[i])
+                u1y += 0.5 * r1[i] * abs(sn[i])
+                u2x += 0.5 * r2[i] * abs(cs[i])
+                u2y += 0.5 * r2[i] * abs(sn[i])
+            det = abs(u1x * u2y - u1y * u2x)
+            if det < SINGULAR_DET:
+                n_sing += 1
+            if not det > 0.0:
+                n_zero += K
             else:
-                w = np.exp(lw)
-                if lw > maxlog:
-                    maxlog = lw
-            if w == 0.0:
-                stat[ST_ZERO] += 1.0
-            wj[j] = w
-            wxj[j] = wx
-            wyj[j] = wy
-            wset += w
-        if not wset > 0.0:
-            continue
-        if matched:  # the set's loads share unit weight: the solution keeps the given fabric
+                lbase = np.log(det) - log_lam2 - log_ref
+                # ---- loads in cone coordinates: a, b iid Exp(lam) ---------------------
+                for j in range(K):
+                    state, v1 = _uniform(state)
+                    state, v2 = _uniform(state)
+                    state, v3 = _uniform(state)
+                    T = -np.log(v1 * v2) / lam
+                    a = v3 * T
+                    b = T - a
+                    lp = 0.0
+                    for i in range(4):
+                        f = a * r1[i] + b * r2[i]
+                        fw[j, i] = f
+                        k = int(f * inv_h)
+                        if k < nb:
+                            lp += logp[k]
+                        else:
+                            lp += tail_a + tail_s * f
+                    wx = a * u1x + b * u2x
+                    wy = a * u1y + b * u2y
+                    lw = lbase + 0.5 * lp - beta_x * wx - beta_y * wy + lam * T
+                    if lw != lw or lw > 700.0:
+                        n_bad += 1
+                        w = 0.0
+                    elif lw < -745.0:
+                        w = 0.0
+                    else:
+                        w = np.exp(lw)
+                        if lw > maxlog:
+                            maxlog = lw
+                    if w == 0.0:
+                        n_zero += 1
+                    wj[j] = w
+                    wxj[j] = wx
+                    wyj[j] = wy
+                    wset += w
+        if wset > 0.0:
+            if matched:  # the set's loads share unit weight: the solution keeps the fabric
+                for j in range(K):
+                    wj[j] /= wset
+                wset = 1.0
+            # ---- accumulate -------------------------------------------------------------
+            y = 0.0
             for j in range(K):
-                wj[j] /= wset
-            wset = 1.0
-        # ---- accumulate ----------------------------------------------------------------
-        nt = 0
-        ntc = 0
-        y = 0.0
-        for j in range(K):
-            w = wj[j]
-            if w == 0.0:
-                continue
-            stat[ST_WSAMP2] += w * w
-            stat[ST_WX] += w * wxj[j]
-            stat[ST_WY] += w * wyj[j]
-            sf = 0.0
-            sf2 = 0.0
-            for i in range(4):
-                f = fw[j, i]
-                sf += f
-                sf2 += f * f
-                k = int(f * inv_h)
-                if k < nb:
-                    if mark[k] == 0:
-                        mark[k] = 1
-                        touched[nt] = k
-                        nt += 1
-                    acc[k] += 0.25 * w
-                    kc = coarse_of[k]
-                else:
-                    stat[ST_OVER] += 0.25 * w
-                    kc = nc - 1
-                if markc[kc] == 0:
-                    markc[kc] = 1
-                    touchedc[ntc] = kc
-                    ntc += 1
-                accc[kc] += 0.25 * w
-            y += 0.25 * w * sf
-            stat[ST_F2] += 0.25 * w * sf2
-            if nkeep < nkeep_max:
-                keep_g[nkeep, 0] = wxj[j]
-                keep_g[nkeep, 1] = wyj[j]
+                w = wj[j]
+                if w == 0.0:
+                    continue
+                s_wsamp2 += w * w
+                s_wx += w * wxj[j]
+                s_wy += w * wyj[j]
+                sf = 0.0
+                sf2 = 0.0
+                qw = 0.25 * w
                 for i in range(4):
-                    keep_g[nkeep, 2 + i] = th[i] % TWO_PI
-                    keep_f[nkeep, i] = fw[j, i]
-                keep_w[nkeep] = w
-                nkeep += 1
-        for t in range(nt):
-            k = touched[t]
-            x = acc[k]
-            hist[0, k] += x
-            hist[1, k] += x * x
-            hist[2, k] += x * wset
-            acc[k] = 0.0
-            mark[k] = 0
-        for t in range(ntc):
-            k = touchedc[t]
-            x = accc[k]
-            histc[0, k] += x
-            histc[1, k] += x * x
-            histc[2, k] += x * wset
-            accc[k] = 0.0
-            markc[k] = 0
-        stat[ST_W] += wset
-        stat[ST_WSET2] += wset * wset
-        stat[ST_Y] += y
-        stat[ST_Y2] += y * y
-        stat[ST_YW] += y * wset
+                    f = fw[j, i]
+                    sf += f
+                    sf2 += f * f
+                    k = int(f * inv_h)
+                    if k < nb:
+                        bacc[k] += qw
+                    else:
+                        s_over += qw
+                        b_over += qw
+                y += qw * sf
+                s_f2 += qw * sf2
+                if nkeep < nkeep_max:
+                    keep_g[nkeep, 0] = wxj[j]
+                    keep_g[nkeep, 1] = wyj[j]
+                    for i in range(4):
+                        keep_g[nkeep, 2 + i] = th[i] % TWO_PI
+                        keep_f[nkeep, i] = fw[j, i]
+                    keep_w[nkeep] = w
+                    nkeep += 1
+            s_w += wset
+            b_w += wset
+            b_y += y
+        in_batch += 1
+        if in_batch == BATCH_SETS or _s == set1 - 1:
+            # flush the batch: its histogram and weight are one independent unit
+            for k in range(nb):
+                x = bacc[k]
+                if x != 0.0:
+                    hist[0, k] += x
+                    hist[1, k] += x * x
+                    hist[2, k] += x * b_w
+                    bacc_c[coarse_of[k]] += x
+                    bacc[k] = 0.0
+            bacc_c[nc - 1] += b_over
+            b_over = 0.0
+            for k in range(nc):
+                x = bacc_c[k]
+                if x != 0.0:
+                    histc[0, k] += x
+                    histc[1, k] += x * x
+                    histc[2, k] += x * b_w
+                    bacc_c[k] = 0.0
+            s_wset2 += b_w * b_w
+            s_y += b_y
+            s_y2 += b_y * b_y
+            s_yw += b_y * b_w
+            s_wn += b_w * (in_batch * K)
+            s_n2 += (in_batch * K) ** 2
+            b_w = 0.0
+            b_y = 0.0
+            in_batch = 0
+    stat[ST_W] = s_w
+    stat[ST_WSET2] = s_wset2
+    stat[ST_WSAMP2] = s_wsamp2
+    stat[ST_Y] = s_y
+    stat[ST_Y2] = s_y2
+    stat[ST_YW] = s_yw
+    stat[ST_F2] = s_f2
+    stat[ST_OVER] = s_over
+    stat[ST_WX] = s_wx
+    stat[ST_WY] = s_wy
+    stat[ST_NOCONE] = n_nocone
+    stat[ST_ZERO] = n_zero
+    stat[ST_BAD] = n_bad
     stat[ST_MAXLOG] = maxlog
+    stat[ST_SING] = n_sing
+    stat[ST_WN] = s_wn
+    stat[ST_N2] = s_n2
+    stat[ST_NSETS] = set1 - set0
+    stat[ST_NSAMP] = (set1 - set0) * K
     return nkeep
 
 
-@njit(parallel=True)
+@njit
 def mc_iterate(fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, beta_x, beta_y, lam,
                log_ref, matched, n_sets, loads_per_set, chunk_sets, chunk_start, chunk_stop,
                seed, iteration, coarse_of, hist, histc, stat, keep_g, keep_f, keep_w, keep_n):
@@ -371,8 +431,8 @@ def mc_iterate(fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, beta_x
     coarse_of : (nb,) int64
         coarse bin of each fine bin (0..nc-1); forces beyond the grid go to coarse bin nc - 1.
     hist : (nchunks, 3, nb) float64, zeroed
-        per chunk and bin: sum over sets of a (= sum of w/4 over the set's forces in the bin),
-        of a^2, and of a * w_set.
+        per chunk and bin: sum over batches of A (= sum of w/4 over the batch's forces in the
+        bin), of A^2, and of A * W_batch.
     histc : (nchunks, 3, nc) float64, zeroed
         the same on the coarse bins (their variances include the covariance of fine bins).
     stat : (nchunks, NSTAT) float64, zeroed
@@ -382,7 +442,7 @@ def mc_iterate(fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, beta_x
         the four forces, and the weight; ``keep_n[c]`` says how many were written.
     """
     nchunks = chunk_stop - chunk_start
-    for c in prange(nchunks):
+    for c in range(nchunks):
         chunk = chunk_start + c
         set0 = chunk * chunk_sets
         set1 = min(set0 + chunk_sets, n_sets)

@@ -52,10 +52,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+
+from scipy.stats import chi2 as _chi2
 
 from entropy import _kernels as K
 from entropy import _validate as V
@@ -63,6 +67,7 @@ from entropy import _validate as V
 TWO_PI = 2.0 * math.pi
 
 CHUNK_SETS = 16384          # angle sets per chunk (fixed: defines the random streams)
+THREADS = None              # threads of a step without executor (None: all usable CPUs)
 BLOCK_CHUNKS = 8            # chunks per executor task
 LAMBDA = 0.5                # rate of each cone coordinate's Exp proposal (sum f ~ Gamma(2, 2))
 PEAK_WIDTH = 0.1            # standard deviation of the "peak" initial P, in units of <f>
@@ -217,6 +222,16 @@ def _run_block(payload, c0, c1):
     return hist, stat, keep_g, keep_f, keep_w, keep_n, histc
 
 
+def _threads():
+    """Threads for a step without executor: THREADS if set, else the CPUs this process may use."""
+    if THREADS is not None:
+        return int(THREADS)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def _coarse_of(centres):
     """Coarse bin of each fine bin (edges COARSE_EDGES in units of <f>, the last one open)."""
     return np.ascontiguousarray(np.searchsorted(COARSE_EDGES, centres, side="right") - 1,
@@ -234,7 +249,15 @@ def _mc_pass(fab, model, h, nb, n_sets, loads, seed, iteration, beta, matched, k
                    seed=int(seed), iteration=int(iteration), keep_m=keep_m,
                    coarse_of=_coarse_of((np.arange(nb) + 0.5) * h))
     if executor is None:
-        blocks = [_run_block(payload, 0, nchunks)]
+        nthreads = min(_threads(), nchunks)
+        if nthreads <= 1:
+            blocks = [_run_block(payload, 0, nchunks)]
+        else:  # the kernel releases the GIL: one contiguous block of chunks per thread
+            cuts = np.linspace(0, nchunks, nthreads + 1).round().astype(int)
+            with ThreadPoolExecutor(nthreads) as pool:
+                futures = [pool.submit(_run_block, payload, int(a), int(b))
+                           for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+                blocks = [fut.result() for fut in futures]
     else:
         futures = [executor.submit(_run_block, payload, c0, min(c0 + BLOCK_CHUNKS, nchunks))
                    for c0 in range(0, nchunks, BLOCK_CHUNKS)]
@@ -255,8 +278,8 @@ def _mc_pass(fab, model, h, nb, n_sets, loads, seed, iteration, beta, matched, k
 def _summarise(hists, s, h):
     """Histogram mass, density variance, mean force etc. from the summed accumulators.
 
-    Ratio estimators over angle sets (the i.i.d. units): p_k = A_k / W with A_k = sum_i a_ik,
-    Var p_k ~ (1/W^2) sum_i (a_ik - p_k w_i)^2 (delta method).
+    Ratio estimators over batches of angle sets (the i.i.d. units): p_k = A_k / W with
+    A_k = sum_b A_bk, Var p_k ~ (1/W^2) sum_b (A_bk - p_k W_b)^2 (delta method).
     """
     W = s[K.ST_W]
 
@@ -282,12 +305,13 @@ def _entropy(fab, matched, s, log_ref, beta, loads, summ):
     density G in closed form: defined for the isotropic fabric used as G (``sampled``)."""
     if fab.kind != 0 or matched:
         return math.nan, math.nan
-    n_sets = s[K.ST_NSETS]
-    zbar = s[K.ST_W] / (n_sets * loads)
+    n = s[K.ST_NSAMP]
+    zbar = s[K.ST_W] / n
     if not zbar > 0:
         return math.nan, math.nan
-    z2 = s[K.ST_WSET2] / loads ** 2 / n_sets
-    se = math.sqrt(max(z2 - zbar ** 2, 0.0) / n_sets)
+    # batch means: Var(zbar) ~ sum_b (W_b - zbar n_b)^2 / n^2
+    var = max(s[K.ST_WSET2] - 2.0 * zbar * s[K.ST_WN] + zbar ** 2 * s[K.ST_N2], 0.0) / n ** 2
+    se = math.sqrt(var)
     h = fab.log_g - beta[0] * summ["wx"] - beta[1] * summ["wy"] - (log_ref + math.log(zbar))
     return h, se / zbar
 
@@ -296,11 +320,12 @@ def _entropy(fab, matched, s, log_ref, beta, loads, summ):
 # results
 # --------------------------------------------------------------------------------------------
 
-def _anderson(hx, hg, err):
+def _anderson(hx, hg, hz):
     """Anderson-accelerated next input from the history of inputs x_i and residuals g_i.
 
-    x_new = x_k + g_k - (dX + dG) gamma with gamma = argmin |W (g_k - dG gamma)|_2, W the
-    inverse Monte Carlo error per bin (so that noise-dominated bins do not steer gamma).
+    x_new = x_k + g_k - (dX + dG) gamma with gamma = argmin |z_k - dZ gamma|_2, z the residual
+    on the coarse bins in units of its Monte Carlo error (fine bins are noise-dominated and
+    would steer gamma at random).
     Returns None (caller restarts with a plain step) when the combination is wild
     (|gamma|_1 > ANDERSON_GAMMA_MAX) or leaves too much negative mass.
     """
@@ -308,9 +333,13 @@ def _anderson(hx, hg, err):
     G = np.array(hg)
     dX = np.diff(X, axis=0).T
     dG = np.diff(G, axis=0).T
-    wts = 1.0 / np.maximum(err, 1e-3 * max(float(err.max()), 1e-300))
+    Z = np.array(hz)
+    dZ = np.diff(Z, axis=0).T
+    # ridge of the size of the noise in a column of dZ (each z has unit variance per coarse
+    # bin, a difference twice that): directions that only fit noise are not followed
+    mu = 2.0 * dZ.shape[0]
     try:
-        gamma = np.linalg.lstsq(dG * wts[:, None], G[-1] * wts, rcond=1e-10)[0]
+        gamma = np.linalg.solve(dZ.T @ dZ + mu * np.eye(dZ.shape[1]), dZ.T @ Z[-1])
     except np.linalg.LinAlgError:
         return None
     if not np.all(np.isfinite(gamma)) or np.abs(gamma).sum() > ANDERSON_GAMMA_MAX:
@@ -352,6 +381,7 @@ class RecursionStep:
     g, forces, weights : (m, 6), (m, 4), (m,) weighted samples of rho(g) (Eq. (conneqn)):
         g = (w_x, w_y, theta_1..theta_4), their forces, and unnormalised weights.
     n_samples : samples drawn; nocone_fraction : fraction of angle sets with no stable cone;
+    singular_fraction : fraction of angle sets on (within 1e-10 of) a singular family;
     zero_fraction : fraction of samples of weight 0; bad_samples : non-finite weights (0 unless
     something is wrong).
     """
@@ -371,6 +401,7 @@ class RecursionStep:
     weights: np.ndarray
     n_samples: int
     nocone_fraction: float
+    singular_fraction: float
     zero_fraction: float
     bad_samples: int
 
@@ -397,6 +428,7 @@ class RecursionResult:
         sqrt(2/pi) sum_k sqrt(err_{n,k}^2 + err_{n+1,k}^2) h.
     ess : (iterations,) effective sample size; samples : (iterations,) samples per iteration;
     mean_history : (iterations,) the step means; f2_history : (iterations,) <f^2>/<f>^2;
+    chi2 : (iterations,) chi^2 per coarse bin of the residual (about 1 at the fixed point).
     accelerated : (iterations,) whether the next input was an Anderson combination.
     ess_collapsed : some iteration had ess < ESS_MIN (see warnings).
     h, h_err : H of Eq. (Hdef) at the solution (labelled-first-contact convention; nats; nan
@@ -404,6 +436,10 @@ class RecursionResult:
     g, forces, weights : weighted samples of rho(g) from the last step (see RecursionStep).
     fabric, n_grains, few_grains, theta_min, beta, fabric_weight, init, seed, loads_per_set.
     nocone_fraction : fraction of angle sets with no stable cone (Psi = 0) in the last step.
+    singular_fraction : fraction of angle sets within 1e-10 (in |det dw/d(a,b)|) of a singular
+        family (e.g. theta = (alpha, pi - alpha, pi + alpha, -alpha)): with "sampled" their weight
+        is ~0 (the flat measure in w gives them measure zero); "matched" normalises each set's
+        loads, so they take part with their full sampled weight.
     warnings : tuple of human-readable warnings.  seconds : wall time.
     """
 
@@ -424,6 +460,7 @@ class RecursionResult:
     samples: np.ndarray
     mean_history: np.ndarray
     f2_history: np.ndarray
+    chi2: np.ndarray
     accelerated: np.ndarray
     ess_collapsed: bool
     h: float
@@ -441,6 +478,7 @@ class RecursionResult:
     seed: int
     loads_per_set: int
     nocone_fraction: float
+    singular_fraction: float
     warnings: tuple = ()
     seconds: float = 0.0
 
@@ -464,6 +502,8 @@ class RecursionResult:
             "n_grains": self.n_grains, "fabric_weight": self.fabric_weight,
             "theta_min": self.theta_min, "beta": list(self.beta), "init": self.init,
             "seed": self.seed, "ess_collapsed": self.ess_collapsed,
+            "nocone_fraction": self.nocone_fraction,
+            "singular_fraction": self.singular_fraction,
             "warnings": list(self.warnings), "seconds": self.seconds,
         }
 
@@ -584,6 +624,7 @@ def _step_result(fab, fw, hsum, s, log_ref, beta, loads, h, nb, g, f, w):
     nsamp = int(s[K.ST_NSAMP])
     common = dict(edges=edges, g=g, forces=f, weights=w, n_samples=nsamp,
                   nocone_fraction=s[K.ST_NOCONE] / s[K.ST_NSETS],
+                  singular_fraction=s[K.ST_SING] / s[K.ST_NSETS],
                   zero_fraction=s[K.ST_ZERO] / nsamp, bad_samples=int(s[K.ST_BAD]))
     if not W > 0:
         z = np.zeros(nb)
@@ -677,11 +718,16 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
     edges = np.arange(bins + 1) * h
     x, model = _init_p(init, centres, h)     # x: the P that enters Upsilon (its histogram)
     err_x = np.zeros(bins)
-    hx, hg = [], []                           # Anderson history of inputs and residuals
+    coarse_of = _coarse_of(centres)
+    nc = int(coarse_of.max()) + 1
+    var_cx = np.zeros(nc)
+    over_x = 0.0
+    chi2_crit = float(_chi2.ppf(CHI2_QUANTILE, nc))
+    hx, hg, hz = [], [], []                   # Anderson history: inputs, residuals, coarse z
 
     n_now = samples if (not ramp or samples <= RAMP_MIN) else max(RAMP_MIN, samples // 64)
     hist_d, hist_floor, hist_ess, hist_n, hist_mean, hist_f2 = [], [], [], [], [], []
-    hist_acc = []
+    hist_acc, hist_chi2 = [], []
     status, converged, streak = "max_iter", False, 0
     last = None
     collapsed_at = []
@@ -709,6 +755,13 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
             resid = p - x
             d = float(np.abs(resid).sum() * h)
             fl = float(math.sqrt(2.0 / math.pi) * np.sqrt(err ** 2 + err_x ** 2).sum() * h)
+            # the same residual on the coarse bins, in units of its Monte Carlo error
+            sig_c = np.sqrt(summ["var_coarse"] + var_cx)
+            rc = np.bincount(coarse_of, weights=resid * h, minlength=nc)
+            rc[-1] += over - over_x
+            zc = rc / np.maximum(sig_c, 1e-300)
+            chi2 = float(zc @ zc)
+            hist_chi2.append(chi2 / nc)
             hist_d.append(d)
             hist_floor.append(fl)
             hist_ess.append(summ["ess"])
@@ -719,12 +772,14 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
                 collapsed_at.append((it, summ["ess"]))
             hval, herr = _entropy(fab, matched, s, log_ref, beta, loads, summ)
             last = dict(p=p, err=err, over=over, summ=summ, g=g, f=fs, w=ws, h=hval, herr=herr,
-                        nocone=s[K.ST_NOCONE] / s[K.ST_NSETS])
+                        nocone=s[K.ST_NOCONE] / s[K.ST_NSETS],
+                        singular=s[K.ST_SING] / s[K.ST_NSETS])
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(d=f"{d:.2e}", floor=f"{fl:.2e}", ess=f"{summ['ess']:.3g}")
             full = n_now >= samples
-            if full and d <= max(tol, FLOOR_FACTOR * fl) and summ["ess"] >= ESS_MIN:
+            if (full and d <= max(tol, FLOOR_FACTOR * fl) and chi2 <= chi2_crit
+                    and summ["ess"] >= ESS_MIN):
                 streak += 1
                 if streak >= PATIENCE:
                     status, converged = "converged", True
@@ -735,18 +790,19 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
             # next input: a plain step (x <- T(x)) or an Anderson-accelerated one
             x_new = p
             used = False
-            if accelerate and summ["ess"] >= ESS_MIN:
+            if accelerate and summ["ess"] >= ESS_MIN and chi2 > chi2_crit:
                 hx.append(x)
                 hg.append(resid)
-                del hx[:-(ANDERSON_M + 1)], hg[:-(ANDERSON_M + 1)]
+                hz.append(zc)
+                del hx[:-(ANDERSON_M + 1)], hg[:-(ANDERSON_M + 1)], hz[:-(ANDERSON_M + 1)]
                 if len(hx) >= 2:
-                    cand = _anderson(hx, hg, err)
+                    cand = _anderson(hx, hg, hz)
                     if cand is not None:
                         x_new, used = cand, True
                     else:
-                        hx, hg = [x], [resid]
+                        hx, hg, hz = [x], [resid], [zc]
             else:
-                hx, hg = [], []
+                hx, hg, hz = [], [], []
             hist_acc.append(used)
             new_model = _model_from_hist(x_new, err, centres)
             if new_model is None and used:
@@ -757,13 +813,19 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
             else:
                 warn.append(f"iteration {it}: no histogram bin resolved to {RELIABLE:.0%}; "
                             "Upsilon kept from the previous iterate")
-            x, err_x = x_new, err
+            x, err_x, var_cx, over_x = x_new, err, summ["var_coarse"], over
             if not full and d <= 2.0 * fl:
                 n_now = min(samples, n_now * RAMP_FACTOR)
+                hx, hg, hz = [], [], []  # new noise level: restart the Anderson history
     finally:
         if bar is not None:
             bar.close()
 
+    if last is not None and last["singular"] > 0:
+        how = ("take part through their normalised load weights" if matched else
+               "carry ~0 weight (measure zero under the flat measure in w)")
+        warn.append(f"{last['singular']:.1%} of the angle sets lie on a singular family (the "
+                    f"naive 4x4 solve fails there); they {how}")
     if collapsed_at:
         worst = min(collapsed_at, key=lambda t: t[1])
         warn.append(f"effective sample size fell below {ESS_MIN:g} in {len(collapsed_at)} "
@@ -775,6 +837,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
         nanv = math.nan
         last = dict(p=p0, err=np.zeros(bins), over=0.0, g=np.zeros((0, 6)),
                     f=np.zeros((0, 4)), w=np.zeros(0), h=nanv, herr=nanv, nocone=nanv,
+                    singular=nanv,
                     summ=dict(mean=nanv, mean_err=nanv, f2=nanv))
     summ = last["summ"]
     for name, arr in (("p", last["p"]), ("p_err", last["err"])):
@@ -787,10 +850,11 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
         converged=converged, status=status, iterations=len(hist_d),
         distance=np.array(hist_d), floor=np.array(hist_floor), ess=np.array(hist_ess),
         samples=np.array(hist_n, dtype=np.int64), mean_history=np.array(hist_mean),
-        f2_history=np.array(hist_f2), accelerated=np.array(hist_acc, dtype=bool),
+        f2_history=np.array(hist_f2), chi2=np.array(hist_chi2), accelerated=np.array(hist_acc, dtype=bool),
         ess_collapsed=bool(collapsed_at), h=float(last["h"]), h_err=float(last["herr"]),
         g=last["g"], forces=last["f"], weights=last["w"], fabric=fab.label,
         n_grains=fab.n_grains, few_grains=bool(fab.kind == 1 and fab.n_grains < FEW_GRAINS),
         theta_min=theta_min, beta=tuple(beta), fabric_weight=fw, init=init_label, seed=seed,
-        loads_per_set=loads, nocone_fraction=float(last["nocone"]), warnings=tuple(warn),
+        loads_per_set=loads, nocone_fraction=float(last["nocone"]),
+        singular_fraction=float(last["singular"]), warnings=tuple(warn),
         seconds=time.perf_counter() - t0)

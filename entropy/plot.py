@@ -1,0 +1,56 @@
+"""Figures of ``entropy`` (matplotlib is imported inside the functions only)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def plot_recursion(result, *, compare=None, compare_label="packing, Z = 4 grains", ax=None):
+    """Semilog P(f) of the recursion solution, as the paper's Fig. (z4compare).
+
+    Parameters
+    ----------
+    result : entropy.RecursionResult
+        P(f) in units of <f> with its Monte Carlo error (drawn as a band of +-2 sigma).
+    compare : (m,) array_like, optional
+        forces of a packing's Z = 4 grains (any units; shown in units of their mean as a
+        histogram with Poisson error bars).
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(5.0, 3.8))
+    else:
+        fig = ax.figure
+    f, p, e = result.f, result.p, result.p_err
+    ok = p > 0
+    ax.fill_between(f[ok], np.maximum(p[ok] - 2 * e[ok], p[ok] * 1e-3), p[ok] + 2 * e[ok],
+                    color="C0", alpha=0.3, lw=0)
+    ax.plot(f[ok], p[ok], color="C0", lw=1.2,
+            label=f"theory (recursion, {result.fabric} fabric)")
+    if compare is not None:
+        x = np.asarray(compare, dtype=float)
+        x = x[np.isfinite(x)]
+        x = x / x.mean()
+        edges = np.linspace(0.0, max(4.0, np.quantile(x, 0.999)), 41)
+        counts, _ = np.histogram(x, edges)
+        width = np.diff(edges)
+        dens = counts / (x.size * width)
+        err = np.sqrt(counts) / (x.size * width)
+        mid = 0.5 * (edges[1:] + edges[:-1])
+        sel = counts > 0
+        ax.errorbar(mid[sel], dens[sel], yerr=err[sel], fmt="o", ms=3, color="C3",
+                    label=compare_label)
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$f/\langle f\rangle$")
+    ax.set_ylabel(r"$P(f)$")
+    top = p.max() * 2.0
+    ax.set_ylim(max(top * 1e-7, p[ok].min() * 0.5 if ok.any() else 1e-7), top)
+    ax.set_xlim(0, min(result.f[-1], 8.0))
+    ax.legend(frameon=False, fontsize=8)
+    return fig

@@ -1,0 +1,90 @@
+"""``hgrain recursion``: solve the recursion for P(f) and rho(g) (entropy.solve_recursion)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hgrain.commands._common import emit_json, log, save_figure
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "recursion", help="Monte Carlo fixed point of the recursion for P(f) (paper Sec. V)",
+        description="Iterate rho(g) = G Psi Upsilon exp(-beta.w) and P(f) = int rho delta(f - "
+                    "f(g)) to a fixed point; P(f) is reported in units of <f>.  Exit status 0 "
+                    "when converged, 1 when not (the result is still written), 2 on bad input.")
+    p.add_argument("--fabric", nargs="+", default=["isotropic"], metavar="isotropic|FILE",
+                   help="'isotropic' (default), or .npz files holding an 'angles' (n, 4) array "
+                        "of ccw contact angle sets (rows of several files are pooled)")
+    p.add_argument("--samples", type=int, default=4_000_000,
+                   help="(angle set, load) samples per iteration (default 4e6)")
+    p.add_argument("--max-iter", type=int, default=40, help="maximum iterations (default 40)")
+    p.add_argument("--tol", type=float, default=0.0,
+                   help="accepted L1 distance; 0 (default) stops at the Monte Carlo floor")
+    p.add_argument("--init", default="exponential", choices=["exponential", "flat", "peak"],
+                   help="initial P(f) (default exponential)")
+    p.add_argument("--theta-min", type=float, default=math.pi / 3,
+                   help="steric exclusion angle of the isotropic fabric, radians (default pi/3)")
+    p.add_argument("--beta", type=float, nargs=2, default=(0.0, 0.0), metavar=("BX", "BY"),
+                   help="beta_x beta_y in units of 1/<f> (anisotropic stress; default 0 0)")
+    p.add_argument("--fabric-weight", choices=["sampled", "matched"], default=None,
+                   help="the fabric is G itself (sampled; isotropic default) or the solution's "
+                        "fabric (matched; default for files)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    p.add_argument("--out", metavar="F", help="write the full result as .npz")
+    p.add_argument("--plot", metavar="F", help="write the semilog P(f) figure")
+    p.set_defaults(func=run)
+
+
+def _load_fabric(items):
+    from packing._validate import InputError
+
+    if items == ["isotropic"]:
+        return "isotropic"
+    rows = []
+    for item in items:
+        if item == "isotropic":
+            raise InputError("--fabric: 'isotropic' cannot be combined with files")
+        try:
+            with np.load(item, allow_pickle=False) as z:
+                if "angles" not in z.files:
+                    raise InputError(f"--fabric {item!r} has no 'angles' array (packing files "
+                                     "need stats.grain_states; give angle sets for now)")
+                rows.append(np.asarray(z["angles"], dtype=float))
+        except (ValueError, EOFError) as exc:
+            raise InputError(f"--fabric {item!r} is not a readable .npz file: {exc}") from None
+    return np.concatenate(rows) if len(rows) > 1 else rows[0]
+
+
+def run(args) -> int:
+    from entropy import solve_recursion
+
+    fabric = _load_fabric(args.fabric)
+    res = solve_recursion(fabric, samples=args.samples, tol=args.tol, max_iter=args.max_iter,
+                          init=args.init, seed=args.seed, theta_min=args.theta_min,
+                          beta=tuple(args.beta), fabric_weight=args.fabric_weight,
+                          progress=True)
+    if args.out:
+        res.save(args.out)
+    if args.plot:
+        from entropy.plot import plot_recursion
+
+        save_figure(plot_recursion(res), args.plot)
+    for w in res.warnings:
+        log(f"warning: {w}")
+    if args.json:
+        emit_json(res.summary())
+    else:
+        s = res.summary()
+        print(f"recursion: {s['status']} after {s['iterations']} iterations "
+              f"({s['seconds']:.1f} s), {s['samples']:,} samples/iteration")
+        print(f"  distance {s['final_distance']:.3g} (floor {s['final_floor']:.3g}), "
+              f"ess {s['ess']:.3g}, step mean {s['mean']:.4f}, <f^2>/<f>^2 "
+              f"{s['f2_ratio']:.4f}, H {s['h']:.4f} +- {s['h_err']:.1g}")
+        print("  f/<f>   P(f)")
+        for x, v in s["p_at"].items():
+            print(f"  {float(x):5.2f}  {v:.4f}")
+    return 0 if res.converged else 1

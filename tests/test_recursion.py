@@ -1,0 +1,421 @@
+"""Tests of the recursion solver (entropy.recursion, entropy._kernels).
+
+The independent route is plain numpy (helpers at the top): the naive 4x4 solve of
+(balance, w_x, w_y) for the forces of a grain state, and a brute-force Monte Carlo of one
+recursion step that samples the loads *flat in (w_x, w_y)* inside a box -- the measure Dg of the
+paper taken literally -- instead of in cone coordinates with a Jacobian.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+from entropy import RecursionResult, recursion_step, solve_recursion
+from entropy import _kernels as K
+from entropy import recursion as R
+from packing._validate import InputError
+
+TWO_PI = 2.0 * math.pi
+F_MAX = 15.0
+NB = 600
+H = F_MAX / NB
+CENTRES = (np.arange(NB) + 0.5) * H
+
+
+# ----------------------------------------------------------------------------------------------
+# plain-numpy reference helpers
+# ----------------------------------------------------------------------------------------------
+
+def naive_matrix(theta):
+    """(..., 4, 4) matrix M with M f = (0, 0, 2 w_x, 2 w_y) for angle sets theta (..., 4)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c, s, np.abs(c), np.abs(s)], axis=-2)
+
+
+def naive_forces(theta, w):
+    """Forces from g = (w, theta) by the naive 4x4 solve (singular on whole families)."""
+    rhs = np.zeros(theta.shape[:-1] + (4,))
+    rhs[..., 2] = 2.0 * w[..., 0]
+    rhs[..., 3] = 2.0 * w[..., 1]
+    return np.linalg.solve(naive_matrix(theta), rhs[..., None])[..., 0]
+
+
+def loads_of(theta, f):
+    return np.stack([0.5 * (f * np.abs(np.cos(theta))).sum(-1),
+                     0.5 * (f * np.abs(np.sin(theta))).sum(-1)], axis=-1)
+
+
+def iso_angles(rng, n, theta_min=math.pi / 3):
+    """Isotropic angle sets: a uniform first contact and flat gaps >= theta_min."""
+    span = TWO_PI - 4 * theta_min
+    gaps = theta_min + span * rng.dirichlet(np.ones(4), size=n)
+    th = rng.uniform(0, TWO_PI, n)[:, None] + np.concatenate(
+        [np.zeros((n, 1)), np.cumsum(gaps[:, :3], axis=1)], axis=1)
+    return np.mod(th, TWO_PI)
+
+
+def naive_step(logp_fn, n, seed, box=14.0, theta_min=math.pi / 3):
+    """One recursion step, brute force: theta ~ G, (w_x, w_y) ~ U[0, box]^2, naive solve,
+    keep f >= 0 (Psi), weight Upsilon = prod sqrt(P(f_i)) (Eqs. (conneqn), (colleq)).
+
+    Returns coarse-bin masses of the next P, their errors, <f>, and log Z with its error, where
+    Z = E_theta int Psi Upsilon dw (box area times the mean weight)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n // 200_000):
+        th = iso_angles(rng, 200_000, theta_min)
+        w = rng.uniform(0, box, (200_000, 2))
+        f = naive_forces(th, w)
+        ok = np.all(f >= 0, axis=1)
+        wt = np.where(ok, np.exp(0.5 * logp_fn(np.where(ok[:, None], f, 0.0)).sum(1)), 0.0)
+        out.append((f, wt))
+    f = np.concatenate([o[0] for o in out])
+    wt = np.concatenate([o[1] for o in out])
+    coarse = R._coarse_of(CENTRES)
+    nc = coarse.max() + 1
+    kf = np.minimum((f / H).astype(np.int64), NB - 1)
+    cb = np.where(f < F_MAX, coarse[np.clip(kf, 0, NB - 1)], nc - 1)
+    # per-sample contributions to each coarse bin (ratio estimator, iid samples)
+    a = np.zeros((f.shape[0], nc))
+    for i in range(4):
+        np.add.at(a, (np.arange(f.shape[0]), cb[:, i]), 0.25 * wt)
+    W = wt.sum()
+    mass = a.sum(0) / W
+    err = np.sqrt(((a - mass * wt[:, None]) ** 2).sum(0)) / W
+    mean = (wt * f.mean(1)).sum() / W
+    zs = wt * box * box
+    logz = math.log(zs.mean())
+    logz_err = zs.std() / math.sqrt(zs.size) / zs.mean()
+    return mass, err, mean, logz, logz_err
+
+
+def coarse_masses(step):
+    coarse = R._coarse_of(CENTRES)
+    nc = coarse.max() + 1
+    m = np.bincount(coarse, weights=step.p * H, minlength=nc)
+    m[-1] += step.p_overflow
+    return m
+
+
+def singular_rows(alphas):
+    """The singular family theta = (alpha, pi - alpha, pi + alpha, -alpha) (ccw sorted)."""
+    a = np.asarray(alphas)
+    return np.mod(np.stack([a, math.pi - a, math.pi + a, TWO_PI - a], axis=1), TWO_PI)
+
+
+# ----------------------------------------------------------------------------------------------
+# force recovery: cone rays against the naive solve, and the singular families
+# ----------------------------------------------------------------------------------------------
+
+def _rays(theta):
+    gaps = np.mod(np.diff(np.append(theta, theta[0] + TWO_PI)), TWO_PI)
+    gaps[3] = TWO_PI - gaps[:3].sum()
+    r1, r2 = np.empty(4), np.empty(4)
+    status = K.cone_rays(gaps[0], gaps[1], gaps[2], gaps[3], r1, r2)
+    return status, r1, r2
+
+
+def test_cone_rays_are_balanced_extreme_rays():
+    rng = np.random.default_rng(1)
+    th = iso_angles(rng, 2000, theta_min=0.2)
+    n_ok = 0
+    for t in th:
+        status, r1, r2 = _rays(t)
+        gaps = np.mod(np.diff(np.append(t, t[0])), TWO_PI)
+        if gaps.max() >= math.pi:
+            assert status == 1  # all contacts in a half-plane: no stable forces (Psi = 0)
+            continue
+        n_ok += 1
+        assert status == 0
+        for r in (r1, r2):
+            # balance to rounding (unit force sum, so absolute 1e-12 is ~1e4 ulp of headroom)
+            assert abs((r * np.cos(t)).sum()) < 1e-12 and abs((r * np.sin(t)).sum()) < 1e-12
+            assert np.all(r >= 0) and abs(r.sum() - 1) < 1e-14
+            assert np.sum(r == 0) >= 1  # an extreme ray lives on three contacts (or two)
+    assert n_ok > 1000
+
+
+def test_cone_coordinates_match_naive_solve_both_ways():
+    """g -> f by the naive solve and by the cone agree; f -> w -> f round trips."""
+    rng = np.random.default_rng(2)
+    th = iso_angles(rng, 3000)
+    w = rng.uniform(0.1, 3.0, (3000, 2))
+    f_naive = naive_forces(th, w)
+    cond = np.linalg.cond(naive_matrix(th))
+    checked = stable = 0
+    for t, wi, fn, cn in zip(th, w, f_naive, cond):
+        status, r1, r2 = _rays(t)
+        assert status == 0
+        u = np.array([loads_of(t, r1), loads_of(t, r2)]).T  # columns: loads of each ray
+        ab = np.linalg.solve(u, wi)
+        f_cone = ab[0] * r1 + ab[1] * r2
+        if cn < 1e8:
+            checked += 1
+            # both solve the same well-posed 4x4 system; error ~ cond * eps
+            assert np.allclose(f_cone, fn, rtol=0, atol=1e-6 * max(1.0, abs(fn).max()))
+            # stable region S: naive f >= 0 exactly when both cone coordinates are >= 0
+            assert (np.all(fn >= -1e-9)) == (ab.min() >= -1e-9)
+            stable += ab.min() >= 0
+        # f -> w reproduces the loads (the inverse direction), to rounding
+        assert np.allclose(loads_of(t, f_cone), wi, rtol=1e-12, atol=1e-12)
+    assert checked > 2500 and 0 < stable < checked
+
+
+@pytest.mark.parametrize("alpha", [0.55, 0.7, math.pi / 4, 1.0])
+def test_singular_family_is_finite(alpha):
+    t = singular_rows([alpha])[0]
+    t = np.sort(t)
+    assert np.linalg.cond(naive_matrix(t)) > 1e14  # the naive solve is singular here
+    status, r1, r2 = _rays(t)
+    assert status == 0 and np.all(np.isfinite(r1)) and np.all(np.isfinite(r2))
+    det = np.linalg.det(np.array([loads_of(t, r1), loads_of(t, r2)]))
+    assert abs(det) < 1e-15  # Jacobian -> 0: the family has measure zero, weight 0
+    # close to the family the rays stay bounded (unit sums) and the Jacobian is small but
+    # finite, where the naive solve returns huge forces
+    for eps in (1e-9, 1e-6, 1e-3):
+        te = t + np.array([eps, 0.0, 0.0, 0.0])
+        status, r1, r2 = _rays(te)
+        d = np.linalg.det(np.array([loads_of(te, r1), loads_of(te, r2)]))
+        assert status == 0 and 0 < abs(d) < 10 * eps
+        assert np.all(np.isfinite(r1)) and r1.max() <= 1.0
+
+
+def test_singular_fabric_is_reported_not_nan():
+    rows = singular_rows(np.linspace(0.55, 1.0, 30))
+    for mode in ("matched", "sampled"):
+        res = solve_recursion(rows, samples=20_000, max_iter=3, seed=1, fabric_weight=mode)
+        assert res.singular_fraction == 1.0
+        assert any("singular family" in w for w in res.warnings)
+        assert np.all(np.isfinite(res.p)) and np.all(np.isfinite(res.p_err))
+        assert np.all(np.isfinite(res.forces)) and np.all(np.isfinite(res.weights))
+    # "matched": the Jacobian is constant per set and cancels, so singular sets are proper
+    # members of the fabric; forces of the kept samples are still balanced
+    f, th = res.forces, res.g[:, 2:]
+    assert np.all(np.abs((f * np.cos(th)).sum(1)) < 1e-12 * np.maximum(f.max(1), 1))
+    # mixed with generic grains under "sampled" the singular ones carry no weight
+    rng = np.random.default_rng(3)
+    mixed = np.concatenate([rows, iso_angles(rng, 200)])
+    step = recursion_step(np.exp(-CENTRES), fabric=mixed, samples=50_000, seed=2,
+                          fabric_weight="sampled")
+    assert np.all(np.isfinite(step.p)) and step.ess > 1000 and step.bad_samples == 0
+    assert 0.05 < step.singular_fraction < 0.25  # 30 of 230 rows
+
+
+# ----------------------------------------------------------------------------------------------
+# one step against the brute-force reference
+# ----------------------------------------------------------------------------------------------
+
+def test_step_matches_bruteforce_flat_measure():
+    """Cone sampling + Jacobian reproduces the literal flat-measure Monte Carlo of one step
+    (next P on coarse bins, <f>, and Z, hence H = -log V - log Z)."""
+    logp = lambda f: -f  # P = e^{-f}
+    step = recursion_step(np.exp(-CENTRES), samples=2_000_000, seed=5, keep=0)
+    m_ref, e_ref, mean_ref, logz_ref, logz_err = naive_step(logp, 1_200_000, seed=6)
+    m = coarse_masses(step)
+    # errors: the step's coarse errors are recomputed from a second seed's spread scale; use
+    # the reference's (larger) error plus a same-size allowance for the step -> 5 sigma each bin
+    z = (m - m_ref) / np.sqrt(2.0 * e_ref ** 2)
+    assert np.all(np.abs(z) < 5.0), z
+    assert abs(step.mean - mean_ref) < 0.01  # both ~1e-3 statistical
+    # H of this (non-fixed-point) density: log Z agrees within 5 combined sigma
+    span = TWO_PI - 4 * math.pi / 3
+    log_v = math.log(TWO_PI) + 3 * math.log(span) - math.log(6)
+    h_ref = -log_v - logz_ref
+    assert abs(step.h - h_ref) < 5 * math.hypot(step.h_err, logz_err), (step.h, h_ref)
+
+
+def test_kept_samples_balance_and_loads():
+    step = recursion_step(np.exp(-CENTRES), samples=200_000, seed=7, keep=5000)
+    g, f, w = step.g, step.forces, step.weights
+    assert g.shape == (5000, 6) and f.shape == (5000, 4) and np.all(w > 0)
+    th = g[:, 2:]
+    scale = f.max(axis=1)
+    # every accepted force set is balanced (to rounding of O(1) numbers) and compressive
+    assert np.all(np.abs((f * np.cos(th)).sum(1)) <= 1e-12 * np.maximum(scale, 1))
+    assert np.all(np.abs((f * np.sin(th)).sum(1)) <= 1e-12 * np.maximum(scale, 1))
+    assert np.all(f >= 0)
+    # w reproduces: g holds exactly the loads of its forces
+    assert np.allclose(loads_of(th, f), g[:, :2], rtol=1e-12, atol=1e-13)
+    # labelled-first-contact convention: ccw order, gaps >= theta_min
+    gaps = np.mod(np.diff(np.concatenate([th, th[:, :1]], axis=1), axis=1), TWO_PI)
+    assert np.allclose(gaps.sum(1), TWO_PI) and gaps.min() > math.pi / 3 - 1e-12
+    # naive solve from g gives the same forces (where it is well conditioned)
+    ok = np.linalg.cond(naive_matrix(th)) < 1e8
+    assert np.allclose(naive_forces(th[ok], g[ok, :2]), f[ok], atol=1e-7)
+
+
+def test_anisotropic_beta_tilts_loads():
+    p = np.exp(-CENTRES)
+    iso = recursion_step(p, samples=200_000, seed=8, beta=(0.0, 0.0))
+    ani = recursion_step(p, samples=200_000, seed=8, beta=(1.0, 0.0))
+    for s in (iso, ani):
+        assert np.all(np.isfinite(s.p))
+    wx = lambda s: (s.weights * s.g[:, 0]).sum() / s.weights.sum()
+    wy = lambda s: (s.weights * s.g[:, 1]).sum() / s.weights.sum()
+    assert abs(wx(iso) / wy(iso) - 1) < 0.05  # isotropic: <w_x> = <w_y> to noise (~1 %)
+    assert wx(ani) / wy(ani) < 0.9             # beta_x = 1 suppresses the x load (~0.82)
+
+
+# ----------------------------------------------------------------------------------------------
+# the fixed point
+# ----------------------------------------------------------------------------------------------
+
+def test_fixed_point_independent_of_initial_p():
+    results = {init: solve_recursion(samples=300_000, init=init, seed=11, max_iter=40)
+               for init in ("exponential", "flat", "peak")}
+    for r in results.values():
+        assert r.converged, (r.init, r.status, r.chi2)
+        assert r.distance[-1] <= R.FLOOR_FACTOR * r.floor[-1]
+        assert abs(r.mean - 1) < 0.01 and np.all(np.isfinite(r.p))
+        assert abs((r.p * r.f).sum() * H - 1) < 0.01  # the scale is fixed: <f> = 1
+    assert results["peak"].ess[0] < 0.01 * results["peak"].samples[0]  # the narrow start
+    # same fixed point: <f^2>/<f>^2 from three starts agree to a few times the spread that a
+    # converged run shows between iterations (~0.005 at 3e5 samples); the starts differ by
+    # 2.0 (exponential), 1.33 (flat) and 1.01 (peak)
+    f2 = [r.f2_ratio for r in results.values()]
+    assert max(f2) - min(f2) < 0.03, f2
+    ref = results["exponential"]
+    for r in results.values():
+        z = (r.p - ref.p) / np.sqrt(r.p_err ** 2 + ref.p_err ** 2 + 1e-300)
+        band = (r.f > 0.1) & (r.f < 3.0)
+        # fine bins, each ~2-5 % error: the mean square z over the band is ~1 for the same P
+        # plus the drift left by stopping at the floor; a different fixed point gives >> 2
+        assert np.mean(z[band] ** 2) < 2.0
+
+
+def test_ess_collapse_is_reported():
+    res = solve_recursion(samples=3000, init="peak", seed=1, max_iter=3, ramp=False)
+    assert res.ess_collapsed and any("effective sample size" in w for w in res.warnings)
+    assert np.all(np.isfinite(res.p)) and np.all(np.isfinite(res.p_err))
+
+
+def test_few_grains_warn_and_work():
+    rows = iso_angles(np.random.default_rng(4), 6)
+    res = solve_recursion(rows, samples=20_000, max_iter=4, seed=2)
+    assert res.few_grains and any("only 6" in w for w in res.warnings)
+    assert np.all(np.isfinite(res.p)) and res.iterations >= 1
+    assert math.isnan(res.h) and any("H is not defined" in w for w in res.warnings)
+
+
+def test_matched_fabric_keeps_the_given_fabric():
+    """'matched': each angle set's loads share unit weight, so every fabric row ends up with
+    the weight it was sampled with; 'sampled': rows are weighted by their partition function."""
+    class Grains:  # the stats.GrainStates protocol: an .angles (n, 4) attribute
+        # a generic set, and one close to the singular family (small Jacobian)
+        angles = np.array([[0.1, 1.7, 3.3, 4.9],
+                           [0.6, math.pi - 0.55, math.pi + 0.6, TWO_PI - 0.6]])
+
+    out = {}
+    for mode in ("matched", "sampled"):
+        s = recursion_step(np.exp(-CENTRES), fabric=Grains(), samples=100_000, seed=3,
+                           fabric_weight=mode, keep=100_000)
+        got = np.sort(np.mod(s.g[:, 2:], TWO_PI), axis=1)
+        row0 = np.all(np.abs(got - np.sort(Grains.angles[0])) < 1e-9, axis=1)
+        out[mode] = s.weights[row0].sum() / s.weights.sum()
+    assert abs(out["matched"] - 0.5) < 0.03   # 12 500 sets: binomial sd 0.0045
+    assert out["sampled"] > 0.6   # the near-singular row has a small partition function
+
+
+# ----------------------------------------------------------------------------------------------
+# reproducibility
+# ----------------------------------------------------------------------------------------------
+
+def test_bitwise_reproducible_threads_and_executor(monkeypatch):
+    kw = dict(samples=400_000, max_iter=2, seed=21, ramp=False)
+    monkeypatch.setattr(R, "THREADS", 2)
+    a = solve_recursion(**kw)
+    monkeypatch.setattr(R, "THREADS", 1)
+    b = solve_recursion(**kw)
+    monkeypatch.setattr(R, "BLOCK_CHUNKS", 1)  # 4 chunks -> 4 tasks
+    with ProcessPoolExecutor(2) as ex:
+        c = solve_recursion(executor=ex, **kw)
+    for other in (b, c):
+        assert np.array_equal(a.p, other.p) and np.array_equal(a.p_err, other.p_err)
+        assert np.array_equal(a.distance, other.distance) and a.mean == other.mean
+        assert np.array_equal(a.g, other.g)
+    d = solve_recursion(**dict(kw, seed=22))
+    assert not np.array_equal(a.p, d.p)
+
+
+# ----------------------------------------------------------------------------------------------
+# input checks, files, command line
+# ----------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(samples=10), "samples must be >= 1000, got 10"),
+    (dict(init="delta"), "init must be one of"),
+    (dict(fabric="aniso"), "fabric must be one of"),
+    (dict(fabric=np.zeros((3, 3))), "must have shape (n, 4)"),
+    (dict(fabric=np.array([[0.0, 3.0, 2.0, 5.0]])), "counterclockwise"),
+    (dict(fabric=np.array([[0.0, 0.5, 1.0, 1.5]])), "no angle set that can carry"),
+    (dict(theta_min=1.6), "theta_min must be < pi/2"),
+    (dict(beta=(0.0, float("nan"))), "beta[1] must be finite"),
+    (dict(executor=3), "executor must be None"),
+    (dict(tol=-1.0), "tol must be >= 0"),
+    (dict(max_iter=0), "max_iter must be >= 1"),
+    (dict(fabric_weight="both"), "fabric_weight must be one of"),
+])
+def test_bad_input(kw, msg):
+    with pytest.raises(InputError) as exc:
+        solve_recursion(**kw)
+    assert msg in str(exc.value)
+
+
+def test_save_load_roundtrip(tmp_path):
+    r = solve_recursion(samples=20_000, max_iter=2, seed=1)
+    path = tmp_path / "rec.npz"
+    r.save(path)
+    q = RecursionResult.load(path)
+    assert np.array_equal(q.p, r.p) and q.warnings == r.warnings and q.beta == r.beta
+    assert q.converged == r.converged and q.iterations == r.iterations
+    assert [p.name for p in tmp_path.iterdir()] == ["rec.npz"]  # no temporary left behind
+
+
+def test_cli_json_out_and_fabric_file(tmp_path, capsys):
+    from hgrain.cli import main
+
+    fab = tmp_path / "fab.npz"
+    np.savez(fab, angles=iso_angles(np.random.default_rng(9), 300))
+    out = tmp_path / "res.npz"
+    rc = main(["recursion", "--fabric", str(fab), "--samples", "20000", "--max-iter", "3",
+               "--json", "--out", str(out)])
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)  # stdout holds exactly one JSON object
+    assert rc == (0 if data["converged"] else 1)  # 3 iterations: exit 1, "not converged"
+    assert not data["converged"] and "not converged after 3 iterations" in captured.err
+    for key in ("iterations", "final_distance", "ess", "mean", "p_at", "seconds"):
+        assert key in data
+    assert set(data["p_at"]) == {"0", "0.5", "1", "2", "3"}
+    assert RecursionResult.load(out).n_grains == 300
+    rc = main(["recursion", "--samples", "10"])
+    assert rc == 2 and "samples must be >= 1000, got 10" in capsys.readouterr().err
+
+
+def test_plot(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    from entropy.plot import plot_recursion
+
+    r = solve_recursion(samples=20_000, max_iter=2, seed=1)
+    fig = plot_recursion(r, compare=np.random.default_rng(0).exponential(size=500))
+    assert fig.axes[0].get_yscale() == "log"
+
+
+@pytest.mark.slow
+def test_fixed_point_independent_of_initial_p_large():
+    """At 4e6 samples: the three starts agree in <f^2>/<f>^2 to 0.005 and in P at
+    f/<f> = 0, 1, 2 within 4 combined one-step errors plus 1 % (the drift left at the floor)."""
+    runs = [solve_recursion(samples=4_000_000, init=i, seed=5 + k)
+            for k, i in enumerate(("exponential", "flat", "peak"))]
+    assert all(r.converged for r in runs)
+    f2 = [r.f2_ratio for r in runs]
+    assert max(f2) - min(f2) < 0.005, f2
+    for x in (0.0, 1.0, 2.0):
+        vals = np.array([r.p_at(x) for r in runs])
+        errs = np.array([np.interp(x, r.f, r.p_err) for r in runs])
+        assert np.ptp(vals) < 4 * np.sqrt(2) * errs.max() + 0.01 * vals.mean(), (x, vals)
