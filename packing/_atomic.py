@@ -23,9 +23,12 @@ def atomic_path(path, suffix=None):
         raise OSError(f"cannot write {path!r}: folder {folder!r} does not exist")
     if suffix is None:
         suffix = os.path.splitext(path)[1]
+    umask = os.umask(0)
+    os.umask(umask)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-" + os.path.basename(path) + "-", suffix=suffix,
                                dir=folder)
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file ordinary permissions
     try:
         yield tmp
         with open(tmp, "rb+") as fh:  # flush to disk before the rename makes it visible

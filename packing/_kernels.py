@@ -180,16 +180,22 @@ def pair_forces(s, L, rad, nl, count, alpha, F, out):
         d2 = dx * dx + dy * dy
         if d2 < sig * sig:
             d = math.sqrt(d2)
-            if d > 0.0:
-                ux = dx / d
-                uy = dy / d
-            else:  # coincident centres: push apart along x (measure-zero start)
-                ux = 1.0
-                uy = 0.0
-            f, e = _law((sig - d) / sig, alpha)
-            U += sig * e
-            fx = f * ux
-            fy = f * uy
+            delta = sig - d
+            if d == 0.0:  # coincident centres: push apart along x (measure-zero start)
+                dx = 1e-300
+                dy = 0.0
+                d = 1e-300
+            # one division per contact: fx = f·dx/d with f/d folded into q
+            if alpha == 2.0:
+                q = delta / (sig * d)
+                f = q * d
+                U += 0.5 * f * delta
+            else:
+                f, e = _law(delta / sig, alpha)
+                U += sig * e
+                q = f / d
+            fx = q * dx
+            fy = q * dy
             F[i, 0] -= fx
             F[i, 1] -= fy
             F[j, 0] += fx

@@ -82,6 +82,13 @@ def double_precision_floor(L, mean_force) -> float:
 def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
           fire, progress_cb=None):
     n = s.shape[0]
+    # Work in a spatially sorted order (cells of about one large diameter, rows within a
+    # column of cells by y): neighbours sit close in memory, which makes the force loop
+    # cache-friendly at large N.  The order is a pure function of the input, so runs stay
+    # bitwise reproducible; results are put back in the caller's order at the end.
+    order = _spatial_order(s, L, float(2.0 * rad.max()))
+    s = np.ascontiguousarray(s[order])
+    rad = np.ascontiguousarray(rad[order])
     ipar = np.zeros(K.N_IPAR, dtype=np.int64)
     ipar[K.IP_PERIODIC] = 1 if periodic else 0
     ipar[K.IP_SCALE_MODE] = scale_mode
@@ -132,8 +139,19 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     if periodic:
         s -= np.floor(s)
         s[s >= 1.0] = 0.0
+    unsorted = np.empty_like(s)
+    unsorted[order] = s
+    s = unsorted
     return _Run(s=s, L=L, status=int(status), steps=int(istate[K.IS_STEP]), out=out.copy(),
                 rebuilds=int(istate[K.IS_REBUILDS]))
+
+
+def _spatial_order(s, L, cell):
+    """Permutation sorting reduced positions s by column of cells of width ``cell``, then y."""
+    ncx = max(1, int(L[0] // cell))
+    w = s - np.floor(s) if np.any((s < 0) | (s >= 1)) else s
+    col = np.minimum((w[:, 0] * ncx).astype(np.int64), ncx - 1)
+    return np.lexsort((w[:, 1], col))
 
 
 def _check_tolerances(ftol, ptol, max_steps, stall):
@@ -165,7 +183,7 @@ def default_ftol(scene: Scene) -> float:
 
 
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
-        max_steps: int = 2_000_000, stall_steps: int = 50_000, progress: bool = False,
+        max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
         positions=None, box=None):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
 
@@ -182,8 +200,10 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         Pressure tolerance: |p − p_t| <= ptol·p_t (per wall with two pistons).
     max_steps : int
         Cap on FIRE steps in total (all bisection stages together).
-    stall_steps : int
+    stall_steps : int, optional
         Stop as ``stagnated`` when the convergence measure has not halved in this many steps.
+        Default max(50 000, 10·N) capped at 400 000: large packings relax their long-wavelength
+        modes slowly and plateau for tens of thousands of steps before converging.
     progress : bool
         Show a tqdm progress bar on stderr.
     positions, box : array_like, optional
@@ -202,6 +222,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         raise v.InputError(f"scene must be a packing.Scene, got {type(scene).__name__}")
     if ftol is None:
         ftol = default_ftol(scene)
+    if stall_steps is None:
+        stall_steps = min(400_000, max(50_000, 10 * scene.n))
     _check_tolerances(ftol, ptol, max_steps, stall_steps)
     t0 = time.perf_counter()
     rng = np.random.default_rng(scene.seed)
