@@ -1,4 +1,36 @@
 """stats: force statistics, grain states and the per-layer H estimator (array level).
 
-See DESIGN.md, "Grain state g and the Cartesian loads" and "H per layer".
+See DESIGN.md, "Grain state g and the Cartesian loads" and "H per layer".  Everything here takes
+plain arrays (one row per Z = 4 grain, or flat arrays of forces / angles); the contact-network
+level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds on it.
+
+>>> import numpy as np, stats
+>>> th = np.array([[0.0, np.pi / 2, np.pi, 3 * np.pi / 2]])
+>>> g = stats.grain_states(np.ones((1, 4)), th)
+>>> stats.forces_from_state(g.wx, g.wy, g.theta).forces
+array([[1., 1., 1., 1.]])
 """
+
+from packing._validate import InputError
+from stats.distribution import ForceDistribution, force_distribution
+from stats.fabric import AngleHistogram, FabricTensor, angle_histogram, fabric_tensor
+from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ForcesFromState, GrainStates,
+                          LabelledGrains, cone_basis, cone_coordinates, forces_from_state,
+                          grain_states, labelled_first_contact, mixture_gap_range, psi,
+                          sorted_gaps, stable_state, steric_min_gap)
+from stats.knn import (GrainCoordinates, GrainEntropy, HEstimate, Jackknife, KLEntropy,
+                       LogDensity1D, Upsilon, grain_coordinates, grain_entropy, jackknife,
+                       kl_entropy, layer_h, layer_h_jackknife, log_density_1d,
+                       log_unit_ball_volume, mean_log_upsilon, state_entropy)
+
+__all__ = [
+    "AngleHistogram", "CONE_STATUS", "ConeBasis", "FabricTensor", "ForceDistribution",
+    "ForcesFromState", "GrainCoordinates", "GrainEntropy", "GrainStates", "HEstimate",
+    "INVERSE_STATUS", "InputError", "Jackknife", "KLEntropy", "LabelledGrains", "LogDensity1D",
+    "Upsilon", "angle_histogram", "cone_basis", "cone_coordinates", "fabric_tensor",
+    "force_distribution", "forces_from_state", "grain_coordinates", "grain_entropy",
+    "grain_states", "jackknife", "kl_entropy", "labelled_first_contact", "layer_h",
+    "layer_h_jackknife", "log_density_1d", "log_unit_ball_volume", "mean_log_upsilon",
+    "mixture_gap_range", "psi", "sorted_gaps", "stable_state", "state_entropy",
+    "steric_min_gap",
+]

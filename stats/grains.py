@@ -108,6 +108,11 @@ class GrainStates:
         return int(self.wx.shape[0])
 
     @property
+    def angles(self) -> np.ndarray:
+        """Alias of ``theta`` (the ``.angles`` (n, 4) protocol read by ``entropy``)."""
+        return self.theta
+
+    @property
     def gaps(self) -> np.ndarray:
         """Counterclockwise gaps (n, 4): Δᵢ = θᵢ₊₁ − θᵢ, Δ₄ = 2π − (θ₄ − θ₁)."""
         return sorted_gaps(self.theta)

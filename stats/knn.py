@@ -60,7 +60,11 @@ TWO_PI = 2.0 * math.pi
 #: period of θ₁ after scaling (a uniform θ₁ then has unit variance)
 THETA_PERIOD = math.sqrt(12.0)
 
-#: defaults chosen from the calibration (tests/test_knn.py and the bias table in its docstring)
+#: defaults chosen from the calibration (bias table in the docstring of tests/test_knn.py):
+#: at n = 1e4 in 6-D, k = 1 has a similar bias (6-D normal −0.039 vs −0.064 nats, DESIGN.md
+#: density −0.028 vs −0.042) but a 1.6x larger spread (sd 0.024 vs 0.015); the max norm is no
+#: better than the Euclidean one (−0.066, sd 0.021).  k = 10 for the 1-D densities: bias
+#: <= 0.004 nats per contact at n >= 1e4 for exponential, gamma(2) and half-normal P(f).
 DEFAULT_K = 4
 DEFAULT_NORM = "euclidean"
 DEFAULT_K1D = 10
@@ -244,6 +248,126 @@ def _whitened_entropy(y5, theta1, logjac, *, k, norm, whiten, workers):
     return kl, mean_lj
 
 
+@dataclass(frozen=True)
+class GrainCoordinates:
+    """Transformed grain coordinates Y (before whitening) and the exact log Jacobian.
+
+    Attributes
+    ----------
+    y : ndarray, shape (n, 6)
+        Columns 0-4 the non-periodic coordinates ((log a, log b) or (log w_x, log w_y) or
+        (w_x/⟨w⟩, w_y/⟨w⟩), then z₁..z₃ or Δ₁..Δ₃), column 5 the labelled θ₁ in [0, 2π).
+    log_jacobian : ndarray, shape (n,)
+        log |det ∂Y/∂X| per grain, X = (w_x, w_y, θ₁, Δ₁, Δ₂, Δ₃).
+    coords : str
+    gap_min : float
+    """
+
+    y: np.ndarray
+    log_jacobian: np.ndarray
+    coords: str
+    gap_min: float
+
+
+def _check_gap_min(gap_min):
+    m = V.real("gap_min", gap_min, nonnegative=True)
+    if m >= math.pi / 2:
+        raise V.InputError(f"gap_min must be < π/2, got {m!r}")
+    return m
+
+
+def _state_coordinates(x, y, t1, gp, coords, m):
+    if coords == "loads":
+        V.positive("wx", x, " for coords='loads' (log map)")
+        V.positive("wy", y, " for coords='loads' (log map)")
+        z, lj = _gap_logratio(gp, m)
+        y5 = np.column_stack([np.log(x), np.log(y), z])
+        logjac = lj - np.log(x) - np.log(y)
+    else:
+        V.nonnegative("gaps", gp)
+        wbar = 0.5 * (x.mean() + y.mean())
+        if not wbar > 0:
+            raise V.InputError("loads must not all be 0 for coords='plain'")
+        y5 = np.column_stack([x / wbar, y / wbar, gp[:, :3]])
+        logjac = np.full(x.shape[0], -2.0 * math.log(wbar))
+    return np.column_stack([y5, np.mod(t1, TWO_PI)]), logjac
+
+
+def _cone_coordinates(lab, m):
+    ab, _res, basis = G.cone_coordinates(lab.forces, lab.theta, ccw_ordered=True)
+    bad = basis.status == Kn.CONE_NOT_SPANNING
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise V.InputError(f"grain {i} has a ccw contact gap >= π (gaps {lab.gaps[i].tolist()}): "
+                           f"it cannot be stable, drop it or use coords='loads'")
+    if not np.all(ab > 0):
+        idx, val = V.first_bad(ab, ab > 0)
+        raise V.InputError(f"cone coordinates must be > 0 for coords='cone', got {float(val)!r} at "
+                           f"index {idx} (a force at 0 or an unbalanced grain); use coords='loads'")
+    z, lj = _gap_logratio(lab.gaps, m)
+    la = np.log(ab)
+    logjac = lj - la.sum(axis=1) - np.log(np.abs(basis.det))
+    return np.column_stack([la, z, np.mod(lab.theta1, TWO_PI)]), logjac
+
+
+def _labelled_from_ccw(f, t):
+    """LabelledGrains of rows already in ccw order from the labelled first contact."""
+    tw = np.mod(t, TWO_PI)
+    tw = np.where(tw >= TWO_PI, 0.0, tw)
+    gaps = np.empty_like(tw)
+    gaps[:, :3] = np.mod(np.diff(tw, axis=1), TWO_PI)
+    gaps[:, 3] = TWO_PI - gaps[:, :3].sum(axis=1)
+    if tw.shape[0] and not np.all(gaps[:, 3] >= 0):
+        i = int(np.flatnonzero(~(gaps[:, 3] >= 0))[0])
+        raise V.InputError(f"theta rows must be in ccw order when labelled=True, got row {i} = "
+                           f"{t[i].tolist()}")
+    wx = 0.5 * np.sum(f * np.abs(np.cos(tw)), axis=1)
+    wy = 0.5 * np.sum(f * np.abs(np.sin(tw)), axis=1)
+    return G.LabelledGrains(tw[:, 0].copy(), gaps, tw, f, np.zeros(f.shape[0], np.int64), wx, wy)
+
+
+def grain_coordinates(forces, theta, *, coords="cone", gap_min=0.0, seed=0,
+                      labelled=False) -> GrainCoordinates:
+    """The coordinates Y in which :func:`grain_entropy` estimates, with log |det ∂Y/∂X|.
+
+    Parameters
+    ----------
+    forces, theta : array_like, shape (n, 4)
+        Forces (> 0 for ``"cone"``) and contact angles of Z = 4 grains.
+    coords : {"cone", "loads", "plain"}
+    gap_min : float
+        Lower end of the gap simplex (radians), 0 <= m < π/2.
+    seed : int or Generator
+        Random cyclic relabelling (ignored with ``labelled``).
+    labelled : bool
+        The rows are already in the labelled-first-contact convention (ccw from the first
+        column); do not relabel.
+
+    Returns
+    -------
+    GrainCoordinates
+    """
+    V.choice("coords", coords, ("cone", "loads", "plain"))
+    f, t = V.grain_arrays(forces, theta, strictly_positive=(coords == "cone"),
+                          why=" for coords='cone' (log of the cone coordinates)")
+    m = _check_gap_min(gap_min)
+    if labelled:
+        lab = _labelled_from_ccw(f, t)
+    else:
+        lab = G.labelled_first_contact(G.grain_states(f, t), seed=seed)
+    if coords == "cone":
+        y, lj = _cone_coordinates(lab, m)
+    else:
+        y, lj = _state_coordinates(lab.wx, lab.wy, lab.theta1, lab.gaps, coords, m)
+    return GrainCoordinates(y, lj, coords, m)
+
+
+def _entropy_of(gc: GrainCoordinates, *, k, norm, whiten, workers) -> GrainEntropy:
+    kl, mlj = _whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=k, norm=norm,
+                                whiten=whiten, workers=workers)
+    return GrainEntropy(kl.h - mlj, kl, mlj, gc.coords, gc.gap_min, gc.y.shape[0])
+
+
 def state_entropy(wx, wy, theta1, gaps, *, coords="loads", gap_min=0.0, k=DEFAULT_K,
                   norm=DEFAULT_NORM, whiten=True, workers=1) -> GrainEntropy:
     """h of grain states given directly in the labelled-first-contact coordinates.
@@ -276,25 +400,11 @@ def state_entropy(wx, wy, theta1, gaps, *, coords="loads", gap_min=0.0, k=DEFAUL
     elif gp.shape[1] != 4:
         raise V.InputError(f"gaps must have shape (n, 3) or (n, 4), got {gp.shape}")
     V.choice("coords", coords, ("loads", "plain"))
-    m = V.real("gap_min", gap_min, nonnegative=True, maximum=math.pi / 2, )
-    if m >= math.pi / 2:
-        raise V.InputError(f"gap_min must be < π/2, got {m!r}")
+    m = _check_gap_min(gap_min)
     k = V.integer("k", k, minimum=1)
-    if coords == "loads":
-        V.positive("wx", x, " for coords='loads' (log map)")
-        V.positive("wy", y, " for coords='loads' (log map)")
-        z, lj = _gap_logratio(gp, m)
-        y5 = np.column_stack([np.log(x), np.log(y), z])
-        logjac = lj - np.log(x) - np.log(y)
-    else:
-        V.nonnegative("gaps", gp)
-        wbar = 0.5 * (x.mean() + y.mean())
-        if not wbar > 0:
-            raise V.InputError("loads must not all be 0 for coords='plain'")
-        y5 = np.column_stack([x / wbar, y / wbar, gp[:, :3]])
-        logjac = np.full(n, -2.0 * math.log(wbar))
-    kl, mlj = _whitened_entropy(y5, t1, logjac, k=k, norm=norm, whiten=whiten, workers=workers)
-    return GrainEntropy(kl.h - mlj, kl, mlj, coords, m, n)
+    yy, lj = _state_coordinates(x, y, t1, gp, coords, m)
+    return _entropy_of(GrainCoordinates(yy, lj, coords, m), k=k, norm=norm, whiten=whiten,
+                       workers=workers)
 
 
 def grain_entropy(forces, theta, *, coords="cone", gap_min=0.0, k=DEFAULT_K, norm=DEFAULT_NORM,
@@ -312,8 +422,11 @@ def grain_entropy(forces, theta, *, coords="cone", gap_min=0.0, k=DEFAULT_K, nor
     coords : {"cone", "loads", "plain"}
         See the module docstring.
     gap_min : float
-        Lower end of the gap simplex for the log-ratio map (radians); 0 is always valid, a value
-        just below the steric limit of the mixture removes more boundary bias.
+        Lower end of the gap simplex for the log-ratio map (radians).  0 is always valid; a value
+        just below the smallest gap the steric limit allows (e.g. 0.99 ×
+        ``stats.grains.mixture_gap_range(radii)[0]``, less for soft overlaps) removes most of
+        the boundary bias of that edge (calibration: +0.20 nats at 0, −0.03 at 0.99 of the
+        limit, n = 1e4).  Keep it the same for all layers that are compared.
     seed : int or Generator
         Random source of the relabelling.
     k, norm, whiten, workers
@@ -323,35 +436,9 @@ def grain_entropy(forces, theta, *, coords="cone", gap_min=0.0, k=DEFAULT_K, nor
     -------
     GrainEntropy
     """
-    V.choice("coords", coords, ("cone", "loads", "plain"))
-    f, t = V.grain_arrays(forces, theta, strictly_positive=(coords == "cone"),
-                          why=" for coords='cone' (log of the cone coordinates)")
-    states = G.grain_states(f, t)
-    lab = G.labelled_first_contact(states, seed=seed)
-    if coords != "cone":
-        return state_entropy(lab.wx, lab.wy, lab.theta1, lab.gaps, coords=coords,
-                             gap_min=gap_min, k=k, norm=norm, whiten=whiten, workers=workers)
-    m = V.real("gap_min", gap_min, nonnegative=True)
-    if m >= math.pi / 2:
-        raise V.InputError(f"gap_min must be < π/2, got {m!r}")
     k = V.integer("k", k, minimum=1)
-    ab, res, basis = G.cone_coordinates(lab.forces, lab.theta, ccw_ordered=True)
-    bad = basis.status == Kn.CONE_NOT_SPANNING
-    if np.any(bad):
-        i = int(np.flatnonzero(bad)[0])
-        raise V.InputError(f"grain {i} has a ccw contact gap >= π (gaps {lab.gaps[i].tolist()}): "
-                           f"it cannot be stable, drop it or use coords='loads'")
-    if not np.all(ab > 0):
-        idx, val = V.first_bad(ab, ab > 0)
-        raise V.InputError(f"cone coordinates must be > 0 for coords='cone', got {float(val)!r} at "
-                           f"index {idx} (a force at 0 or an unbalanced grain); use coords='loads'")
-    z, lj = _gap_logratio(lab.gaps, m)
-    la = np.log(ab)
-    y5 = np.column_stack([la, z])
-    logjac = lj - la.sum(axis=1) - np.log(np.abs(basis.det))
-    kl, mlj = _whitened_entropy(y5, lab.theta1, logjac, k=k, norm=norm, whiten=whiten,
-                                workers=workers)
-    return GrainEntropy(kl.h - mlj, kl, mlj, "cone", m, f.shape[0])
+    gc = grain_coordinates(forces, theta, coords=coords, gap_min=gap_min, seed=seed)
+    return _entropy_of(gc, k=k, norm=norm, whiten=whiten, workers=workers)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -387,8 +474,16 @@ def log_density_1d(sample, at=None, *, in_sample=None, k=DEFAULT_K1D,
     unbiased in the mean over queries in the limit of a locally flat density (the 1-D
     Kozachenko–Leonenko correction).  A query that is itself a sample point (``in_sample``) is
     left out of its own neighbourhood: ψ(k) − ψ(m) − log(2ε).  With ``transform="log"`` the
-    neighbours are found in u = log f, where the hard wall f = 0 becomes an exponential tail, and
+    neighbours are found in u = log f, where the hard wall f = 0 becomes an exponential tail (and
+    a weak-force power law P ~ f^θ a smooth exponential one), and
     log P(f) = log p_u(log f) − log f (exact Jacobian).
+
+    Why k-NN rather than a kernel density estimate: H needs only the *mean* of log P over the
+    grains' contacts.  The ψ-corrected k-NN log density is unbiased in that mean up to the
+    curvature of P over the k-neighbour interval, O((k/m)²) (measured <= 0.004 nats at m = 1e4,
+    k = 10), while a plug-in KDE carries an O(h²) smoothing bias (≈ −h²/2 ≈ −0.016 nats per
+    contact for an exponential P(f) with Silverman's bandwidth at m = 1e4) and needs a bandwidth
+    choice; leave-one-out is exact and cheap in 1-D (sorted sample, O(log m + k) per query).
 
     Parameters
     ----------

@@ -1,0 +1,156 @@
+"""Slow, plain-numpy reference implementations for the tests of ``stats``.
+
+Each one takes a different route from the fast code: explicit Python loops, a dense 4x4 solve,
+SVD null spaces, brute-force O(n²) distances.  None of them imports ``stats``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy.linalg import null_space
+from scipy.special import digamma, gamma
+
+TWO_PI = 2.0 * math.pi
+
+
+def forward(forces, theta):
+    """Loads and ccw-sorted angles/forces by Python loops (θ wrapped with math.fmod)."""
+    n = len(forces)
+    wx = np.zeros(n)
+    wy = np.zeros(n)
+    ts = np.zeros((n, 4))
+    fs = np.zeros((n, 4))
+    for g in range(n):
+        rows = []
+        for f, t in zip(forces[g], theta[g]):
+            t = math.fmod(t, TWO_PI)
+            if t < 0:
+                t += TWO_PI
+            if t >= TWO_PI:
+                t = 0.0
+            rows.append((t, f))
+            wx[g] += 0.5 * f * abs(math.cos(t))
+            wy[g] += 0.5 * f * abs(math.sin(t))
+        rows.sort(key=lambda r: r[0])
+        ts[g] = [r[0] for r in rows]
+        fs[g] = [r[1] for r in rows]
+    return wx, wy, ts, fs
+
+
+def system_matrix(theta):
+    """The 4x4 matrices [cos θ; sin θ; |cos θ|; |sin θ|] (n, 4, 4)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c, s, np.abs(c), np.abs(s)], axis=1)
+
+
+def dense_inverse(wx, wy, theta):
+    """Forces from g by numpy.linalg.solve of the 4x4 system (only off the singular families)."""
+    a = system_matrix(theta)
+    rhs = np.stack([np.zeros_like(wx), np.zeros_like(wx), 2 * wx, 2 * wy], axis=1)
+    return np.linalg.solve(a, rhs[..., None])[..., 0]
+
+
+def min_norm_balanced(wx, wy, theta, rcond=1e-10):
+    """Minimum-norm least-squares balanced forces: f = N c, N = SVD null space of the balance
+    rows, c = lstsq(B N, 2w).  One grain at a time."""
+    out = np.zeros((len(wx), 4))
+    for g in range(len(wx)):
+        c, s = np.cos(theta[g]), np.sin(theta[g])
+        nb = null_space(np.vstack([c, s]))
+        b = np.vstack([np.abs(c), np.abs(s)])
+        coef = np.linalg.lstsq(b @ nb, 2 * np.array([wx[g], wy[g]]), rcond=rcond)[0]
+        out[g] = nb @ coef
+    return out
+
+
+def extreme_rays(theta):
+    """Extreme rays of {f >= 0 : A f = 0} by enumerating the four 3-contact circuits (SVD null
+    vector of each 2x3 block) and keeping those that can be made >= 0.  Returns a list per grain of
+    unit 4-vectors."""
+    out = []
+    for g in range(len(theta)):
+        c, s = np.cos(theta[g]), np.sin(theta[g])
+        rays = []
+        for triple in itertools.combinations(range(4), 3):
+            idx = list(triple)
+            v = null_space(np.vstack([c[idx], s[idx]]))
+            if v.shape[1] != 1:
+                continue
+            v = v[:, 0]
+            if np.all(v <= 1e-12):
+                v = -v
+            if np.all(v >= -1e-12):
+                full = np.zeros(4)
+                full[idx] = v
+                rays.append(full / np.linalg.norm(full))
+        out.append(rays)
+    return out
+
+
+def kl_entropy(points, k, norm="euclidean", periods=None):
+    """Kozachenko–Leonenko entropy with brute-force O(n²) minimum-image distances."""
+    x = np.asarray(points, dtype=float)
+    n, d = x.shape
+    per = np.zeros(d) if periods is None else np.asarray(periods, dtype=float)
+    eps = np.empty(n)
+    for i in range(n):
+        diff = np.abs(x - x[i])
+        for j in range(d):
+            if per[j] > 0:
+                diff[:, j] = np.minimum(diff[:, j] % per[j], per[j] - diff[:, j] % per[j])
+        if norm == "euclidean":
+            dist = np.sqrt(np.sum(diff * diff, axis=1))
+        else:
+            dist = np.max(diff, axis=1)
+        dist = np.sort(np.delete(dist, i))
+        eps[i] = dist[k - 1]
+    if norm == "euclidean":
+        logv = math.log(math.pi ** (d / 2) / gamma(d / 2 + 1))
+    else:
+        logv = d * math.log(2.0)
+    return digamma(n) - digamma(k) + logv + d * np.mean(np.log(eps))
+
+
+def log_density_1d(sample, at, in_sample, k, transform="log"):
+    """1-D k-NN log density by sorting all distances for each query."""
+    s = np.log(sample) if transform == "log" else np.asarray(sample, float)
+    q = np.log(at) if transform == "log" else np.asarray(at, float)
+    m = len(s)
+    out = np.empty(len(q))
+    for i, x in enumerate(q):
+        d = np.abs(s - x)
+        if in_sample[i]:
+            j = int(np.flatnonzero(s == x)[0])
+            d = np.delete(d, j)
+            base = digamma(m)
+        else:
+            base = digamma(m + 1)
+        eps = np.sort(d)[k - 1]
+        out[i] = digamma(k) - base - math.log(2 * eps) - (x if transform == "log" else 0.0)
+    return out
+
+
+def histogram(values, edges):
+    """Counts per bin by a Python loop (last bin closed, like numpy.histogram)."""
+    counts = np.zeros(len(edges) - 1, dtype=np.int64)
+    for v in values:
+        for b in range(len(edges) - 1):
+            last = b == len(edges) - 2
+            if edges[b] <= v < edges[b + 1] or (last and v == edges[b + 1]):
+                counts[b] += 1
+                break
+    return counts
+
+
+def fabric(theta, weights=None):
+    """⟨n ⊗ n⟩ by a Python loop."""
+    t = np.ravel(theta)
+    w = np.ones_like(t) if weights is None else np.ravel(weights)
+    m = np.zeros((2, 2))
+    for ti, wi in zip(t, w):
+        n = np.array([math.cos(ti), math.sin(ti)])
+        m += wi * np.outer(n, n)
+    return m / w.sum()
