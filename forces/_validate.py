@@ -9,17 +9,16 @@ a subclass of ``InputError``: the command line prints it as one line like any ot
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from packing._validate import InputError, array, choice, integer, real
 
 __all__ = ["InputError", "NotRigidError", "array", "choice", "integer", "real", "packing_arg",
-           "network_arg", "gap_tol", "method", "pressure", "stress", "forces_for", "tolerance"]
+           "network_arg", "gap_tol", "method", "pressure", "stress", "forces_for", "tolerance",
+           "METHODS"]
 
 #: solve_forces methods (see forces.solve.solve_forces)
-METHODS = ("auto", "splu", "min_norm", "lsmr", "lsqr", "contact_law")
+METHODS = ("auto", "splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law")
 
 
 class NotRigidError(InputError):
@@ -111,9 +110,12 @@ def forces_for(net, forces):
     array, or an (N_c,) array over the backbone contacts)."""
     from forces.solve import ForceSolution
 
-    if isinstance(forces, ForceSolution):
-        return np.asarray(forces.forces)
     m = net.i.shape[0]
+    if isinstance(forces, ForceSolution):
+        if forces.network is not net and forces.forces.shape[0] != m:
+            raise InputError(f"forces is the solution of another network ({forces.forces.shape[0]} "
+                             f"contacts, this one has {m})")
+        return np.asarray(forces.forces)
     f = array("forces", forces, shape=(None,))
     if f.shape[0] == m:
         return f
@@ -123,13 +125,3 @@ def forces_for(net, forces):
         return full
     raise InputError(f"forces must have length {m} (all contacts) or {net.n_contacts} "
                      f"(backbone contacts), got {f.shape[0]}")
-
-
-def finite_or_raise(name, x):
-    if not np.all(np.isfinite(x)):
-        raise InputError(f"{name} is not finite (got {x[~np.isfinite(x)][0]!r})")
-    return x
-
-
-def _isfinite(x):
-    return x is not None and math.isfinite(x)

@@ -44,8 +44,8 @@ N_FPAR = 16
 IS_STEP, IS_NPOS, IS_NNEG, IS_LAST_IMPROVE, IS_NL_COUNT, IS_REBUILDS = range(6)
 N_ISTATE = 6
 # float state slots (fstate)
-FS_DT, FS_ALPHA, FS_MARK = range(3)
-N_FSTATE = 3
+FS_DT, FS_ALPHA, FS_MARK, FS_HMARK = range(4)
+N_FSTATE = 4
 # output slots (out)
 O_U, O_P, O_FMAX, O_FBAR, O_NC, O_WXX, O_WYY, O_WXY, O_WL, O_WR, O_WB, O_WT, O_PX, O_PY, \
     O_GY, O_RATIO = range(16)
@@ -424,11 +424,21 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         step = istate[IS_STEP]
         if step >= ipar[IP_MAX_STEPS]:
             return MAX_STEPS
+        # Stagnation: the measure r has not halved within the stall window AND the enthalpy
+        # has not gone down by more than rounding over it.  The second condition keeps slow
+        # but real progress (a packing creeping along a soft mode, r on a plateau) going; at
+        # the double-precision floor both stall.
+        Hnow = out[O_U] + (pt * L[0] * L[1] if mode != 0 else 0.0)
         if r < 0.5 * fstate[FS_MARK]:
             fstate[FS_MARK] = r
+            fstate[FS_HMARK] = Hnow
             istate[IS_LAST_IMPROVE] = step
         elif step - istate[IS_LAST_IMPROVE] > ipar[IP_STALL]:
-            return STAGNATED
+            if fstate[FS_HMARK] - Hnow > 1e-13 * abs(Hnow):
+                fstate[FS_HMARK] = Hnow
+                istate[IS_LAST_IMPROVE] = step
+            else:
+                return STAGNATED
 
         V = L[0] * L[1]
         M = fpar[FP_MASS] * V

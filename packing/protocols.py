@@ -117,7 +117,7 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     fpar[K.FP_MASS] = fire["box_mass"]
     fpar[K.FP_UNJAM] = UNJAM_ENERGY
     istate = np.zeros(K.N_ISTATE, dtype=np.int64)
-    fstate = np.array([dt0, fire["alpha_start"], np.inf])
+    fstate = np.array([dt0, fire["alpha_start"], np.inf, np.inf])
     out = np.zeros(K.N_OUT)
     vel = np.zeros_like(s)
     vb = np.zeros(2)

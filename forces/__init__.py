@@ -1,0 +1,16 @@
+"""forces: contact networks and contact forces solved from geometry (DESIGN.md, "Contact network
+and rattlers", "Forces from geometry", "Grain state g and the Cartesian loads").
+
+>>> import packing, forces
+>>> p = packing.jam(packing.Scene(n=256, pressure=1e-6, seed=1))
+>>> net = forces.contact_network(p)
+>>> sol = forces.solve_forces(net)
+>>> sol.status, sol.residual, sol.condition
+"""
+
+from forces._validate import InputError, NotRigidError
+from forces.network import ContactNetwork, contact_law_force, contact_network
+from forces.solve import ForceSolution, cartesian_loads, equilibrium_matrix, solve_forces
+
+__all__ = ["ContactNetwork", "ForceSolution", "InputError", "NotRigidError", "cartesian_loads",
+           "contact_law_force", "contact_network", "equilibrium_matrix", "solve_forces"]

@@ -1,0 +1,613 @@
+"""Contact forces from geometry by sparse linear algebra (DESIGN.md, "Forces from geometry").
+
+Unknowns: one magnitude f_c per backbone contact (wall contacts included; compressive > 0).
+Equations, in this order:
+
+* force balance Σ_c f_c (±n_c) = 0 on each backbone disk, two rows per disk (x, y).  In a
+  periodic box the 2N′ rows sum to zero (each contact pushes its two disks oppositely), so the
+  two rows of one disk (the last backbone disk) are dropped.  With walls nothing is dropped: the
+  walls take the net force.
+* the scale: the virial pressure p = (1/2V) Σ_c f_c |r_c| (one row), or, with ``stress=``, the
+  virial stress σ_ab = (1/V) Σ_c f_c n_a r_b (rows xx, yy, xy periodic; xx, yy with walls, whose
+  frictionless contacts carry no shear).  For wall contacts r_c is the vector from the centre to
+  the wall, so at balance σ_xx = (load on the right wall)/L_y: imposing the pressure fixes the
+  wall loads.  Each scale row is multiplied by V/⟨|r_c|⟩ so that its entries are O(1) like the
+  balance rows; residuals are reported unscaled.
+
+With M rows and N_c unknowns: N_c < M is hypostatic (an error naming the missing count); N_c = M
+and nonsingular is isostatic (unique forces, SuperLU); N_c > M with full row rank is hyperstatic
+(a null space of self-stresses of dimension N_c − M; the caller chooses the minimum-norm solution
+or the contact-law forces).  A singular matrix — a floppy mode — is an error, never NaN forces.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from forces import _validate as v
+from forces.network import ContactNetwork
+
+#: κ₁ above which an equilibrium matrix is treated as singular (≈ 1/(2000 ε_machine)): forces
+#: computed through it would carry relative errors of order 1 from rounding alone
+COND_MAX = 2e12
+#: forces below −TENSILE_TOL·⟨|f|⟩ count as tensile (rounding noise of a zero force is smaller)
+TENSILE_TOL = 1e-9
+#: mean contact-law force below which a network counts as touching (no elastic forces): the
+#: overlaps that rounding leaves at touching contacts of O(10)-sized coordinates are ~1e-15
+LAW_FLOOR = 1e-12
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ForceSolution:
+    """Contact forces of a backbone and the diagnostics of their solve.
+
+    Attributes
+    ----------
+    forces : ndarray, shape (m,)
+        Force magnitude of every contact of the network (index c as in the network); 0 on
+        contacts of rattlers, which carry no force in a balanced rigid backbone.
+    status : {"isostatic", "hyperstatic"}
+        ("hypostatic" networks raise :class:`~forces.NotRigidError` instead.)
+    method : {"splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law"}
+        How ``forces`` were obtained: LU of the square equilibrium matrix; the minimum-norm
+        solution (semi-normal equations on the balance rows, scale rows bordered off); the
+        balanced solution nearest the contact-law forces (same factors); minimum-norm by the
+        iterative solver; or the contact-law forces scaled to the target pressure.
+    null_dim : int
+        Dimension of the space of self-stresses, N_c − M (0 when isostatic).
+    n_equations, n_unknowns : int
+        M rows and N_c columns of the equilibrium matrix.
+    residual : float
+        max over all 2N′ balance rows (the dropped disk included) of |Σ_c f_c n_c|, divided by
+        the mean backbone force ⟨|f|⟩.
+    residual_rms : float
+        Root mean square of the same, divided by ⟨|f|⟩.
+    row_residual : ndarray, shape (2N′,)
+        The balance residual of every backbone disk (x, y rows of disk ``network.backbone[k]``
+        at 2k, 2k+1), in force units.
+    scale_residual : float
+        |S f − target| / |target| of the scale row(s) (max over rows; relative to the largest
+        target entry).
+    condition : float
+        Estimate of the 1-norm condition number κ₁(A) = ‖A‖₁ ‖A⁺‖₁ of the (row-scaled)
+        equilibrium matrix, A⁺ its inverse (square) or pseudo-inverse (full row rank).  ‖A⁺‖₁
+        comes from the Higham–Tisseur block estimator (``scipy.sparse.linalg.onenormest``) on a
+        LinearOperator that applies A⁺ and A⁺ᵀ through the SuperLU factors, so it costs a few
+        extra solves and no inverse.  For ``lsmr``/``lsqr`` it is the solver's own estimate of
+        the 2-norm (Frobenius-based) condition number instead.
+    n_tensile : int
+        Backbone forces below −TENSILE_TOL·⟨|f|⟩ (negative: a contact that would have to pull).
+    min_force : float
+        The smallest backbone force.
+    stress : ndarray, shape (2, 2)
+        Virial stress σ = (1/V) Σ_c f_c n_c ⊗ r_c of the solution (compression positive).
+    pressure : float
+        Target pressure tr(σ_target)/2 the scale row(s) imposed.
+    mean_force : float
+        ⟨|f|⟩ over the backbone contacts.
+    rel_diff_contact_law : float
+        max_c |f_c − f_c^law| / ⟨f^law⟩ over the backbone, f^law the network's contact-law
+        forces scaled to the same pressure (NaN when they are all zero, e.g. touching hard disks).
+    wall_loads : ndarray, shape (4,) or None
+        Load per length on the left, right, bottom, top walls (walls only).
+    converged : bool
+        False only when an iterative solve stopped before its tolerance (see ``message``).
+    iterations : int
+        Iterations of lsmr/lsqr (refinement steps for the direct solves).
+    tol : float
+        Tolerance of the iterative solve (atol = btol; NaN for the direct ones).
+    message : str
+        One line saying what was solved and how (null space, choice made, stop reason).
+    seconds : float
+        Wall time of the solve (matrix, factorisation, condition estimate, residuals).
+    network : ContactNetwork
+        The network solved.
+    """
+
+    forces: np.ndarray
+    status: str
+    method: str
+    null_dim: int
+    n_equations: int
+    n_unknowns: int
+    residual: float
+    residual_rms: float
+    row_residual: np.ndarray
+    scale_residual: float
+    condition: float
+    n_tensile: int
+    min_force: float
+    stress: np.ndarray
+    pressure: float
+    mean_force: float
+    rel_diff_contact_law: float
+    wall_loads: np.ndarray | None
+    converged: bool
+    iterations: int
+    tol: float
+    message: str
+    seconds: float
+    network: ContactNetwork = dataclasses.field(repr=False)
+
+    @property
+    def backbone_forces(self) -> np.ndarray:
+        """(N_c,) forces on the backbone contacts, in ``network.backbone_contacts`` order."""
+        return self.forces[self.network.backbone_contacts]
+
+    def summary(self) -> dict:
+        """Plain-dict summary (the ``hgrain forces --json`` fields)."""
+        net = self.network
+        return dict(
+            n=net.n, boundary=net.boundary, n_backbone=net.n_backbone,
+            n_rattlers=net.n_rattlers, n_contacts=net.n_contacts,
+            isostatic_count=net.isostatic_count, excess=net.excess, status=self.status,
+            method=self.method, null_dim=self.null_dim, n_equations=self.n_equations,
+            residual=self.residual, residual_rms=self.residual_rms,
+            scale_residual=self.scale_residual, condition=self.condition,
+            n_tensile=self.n_tensile, min_force=self.min_force,
+            sigma=self.stress.tolist(), pressure=self.pressure, mean_force=self.mean_force,
+            rel_diff_contact_law=self.rel_diff_contact_law,
+            wall_loads=None if self.wall_loads is None else self.wall_loads.tolist(),
+            converged=self.converged, iterations=self.iterations, message=self.message,
+            seconds=self.seconds,
+        )
+
+
+# -- matrices ------------------------------------------------------------------------------
+def equilibrium_matrix(network) -> sp.csr_matrix:
+    """The force-balance block B of the equilibrium matrix, shape (2N′, N_c), CSR.
+
+    Row 2k (2k+1) is the x (y) component of the net contact force on backbone disk
+    ``network.backbone[k]``; column q is backbone contact ``network.backbone_contacts[q]``.
+    A compressive contact c between i and j (normal n_c from i to j) pushes i by −f_c n_c and
+    j by +f_c n_c (DESIGN.md, "Forces from geometry"); a wall contact pushes its disk by
+    −f_c n_c.  A disk touching its own periodic image gets both and its column is zero.
+    ``B @ f_backbone`` is the net force on every backbone disk.
+    """
+    net = v.network_arg(network)
+    nb = net.n_backbone
+    bc = net.backbone_contacts
+    row_of = -np.ones(net.n, dtype=np.int64)
+    row_of[net.backbone] = np.arange(nb)
+    a = row_of[net.i[bc]]
+    jb = net.j[bc]
+    b = np.where(jb >= 0, row_of[np.maximum(jb, 0)], -1)
+    n = net.normal[bc]
+    col = np.arange(bc.size)
+    pair = b >= 0
+    rows = np.concatenate([2 * a, 2 * a + 1, 2 * b[pair], 2 * b[pair] + 1])
+    cols = np.concatenate([col, col, col[pair], col[pair]])
+    vals = np.concatenate([-n[:, 0], -n[:, 1], n[pair, 0], n[pair, 1]])
+    B = sp.csr_matrix((vals, (rows, cols)), shape=(2 * nb, bc.size))
+    B.sum_duplicates()
+    B.eliminate_zeros()
+    return B
+
+
+def _scale_rows(net, pressure, stress):
+    """(S, target, labels): scale rows (k, N_c) with their targets, entries O(1)."""
+    bc = net.backbone_contacts
+    V = net.volume
+    d = net.distance[bc]
+    rbar = float(d.mean()) if d.size else 1.0
+    if stress is None:
+        S = (d / (2.0 * V))[None, :]
+        target = np.array([pressure])
+        labels = ["p"]
+    else:
+        n = net.normal[bc]
+        r = net.branch[bc]
+        comps = [(0, 0, "xx"), (1, 1, "yy")] + ([(0, 1, "xy")] if net.periodic else [])
+        S = np.stack([n[:, a] * r[:, b] / V for a, b, _ in comps])
+        target = np.array([stress[a, b] for a, b, _ in comps])
+        labels = ["sigma_" + lab for _, _, lab in comps]
+    factor = V / rbar
+    return S * factor, target * factor, labels, factor
+
+
+def _onenormest(op):
+    """``scipy.sparse.linalg.onenormest`` made reproducible: it draws random ±1 starting
+    columns from numpy's global generator, so that generator is seeded for the call and put
+    back as it was afterwards (the same network gives the same estimate)."""
+    state = np.random.get_state()
+    try:
+        np.random.seed(20240607)
+        return float(spla.onenormest(op))
+    finally:
+        np.random.set_state(state)
+
+
+def _cond_square(A, lu):
+    """κ₁(A) ≈ ‖A‖₁ · onenormest(A⁻¹) with A⁻¹ applied through the SuperLU factors."""
+    n = A.shape[0]
+    if n == 0:
+        return 1.0
+    op = spla.LinearOperator((n, n), matvec=lu.solve, rmatvec=lambda y: lu.solve(y, trans="T"),
+                             matmat=lu.solve, rmatmat=lambda y: lu.solve(y, trans="T"),
+                             dtype=float)
+    return float(abs(A).sum(axis=0).max() * _onenormest(op))
+
+
+class _Bordered:
+    """Minimum-norm solves of A = [B; S] (B the kept balance rows, S the k dense scale rows).
+
+    The dense scale rows would fill any sparse factorisation of A, so they are bordered off:
+    with P = I − Bᵀ(BBᵀ)⁻¹B the orthogonal projector on the null space of B (the balanced
+    force networks), Q = P Sᵀ and G = S Q (k × k), the minimum-norm solution of A f = [y_B; y_S]
+    is A⁺y = f₀ + Q G⁻¹(y_S − S f₀) with f₀ = Bᵀ(BBᵀ)⁻¹y_B (f₀ ∈ range Bᵀ, Q G⁻¹(…) ∈ null B,
+    so the sum lies in range Aᵀ and solves the equations).  BBᵀ (2N′ × 2N′, the sparsity of
+    the contact graph) is symmetric positive definite exactly when B has full row rank, i.e.
+    when the backbone has no floppy mode; it is factorised once by SuperLU with a symmetric
+    minimum-degree ordering and diagonal pivots (a Cholesky-like LU).  Its condition is κ(B)²,
+    so projections are refined until B(Pv) stops decreasing (semi-normal equations with
+    iterative refinement): the balance residual ends at rounding level.
+    """
+
+    def __init__(self, B, S, net, n_rows):
+        self.B = B.tocsr()
+        self.BT = self.B.T.tocsr()
+        self.S = S
+        self.m = self.B.shape[0]
+        self.lu = None
+        if self.m:
+            N = (self.B @ self.BT).tocsc()
+            try:
+                self.lu = spla.splu(N, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                    options=dict(SymmetricMode=True))
+            except RuntimeError as exc:
+                raise _floppy(net, n_rows, f"the balance rows are rank deficient ({exc})")
+        self.Q = self.project(S.T)
+        self.G = S @ self.Q
+        # G_ii = ‖P S_iᵀ‖²: the part of scale row i that a balanced network can carry
+        carried = np.diag(self.G) / np.maximum(np.einsum("ij,ij->i", S, S), 1e-300)
+        if (not np.all(np.isfinite(self.G)) or np.any(carried < 1e-12)
+                or np.linalg.cond(self.G) > COND_MAX):
+            raise v.NotRigidError(
+                "the scale row(s) are (nearly) dependent on the balance rows: no balanced, "
+                "stressed force network exists on this backbone", n_contacts=net.n_contacts,
+                n_equations=n_rows)
+
+    def _y(self, r):
+        return self.lu.solve(np.ascontiguousarray(r))
+
+    def project(self, V, refine=True):
+        """P V for V (N_c,) or (N_c, q), refined to rounding when ``refine``."""
+        V = np.asarray(V, dtype=float)
+        if self.m == 0:
+            return V.copy()
+        out = V - self.BT @ self._y(self.B @ V)
+        if not refine:
+            return out
+        scale = max(float(np.abs(V).max()), 1e-300)
+        r = self.B @ out
+        size = float(np.abs(r).max()) / scale
+        for _ in range(6):  # refine while the balance residual of P v keeps halving
+            if size < 1e-15:
+                break
+            trial = out - self.BT @ self._y(r)
+            r_t = self.B @ trial
+            size_t = float(np.abs(r_t).max()) / scale
+            if not size_t < 0.5 * size:
+                break
+            out, r, size = trial, r_t, size_t
+        return out
+
+    def f0(self, yB):
+        """Bᵀ(BBᵀ)⁻¹ y_B: the minimum-norm solution of B f = y_B."""
+        if self.m == 0:
+            return np.zeros((self.B.shape[1],) + np.shape(yB)[1:])
+        return self.BT @ self._y(yB)
+
+    def pinv(self, y):
+        """A⁺ y, y of shape (m + k,) or (m + k, q) (unrefined: for the condition estimate)."""
+        y = np.asarray(y, dtype=float)
+        f = self.f0(y[: self.m])
+        return f + self.Q @ np.linalg.solve(self.G, y[self.m:] - self.S @ f)
+
+    def pinv_T(self, u):
+        """A⁺ᵀ u = [Xᵀ(u − Sᵀ w); w] with w = G⁻ᵀQᵀu and Xᵀ = (BBᵀ)⁻¹B."""
+        u = np.asarray(u, dtype=float)
+        w = np.linalg.solve(self.G.T, self.Q.T @ u)
+        top = self._y(self.B @ (u - self.S.T @ w)) if self.m else np.zeros((0,) + u.shape[1:])
+        return np.concatenate([top, w])
+
+    def solve(self, t, f_ref=None):
+        """Minimum-norm solution of B f = 0, S f = t; or, given f_ref, the solution nearest it:
+        P f_ref + Q G⁻¹(t − S P f_ref)."""
+        base = np.zeros(self.B.shape[1]) if f_ref is None else self.project(f_ref)
+        f = base + self.Q @ np.linalg.solve(self.G, t - self.S @ base)
+        return f
+
+    def condition(self, A):
+        """κ₁(A) ≈ ‖A‖₁ ‖A⁺‖₁; ‖A⁺‖₁ by onenormest on A⁺ padded to a square N_c × N_c operator
+        (acting on the first M entries; the same 1-norm)."""
+        m, nc = A.shape
+
+        def fwd(x):
+            return self.pinv(np.asarray(x, dtype=float)[:m])
+
+        def bwd(u):
+            x = self.pinv_T(u)
+            out = np.zeros((nc,) + x.shape[1:])
+            out[:m] = x
+            return out
+
+        op = spla.LinearOperator((nc, nc), matvec=fwd, rmatvec=bwd, matmat=fwd, rmatmat=bwd,
+                                 dtype=float)
+        return float(abs(A).sum(axis=0).max() * _onenormest(op))
+
+
+def _floppy(net, n_rows, why):
+    return v.NotRigidError(
+        f"{why}: the backbone of {net.n_backbone} disks and {net.n_contacts} contacts has a "
+        f"floppy mode (a motion that stretches no contact) and is not rigid (singular)",
+        n_contacts=net.n_contacts, n_equations=n_rows)
+
+
+def _factor(M, what, net, n_rows):
+    try:
+        return spla.splu(M.tocsc(), permc_spec="COLAMD")
+    except RuntimeError as exc:  # "Factor is exactly singular"
+        raise _floppy(net, n_rows, f"the {what} is singular ({exc})") from None
+
+
+def _check_cond(cond, net, n_rows):
+    if not (math.isfinite(cond) and cond <= COND_MAX):
+        raise v.NotRigidError(
+            f"the equilibrium matrix is numerically singular (condition estimate {cond:.3g} > "
+            f"{COND_MAX:.0e}): the backbone of {net.n_backbone} disks and {net.n_contacts} "
+            f"contacts has a floppy or nearly floppy mode and is not rigid",
+            n_contacts=net.n_contacts, n_equations=n_rows)
+
+
+# -- the solve -----------------------------------------------------------------------------
+def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-14,
+                 maxiter=None) -> ForceSolution:
+    """Solve the contact forces of a backbone from its geometry.
+
+    Parameters
+    ----------
+    network : ContactNetwork
+        From :func:`forces.contact_network`.
+    method : {"auto", "splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law"}
+        ``auto``: isostatic → ``splu``; hyperstatic → ``nearest_law`` when every backbone
+        contact overlaps (a soft packing: contact-law forces all > 0), else ``min_norm``
+        (touching hard disks, contacts within ``gap_tol``).
+
+        ``splu``: the unique solution of a square (isostatic) system by sparse LU (SuperLU,
+        COLAMD ordering, one step of iterative refinement); refused for other systems.
+        ``min_norm``: the minimum-norm solution, min ‖f‖₂ subject to A f = b — the geometric
+        choice among the self-stresses — computed by bordering off the dense scale rows and
+        projecting on the null space of the balance rows with a SuperLU factorisation of BBᵀ
+        (see ``_Bordered``; for a square system, the LU of A).  ``nearest_law``: the solution
+        of the equations nearest the contact-law forces f_law (scaled to the target pressure),
+        min ‖f − f_law‖₂ subject to A f = b — the elastic choice: it balances every disk to
+        rounding and differs from f_law only by the minimiser's residual.  ``lsmr`` /
+        ``lsqr``: the minimum-norm solution by the iterative solver started from 0, to
+        atol = btol = ``tol`` (they cannot see floppy modes the load does not excite; use a
+        direct method for the diagnosis).  ``contact_law``: the network's contact-law forces
+        scaled to the target pressure, unchanged, with the diagnostics of the direct
+        factorisation (status, null space, condition) and their own balance residual.
+    pressure : float, optional
+        Target virial pressure p > 0 (units of ε per small diameter).  Default: the network's
+        own contact-law virial pressure (:attr:`ContactNetwork.pressure`).
+    stress : array_like, shape (2, 2), optional
+        Impose the virial stress tensor instead of the pressure: rows xx, yy, xy periodic (a
+        fixed box then needs 2(N′−1)+3 contacts), xx, yy with walls (2N′+2).
+    tol : float
+        Relative tolerance of ``lsmr``/``lsqr``, atol = btol (default 1e-14: they stop when
+        ‖Af − b‖ ≤ tol (‖b‖ + ‖A‖‖f‖), which leaves a balance residual of ~1e-12 ⟨f⟩ on
+        packings of a few hundred disks).
+    maxiter : int, optional
+        Iteration cap of ``lsmr``/``lsqr`` (default max(20 N_c, 1000)).
+
+    Returns
+    -------
+    ForceSolution
+
+    Raises
+    ------
+    NotRigidError
+        Hypostatic count (the message names how many constraints are missing), or a singular /
+        numerically singular equilibrium matrix (floppy mode).
+    InputError
+        Bad arguments, no backbone, gravity (not handled), no contact-law pressure to default to.
+    """
+    t0 = time.perf_counter()
+    net = v.network_arg(network)
+    method = v.method(method)
+    pressure = v.pressure(pressure)
+    stress = v.stress(stress)
+    tol = v.tolerance("tol", tol)
+    if pressure is not None and stress is not None:
+        raise v.InputError("give pressure or stress, not both")
+    if net.gravity > 0:
+        raise v.InputError(f"solve_forces handles force-free backbones only; this packing has "
+                           f"gravity = {net.gravity!r} (body forces are not in the equations)")
+    nb, nc = net.n_backbone, net.n_contacts
+    if nb == 0:
+        raise v.NotRigidError(f"the packing has no backbone: all {net.n} disks are rattlers",
+                              n_contacts=0, n_equations=0, missing=None)
+    if stress is None:
+        if pressure is None:
+            pressure = net.pressure
+            if not net.mean_force > LAW_FLOOR:
+                raise v.InputError(f"pressure=None needs overlapping contacts for the "
+                                   f"contact-law virial pressure, but the backbone's mean "
+                                   f"contact-law force is {net.mean_force:.3g} (touching "
+                                   f"contacts): pass pressure=")
+        p_target = pressure
+    else:
+        p_target = 0.5 * float(stress[0, 0] + stress[1, 1])
+    if maxiter is None:
+        maxiter = max(20 * nc, 1000)
+    maxiter = v.integer("maxiter", maxiter, minimum=1)
+
+    # equilibrium matrix A (M × N_c) and right-hand side b
+    B = equilibrium_matrix(net)
+    keep = B[: 2 * (nb - 1)] if net.periodic else B
+    S, target, labels, factor = _scale_rows(net, pressure, stress)
+    A = sp.vstack([keep, sp.csr_matrix(S)], format="csc")
+    m_rows = A.shape[0]
+    rhs = np.concatenate([np.zeros(keep.shape[0]), target])
+    n_bal = keep.shape[0]
+    counted = (f"{n_bal} balance rows ({'2(N′−1)' if net.periodic else '2N′'} with "
+               f"N′ = {nb}) + {len(labels)} scale row{'s' if len(labels) > 1 else ''}")
+    if nc < m_rows:
+        raise v.NotRigidError(
+            f"the backbone is hypostatic: {nc} contacts for {m_rows} equations ({counted}); "
+            f"{m_rows - nc} constraint{'s' if m_rows - nc > 1 else ''} missing, not rigid",
+            n_contacts=nc, n_equations=m_rows, missing=m_rows - nc)
+    square = nc == m_rows
+    status = "isostatic" if square else "hyperstatic"
+    null_dim = nc - m_rows
+    if method == "splu" and not square:
+        raise v.InputError(f"method 'splu' needs a square (isostatic) system, but the backbone "
+                           f"is hyperstatic ({nc} contacts, {m_rows} equations; null space "
+                           f"{null_dim}): use 'min_norm', 'lsmr', 'lsqr' or 'contact_law'")
+
+    p_law = net.pressure
+    f_law = net.force[net.backbone_contacts]
+    law_ok = p_law > 0 and net.mean_force > LAW_FLOOR
+    if method in ("contact_law", "nearest_law") and not law_ok:
+        raise v.InputError(f"method {method!r} needs overlapping contacts, but the backbone's "
+                           f"mean contact-law force is {net.mean_force:.3g}: use 'min_norm'")
+    f_ref = f_law * (p_target / p_law) if law_ok else None
+    if method == "auto":
+        # the elastic choice needs elastic forces on every contact: a soft packing (all
+        # backbone contacts overlap); touching or gap_tol contacts → the geometric choice
+        elastic = law_ok and bool(np.all(f_law > 0))
+        method = "splu" if square else ("nearest_law" if elastic else "min_norm")
+
+    iterations = 0
+    converged = True
+    used_tol = math.nan
+    if method in ("lsmr", "lsqr"):
+        solver = spla.lsmr if method == "lsmr" else spla.lsqr
+        cap = {"maxiter": maxiter} if method == "lsmr" else {"iter_lim": maxiter}
+        out = solver(A, rhs, atol=tol, btol=tol, conlim=COND_MAX, **cap)
+        f = out[0]
+        istop, iterations = int(out[1]), int(out[2])
+        cond = float(out[6])  # lsmr: conda, lsqr: acond (both at index 6)
+        used_tol = tol
+        converged = istop in (1, 2, 4, 5)
+        _check_cond(cond, net, m_rows)
+        how = (f"minimum-norm solution by {method} (atol = btol = {tol:g}): stop {istop} after "
+               f"{iterations} iterations" + ("" if converged else " — NOT converged"))
+    else:
+        if square:
+            lu = _factor(A, "equilibrium matrix", net, m_rows)
+            cond = _cond_square(A, lu)
+            _check_cond(cond, net, m_rows)
+
+            def min_norm(b):  # the unique solution, with one step of iterative refinement
+                x = lu.solve(b)
+                return x + lu.solve(b - A @ x)
+        else:
+            bord = _Bordered(keep, S, net, m_rows)
+            cond = bord.condition(A)
+            _check_cond(cond, net, m_rows)
+        iterations = 1
+        sstr = f"{null_dim} independent self-stress{'es' if null_dim != 1 else ''}"
+        if method == "contact_law":
+            f = f_ref
+            how = "contact-law forces scaled to the target pressure (not re-balanced)"
+        elif square:
+            if method == "nearest_law":  # unique solution: nearest = the solution
+                f = f_ref + min_norm(rhs - A @ f_ref)
+                how = "unique solution (LU of the square matrix), as a correction to f_law"
+            else:
+                f = min_norm(rhs)
+                method = "splu"
+                how = "unique solution (LU of the square matrix)"
+        elif method == "nearest_law":
+            f = bord.solve(target, f_ref)
+            how = (f"balanced forces nearest the contact-law forces of a backbone with {sstr} "
+                   f"(semi-normal equations, SuperLU on BBᵀ)")
+        else:
+            f = bord.solve(target)
+            method = "min_norm"
+            how = (f"minimum-norm solution of a backbone with {sstr} (semi-normal equations, "
+                   f"SuperLU on BBᵀ)")
+    if not np.all(np.isfinite(f)):
+        raise v.NotRigidError(f"the force solve gave non-finite forces ({method}): the "
+                              f"equilibrium matrix is numerically singular, not rigid",
+                              n_contacts=nc, n_equations=m_rows)
+
+    # diagnostics
+    full = np.zeros(net.i.shape[0])
+    full[net.backbone_contacts] = f
+    fbar = float(np.mean(np.abs(f))) if nc else 0.0
+    res = B @ f
+    scale = fbar if fbar > 0 else 1.0
+    residual = float(np.max(np.abs(res)) / scale) if res.size else 0.0
+    residual_rms = float(np.sqrt(np.mean(res ** 2)) / scale) if res.size else 0.0
+    s_res = (S @ f - target) / factor
+    t_scale = float(np.max(np.abs(target / factor)))
+    scale_residual = float(np.max(np.abs(s_res)) / t_scale)
+    sigma = net.virial_stress(full)
+    n_tensile = int(np.count_nonzero(f < -TENSILE_TOL * scale))
+    rel = float(np.max(np.abs(f - f_ref)) / np.mean(f_ref)) if law_ok else math.nan
+    wall_loads = None
+    if not net.periodic:
+        wall_loads = np.zeros(4)
+        w = net.is_wall & net.in_backbone
+        np.add.at(wall_loads, -1 - net.j[w], full[w])
+        wall_loads /= np.array([net.box[1], net.box[1], net.box[0], net.box[0]])
+    message = f"{status}: {nc} contacts, {m_rows} equations ({counted}); {how}"
+    for arr in (full, res, sigma):
+        arr.setflags(write=False)
+    if wall_loads is not None:
+        wall_loads.setflags(write=False)
+    return ForceSolution(
+        forces=full, status=status, method=method, null_dim=null_dim, n_equations=m_rows,
+        n_unknowns=nc, residual=residual, residual_rms=residual_rms, row_residual=res,
+        scale_residual=scale_residual, condition=cond, n_tensile=n_tensile,
+        min_force=float(f.min()) if nc else math.nan, stress=sigma, pressure=float(p_target),
+        mean_force=fbar, rel_diff_contact_law=rel, wall_loads=wall_loads, converged=converged,
+        iterations=iterations, tol=used_tol, message=message,
+        seconds=time.perf_counter() - t0, network=net)
+
+
+def cartesian_loads(network, forces):
+    """Cartesian loads of every backbone disk (DESIGN.md, "Grain state g and the Cartesian
+    loads"): w_x = ½ Σ_c f_c |cos θ_c|, w_y = ½ Σ_c f_c |sin θ_c| over the disk's backbone
+    contacts (walls included), θ_c the direction of its contact normal.
+
+    Parameters
+    ----------
+    network : ContactNetwork
+    forces : ForceSolution or ndarray, shape (m,) or (N_c,)
+        Forces of all contacts, or of the backbone contacts in ``backbone_contacts`` order.
+
+    Returns
+    -------
+    (w_x, w_y) : two ndarrays, shape (N′,)
+        In the order of ``network.backbone`` (force units).  With force balance, w_x is the load
+        the disk carries through itself in x.
+    """
+    net = v.network_arg(network)
+    f = v.forces_for(net, forces)
+    row_of = -np.ones(net.n, dtype=np.int64)
+    row_of[net.backbone] = np.arange(net.n_backbone)
+    bc = net.backbone_contacts
+    fc = f[bc]
+    cx = 0.5 * fc * np.abs(net.normal[bc, 0])
+    cy = 0.5 * fc * np.abs(net.normal[bc, 1])
+    wx = np.zeros(net.n_backbone)
+    wy = np.zeros(net.n_backbone)
+    a = row_of[net.i[bc]]
+    np.add.at(wx, a, cx)
+    np.add.at(wy, a, cy)
+    jb = net.j[bc]
+    pair = jb >= 0
+    b = row_of[jb[pair]]
+    np.add.at(wx, b, cx[pair])
+    np.add.at(wy, b, cy[pair])
+    return wx, wy
