@@ -7,8 +7,10 @@
 
 from packing._validate import InputError
 from packing.contacts import Contacts, find_contacts, psi6
+from packing.ensemble import EnsembleResult, ensemble, iter_packings
 from packing.protocols import jam
 from packing.packing import Box, Packing
 from packing.scene import Scene
 
-__all__ = ["Box", "Contacts", "InputError", "Packing", "Scene", "find_contacts", "jam", "psi6"]
+__all__ = ["Box", "Contacts", "EnsembleResult", "InputError", "Packing", "Scene", "ensemble",
+           "find_contacts", "iter_packings", "jam", "psi6"]

@@ -182,6 +182,11 @@ def default_ftol(scene: Scene) -> float:
     return max(1e-9, double_precision_floor(L, 0.5 * scene.pressure))
 
 
+def default_stall(scene: Scene) -> int:
+    """Default stall window: max(50 000, 10·N) FIRE steps, capped at 400 000."""
+    return min(400_000, max(50_000, 10 * scene.n))
+
+
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
         positions=None, box=None):
@@ -223,7 +228,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     if ftol is None:
         ftol = default_ftol(scene)
     if stall_steps is None:
-        stall_steps = min(400_000, max(50_000, 10 * scene.n))
+        stall_steps = default_stall(scene)
     _check_tolerances(ftol, ptol, max_steps, stall_steps)
     t0 = time.perf_counter()
     rng = np.random.default_rng(scene.seed)

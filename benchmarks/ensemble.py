@@ -1,0 +1,173 @@
+"""Benchmark of ensembles: packings per second with 1 and 2 local worker processes.
+
+Run as ``python -m benchmarks.ensemble`` (``--quick`` for a short run).  Prints one plain-text
+report: machine, date, versions; then for each worker count the time to jam the same seeds with
+:func:`packing.ensemble` on an already started pool (worker start-up and the loading of numba's
+cached kernels are timed separately, since a long ensemble pays them once), the throughput in
+packings per second and its ratio to one worker.  Goal: ratio >= 1.8 with 2 workers on 2 cores.
+
+The files of every run are compared byte for byte with those of the first: the worker count must
+not change a single bit.  The machine's load average is printed before and after, and a control
+is timed the same way: a pure-Python busy loop, which shares nothing between processes.  Its
+ratio is what the machine offers at that moment; an ensemble ratio well below the control's
+points at hgrain, one close to a low control ratio at the machine (other work on the cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import shutil
+import tempfile
+import time
+
+
+def _cpu_model():
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _header():
+    import numba
+    import numpy
+
+    from packing.ensemble import _usable_cores, _versions
+
+    lines = [
+        "hgrain ensemble benchmark",
+        f"date      {datetime.datetime.now().isoformat(timespec='seconds')}",
+        f"machine   {platform.node()} | {_cpu_model()} | {os.cpu_count()} CPUs "
+        f"({_usable_cores()} usable) | load {os.getloadavg()[0]:.2f}",
+        f"versions  python {platform.python_version()}, numpy {numpy.__version__}, "
+        f"numba {numba.__version__}, hgrain {_versions()['hgrain']}",
+    ]
+    return "\n".join(lines)
+
+
+def _start(workers):
+    """A started pool of ``workers`` processes, each with the kernels loaded; and the seconds."""
+    import packing
+    from packing.ensemble import _jam_member, local_executor, worker_environment
+
+    t0 = time.perf_counter()
+    with worker_environment(workers):
+        pool = local_executor(workers)
+        tiny = packing.Scene(n=16, pressure=1e-3)
+        seen = set()
+        for round_ in range(20):  # until every worker has jammed once (loaded the kernels)
+            futs = [pool.submit(_jam_member, tiny.replace(seed=round_ * workers + k), {})
+                    for k in range(workers)]
+            seen |= {f.result()[2] for f in futs}
+            if len(seen) >= workers:
+                break
+    return pool, time.perf_counter() - t0
+
+
+def _busy(n):
+    """Control task: a pure-Python loop (no I/O, no shared state)."""
+    s = 0
+    for i in range(n):
+        s += i
+    return s
+
+
+def _control(pool, tasks=8, n=2_000_000):
+    """Seconds for ``tasks`` busy loops on a started pool."""
+    t0 = time.perf_counter()
+    list(pool.map(_busy, [n] * tasks))
+    return time.perf_counter() - t0
+
+
+def _ideal_ratio(folder, workers):
+    """Speed-up ``workers`` idle cores would give with these jam times (from the manifest of a
+    run), handing out seeds in order to the first free worker: the bound set by uneven jam times
+    alone, with no contention and no overhead."""
+    import heapq
+    import json
+
+    with open(os.path.join(folder, "manifest.json")) as fh:
+        members = json.load(fh)["members"]
+    times = [members[k]["seconds"] for k in sorted(members, key=int)]
+    free = [0.0] * workers
+    for t in times:
+        heapq.heapreplace(free, free[0] + t)
+    return sum(times) / max(free)
+
+
+def _files(folder):
+    out = {}
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".npz"):
+            with open(os.path.join(folder, name), "rb") as fh:
+                out[name] = fh.read()
+    return out
+
+
+def main(argv=None):
+    import packing
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.ensemble", description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="small sizes (about half a minute)")
+    ap.add_argument("--n", type=int, default=None, help="disks per packing (default 512)")
+    ap.add_argument("--pressure", type=float, default=1e-3, help="target pressure (1e-3)")
+    ap.add_argument("--count", type=int, default=None, help="packings per run (default 32)")
+    ap.add_argument("--workers", default="1,2", help="worker counts to time (default 1,2)")
+    args = ap.parse_args(argv)
+    n = args.n or (256 if args.quick else 512)
+    count = args.count or (16 if args.quick else 32)
+    counts = [int(w) for w in args.workers.split(",")]
+    scene = packing.Scene(n=n, pressure=args.pressure)
+
+    print(_header())
+    print(f"ensemble  {count} packings, N={n}, p={args.pressure:g}, {scene.dispersity}, "
+          f"{scene.boundary}, seeds 0..{count - 1}")
+    print()
+    print(f"{'workers':>7} {'start s':>8} {'jam s':>8} {'packings/s':>11} {'ratio':>6}  "
+          f"{'steps/s':>10}  bitwise  control")
+    base, first_files, ctl_base = None, None, None
+    root = tempfile.mkdtemp(prefix="hgrain-bench-ensemble-")
+    try:
+        for w in counts:
+            pool, start_s = _start(w)
+            out = os.path.join(root, f"w{w}")
+            try:
+                ctl = _control(pool)  # just before, on the same pool
+                r = packing.ensemble(scene, range(count), out, executor=pool, progress=False)
+                ctl += _control(pool)  # and just after
+            finally:
+                pool.shutdown(wait=True)
+            ctl_base = ctl_base or ctl
+            thr = count / r.seconds
+            base = base or thr
+            steps = sum(p.steps for p in packing.iter_packings(out))
+            files = _files(out)
+            first_files = first_files or files
+            same = "yes" if files == first_files else "NO"
+            print(f"{w:>7} {start_s:>8.2f} {r.seconds:>8.2f} {thr:>11.3f} {thr / base:>6.2f}  "
+                  f"{steps / r.seconds:>10.0f}  {same:>7}  {ctl_base / ctl:>6.2f}x", flush=True)
+            if w == counts[0]:
+                ideal = {k: _ideal_ratio(out, k) for k in counts}
+            if r.failed:
+                print(f"        {len(r.failed)} failed: {r.failed[0].reason}")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    print()
+    print("ideal ratio from the first run's jam times (uneven times only, idle cores): "
+          + ", ".join(f"{k} workers {ideal[k]:.2f}" for k in counts))
+    print("control: speed-up of pure-Python busy loops on the same pool just before and after "
+          "(what the machine offered then)")
+    print(f"load after {os.getloadavg()[0]:.2f} (1-min average; > usable cores means the "
+          f"timings shared the CPUs)")
+    print("goal: ratio >= 1.8 with 2 workers on 2 cores")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,684 @@
+"""Ensembles: many packings of one scene from many seeds (DESIGN.md, "Interfaces people expect").
+
+:func:`ensemble` jams ``scene.replace(seed=s)`` for every seed ``s`` through any
+:class:`concurrent.futures.Executor` and writes one file per packing into a folder::
+
+    out_dir/
+        manifest.json            what was made and how (rewritten atomically after each packing)
+        packing-000000.npz       seed 0 (``Packing.save``; deterministic bytes)
+        packing-000001.npz       ...
+
+Design decisions
+----------------
+* **Workers compute, the caller writes.**  A task jams one seed and returns the
+  :class:`~packing.Packing` (a few tens of kB); the calling process saves it with
+  ``Packing.save`` (atomic: temporary name, then rename) and updates the manifest.  So workers need
+  no shared file system (a dask cluster may have none), there is a single writer of the folder, and
+  an interrupted run (Ctrl-C, SIGTERM handled as an interrupt, a worker lost) never leaves a partial
+  file.  A temporary file left by a process killed outright (SIGKILL) is removed by the next run.
+* **Resumable.**  A seed whose file exists is not jammed again when the file loads with
+  :meth:`Packing.load` and its scene and tolerances equal the requested ones.  A file that does not
+  load, or belongs to another scene or other tolerances, is an error (the folder holds something
+  else: choose another folder); it is never overwritten.  The manifest, when present, must describe
+  the same ensemble (scene apart from the seed, ``ftol``, ``ptol``).
+* **Failures.**  A packing that does not converge is still written (``converged=False`` and its
+  ``status`` inside the file), marked ``failed`` in the manifest and reported in
+  :attr:`EnsembleResult.failed`; it does not count as made.  The same seed with the same code and
+  tolerances fails the same way again (jamming is deterministic), so a later run retries it only
+  with ``retry_failed=True`` (useful with a larger ``max_steps`` or ``stall_steps``, which are
+  recorded but are not part of the ensemble's identity).  An exception raised while jamming one
+  seed is reported for that seed and leaves no file; the other seeds go on, and a later run tries
+  that seed again.  A worker process that dies (killed, out of memory) fails the seeds the pool
+  held at that moment in the same way, and the default pool is restarted for the rest.
+* **Default executor.**  Local processes (``spawn`` start method; one worker per usable core,
+  at most one per seed to jam).  hgrain's numba kernels are serial, so a worker needs one thread;
+  ``NUMBA_NUM_THREADS=1`` is set for the workers all the same, and ``OMP_NUM_THREADS``,
+  ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` are set to cores // workers (at least 1)
+  where the caller has not set them, so the machine is not oversubscribed.  On a dask.distributed cluster pass
+  ``client.get_executor()``; dask's nanny already sets the BLAS and OpenMP variables to 1 (its
+  ``distributed.nanny.pre-spawn-environ``; add ``NUMBA_NUM_THREADS: 1`` there, or to the workers'
+  environment), and workers started with ``--nthreads 1`` (one process per core) match the local
+  layout.  The workers need hgrain installed: a task is ``packing.ensemble._jam_member``.
+* **Bitwise reproducible.**  A file depends only on the scene, the seed and the tolerances, never
+  on the executor, the number of workers, the order of completion or an interruption.
+
+:func:`iter_packings` streams packings from files and folders, one at a time, for analysis.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import dataclasses
+import datetime
+import json
+import math
+import os
+import platform
+import socket
+import time
+from concurrent.futures.process import BrokenProcessPool
+from typing import Iterable, Iterator
+
+from packing import _validate as v
+from packing._atomic import atomic_path
+from packing.scene import Scene
+
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = "hgrain-ensemble"
+MANIFEST_VERSION = 1
+FILE_PREFIX = "packing-"
+#: how many tasks a local pool holds per worker (queued + running): enough to keep every worker
+#: busy, few enough that an interrupt cancels the rest at once
+_QUEUE_PER_WORKER = 2
+_JAM_DEFAULTS = dict(ptol=1e-4, max_steps=5_000_000, stall_steps=None)
+
+
+def member_filename(seed: int) -> str:
+    """File name of the packing of ``seed`` inside an ensemble folder (``packing-000042.npz``)."""
+    return f"{FILE_PREFIX}{int(seed):06d}.npz"
+
+
+@dataclasses.dataclass(frozen=True)
+class Failure:
+    """One ensemble member that is not a good packing after this call.
+
+    Attributes
+    ----------
+    seed : int
+    kind : {"not converged", "error"}
+        ``not converged``: jammed but did not meet the tolerances (the file exists with
+        ``converged=False``); ``error``: an exception while jamming (no file).
+    reason : str
+        The packing's ``status``, or the exception's type and message.
+    file : str or None
+        The file written for it (``not converged``), else None.
+    retried : bool
+        False when the failure is an earlier run's, taken from its file without jamming again
+        (pass ``retry_failed=True`` to retry).
+    """
+
+    seed: int
+    kind: str
+    reason: str
+    file: str | None = None
+    retried: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class EnsembleResult:
+    """What one call of :func:`ensemble` did.
+
+    Attributes
+    ----------
+    out_dir : str
+        The folder.
+    manifest : str
+        Path of its ``manifest.json``.
+    made : tuple of int
+        Seeds jammed in this call that converged (file written).
+    skipped : tuple of int
+        Seeds whose valid, converged file was already there (not jammed again).
+    failed : tuple of Failure
+        Seeds that are not good packings after this call, with the reason.
+    seconds : float
+        Wall time of the call.
+    workers : int or None
+        Worker processes of the default executor (None for an executor passed in).
+    executor : str
+        Type name of the executor used.
+    """
+
+    out_dir: str
+    manifest: str
+    made: tuple
+    skipped: tuple
+    failed: tuple
+    seconds: float
+    workers: int | None
+    executor: str
+
+    @property
+    def ok(self) -> bool:
+        """True when every requested seed has a good packing."""
+        return not self.failed
+
+    def files(self) -> list[str]:
+        """Paths of the converged packings (made or skipped), in seed order."""
+        seeds = sorted(self.made + self.skipped)
+        return [os.path.join(self.out_dir, member_filename(s)) for s in seeds]
+
+    def summary(self) -> dict:
+        """Plain-dict summary (the ``hgrain ensemble --json`` fields)."""
+        return dict(
+            out_dir=self.out_dir, manifest=self.manifest, made=list(self.made),
+            skipped=list(self.skipped),
+            failed=[dict(seed=f.seed, kind=f.kind, reason=f.reason, file=f.file,
+                         retried=f.retried) for f in self.failed],
+            n_made=len(self.made), n_skipped=len(self.skipped), n_failed=len(self.failed),
+            seconds=self.seconds, workers=self.workers, executor=self.executor,
+        )
+
+
+# -- worker side (top level, picklable) -------------------------------------------------------
+def _jam_member(scene: Scene, options: dict):
+    """Jam one scene in a worker.  Returns ``(packing, None, where)`` or ``(None, error, where)``.
+
+    Exceptions are turned into a message here so that one that cannot be pickled (or a traceback
+    the caller cannot import) still reaches the caller as text.
+    """
+    from packing.protocols import jam
+
+    where = f"{socket.gethostname()}:{os.getpid()}"
+    try:
+        return jam(scene, progress=False, **options), None, where
+    except Exception as exc:  # reported per seed by the caller; the others go on
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        return None, f"{type(exc).__name__}: {msg}".rstrip(": "), where
+
+
+def _warm_up():
+    """A no-op task (benchmarks use it to start the workers before timing)."""
+    import packing.protocols  # noqa: F401  (imports numba and the kernels' module)
+
+    return os.getpid()
+
+
+# -- helpers --------------------------------------------------------------------------------
+def _usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _versions() -> dict:
+    import numba
+    import numpy
+
+    from packing import io
+
+    try:
+        from importlib.metadata import version
+
+        hgrain = version("hgrain")
+    except Exception:  # not installed (running from a source tree)
+        hgrain = "unknown"
+    return dict(hgrain=hgrain, packing_file_format=io.VERSION, python=platform.python_version(),
+                numpy=numpy.__version__, numba=numba.__version__)
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _scene_record(scene: Scene) -> dict:
+    rec = json.loads(scene.to_json())
+    rec.pop("seed")
+    return rec
+
+
+def _finite(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _check_seeds(seeds) -> list[int]:
+    if isinstance(seeds, (str, bytes)):
+        raise v.InputError(f"seeds must be an iterable of integers, got {seeds!r}")
+    try:
+        seeds = list(seeds)
+    except TypeError:
+        raise v.InputError(f"seeds must be an iterable of integers, got {seeds!r}") from None
+    if not seeds:
+        raise v.InputError("seeds must hold at least one seed, got none")
+    out, seen = [], set()
+    for k, s in enumerate(seeds):
+        s = v.integer(f"seeds[{k}]", s, minimum=0, maximum=2**63 - 1)
+        if s in seen:
+            raise v.InputError(f"seeds must be distinct, got {s} twice")
+        seen.add(s)
+        out.append(s)
+    return out
+
+
+def _different(what, have, want, out_dir) -> v.InputError:
+    return v.InputError(
+        f"{out_dir!r} holds a different ensemble ({what}: the folder has {have}, requested "
+        f"{want}); nothing was overwritten: choose another output folder")
+
+
+def _scene_difference(have: dict, want: dict) -> str:
+    keys = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+    return ", ".join(f"{k}={have.get(k)!r}" for k in keys), \
+        ", ".join(f"{k}={want.get(k)!r}" for k in keys)
+
+
+def _read_manifest(path: str, out_dir: str, scene_rec: dict, ftol: float, ptol: float):
+    try:
+        with open(path) as fh:
+            man = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise v.InputError(f"ensemble manifest {path!r} is not readable JSON ({exc}); remove it "
+                           f"to rebuild it from the packing files") from None
+    if not isinstance(man, dict) or man.get("format") != MANIFEST_FORMAT:
+        raise v.InputError(f"{path!r} is not an hgrain ensemble manifest (no '{MANIFEST_FORMAT}' "
+                           f"format tag); nothing was overwritten: choose another output folder")
+    if int(man.get("version", 0)) > MANIFEST_VERSION:
+        raise v.InputError(f"{path!r} was written by a newer hgrain (manifest version "
+                           f"{man.get('version')}): upgrade hgrain")
+    if man.get("scene") != scene_rec:
+        have, want = _scene_difference(man.get("scene") or {}, scene_rec)
+        raise _different("scene", have, want, out_dir)
+    tol = man.get("tolerances") or {}
+    if tol.get("ftol") != ftol or tol.get("ptol") != ptol:
+        raise _different("tolerances", f"ftol={tol.get('ftol')!r}, ptol={tol.get('ptol')!r}",
+                         f"ftol={ftol!r}, ptol={ptol!r}", out_dir)
+    man.setdefault("members", {})
+    man.setdefault("runs", [])
+    man.setdefault("seeds", [])
+    return man
+
+
+def _check_member(path: str, scene: Scene, ftol: float, ptol: float, out_dir: str):
+    """Load an existing member file and check it belongs to this ensemble; return the Packing."""
+    from packing.packing import Packing
+
+    try:
+        p = Packing.load(path)
+    except v.InputError as exc:
+        raise v.InputError(f"{exc}; it is not a packing of this ensemble and was not "
+                           f"overwritten: remove it or choose another output folder") from None
+    if p.scene != scene:
+        have = {} if p.scene is None else json.loads(p.scene.to_json())
+        a, b = _scene_difference(have, json.loads(scene.to_json()))
+        raise _different(f"scene of {os.path.basename(path)}", a, b, out_dir)
+    if p.ftol != ftol or p.ptol != ptol:
+        raise _different(f"tolerances of {os.path.basename(path)}",
+                         f"ftol={p.ftol!r}, ptol={p.ptol!r}", f"ftol={ftol!r}, ptol={ptol!r}",
+                         out_dir)
+    return p
+
+
+def _remove_stale_temporaries(out_dir: str, seeds) -> None:
+    """Remove temporary files of our own names left by a process killed outright."""
+    names = [member_filename(s) for s in seeds] + [MANIFEST]
+    prefixes = tuple(".tmp-" + n + "-" for n in names)
+    for entry in os.scandir(out_dir):
+        if entry.is_file() and entry.name.startswith(prefixes):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(entry.path)
+
+
+@contextlib.contextmanager
+def _worker_environment(threads: int):
+    """Set the thread variables the spawned workers inherit; restore them afterwards."""
+    wanted = {"NUMBA_NUM_THREADS": "1"}
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        if name not in os.environ:
+            wanted[name] = str(threads)
+    saved = {k: os.environ.get(k) for k in wanted}
+    os.environ.update(wanted)
+    try:
+        yield
+    finally:
+        for k, old in saved.items():
+            if old is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = old
+
+
+def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
+    """The default executor: ``workers`` spawned processes (default: the usable cores).
+
+    Create it inside :func:`worker_environment` (as :func:`ensemble` does) for the thread settings
+    described in the module docstring to reach the workers.
+    """
+    import multiprocessing
+
+    if workers is None:
+        workers = _usable_cores()
+    v.integer("workers", workers, minimum=1)
+    return cf.ProcessPoolExecutor(max_workers=workers,
+                                  mp_context=multiprocessing.get_context("spawn"))
+
+
+def worker_environment(workers: int):
+    """Context manager: the environment under which :func:`local_executor` workers start."""
+    return _worker_environment(max(1, _usable_cores() // max(1, workers)))
+
+
+def _stop_local_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Cancel what is queued and end the running workers at once (after an interrupt)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.join(5)
+
+
+# -- the ensemble ---------------------------------------------------------------------------
+def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Executor | None = None,
+             workers: int | None = None, progress: bool = True, ftol: float | None = None,
+             ptol: float = _JAM_DEFAULTS["ptol"], max_steps: int = _JAM_DEFAULTS["max_steps"],
+             stall_steps: int | None = _JAM_DEFAULTS["stall_steps"],
+             retry_failed: bool = False) -> EnsembleResult:
+    """Jam ``scene`` once per seed and write one packing file per seed into ``out_dir``.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene of every member; its own ``seed`` is ignored (member ``s`` is
+        ``scene.replace(seed=s)``).
+    seeds : iterable of int
+        Distinct seeds in [0, 2**63 − 1].
+    out_dir : str or path
+        The ensemble folder.  Created if missing (its parent must exist).  A folder with a
+        manifest or member files of another scene or other tolerances is refused.
+    executor : concurrent.futures.Executor, optional
+        Where the jams run: e.g. ``dask.distributed.Client(...).get_executor()``, or a
+        ``ThreadPoolExecutor`` (the kernels release the GIL).  Left open after the call.  Default:
+        a pool of ``workers`` local processes, shut down after the call.
+    workers : int, optional
+        Processes of the default pool (default: the usable cores; never more than the seeds to
+        jam).  Only without ``executor``.
+    progress : bool
+        A tqdm bar over the members on stderr.
+    ftol, ptol, max_steps, stall_steps
+        As in :func:`packing.jam` (``ftol`` default :func:`packing.protocols.default_ftol` of the
+        scene, fixed once for the whole ensemble).  ``ftol`` and ``ptol`` are part of the
+        ensemble's identity; ``max_steps`` and ``stall_steps`` are recorded per member.
+    retry_failed : bool
+        Jam again the seeds whose file exists with ``converged=False`` (default: report them as
+        failed without jamming).
+
+    Returns
+    -------
+    EnsembleResult
+        ``made``, ``skipped``, ``failed`` (with reasons), ``seconds``.
+
+    Raises
+    ------
+    InputError
+        Bad arguments, or a folder that holds another ensemble or a file that is not a packing of
+        this one (nothing is overwritten).
+    KeyboardInterrupt
+        Passed on after the queued work is cancelled and the manifest records the interruption;
+        the files written so far are complete and a later call resumes from them.
+
+    Notes
+    -----
+    The manifest (``manifest.json``, JSON) holds ``scene`` (without its seed), ``tolerances``,
+    ``seeds`` (all seeds requested so far), ``members`` (per seed: file, state ``made`` or
+    ``failed``, status, steps, residual, pressure, jam seconds, worker, hgrain version, time) and
+    ``errors`` (per seed, the last exception), and ``runs`` (per call: start, end, seconds,
+    executor, workers, counts, whether interrupted, versions, max_steps, stall_steps).  It is
+    rewritten atomically after each completed packing.
+    """
+    from packing.protocols import _check_tolerances, default_ftol, default_stall
+
+    t0 = time.perf_counter()
+    if not isinstance(scene, Scene):
+        raise v.InputError(f"scene must be a packing.Scene, got {type(scene).__name__}")
+    seeds = _check_seeds(seeds)
+    if ftol is None:
+        ftol = default_ftol(scene)
+    if stall_steps is None:
+        stall_steps = default_stall(scene)
+    _check_tolerances(ftol, ptol, max_steps, stall_steps)
+    ftol, ptol = float(ftol), float(ptol)
+    if executor is not None and not isinstance(executor, cf.Executor):
+        raise v.InputError(f"executor must be a concurrent.futures.Executor, got "
+                           f"{type(executor).__name__}")
+    if executor is not None and workers is not None:
+        raise v.InputError("workers sets the size of the default local pool; pass either "
+                           "executor or workers, not both")
+    if workers is not None:
+        v.integer("workers", workers, minimum=1)
+    if not isinstance(retry_failed, bool):
+        raise v.InputError(f"retry_failed must be True or False, got {retry_failed!r}")
+
+    out_dir = os.fspath(out_dir)
+    parent = os.path.dirname(os.path.abspath(out_dir))
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise v.InputError(f"output folder {out_dir!r} exists and is not a folder")
+    if not os.path.isdir(parent):
+        raise v.InputError(f"the folder {parent!r} that should hold {out_dir!r} does not exist")
+    os.makedirs(out_dir, exist_ok=True)
+    manifest_path = os.path.join(out_dir, MANIFEST)
+    scene_rec = _scene_record(scene)
+    _remove_stale_temporaries(out_dir, seeds)
+
+    # -- what is there already (everything is checked before any work) ------------------------
+    if os.path.exists(manifest_path):
+        man = _read_manifest(manifest_path, out_dir, scene_rec, ftol, ptol)
+    else:
+        man = dict(format=MANIFEST_FORMAT, version=MANIFEST_VERSION, scene=scene_rec,
+                   tolerances=dict(ftol=ftol, ptol=ptol), seeds=[], members={}, errors={},
+                   runs=[], created=_now())
+    man.setdefault("errors", {})
+    man["seeds"] = sorted(set(man["seeds"]) | set(seeds))
+    versions = _versions()
+    skipped, failed, todo = [], [], []
+    for s in seeds:
+        name = member_filename(s)
+        path = os.path.join(out_dir, name)
+        if not os.path.exists(path):
+            todo.append(s)
+            continue
+        p = _check_member(path, scene.replace(seed=s), ftol, ptol, out_dir)
+        rec = man["members"].get(str(s))
+        if rec is None:  # manifest lost or made elsewhere: rebuild the record from the file
+            man["members"][str(s)] = _member_record(p, name, seconds=None, where=None,
+                                                    versions=None)
+        if p.converged:
+            skipped.append(s)
+        elif retry_failed:
+            todo.append(s)
+        else:
+            failed.append(Failure(seed=s, kind="not converged", file=path, retried=False,
+                                  reason=f"not converged in an earlier run ({p.status}); "
+                                         f"retry with retry_failed=True / --retry-failed"))
+
+    own = executor is None
+    if own:
+        n_workers = min(workers or _usable_cores(), max(1, len(todo)))
+        env = worker_environment(n_workers)
+    else:
+        n_workers = None
+        env = contextlib.nullcontext()
+    run = dict(started=_now(), executor=("ProcessPoolExecutor (spawn)" if own
+                                         else type(executor).__name__),
+               workers=n_workers, requested=len(seeds), to_jam=len(todo),
+               max_steps=max_steps, stall_steps=stall_steps, retry_failed=retry_failed,
+               versions=versions, interrupted=False, finished=None)
+    if own:
+        run["pool_restarts"] = 0
+        run["threads"] = dict(NUMBA_NUM_THREADS=1,
+                              other=max(1, _usable_cores() // max(1, n_workers)))
+    man["runs"].append(run)
+    made = []
+
+    def counts():
+        run.update(made=len(made), skipped=len(skipped), failed=len(failed))
+
+    def write_manifest():
+        counts()
+        run["seconds"] = time.perf_counter() - t0
+        with atomic_path(manifest_path) as tmp:
+            with open(tmp, "w") as fh:
+                json.dump(_json_safe(man), fh, indent=1, sort_keys=True)
+                fh.write("\n")
+
+    write_manifest()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(seeds), initial=len(skipped) + len(failed), unit="packing",
+                   desc=f"ensemble N={scene.n}", dynamic_ncols=True)
+    options = dict(ftol=ftol, ptol=ptol, max_steps=max_steps, stall_steps=stall_steps)
+    pool = None
+    pending: dict = {}
+    try:
+        with env:
+            pool = local_executor(n_workers) if (own and todo) else executor
+            queue = list(todo)
+            limit = _QUEUE_PER_WORKER * n_workers if own else len(queue)
+            while queue or pending:
+                while queue and len(pending) < limit:
+                    s = queue.pop(0)
+                    try:
+                        fut = pool.submit(_jam_member, scene.replace(seed=s), options)
+                    except BrokenProcessPool:
+                        if not own:
+                            raise
+                        # a worker died (killed, out of memory): the seeds it held are reported
+                        # as errors; go on with a fresh pool
+                        _stop_local_pool(pool)
+                        pool = local_executor(n_workers)
+                        run["pool_restarts"] += 1
+                        fut = pool.submit(_jam_member, scene.replace(seed=s), options)
+                    pending[fut] = s
+                done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: pending[f]):
+                    s = pending.pop(fut)
+                    _collect(fut, s, out_dir, man, made, failed, versions)
+                    write_manifest()
+                    if bar is not None:
+                        bar.update(1)
+                        bar.set_postfix_str(f"failed={len(failed)}", refresh=False)
+    except BaseException:
+        run["interrupted"] = True
+        for fut in pending:
+            fut.cancel()
+        if own and pool is not None:
+            _stop_local_pool(pool)
+        with contextlib.suppress(BaseException):
+            run["finished"] = _now()
+            write_manifest()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    if own and pool is not None:
+        pool.shutdown(wait=True)
+    run["finished"] = _now()
+    write_manifest()
+    failed.sort(key=lambda f: f.seed)
+    return EnsembleResult(
+        out_dir=out_dir, manifest=manifest_path, made=tuple(sorted(made)),
+        skipped=tuple(skipped), failed=tuple(failed), seconds=time.perf_counter() - t0,
+        workers=n_workers, executor=run["executor"])
+
+
+def _member_record(p, name, *, seconds, where, versions) -> dict:
+    return dict(file=name, state="made" if p.converged else "failed",
+                converged=bool(p.converged), status=p.status, steps=int(p.steps),
+                residual=_finite(p.residual), pressure=_finite(p.pressure), seconds=seconds,
+                worker=where, hgrain=None if versions is None else versions["hgrain"],
+                finished=_now() if seconds is not None else None)
+
+
+def _collect(fut, seed, out_dir, man, made, failed, versions) -> None:
+    """Save one finished member (or record its failure) in the caller's process."""
+    name = member_filename(seed)
+    path = os.path.join(out_dir, name)
+    try:
+        packing, error, where = fut.result()
+    except (Exception, cf.CancelledError) as exc:  # the task failed: a lost worker, a cancel
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        packing, error, where = None, f"{type(exc).__name__}: {msg}".rstrip(": "), None
+    if packing is None:
+        man["errors"][str(seed)] = dict(reason=error, worker=where, finished=_now())
+        failed.append(Failure(seed=seed, kind="error", reason=error))
+        return
+    packing.save(path)
+    man["errors"].pop(str(seed), None)
+    man["members"][str(seed)] = _member_record(packing, name, seconds=float(packing.seconds),
+                                               where=where, versions=versions)
+    if packing.converged:
+        made.append(seed)
+    else:
+        failed.append(Failure(seed=seed, kind="not converged", reason=packing.status, file=path))
+
+
+def _json_safe(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(x) for k, x in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(x) for x in obj]
+    return obj
+
+
+# -- reading ensembles ----------------------------------------------------------------------
+def _expand(paths) -> list[str]:
+    if isinstance(paths, (str, bytes)) or hasattr(paths, "__fspath__"):
+        paths = [paths]
+    try:
+        paths = list(paths)
+    except TypeError:
+        raise v.InputError(f"paths must be a file, a folder or an iterable of them, got "
+                           f"{paths!r}") from None
+    files = []
+    for item in paths:
+        try:
+            path = os.fspath(item)
+        except TypeError:
+            raise v.InputError(f"paths must hold file or folder names, got {item!r}") from None
+        if isinstance(path, bytes):
+            path = os.fsdecode(path)
+        if os.path.isdir(path):
+            names = sorted(n for n in os.listdir(path)
+                           if n.endswith(".npz") and not n.startswith(".")
+                           and os.path.isfile(os.path.join(path, n)))
+            if not names:
+                raise v.InputError(f"folder {path!r} holds no .npz packing files")
+            files.extend(os.path.join(path, n) for n in names)
+        elif os.path.isfile(path):
+            files.append(path)
+        else:
+            raise v.InputError(f"packing file or folder {path!r} does not exist")
+    return files
+
+
+def iter_packings(paths, *, converged_only: bool = False) -> Iterator:
+    """Stream the packings of files and folders, one at a time.
+
+    Parameters
+    ----------
+    paths : str, path, or iterable of them
+        Packing files (``.npz`` written by ``Packing.save``) and folders; a folder stands for its
+        ``*.npz`` files in sorted name order (hidden temporary files and the ensemble manifest,
+        which is not an .npz, are left out).  Every path is checked when this function is called:
+        a missing path, or a folder without packing files, raises :class:`InputError` at once.
+    converged_only : bool
+        Leave out packings with ``converged=False`` (failed ensemble members).
+
+    Yields
+    ------
+    Packing
+        Loaded lazily: only the current packing is held, so memory stays flat in the number of
+        packings.  A file that is not a valid packing raises :class:`InputError` naming it when
+        the iteration reaches it.
+    """
+    if not isinstance(converged_only, bool):
+        raise v.InputError(f"converged_only must be True or False, got {converged_only!r}")
+    files = _expand(paths)
+    return _stream(files, converged_only)
+
+
+def _stream(files, converged_only):
+    from packing.packing import Packing
+
+    for path in files:
+        p = Packing.load(path)
+        if converged_only and not p.converged:
+            continue
+        yield p
