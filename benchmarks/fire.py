@@ -34,7 +34,11 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="small sizes only")
     ap.add_argument("--max-n", type=int, default=65536)
     ap.add_argument("--seeds", type=int, default=2, help="seeds per row of tables 2 and 3")
+    ap.add_argument("--sweep", action="store_true",
+                    help="only the FIRE-parameter sweep behind packing.protocols.FIRE_DEFAULTS")
     args = ap.parse_args(argv)
+    if args.sweep:
+        return sweep()
     print(header("hgrain FIRE benchmark", kernels="serial numba (thread count irrelevant)"))
     packing.jam(packing.Scene(n=16, seed=0))  # compile outside the timings
 
@@ -64,6 +68,33 @@ def main(argv=None):
                                          ftol=ftol)))
     print("\n3. N = 1024, p = 1e-4 vs ftol: what accuracy costs")
     print(table(rows, COLUMNS))
+
+
+def sweep():
+    """FIRE steps summed over six jams for a few parameter variants (the FIRE_DEFAULTS choice)."""
+    from packing import protocols
+
+    print(header("hgrain FIRE parameter sweep"))
+    cases = [(1024, 1e-5, 1), (1024, 1e-4, 2), (2048, 1e-4, 1), (4096, 1e-4, 1), (1024, 1e-6, 3),
+             (512, 1e-4, 5)]
+    base = dict(protocols.FIRE_DEFAULTS)
+    variants = [("defaults", {}), ("alpha_start=0.25", dict(alpha_start=0.25)),
+                ("box_mass=10", dict(box_mass=10.0)), ("n_delay=5", dict(n_delay=5)),
+                ("dt0=0.02", dict(dt0=0.02))]
+    rows = []
+    try:
+        for name, change in variants:
+            protocols.FIRE_DEFAULTS.update(base)
+            protocols.FIRE_DEFAULTS.update(change)
+            got = [packing.jam(packing.Scene(n=n, pressure=p, seed=s)) for n, p, s in cases]
+            rows.append([name, sum(g.converged for g in got), sum(g.steps for g in got),
+                         sum(g.seconds for g in got), max(g.residual for g in got)])
+            print(f"  {name}: {[g.steps for g in got]}", flush=True)
+    finally:
+        protocols.FIRE_DEFAULTS.clear()
+        protocols.FIRE_DEFAULTS.update(base)
+    print(table(rows, [("variant", "{}"), ("converged/6", "{}"), ("steps", "{}"),
+                       ("seconds", "{:.1f}"), ("worst max|F|/<f>", "{:.1e}")]))
 
 
 if __name__ == "__main__":

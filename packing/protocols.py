@@ -30,11 +30,15 @@ from packing import _kernels as K
 from packing import _validate as v
 from packing.scene import Scene, box_for
 
-#: FIRE 2.0 parameters (Guénolé et al., Comput. Mater. Sci. 175, 109584, 2020, Table 1 values
-#: where they apply; time unit sqrt(m/ε) with m = 1 and stiffness ε = 1).
+#: FIRE 2.0 parameters (Guénolé et al., Comput. Mater. Sci. 175, 109584, 2020; time unit
+#: sqrt(m/ε) with m = 1 and ε = 1).  Deviations from their Table 1, measured on jammed bidisperse
+#: disks here (``python -m benchmarks.fire --sweep``): α_start = 0.1 (Bitzek et al. 2006's value; 0.25 took about
+#: 1.9× the FIRE steps summed over six N = 512 … 4096 jams at p = 1e-4 … 1e-6), dt0 = 0.05 with
+#: dt_max = 10·dt0 (dt0 = 0.1 made runs stall, 0.02 doubled the steps); the box-scale mass is
+#: box_mass·V, so the box mode's frequency does not depend on N.
 FIRE_DEFAULTS = dict(
     dt0=0.05, dt_max_factor=10.0, dt_min_factor=0.02, n_delay=20, f_inc=1.1, f_dec=0.5,
-    alpha_start=0.25, f_alpha=0.99, n_uphill_max=2000, dmax=0.1, skin=0.3, box_mass=1.0,
+    alpha_start=0.1, f_alpha=0.99, n_uphill_max=2000, dmax=0.1, skin=0.3, box_mass=1.0,
 )
 #: steps per kernel call: fixed, so that the result never depends on how it is reported
 CHUNK_STEPS = 2000

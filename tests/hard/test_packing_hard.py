@@ -66,16 +66,29 @@ def test_huge_initial_overlaps():
     assert 0.80 < p.phi < 0.87
 
 
-def test_monodisperse_crystallises_and_is_hyperstatic():
-    mono = packing.jam(packing.Scene(n=100, pressure=1e-4, seed=34, dispersity="monodisperse"))
-    bi = packing.jam(packing.Scene(n=100, pressure=1e-4, seed=34))
-    check_honest(mono, mono.ftol)
-    g_mono, l_mono = mono.psi6()
-    g_bi, l_bi = bi.psi6()
-    # equal disks order locally (hexagonal patches): local |psi6| well above the mixture's
-    assert l_mono > l_bi + 0.1, (l_mono, l_bi)
-    # a crystal has z = 6 > 4: more contacts than the isostatic count
-    assert mono.excess > bi.excess
+def test_monodisperse_orders_locally():
+    # quenched equal disks form hexagonal patches: local |psi6| clearly above the mixture's for
+    # every seed tried (measured: 0.70-0.80 against 0.56-0.60); whether one crystal grain spans
+    # the box (global psi6 > 0.5, hyperstatic by tens of contacts) depends on the seed
+    for seed in (34, 35):
+        mono = packing.jam(packing.Scene(n=100, pressure=1e-4, seed=seed,
+                                         dispersity="monodisperse"))
+        bi = packing.jam(packing.Scene(n=100, pressure=1e-4, seed=seed))
+        check_honest(mono, mono.ftol)
+        assert mono.psi6()[1] > bi.psi6()[1] + 0.1, (mono.psi6(), bi.psi6())
+
+
+def test_triangular_crystal_is_hyperstatic_by_n_plus_one():
+    # a compressed triangular lattice of equal disks: every disk has 6 contacts, N_c = 3N, so
+    # the excess over 2(N - 1) + 1 is exactly N + 1; global psi6 = 1
+    nx, ny, a = 8, 6, 0.999
+    x = np.array([((i + 0.5 * (j % 2)) * a, j * a * np.sqrt(3) / 2)
+                  for j in range(ny) for i in range(nx)])
+    p = packing.Packing.from_arrays(x + 0.1, np.full(nx * ny, 0.5),
+                                    (nx * a, ny * a * np.sqrt(3) / 2))
+    assert p.n_rattlers == 0 and p.n_contacts == 3 * p.n
+    assert p.excess == p.n + 1
+    np.testing.assert_allclose(p.psi6(), (1.0, 1.0), atol=1e-12)
 
 
 def test_step_cap_is_reported():
