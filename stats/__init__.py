@@ -2,7 +2,8 @@
 
 See DESIGN.md, "Grain state g and the Cartesian loads" and "H per layer".  Everything here takes
 plain arrays (one row per Z = 4 grain, or flat arrays of forces / angles); the contact-network
-level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds on it.
+level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds on it in
+:mod:`stats.network_stats` and :mod:`stats.layers` (drawing: :mod:`stats.plot`).
 
 >>> import numpy as np, stats
 >>> th = np.array([[0.0, np.pi / 2, np.pi, 3 * np.pi / 2]])
@@ -22,6 +23,13 @@ from stats.knn import (GrainCoordinates, GrainEntropy, HEstimate, Jackknife, KLE
                        LogDensity1D, Upsilon, grain_coordinates, grain_entropy, jackknife,
                        kl_entropy, layer_h, layer_h_jackknife, log_density_1d,
                        log_unit_ball_volume, mean_log_upsilon, state_entropy)
+from stats.layers import LayerEntropy, Layers, cut_load, default_gap_min, layer_entropy, layers
+from stats.network_stats import (ContactEnds, ContactPopulation, CorrelationAccumulator,
+                                 ForceAngleCorrelation,
+                                 NetworkGrains, P4Theta, ZDistribution, bulk_mask, contact_angles,
+                                 contact_ends, contact_populations, force_angle_correlation,
+                                 grain_states_from_network, network_fabric, network_grains,
+                                 p4theta, z_distribution)
 
 __all__ = [
     "AngleHistogram", "CONE_STATUS", "ConeBasis", "FabricTensor", "ForceDistribution",
@@ -33,4 +41,10 @@ __all__ = [
     "layer_h_jackknife", "log_density_1d", "log_unit_ball_volume", "mean_log_upsilon",
     "mixture_gap_range", "psi", "sorted_gaps", "stable_state", "state_entropy",
     "steric_min_gap",
+    # network level (stats.network_stats, stats.layers)
+    "ContactEnds", "ContactPopulation", "CorrelationAccumulator", "ForceAngleCorrelation", "LayerEntropy", "Layers",
+    "NetworkGrains", "P4Theta", "ZDistribution", "bulk_mask", "contact_angles", "contact_ends",
+    "contact_populations", "cut_load", "default_gap_min", "force_angle_correlation",
+    "grain_states_from_network", "layer_entropy", "layers", "network_fabric", "network_grains",
+    "p4theta", "z_distribution",
 ]
