@@ -127,3 +127,278 @@ def spaced_layers(x, spacing, period=None) -> np.ndarray:
     if period is not None and len(keep) > 1 and x[keep[0]] + period - x[keep[-1]] < spacing:
         keep.pop()
     return np.array(keep, dtype=np.int64)
+
+
+# ------------------------------------------------------------------------------------------------
+# the check on packings
+# ------------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class HCheck:
+    """The H-theorem check on an ensemble (DESIGN.md, "The H-theorem check").
+
+    Attributes
+    ----------
+    layers : stats.LayerEntropy
+        H_j of every layer with its jackknife error, pooled over the packings.
+    bulk : ConstancyTest
+        The test on the bulk layers (more than ``bulk_distance`` from every wall).
+    boundary_x, boundary_h, boundary_err : ndarray
+        The layers next to walls (empty for periodic packings), shown separately.
+    with_boundary : ConstancyTest or None
+        The same test on all layers, boundary included (walls only): the theorem concerns the
+        bulk, so this is expected to fail where boundary layers differ.
+    h_recursion, h_recursion_err : float
+        H of a recursion solution supplied by the caller (NaN if none): the theorem says the bulk
+        sits at the minimum of H for its fabric.  The isotropic solution has a flat fabric with
+        θ_min = π/3, unlike a packing's, so the two numbers are shown side by side, not equated.
+    """
+
+    layers: object
+    bulk: ConstancyTest
+    boundary_x: np.ndarray
+    boundary_h: np.ndarray
+    boundary_err: np.ndarray
+    with_boundary: ConstancyTest | None
+    h_recursion: float
+    h_recursion_err: float
+    n_packings: int
+    spacing: float
+    notes: tuple = ()
+
+    @property
+    def consistent_with_zero(self) -> bool:
+        return self.bulk.consistent_with_zero
+
+    def summary(self) -> dict:
+        b = self.bulk
+        out = dict(
+            slope=b.slope, slope_err=b.slope_err, slope_ci=list(b.slope_ci),
+            constancy_chi2=b.chi2, constancy_dof=b.dof, constancy_pvalue=b.pvalue,
+            consistent_with_zero=b.consistent_with_zero, alpha=b.alpha,
+            n_packings=self.n_packings, n_layers=int(b.x.size), spacing=self.spacing,
+            x=b.x.tolist(), H=b.h.tolist(), H_err=b.h_err.tolist(), H_mean=b.mean,
+            H_mean_err=b.mean_err, H_recursion=self.h_recursion,
+            H_recursion_err=self.h_recursion_err,
+            boundary=dict(x=self.boundary_x.tolist(), H=self.boundary_h.tolist(),
+                          H_err=self.boundary_err.tolist()),
+            notes=list(self.notes),
+        )
+        if self.with_boundary is not None:
+            w = self.with_boundary
+            out["with_boundary"] = dict(slope=w.slope, slope_ci=list(w.slope_ci),
+                                        constancy_pvalue=w.pvalue,
+                                        consistent_with_zero=w.consistent_with_zero)
+        return out
+
+
+def _first_and_rest(items):
+    """(first item as a Packing or network, iterator over all items) without consuming them."""
+    import itertools
+
+    from packing.ensemble import iter_packings
+
+    items = list(items) if not isinstance(items, (list, tuple)) else items
+    if len(items) == 0:
+        raise InputError("check_htheorem needs at least one packing, got none")
+    if all(isinstance(x, (str, bytes)) or hasattr(x, "__fspath__") for x in items):
+        stream = iter_packings(items)
+        first = next(stream)
+        return first, itertools.chain([first], stream)
+    return items[0], iter(items)
+
+
+def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
+                   recursion=None, alpha=ALPHA, **layer_options) -> HCheck:
+    """H_j across layers of an ensemble and the test of dH/dx = 0 in the bulk.
+
+    Parameters
+    ----------
+    packings : iterable
+        Packings (or files / folders of them, streamed), or anything
+        :func:`stats.layer_entropy` takes.  At least 2 for error bars.
+    axis : {"x", "y"}
+    n_layers : int, optional
+        Lines across the box; default one per ``spacing`` so that no grain is in two layers.
+    bulk : float
+        Bulk layers lie more than ``bulk`` small diameters from every wall (paper: 4).
+    spacing : float, optional
+        Smallest distance between tested layers; default the largest disk diameter.
+    recursion : entropy.RecursionResult, optional
+        Its H is reported beside the measured one.
+    alpha : float
+        Level of the slope and constancy tests.
+    **layer_options
+        Passed to :func:`stats.layer_entropy` (coords, gap_min, k, n_groups, …).
+    """
+    import stats
+
+    first, stream = _first_and_rest(packings)
+    radii = np.asarray(first.radii)
+    box = tuple(first.box)
+    L = float(box[0] if axis == "x" else box[1])
+    spacing = float(2.0 * radii.max()) if spacing is None else float(spacing)
+    if not spacing > 0:
+        raise InputError(f"spacing must be > 0, got {spacing!r}")
+    if n_layers is None:
+        n_layers = max(3, int(L // spacing))
+    periodic = getattr(first, "boundary", "periodic") == "periodic"
+    if not periodic:
+        stream = list(stream)  # two passes: bulk grains only, then every grain
+    le = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk, **layer_options)
+    notes = list(le.notes)
+    if le.n_groups < 2:
+        raise InputError(f"the H check needs error bars from at least 2 packings, got "
+                         f"{le.n_packings}")
+    x = le.x[le.layer]
+    inbulk = le.bulk[le.layer]
+    keep = np.flatnonzero(inbulk)
+    sub = spaced_layers(x[keep], spacing, period=L if periodic else None)
+    keep = keep[sub]
+    if keep.size < 3:
+        raise InputError(f"only {keep.size} bulk layers with enough Z = 4 grains: use more or "
+                         f"larger packings (see LayerEntropy.excluded)")
+    btest = constancy_test(x[keep], le.H[keep], le.H_err[keep], alpha=alpha)
+    wtest = None
+    bx = bh = be = np.zeros(0)
+    if not periodic:
+        # every grain, wall neighbours included; a line is a boundary layer when it lies
+        # within ``bulk`` of a wall
+        la = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=None,
+                                 **layer_options)
+        xa = la.x[la.layer]
+        edge = np.minimum(xa, L - xa) <= (bulk or 0.0)
+        bx, bh, be = xa[edge], la.H[edge], la.H_err[edge]
+        allk = spaced_layers(xa, spacing)
+        if allk.size >= 3:
+            wtest = constancy_test(xa[allk], la.H[allk], la.H_err[allk], alpha=alpha)
+    if recursion is not None:
+        hr, hre = float(recursion.h), float(recursion.h_err)
+    else:
+        hr, hre = math.nan, math.nan
+    return HCheck(layers=le, bulk=btest, boundary_x=bx, boundary_h=bh,
+                  boundary_err=be, with_boundary=wtest, h_recursion=hr,
+                  h_recursion_err=hre, n_packings=le.n_packings, spacing=spacing,
+                  notes=tuple(notes))
+
+
+# ------------------------------------------------------------------------------------------------
+# theory against packings
+# ------------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class PfComparison:
+    """P(f) of the recursion solution against the packings' Z = 4 grains (the paper's Fig.
+    z4compare), both in units of their mean force.
+
+    Attributes
+    ----------
+    edges, f : ndarray
+        The recursion's bins (units of ⟨f⟩) and their centres.
+    p_theory, p_theory_err : ndarray
+    p_packing, p_packing_err : ndarray
+        Histogram density of the packings' Z = 4 forces (each contact once per Z = 4 grain it
+        touches) and its Poisson error.
+    forces : ndarray
+        The pooled packing forces in units of their mean.
+    ks, ks_err : float
+        Kolmogorov–Smirnov distance sup |F_packing − F_theory| and its jackknife error over
+        packings (forces of one packing are correlated, so no iid p-value is given).
+    l1, l1_err : float
+        ∫ |P_packing − P_theory| df on the theory's bins and its jackknife error.
+    l1_noise : float
+        The L1 distance expected from the packing histogram's counting noise alone
+        (√(2/π) Σ σ_k h_k): l1 well above it is a real difference.
+    n_forces, n_grains, n_packings : int
+    """
+
+    edges: np.ndarray
+    f: np.ndarray
+    p_theory: np.ndarray
+    p_theory_err: np.ndarray
+    p_packing: np.ndarray
+    p_packing_err: np.ndarray
+    forces: np.ndarray
+    ks: float
+    ks_err: float
+    l1: float
+    l1_err: float
+    l1_noise: float
+    n_forces: int
+    n_grains: int
+    n_packings: int
+
+    def summary(self) -> dict:
+        return dict(ks=self.ks, ks_err=self.ks_err, l1=self.l1, l1_err=self.l1_err,
+                    l1_noise=self.l1_noise, n_forces=self.n_forces, n_grains=self.n_grains,
+                    n_packings=self.n_packings)
+
+
+def _distances(f_units, edges, p_th):
+    """(KS, L1) of a force sample (units of its mean) against a histogram density p_th."""
+    h = np.diff(edges)
+    counts, _ = np.histogram(f_units, bins=edges)
+    n = f_units.size
+    dens = counts / (n * h)
+    l1 = float(np.sum(np.abs(dens - p_th) * h))
+    cdf_th = np.concatenate([[0.0], np.cumsum(p_th * h)])
+    xs = np.sort(f_units)
+    inside = xs <= edges[-1]
+    th_at = np.interp(xs, edges, cdf_th)
+    emp_hi = np.arange(1, n + 1) / n
+    emp_lo = np.arange(0, n) / n
+    ks = float(max(np.max(np.abs(emp_hi - th_at)[inside], initial=0.0),
+                   np.max(np.abs(emp_lo - th_at)[inside], initial=0.0)))
+    return ks, l1, dens, counts
+
+
+def compare_pf(result, packings, *, bulk=4.0) -> PfComparison:
+    """Compare a recursion P(f) with the Z = 4 grains of packings (paper Fig. z4compare).
+
+    Parameters
+    ----------
+    result : entropy.RecursionResult
+    packings : iterable of Packing (or files / folders), ContactNetwork or ForceSolution
+        Forces are solved from geometry (:func:`forces.solve_forces`).
+    bulk : float
+        Only grains more than ``bulk`` small diameters from every wall (paper: 4).
+    """
+    import stats
+    from stats.layers import _network_and_forces
+
+    _, stream = _first_and_rest(packings)
+    per = []
+    n_grains = 0
+    for item in stream:
+        net, sol = _network_and_forces(item)
+        ng = stats.network_grains(net, sol, z=4, bulk=bulk if net.boundary == "walls" else None)
+        n_grains += ng.n
+        per.append(np.asarray(ng.states.forces, dtype=float).ravel())
+    per = [f for f in per if f.size]
+    if not per:
+        raise InputError("the packings have no Z = 4 grains with positive forces to compare")
+    edges = np.asarray(result.edges, dtype=float)
+    p_th = np.asarray(result.p, dtype=float)
+
+    def pooled(groups):
+        f = np.concatenate(groups)
+        return f / f.mean()
+
+    fu = pooled(per)
+    ks, l1, dens, counts = _distances(fu, edges, p_th)
+    h = np.diff(edges)
+    err = np.sqrt(counts) / (fu.size * h)
+    m = len(per)
+    if m >= 2:
+        reps = np.array([_distances(pooled(per[:k] + per[k + 1:]), edges, p_th)[:2]
+                         for k in range(m)])
+        jk = np.sqrt((m - 1) / m * np.sum((reps - reps.mean(axis=0)) ** 2, axis=0))
+        ks_err, l1_err = float(jk[0]), float(jk[1])
+    else:
+        ks_err = l1_err = math.nan
+    noise = float(math.sqrt(2.0 / math.pi) * np.sum(err * h))
+    return PfComparison(edges=edges, f=np.asarray(result.f, dtype=float), p_theory=p_th,
+                        p_theory_err=np.asarray(result.p_err, dtype=float), p_packing=dens,
+                        p_packing_err=err, forces=fu, ks=ks, ks_err=ks_err, l1=l1,
+                        l1_err=l1_err, l1_noise=noise, n_forces=int(fu.size),
+                        n_grains=int(n_grains), n_packings=m)

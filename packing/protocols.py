@@ -193,7 +193,7 @@ def default_stall(scene: Scene) -> int:
 
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
-        positions=None, box=None):
+        positions=None, box=None, diameters=None):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
 
     Parameters
@@ -218,6 +218,9 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     positions, box : array_like, optional
         Start from these *real* positions (n, 2) and box (L_x, L_y) instead of a random state
         (e.g. to re-jam a packing at another pressure).  Radii come from the scene's seed.
+    diameters : array_like, shape (n,), optional
+        Disk *diameters* to use instead of the scene's size distribution (e.g. a packing whose
+        two halves hold different mixtures).  The scene's dispersity is then only a label.
 
     Returns
     -------
@@ -237,6 +240,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     t0 = time.perf_counter()
     rng = np.random.default_rng(scene.seed)
     diam = scene.diameters(rng)
+    if diameters is not None:
+        diam = v.array("diameters", diameters, shape=(scene.n,), positive=True)
     rad = 0.5 * diam
     if positions is None:
         Lx, Ly = box_for(diam, scene.phi_init, scene.aspect)

@@ -62,3 +62,71 @@ def test_spaced_layers_share_no_grains():
 def test_bad_input(args, words):
     with pytest.raises(InputError, match=words):
         constancy_test(*args)
+
+
+# -- on packings ------------------------------------------------------------------------------
+
+import packing  # noqa: E402
+from entropy import check_htheorem, compare_pf, solve_recursion  # noqa: E402
+from packing.scene import box_for  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def periodic_ensemble():
+    return [packing.jam(packing.Scene(n=512, pressure=1e-4, seed=s)) for s in range(1, 7)]
+
+
+@pytest.fixture(scope="module")
+def two_halves():
+    """Periodic packings whose left half holds the 1:1.4 mixture and right half equal disks
+    (which order into hexagonal patches): a fabric, and so an H, that changes along x."""
+    out = []
+    n = 1024
+    for s in range(1, 7):
+        rng = np.random.default_rng(100 + s)
+        Lx, Ly = box_for(np.where(np.arange(n) < n // 2, 1.0, 1.4), 0.80, 2.0)
+        x = rng.random((n, 2)) * [Lx, Ly]
+        d = np.where(x[:, 0] < Lx / 2, np.where(rng.random(n) < 0.5, 1.0, 1.4), 1.0)
+        out.append(packing.jam(packing.Scene(n=n, pressure=1e-4, seed=s, aspect=2.0),
+                               positions=x, box=(Lx, Ly), diameters=d))
+    return out
+
+
+def test_bulk_of_periodic_packings_is_consistent_with_constant_h(periodic_ensemble):
+    assert all(p.converged for p in periodic_ensemble)
+    hc = check_htheorem(periodic_ensemble)
+    assert hc.bulk.dof + 1 >= 8                     # one layer per largest diameter
+    assert np.all(np.diff(hc.bulk.x) >= hc.spacing - 1e-9)
+    assert np.all(np.isfinite(hc.bulk.h)) and np.all(hc.bulk.h_err > 0)
+    assert hc.consistent_with_zero, hc.summary()
+
+
+def test_two_differently_prepared_halves_are_found(two_halves):
+    assert all(p.converged for p in two_halves)
+    hc = check_htheorem(two_halves)
+    s = hc.summary()
+    assert not hc.consistent_with_zero, s
+    assert not hc.bulk.constant  # the chi^2 test sees the step
+    # and the ordered (right) half has the larger H: its angles concentrate
+    x, h = hc.bulk.x, hc.bulk.h
+    L = two_halves[0].box.Lx
+    right = (x > 0.6 * L) & (x < 0.9 * L)
+    left = (x > 0.1 * L) & (x < 0.4 * L)
+    assert h[right].mean() > h[left].mean()
+
+
+def test_theory_against_packings(periodic_ensemble):
+    res = solve_recursion(samples=400_000, seed=3, max_iter=30)
+    cmp = compare_pf(res, periodic_ensemble)
+    # the packing histogram integrates to the fraction of forces inside the theory's range
+    h = np.diff(cmp.edges)
+    assert abs(np.sum(cmp.p_packing * h) - 1) < 1e-3
+    np.testing.assert_allclose(cmp.forces.mean(), 1.0, rtol=1e-12)
+    # the paper's claim, measured: the KS distance between theory and Z = 4 forces is a few
+    # percent (0.030 +- 0.003 for 6 x N = 1024 at p = 1e-5); well below the 0.1 that an
+    # exponential P(f) would give against the same data
+    assert cmp.ks < 0.06
+    exp_cdf = 1 - np.exp(-np.sort(cmp.forces))
+    emp = np.arange(1, cmp.n_forces + 1) / cmp.n_forces
+    assert np.max(np.abs(emp - exp_cdf)) > 2 * cmp.ks
+    assert np.isfinite(cmp.ks_err) and np.isfinite(cmp.l1_err)
