@@ -234,6 +234,10 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     import stats
 
     first, stream = _first_and_rest(packings)
+    if isinstance(first, tuple):  # (network, forces)
+        first = first[0]
+    if not hasattr(first, "radii") and hasattr(first, "network"):  # a ForceSolution
+        first = first.network
     radii = np.asarray(first.radii)
     box = tuple(first.box)
     L = float(box[0] if axis == "x" else box[1])

@@ -1,4 +1,10 @@
-"""``hgrain demo``: the main job on a built-in default, written to a report folder."""
+"""``hgrain demo``: the whole chain on a small default ensemble, into a report folder.
+
+Jam an ensemble (packing.ensemble), solve the forces of each from geometry (forces), pool P(f),
+the fabric and the layer loads (stats), solve the isotropic recursion and the recursion with
+the packings' own fabric, compare them with the packings' Z = 4 grains, and run the H-theorem
+check (entropy).  Writes figures and ``summary.json`` to the report folder.
+"""
 
 from __future__ import annotations
 
@@ -6,15 +12,19 @@ import json
 import os
 import time
 
+import numpy as np
+
 from hgrain.commands._common import log, save_figure
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="jam a small default packing and write a report folder")
+    p = sub.add_parser("demo", help="run the whole chain on a small default ensemble")
     p.add_argument("--out", default="hgrain-demo", help="report folder (default ./hgrain-demo)")
-    p.add_argument("--n", type=int, default=512, help="disks per packing (default 512)")
+    p.add_argument("--n", type=int, default=1024, help="disks per packing (default 1024)")
+    p.add_argument("--count", type=int, default=6, help="packings (default 6)")
     p.add_argument("--pressure", type=float, default=1e-5, help="target pressure (default 1e-5)")
-    p.add_argument("--seed", type=int, default=1, help="seed (default 1)")
+    p.add_argument("--samples", type=int, default=2_000_000,
+                   help="recursion samples per iteration (default 2e6)")
     p.set_defaults(func=run)
 
 
@@ -24,27 +34,113 @@ def run(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    import entropy
+    import forces
     import packing
+    import stats
+    from entropy.plot import plot_recursion
     from packing._atomic import atomic_path
+    from packing._validate import InputError
+    from stats import plot as splot
 
-    scene = packing.Scene(n=args.n, pressure=args.pressure, seed=args.seed)
-    os.makedirs(args.out, exist_ok=True)
+    if args.count < 2:
+        raise InputError(f"--count must be >= 2 (the H check needs error bars), got {args.count}")
+    if args.samples < 100_000:
+        raise InputError(f"--samples must be >= 100000, got {args.samples}")
+    scene = packing.Scene(n=args.n, pressure=args.pressure)
+    out = args.out
+    os.makedirs(out, exist_ok=True)
     t0 = time.perf_counter()
-    log(f"[1] jamming N={scene.n} bidisperse disks at p={scene.pressure:g} (seed {scene.seed})")
-    p = packing.jam(scene, progress=True)
-    p.save(os.path.join(args.out, "packing.npz"))
-    summary = {"packing": p.summary()}
-    log(f"    {p.status}: phi={p.phi:.5f} p={p.pressure:.3e} steps={p.steps} "
-        f"N_c={p.n_contacts} N'={p.n_backbone} rattlers={p.n_rattlers} excess={p.excess} "
-        f"({p.seconds:.1f} s)")
-    ax = p.plot(contacts=True)
-    save_figure(ax.figure, os.path.join(args.out, "packing.png"))
+    summary = {}
+
+    log(f"[1/5] jamming {args.count} packings of N={scene.n} at p={scene.pressure:g}")
+    ens = packing.ensemble(scene, range(1, args.count + 1), os.path.join(out, "packings"))
+    if not ens.ok:
+        log(f"      {len(ens.failed)} packings failed: " +
+            "; ".join(f"seed {f.seed}: {f.reason}" for f in ens.failed))
+    pks = list(packing.iter_packings(ens.files(), converged_only=True))
+    if len(pks) < 2:
+        raise InputError("fewer than 2 packings converged; nothing to analyse")
+    summary["packings"] = [p.summary() for p in pks]
+    p0 = pks[0]
+    log(f"      phi = {np.mean([p.phi for p in pks]):.5f}, excess = "
+        f"{[p.excess for p in pks]}, rattlers = {[p.n_rattlers for p in pks]}")
+
+    log("[2/5] contact forces from geometry")
+    sols = []
+    for p in pks:
+        net = forces.contact_network(p)
+        sols.append(forces.solve_forces(net))
+    summary["forces"] = [dict(status=s.status, null_dim=s.null_dim, residual=s.residual,
+                              condition=s.condition, n_tensile=s.n_tensile,
+                              rel_diff_contact_law=s.rel_diff_contact_law) for s in sols]
+    log(f"      status {[s.status for s in sols]}, max residual "
+        f"{max(s.residual for s in sols):.1e}, condition <= {max(s.condition for s in sols):.1e}")
+    from forces.plot import draw_force_chains
+
+    ax = draw_force_chains(sols[0].network, sols[0])
+    save_figure(ax.figure, os.path.join(out, "force_chains.png"))
     plt.close(ax.figure)
 
+    log("[3/5] statistics: P(f), fabric, layer loads")
+    allf = np.concatenate([s.backbone_forces / s.backbone_forces.mean() for s in sols])
+    z4 = np.concatenate([stats.contact_populations(s.network, s, population="z4").forces
+                         / s.backbone_forces.mean() for s in sols])
+    dists = [stats.force_distribution(allf, normalize="mean", bins=40, range=(0, 6)),
+             stats.force_distribution(z4, normalize="mean", bins=40, range=(0, 6))]
+    ly = stats.layers(sols[0].network, sols[0], axis="x", n=100)
+    summary["stats"] = dict(f2_ratio_all=dists[0].ratio, f2_ratio_z4=dists[1].ratio,
+                            layer_load_max_rel_dev=ly.max_rel_dev)
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
+    splot.force_distribution(dists, ax=axs[0], labels=["all backbone", "Z = 4 grains"])
+    splot.layer_loads(ly, ax=axs[1])
+    save_figure(fig, os.path.join(out, "statistics.png"))
+    plt.close(fig)
+    log(f"      <f^2>/<f>^2 = {dists[0].ratio:.3f} (all), {dists[1].ratio:.3f} (Z = 4); "
+        f"layer load max rel. deviation {ly.max_rel_dev:.1e}")
+
+    log("[4/5] recursion: isotropic and with the packings' own fabric")
+    iso = entropy.solve_recursion(samples=args.samples, seed=1, progress=True)
+    angles = np.concatenate([stats.network_grains(s.network, s, z=4).states.theta
+                             for s in sols])
+    own = entropy.solve_recursion(angles, samples=args.samples, seed=2, progress=True)
+    cmp_iso = entropy.compare_pf(iso, sols)
+    cmp_own = entropy.compare_pf(own, sols)
+    summary["recursion"] = dict(isotropic=iso.summary(), own_fabric=own.summary(),
+                                compare_isotropic=cmp_iso.summary(),
+                                compare_own_fabric=cmp_own.summary())
+    fig = plot_recursion(iso, compare=cmp_iso.forces,
+                         compare_label=f"{len(sols)} packings, Z = 4 grains")
+    ax = fig.axes[0]
+    ok = own.p > 0
+    ax.plot(own.f[ok], own.p[ok], color="C2", lw=1.2, label="theory, the packings' own fabric")
+    ax.legend(fontsize=8, frameon=False)
+    save_figure(fig, os.path.join(out, "pf_theory_vs_packings.png"))
+    plt.close(fig)
+    log(f"      KS(theory, packings) = {cmp_own.ks:.3f} +- {cmp_own.ks_err:.3f} (own fabric), "
+        f"{cmp_iso.ks:.3f} +- {cmp_iso.ks_err:.3f} (isotropic)")
+
+    log("[5/5] H theorem: H_j across layers")
+    hc = entropy.check_htheorem(sols, recursion=iso)
+    summary["htheorem"] = hc.summary()
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    splot.layer_entropy(hc.layers, ax=ax)
+    save_figure(fig, os.path.join(out, "h_layers.png"))
+    plt.close(fig)
+    b = hc.bulk
+    log(f"      dH/dx = {b.slope:+.2e} [{b.slope_ci[0]:+.2e}, {b.slope_ci[1]:+.2e}], "
+        f"constancy p = {b.pvalue:.2f}: consistent with 0: {b.consistent_with_zero}")
+
+    ax = p0.plot(contacts=True)
+    save_figure(ax.figure, os.path.join(out, "packing.png"))
+    plt.close(ax.figure)
     summary["seconds"] = time.perf_counter() - t0
-    with atomic_path(os.path.join(args.out, "summary.json")) as tmp:
+    from hgrain.commands._common import _plain
+
+    with atomic_path(os.path.join(out, "summary.json")) as tmp:
         with open(tmp, "w") as fh:
-            json.dump(summary, fh, indent=2, default=float)
-    print(f"hgrain demo: report written to {args.out}/ (packing.png, summary.json) "
-          f"in {summary['seconds']:.1f} s")
-    return 0 if p.converged else 1
+            json.dump(_plain(summary), fh, indent=2)
+    print(f"hgrain demo: {len(pks)} packings N={scene.n} p={scene.pressure:g}; forces "
+          f"{sols[0].status}; KS(theory, Z=4) = {cmp_own.ks:.3f}; dH/dx consistent with 0: "
+          f"{b.consistent_with_zero}; report in {out}/ ({summary['seconds']:.0f} s)")
+    return 0

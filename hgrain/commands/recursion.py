@@ -16,8 +16,9 @@ def register(subparsers):
                     "f(g)) to a fixed point; P(f) is reported in units of <f>.  Exit status 0 "
                     "when converged, 1 when not (the result is still written), 2 on bad input.")
     p.add_argument("--fabric", nargs="+", default=["isotropic"], metavar="isotropic|FILE",
-                   help="'isotropic' (default), or .npz files holding an 'angles' (n, 4) array "
-                        "of ccw contact angle sets (rows of several files are pooled)")
+                   help="'isotropic' (default), or hgrain packing files (their Z = 4 grains' "
+                        "angle sets) or .npz files holding an 'angles' (n, 4) array of ccw "
+                        "contact angle sets (rows of several files are pooled)")
     p.add_argument("--samples", type=int, default=4_000_000,
                    help="(angle set, load) samples per iteration (default 4e6)")
     p.add_argument("--max-iter", type=int, default=40, help="maximum iterations (default 40)")
@@ -48,15 +49,34 @@ def _load_fabric(items):
     for item in items:
         if item == "isotropic":
             raise InputError("--fabric: 'isotropic' cannot be combined with files")
-        try:
-            with np.load(item, allow_pickle=False) as z:
-                if "angles" not in z.files:
-                    raise InputError(f"--fabric {item!r} has no 'angles' array (packing files "
-                                     "need stats.grain_states; give angle sets for now)")
-                rows.append(np.asarray(z["angles"], dtype=float))
-        except (ValueError, EOFError) as exc:
-            raise InputError(f"--fabric {item!r} is not a readable .npz file: {exc}") from None
+        rows.append(_angles_of(item))
     return np.concatenate(rows) if len(rows) > 1 else rows[0]
+
+
+def _angles_of(path):
+    """(n, 4) ccw angle sets from an .npz holding ``angles``, or the Z = 4 grains of an hgrain
+    packing file (forces solved from geometry; bulk grains only with walls)."""
+    from packing._validate import InputError
+    from packing.io import FORMAT, read_npz
+
+    data = read_npz(path, "--fabric file")
+    if "angles" in data:
+        a = np.asarray(data["angles"], dtype=float)
+        if a.ndim != 2 or a.shape[1] != 4:
+            raise InputError(f"--fabric {path!r}: 'angles' must have shape (n, 4), got {a.shape}")
+        return a
+    if "format" in data and str(data["format"]) == FORMAT:
+        import forces
+        import stats
+        from packing import Packing
+
+        pk = Packing.load(path)
+        net = forces.contact_network(pk)
+        sol = forces.solve_forces(net)
+        ng = stats.network_grains(net, sol, z=4, bulk=4.0 if pk.boundary == "walls" else None)
+        return np.asarray(ng.states.theta, dtype=float)
+    raise InputError(f"--fabric {path!r} is neither an hgrain packing nor an .npz with an "
+                     f"'angles' (n, 4) array")
 
 
 def run(args) -> int:
