@@ -16,40 +16,12 @@ points at hgrain, one close to a low control ratio at the machine (other work on
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
-import platform
 import shutil
 import tempfile
 import time
 
-
-def _cpu_model():
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _header():
-    import numba
-    import numpy
-
-    from packing.ensemble import _usable_cores, _versions
-
-    lines = [
-        "hgrain ensemble benchmark",
-        f"date      {datetime.datetime.now().isoformat(timespec='seconds')}",
-        f"machine   {platform.node()} | {_cpu_model()} | {os.cpu_count()} CPUs "
-        f"({_usable_cores()} usable) | load {os.getloadavg()[0]:.2f}",
-        f"versions  python {platform.python_version()}, numpy {numpy.__version__}, "
-        f"numba {numba.__version__}, hgrain {_versions()['hgrain']}",
-    ]
-    return "\n".join(lines)
+from benchmarks._report import header
 
 
 def _start(workers):
@@ -126,7 +98,7 @@ def main(argv=None):
     counts = [int(w) for w in args.workers.split(",")]
     scene = packing.Scene(n=n, pressure=args.pressure)
 
-    print(_header())
+    print(header("hgrain ensemble throughput benchmark"))
     print(f"ensemble  {count} packings, N={n}, p={args.pressure:g}, {scene.dispersity}, "
           f"{scene.boundary}, seeds 0..{count - 1}")
     print()

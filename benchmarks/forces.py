@@ -17,32 +17,14 @@ it.
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
-import platform
 import sys
 import tempfile
 import time
 
 import numpy as np
 
-
-def header() -> str:
-    import numba
-    import scipy
-
-    import hgrain
-
-    cpus = os.cpu_count()
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:
-        pass
-    return (f"# machine: {platform.node()} ({platform.machine()}, {platform.processor() or '?'}, "
-            f"{cpus} usable cores), {platform.system()} {platform.release()}\n"
-            f"# date: {datetime.datetime.now().isoformat(timespec='seconds')}\n"
-            f"# versions: python {platform.python_version()}, numpy {np.__version__}, "
-            f"scipy {scipy.__version__}, numba {numba.__version__}, hgrain {hgrain.__version__}")
+from benchmarks._report import header
 
 
 def cached_packing(cache, n, p, seed, log):
@@ -210,7 +192,7 @@ def main(argv=None):
     def log(*a):
         print(*a, file=sys.stderr, flush=True)
 
-    print(header())
+    print(header("hgrain forces benchmark: network + solve vs N"))
     if not args.no_scaling:
         scaling(args, log)
     if args.agreement:

@@ -14,46 +14,12 @@ threads of a step; default 2, the goal's "2 cores").  Prints one plain-text repo
 from __future__ import annotations
 
 import argparse
-import datetime
 import math
-import os
-import platform
 import time
 
 import numpy as np
 
-
-def _cpu_model():
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _header(threads):
-    import numba
-    import scipy
-
-    import hgrain
-
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = os.cpu_count()
-    lines = [
-        "hgrain recursion benchmark",
-        f"date      {datetime.datetime.now().isoformat(timespec='seconds')}",
-        f"machine   {platform.node()} | {_cpu_model()} | {os.cpu_count()} CPUs "
-        f"({usable} usable) | load {os.getloadavg()[0]:.2f}",
-        f"versions  python {platform.python_version()}, numpy {np.__version__}, "
-        f"scipy {scipy.__version__}, numba {numba.__version__}, hgrain {hgrain.__version__}",
-        f"threads   {threads} per step",
-    ]
-    return "\n".join(lines)
+from benchmarks._report import header
 
 
 def _l1_noise(step_or_result):
@@ -74,7 +40,7 @@ def main(argv=None):
                          "1e7 with --quick)")
     args = ap.parse_args(argv)
     R.THREADS = args.threads
-    print(_header(args.threads), flush=True)
+    print(header("hgrain recursion benchmark", threads=f"{args.threads} per step"), flush=True)
 
     # warm-up: compile (or load the cache) outside the timings
     p_exp = np.exp(-(np.arange(600) + 0.5) * 0.025)
