@@ -26,7 +26,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="hgrain", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="hgrain", description="hgrain: jammed disk packings, contact forces from "
+                     "geometry, and a layer-by-layer test of the granular H theorem.")
     parser.add_argument("--version", action="version", version=f"hgrain {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
