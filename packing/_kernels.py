@@ -279,8 +279,12 @@ def gravity_forces(s, L, rad, g, F, out):
 
 
 @njit
-def all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, out):
-    """Zero F and ``out``; evaluate every force term the scene has."""
+def all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, vel, out):
+    """Zero F and ``out``; evaluate every force term the scene has.
+
+    Also returns the particle sums FIRE needs next, in the same pass as max|F_i|:
+    (Σ F_i·v_i, Σ |v_i|², Σ |F_i|²) for the velocities ``vel``.
+    """
     F[:, :] = 0.0
     out[:] = 0.0
     pair_forces(s, L, rad, nl, count, alpha, F, out)
@@ -289,10 +293,20 @@ def all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, out):
     if use_gravity:
         gravity_forces(s, L, rad, g, F, out)
     fmax2 = 0.0
+    P = 0.0
+    v2 = 0.0
+    f2 = 0.0
     for i in range(F.shape[0]):
-        a = F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1]
+        fx = F[i, 0]
+        fy = F[i, 1]
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        a = fx * fx + fy * fy
         if a > fmax2 or a != a:
             fmax2 = a
+        f2 += a
+        P += fx * vx + fy * vy
+        v2 += vx * vx + vy * vy
     out[O_FMAX] = math.sqrt(fmax2)
     if out[O_NC] > 0:
         out[O_FBAR] = out[O_FBAR] / out[O_NC]
@@ -300,6 +314,7 @@ def all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, out):
     out[O_PX] = out[O_WXX] / V
     out[O_PY] = (out[O_WYY] + out[O_GY]) / V
     out[O_P] = 0.5 * (out[O_PX] + out[O_PY])
+    return P, v2, f2
 
 
 @njit
@@ -361,16 +376,11 @@ def _wrap_and_rebuild(s, L, rad, periodic, skin, nl, s_ref, L_ref, istate):
 
 
 @njit
-def _list_valid(s, L, s_ref, L_ref, sigmax, skin):
+def _list_valid(L, L_ref, D, sigmax, skin):
+    """Is the neighbour list still complete?  D bounds every disk's displacement since the
+    build, λ the shrinking of the box: an unlisted pair was at least σ + skin apart, so it can
+    now be no closer than λ(σ + skin) − 2D."""
     lam = min(L[0] / L_ref[0], L[1] / L_ref[1])
-    d2max = 0.0
-    for i in range(s.shape[0]):
-        dx = (s[i, 0] - s_ref[i, 0]) * L[0]
-        dy = (s[i, 1] - s_ref[i, 1]) * L[1]
-        d2 = dx * dx + dy * dy
-        if d2 > d2max:
-            d2max = d2
-    D = math.sqrt(d2max)
     return (lam * (sigmax + skin) - sigmax - 2.0 * D >= 0.0) and (lam * skin - 2.0 * D >= 0.0)
 
 
@@ -409,9 +419,13 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
     count = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, s_ref, L_ref, istate)
     if count < 0:
         return NL_OVERFLOW
-    all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha_law, g, F, out)
+    Pp, v2p, f2p = all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha_law, g, F, vel,
+                              out)
     _box_forces(out, L, mode, pt, Fb)
 
+    # Each step makes three passes over the disks besides the force loop: (1) max|F|, F·v,
+    # |v|², |F|² (inside all_forces), (2) velocity update and FIRE mixing, (3) displacement cap,
+    # position update and the neighbour-list displacement bound.
     for _ in range(ipar[IP_CHUNK]):
         r = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
         out[O_RATIO] = r
@@ -444,10 +458,7 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         M = fpar[FP_MASS] * V
         dt = fstate[FS_DT]
         a = fstate[FS_ALPHA]
-        P = 0.0
-        for i in range(n):
-            P += F[i, 0] * vel[i, 0] + F[i, 1] * vel[i, 1]
-        P += Fb[0] * vb[0] + Fb[1] * vb[1]
+        P = Pp + Fb[0] * vb[0] + Fb[1] * vb[1]
         if P > 0.0:
             istate[IS_NPOS] += 1
             istate[IS_NNEG] = 0
@@ -478,50 +489,41 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
                 L[1] *= math.exp(-0.5 * dt * vb[1])
             vb[0] = 0.0
             vb[1] = 0.0
-        # semi-implicit Euler: velocities first, then FIRE mixing, then positions
-        v2 = 0.0
-        f2 = 0.0
-        for i in range(n):
-            vel[i, 0] += dt * F[i, 0]
-            vel[i, 1] += dt * F[i, 1]
-            v2 += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
-            f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1]
+            Pp = 0.0
+            v2p = 0.0
+        # semi-implicit Euler: v <- v + dt F, then FIRE mixing v <- (1 - a) v + a |v| F/|F|.
+        # |v + dt F|² = |v|² + 2 dt F·v + dt² |F|² from the sums of the force pass.
+        v2 = v2p + 2.0 * dt * Pp + dt * dt * f2p
+        if v2 < 0.0:
+            v2 = 0.0
+        f2 = f2p
         for k in range(2):
             vb[k] += dt * Fb[k] / M
             v2 += M * vb[k] * vb[k]
             f2 += Fb[k] * Fb[k] / M
-        if f2 > 0.0:
-            c = a * math.sqrt(v2 / f2)
-            vmax2 = 0.0
-            for i in range(n):
-                vel[i, 0] = (1.0 - a) * vel[i, 0] + c * F[i, 0]
-                vel[i, 1] = (1.0 - a) * vel[i, 1] + c * F[i, 1]
-                q = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
-                if q > vmax2:
-                    vmax2 = q
-            for k in range(2):
-                vb[k] = (1.0 - a) * vb[k] + c * Fb[k] / M
-        else:
-            vmax2 = 0.0
-            for i in range(n):
-                q = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
-                if q > vmax2:
-                    vmax2 = q
+        c = a * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
+        keep = (1.0 - a) if f2 > 0.0 else 1.0
+        vmax2 = 0.0
+        for i in range(n):
+            vx = keep * (vel[i, 0] + dt * F[i, 0]) + c * F[i, 0]
+            vy = keep * (vel[i, 1] + dt * F[i, 1]) + c * F[i, 1]
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            q = vx * vx + vy * vy
+            if q > vmax2:
+                vmax2 = q
+        for k in range(2):
+            vb[k] = keep * vb[k] + c * Fb[k] / M
         # cap the largest displacement of a disk or a box edge at dmax per step
         vlim = math.sqrt(vmax2)
         edge = max(abs(vb[0]), abs(vb[1])) * max(L[0], L[1])
         if edge > vlim:
             vlim = edge
+        cap = 1.0
         if vlim * dt > dmax:
-            c = dmax / (vlim * dt)
-            for i in range(n):
-                vel[i, 0] *= c
-                vel[i, 1] *= c
-            vb[0] *= c
-            vb[1] *= c
-        for i in range(n):
-            s[i, 0] += dt * vel[i, 0] / L[0]
-            s[i, 1] += dt * vel[i, 1] / L[1]
+            cap = dmax / (vlim * dt)
+            vb[0] *= cap
+            vb[1] *= cap
         if mode == 1:
             e = math.exp(dt * vb[0])
             L[0] *= e
@@ -529,15 +531,29 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         elif mode == 2:
             L[0] *= math.exp(dt * vb[0])
             L[1] *= math.exp(dt * vb[1])
+        d2max = 0.0
+        for i in range(n):
+            vx = vel[i, 0] * cap
+            vy = vel[i, 1] * cap
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            s[i, 0] += dt * vx / L[0]
+            s[i, 1] += dt * vy / L[1]
+            dx = (s[i, 0] - s_ref[i, 0]) * L[0]
+            dy = (s[i, 1] - s_ref[i, 1]) * L[1]
+            d2 = dx * dx + dy * dy
+            if d2 > d2max:
+                d2max = d2
         fstate[FS_DT] = dt
         fstate[FS_ALPHA] = a
         istate[IS_STEP] = step + 1
 
-        if not _list_valid(s, L, s_ref, L_ref, sigmax, skin):
+        if not _list_valid(L, L_ref, math.sqrt(d2max), sigmax, skin):
             count = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, s_ref, L_ref, istate)
             if count < 0:
                 return NL_OVERFLOW
-        all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha_law, g, F, out)
+        Pp, v2p, f2p = all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha_law, g, F,
+                                  vel, out)
         _box_forces(out, L, mode, pt, Fb)
     out[O_RATIO] = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
     return CHUNK_DONE
@@ -554,7 +570,7 @@ def evaluate(s, L, rad, periodic, use_gravity, alpha, g, skin, F, out):
         if count >= 0:
             break
         cap = -count + 64
-    all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, out)
+    all_forces(s, L, rad, nl, count, periodic, use_gravity, alpha, g, F, np.zeros_like(F), out)
     return nl[:count].copy()
 
 

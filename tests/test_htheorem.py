@@ -82,7 +82,9 @@ def two_halves():
     (which order into hexagonal patches): a fabric, and so an H, that changes along x."""
     out = []
     n = 1024
-    for s in range(1, 7):
+    # ten packings: the ordered half has few Z = 4 grains per layer, and with six packings its
+    # jackknife errors (0.4-0.6 nats) left the step at the edge of detection (chi^2 p ~ 0.08)
+    for s in range(1, 11):
         rng = np.random.default_rng(100 + s)
         Lx, Ly = box_for(np.where(np.arange(n) < n // 2, 1.0, 1.4), 0.80, 2.0)
         x = rng.random((n, 2)) * [Lx, Ly]
