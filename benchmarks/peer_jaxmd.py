@@ -39,7 +39,7 @@ import numpy as np
 import packing
 from benchmarks._report import header, table
 from packing import _kernels as K
-from packing.protocols import FIRE_DEFAULTS, _spatial_order
+from packing.protocols import FIRE_DEFAULTS, _spatial_order, fire_parameters
 from packing.scene import box_for
 
 P_T = 1e-4
@@ -98,32 +98,11 @@ class _HgrainSteps:
         n = s.shape[0]
         self.s0, self.L0, self.rad = s.copy(), L.copy(), rad
         fire = FIRE_DEFAULTS
-        self.ipar = np.zeros(K.N_IPAR, dtype=np.int64)
-        self.ipar[K.IP_PERIODIC] = 1
-        self.ipar[K.IP_SCALE_MODE] = 0             # fixed box, like jax-md's fire_descent
-        self.ipar[K.IP_NDELAY] = fire["n_delay"]
-        self.ipar[K.IP_MAX_STEPS] = 10 ** 12
-        self.ipar[K.IP_STALL] = 10 ** 12             # never stops as stagnated
-        self.ipar[K.IP_NPNEG_MAX] = 10 ** 12
-        self.ipar[K.IP_CHUNK] = steps
-        fpar = np.zeros(K.N_FPAR)
-        fpar[K.FP_PT] = P_T
-        fpar[K.FP_ALPHA_LAW] = 2.0
-        fpar[K.FP_FTOL] = 1e-300                     # never converges: always `steps` steps
-        fpar[K.FP_PTOL] = PTOL
-        dt0 = fire["dt0"]
-        fpar[K.FP_DT0] = dt0
-        fpar[K.FP_DTMAX] = dt0 * fire["dt_max_factor"]
-        fpar[K.FP_DTMIN] = dt0 * fire["dt_min_factor"]
-        fpar[K.FP_FINC] = fire["f_inc"]
-        fpar[K.FP_FDEC] = fire["f_dec"]
-        fpar[K.FP_ASTART] = fire["alpha_start"]
-        fpar[K.FP_FALPHA] = fire["f_alpha"]
-        fpar[K.FP_DMAX] = fire["dmax"]
-        fpar[K.FP_SKIN] = fire["skin"]
-        fpar[K.FP_MASS] = fire["box_mass"]
-        fpar[K.FP_UNJAM] = 0.0
-        self.fpar = fpar
+        # fixed box like jax-md's fire_descent; never converges or stalls: always `steps` steps
+        self.ipar, self.fpar = fire_parameters(
+            periodic=True, scale_mode=0, law_exponent=2.0, gravity=0.0, pressure=P_T,
+            ftol=1e-300, ptol=PTOL, max_steps=10 ** 12, stall=10 ** 12, fire=fire, chunk=steps,
+            n_uphill_max=10 ** 12, unjam_energy=0.0)
         self.nl = np.empty((12 * n + 64, 4), dtype=np.int64)
         self.steps = steps
 

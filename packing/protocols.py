@@ -83,29 +83,23 @@ def double_precision_floor(L, mean_force) -> float:
     return 4.0 * np.finfo(float).eps * float(max(L)) / float(mean_force)
 
 
-def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
-          fire, progress_cb=None):
-    n = s.shape[0]
-    # Work in a spatially sorted order (cells of about one large diameter, rows within a
-    # column of cells by y): neighbours sit close in memory, which makes the force loop
-    # cache-friendly at large N.  The order is a pure function of the input, so runs stay
-    # bitwise reproducible; results are put back in the caller's order at the end.
-    order = _spatial_order(s, L, float(2.0 * rad.max()))
-    s = np.ascontiguousarray(s[order])
-    rad = np.ascontiguousarray(rad[order])
+def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ftol, ptol,
+                    max_steps, stall, fire, chunk=CHUNK_STEPS, n_uphill_max=None,
+                    unjam_energy=UNJAM_ENERGY):
+    """The (ipar, fpar) arrays of :func:`packing._kernels.fire_run` for these settings."""
     ipar = np.zeros(K.N_IPAR, dtype=np.int64)
     ipar[K.IP_PERIODIC] = 1 if periodic else 0
     ipar[K.IP_SCALE_MODE] = scale_mode
     ipar[K.IP_NDELAY] = fire["n_delay"]
     ipar[K.IP_MAX_STEPS] = max_steps
     ipar[K.IP_STALL] = stall
-    ipar[K.IP_NPNEG_MAX] = fire["n_uphill_max"]
-    ipar[K.IP_CHUNK] = CHUNK_STEPS
-    ipar[K.IP_GRAVITY] = 1 if scene.gravity > 0 else 0
+    ipar[K.IP_NPNEG_MAX] = fire["n_uphill_max"] if n_uphill_max is None else n_uphill_max
+    ipar[K.IP_CHUNK] = chunk
+    ipar[K.IP_GRAVITY] = 1 if gravity > 0 else 0
     fpar = np.zeros(K.N_FPAR)
     fpar[K.FP_PT] = pressure
-    fpar[K.FP_ALPHA_LAW] = scene.law_exponent
-    fpar[K.FP_G] = scene.gravity
+    fpar[K.FP_ALPHA_LAW] = law_exponent
+    fpar[K.FP_G] = gravity
     fpar[K.FP_FTOL] = ftol
     fpar[K.FP_PTOL] = ptol
     dt0 = fire["dt0"]
@@ -119,7 +113,25 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     fpar[K.FP_DMAX] = fire["dmax"]
     fpar[K.FP_SKIN] = fire["skin"]
     fpar[K.FP_MASS] = fire["box_mass"]
-    fpar[K.FP_UNJAM] = UNJAM_ENERGY
+    fpar[K.FP_UNJAM] = unjam_energy
+    return ipar, fpar
+
+
+def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
+          fire, progress_cb=None):
+    n = s.shape[0]
+    # Work in a spatially sorted order (cells of about one large diameter, rows within a
+    # column of cells by y): neighbours sit close in memory, which makes the force loop
+    # cache-friendly at large N.  The order is a pure function of the input, so runs stay
+    # bitwise reproducible; results are put back in the caller's order at the end.
+    order = _spatial_order(s, L, float(2.0 * rad.max()))
+    s = np.ascontiguousarray(s[order])
+    rad = np.ascontiguousarray(rad[order])
+    ipar, fpar = fire_parameters(periodic=periodic, scale_mode=scale_mode,
+                                 law_exponent=scene.law_exponent, gravity=scene.gravity,
+                                 pressure=pressure, ftol=ftol, ptol=ptol, max_steps=max_steps,
+                                 stall=stall, fire=fire)
+    dt0 = fire["dt0"]
     istate = np.zeros(K.N_ISTATE, dtype=np.int64)
     fstate = np.array([dt0, fire["alpha_start"], np.inf, np.inf])
     out = np.zeros(K.N_OUT)
