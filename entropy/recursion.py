@@ -406,6 +406,10 @@ class RecursionStep:
     bad_samples: int
 
 
+RESULT_FORMAT = "hgrain-recursion"
+RESULT_VERSION = 1
+
+
 @dataclass(frozen=True, eq=False)
 class RecursionResult:
     """Fixed point of the recursion, Eqs. (conneqn) and (colleq), with its diagnostics.
@@ -508,31 +512,65 @@ class RecursionResult:
         }
 
     def save(self, path) -> None:
-        """Write the result as .npz atomically (see :func:`packing._atomic.atomic_path`)."""
-        from packing._atomic import atomic_path
+        """Write the result as a versioned .npz, deterministically and atomically
+        (:func:`packing.io.write_npz`)."""
+        from packing.io import write_npz
 
-        data = {}
+        data = {"format": np.array(RESULT_FORMAT),
+                "version": np.array(RESULT_VERSION, dtype=np.int64)}
         for fld in dataclasses.fields(self):
             v = getattr(self, fld.name)
             if fld.name == "warnings":
                 v = np.array(list(v), dtype=str)
             data[fld.name] = np.asarray(v)
-        with atomic_path(path, suffix=".npz") as tmp:
-            np.savez(tmp, **data)
+        write_npz(path, data)
 
     @classmethod
     def load(cls, path) -> "RecursionResult":
-        with np.load(path, allow_pickle=False) as z:
-            kw = {}
+        """Read a file written by :meth:`save`; a bad file raises one-line InputError."""
+        from packing.io import read_npz
+
+        z = read_npz(path, "recursion result")
+        if "format" not in z or str(z["format"]) != RESULT_FORMAT:
+            raise V.InputError(f"{path!r} is not an hgrain recursion result (no "
+                               f"'{RESULT_FORMAT}' format tag)")
+        ver = z.get("version")
+        if ver is None or ver.shape != () or ver.dtype.kind not in "iu" or int(ver) < 1:
+            raise V.InputError(f"{path!r} has no valid format version (an integer >= 1)")
+        if int(ver) > RESULT_VERSION:
+            raise V.InputError(f"{path!r} was written by a newer hgrain (format version "
+                               f"{int(ver)}; this one reads <= {RESULT_VERSION}): upgrade hgrain")
+        kw = {}
+        try:
             for fld in dataclasses.fields(cls):
+                if fld.name not in z:
+                    raise V.InputError(f"{path!r} is missing the array {fld.name!r}")
                 v = z[fld.name]
                 if fld.name == "warnings":
                     v = tuple(str(x) for x in v)
                 elif fld.name == "beta":
                     v = tuple(float(x) for x in v)
                 elif v.ndim == 0:
+                    want = {"float": "fiu", "int": "iu", "bool": "b", "str": "U"}.get(fld.type)
+                    if want is not None and v.dtype.kind not in want:
+                        raise V.InputError(f"{fld.name} in {path!r} must be a {fld.type}, got "
+                                           f"{v.item()!r}")
                     v = v.item()
+                elif v.dtype.kind not in "fiub":
+                    raise V.InputError(f"{fld.name} in {path!r} must be numeric, got dtype "
+                                       f"{v.dtype}")
                 kw[fld.name] = v
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, V.InputError):
+                raise
+            raise V.InputError(f"{path!r} holds a corrupt recursion result ({exc})") from None
+        for name in ("edges", "f", "p", "p_err"):
+            arr = np.asarray(kw[name])
+            if arr.ndim != 1 or not np.all(np.isfinite(arr)):
+                raise V.InputError(f"{name} in {path!r} must be a finite 1-D array")
+        if kw["edges"].size != kw["p"].size + 1 or kw["f"].size != kw["p"].size:
+            raise V.InputError(f"{path!r} holds inconsistent bins (edges {kw['edges'].size}, "
+                               f"p {kw['p'].size})")
         return cls(**kw)
 
 

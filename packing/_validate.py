@@ -63,10 +63,14 @@ def array(name, value, *, shape, dtype=np.float64, finite=True, positive=False):
 
     ``shape`` is a tuple whose entries are ints or ``None`` (any length).
     """
+    if np.iscomplexobj(value):
+        raise InputError(f"{name} must be real numbers, got a complex array")
     try:
-        arr = np.array(value, dtype=dtype, copy=True)
+        with np.errstate(all="ignore"):
+            arr = np.array(value, dtype=dtype, copy=True)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a numeric array, got {type(value).__name__}: {exc}") from None
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{name} must be a numeric array, got {type(value).__name__}: {msg}") from None
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
         raise InputError(f"{name} must have shape {want}, got {arr.shape}")

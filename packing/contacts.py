@@ -106,6 +106,8 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0) ->
     """
     x = v.array("positions", positions, shape=(None, 2))
     n = x.shape[0]
+    if n < 1:
+        raise v.InputError("positions must hold at least 1 disk, got 0")
     r = v.array("radii", radii, shape=(n,), positive=True)
     L = v.array("box", box, shape=(2,), positive=True)
     v.choice("boundary", boundary, ("periodic", "walls"))

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -53,12 +54,26 @@ def read_npz(path, what="file") -> dict:
     path = os.fspath(path)
     if not os.path.exists(path):
         raise v.InputError(f"{what} {path!r} does not exist")
+    if os.path.isdir(path):
+        raise v.InputError(f"{what} {path!r} is a folder, not an .npz file")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            return {k: np.array(data[k]) for k in data.files}
+        data = np.load(path, allow_pickle=False)
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise v.InputError(f"{what} {path!r} is not a readable .npz ({msg})") from None
+        raise v.InputError(f"{what} {path!r} is not a readable .npz ({_first_line(exc)})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array or a pickle refused
+        raise v.InputError(f"{what} {path!r} is not an .npz archive (a single array)")
+    try:
+        with data:
+            return {k: np.array(data[k]) for k in data.files}
+    except (zipfile.BadZipFile, zlib.error, NotImplementedError, EOFError, OSError, ValueError,
+            KeyError, TypeError) as exc:
+        # corrupt deflate data (zlib.error), an unknown compression method
+        # (NotImplementedError), CRC mismatches (BadZipFile), truncated members (EOFError)
+        raise v.InputError(f"{what} {path!r} is not a readable .npz ({_first_line(exc)})") from None
+
+
+def _first_line(exc) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
 def save_packing(p, path) -> None:
@@ -80,16 +95,20 @@ def load_packing(path):
     data = read_npz(path, "packing file")
     if "format" not in data or str(data["format"]) != FORMAT:
         raise v.InputError(f"{path!r} is not an hgrain packing file (no '{FORMAT}' format tag)")
-    try:
-        version = int(data["version"])
-    except (KeyError, TypeError, ValueError):
-        raise v.InputError(f"{path!r} has no valid format version") from None
+    ver = data.get("version")
+    if ver is None or ver.shape != () or ver.dtype.kind not in "iu" or int(ver) < 1:
+        raise v.InputError(f"{path!r} has no valid format version (an integer >= 1)")
+    version = int(ver)
     if version > VERSION:
         raise v.InputError(f"{path!r} was written by a newer hgrain (format version {version}; "
                            f"this one reads <= {VERSION}): upgrade hgrain")
     for key in ("positions", "radii", "box", "meta"):
         if key not in data:
             raise v.InputError(f"{path!r} is missing the array {key!r}")
+    for key in ("positions", "radii", "box"):
+        if data[key].dtype.kind not in "fiu":
+            raise v.InputError(f"{key} in {path!r} must be real numbers, got dtype "
+                               f"{data[key].dtype}")
     try:
         meta = json.loads(str(data["meta"]))
     except json.JSONDecodeError:
@@ -98,30 +117,61 @@ def load_packing(path):
         raise v.InputError(f"{path!r} has a corrupt metadata record")
     x = v.array(f"positions in {path!r}", data["positions"], shape=(None, 2))
     n = x.shape[0]
+    if n < 2:
+        raise v.InputError(f"positions in {path!r} must hold at least 2 disks, got {n}")
     r = v.array(f"radii in {path!r}", data["radii"], shape=(n,), positive=True)
     L = v.array(f"box in {path!r}", data["box"], shape=(2,), positive=True)
     boundary = meta.get("boundary")
     v.choice(f"boundary in {path!r}", boundary, ("periodic", "walls"))
+    if boundary == "walls":
+        bad = np.flatnonzero(~((x >= 0) & (x <= L)).all(axis=1))
+        if bad.size:
+            raise v.InputError(f"positions in {path!r} must lie inside the walls, got "
+                               f"{tuple(x[bad[0]])} at index {bad[0]}")
     law = meta.get("contact_law", "harmonic")
     v.choice(f"contact_law in {path!r}", law, ("harmonic", "hertz"))
     scene = None
     if meta.get("scene") is not None:
-        scene = Scene.from_json(json.dumps(meta["scene"]))
+        try:
+            scene = Scene.from_json(json.dumps(meta["scene"]))
+        except (v.InputError, TypeError) as exc:
+            raise v.InputError(f"scene record in {path!r}: {_first_line(exc)}") from None
+        if scene.n != n or scene.boundary != boundary:
+            raise v.InputError(f"{path!r} is inconsistent: its scene has n={scene.n}, "
+                               f"boundary={scene.boundary!r} but the file holds {n} disks, "
+                               f"boundary={boundary!r}")
 
-    def num(key, default=math.nan):
+    def num(key, default=math.nan, kind=float):
         val = meta.get(key, default)
-        return default if val is None else val
+        if val is None:
+            return default
+        if isinstance(val, bool) or not isinstance(val, (int, float)):
+            raise v.InputError(f"{key} in {path!r} must be a number, got {val!r}")
+        if kind is int and float(val) != int(val):
+            raise v.InputError(f"{key} in {path!r} must be an integer, got {val!r}")
+        return kind(val)
 
+    converged = meta.get("converged", False)
+    if not isinstance(converged, bool):
+        raise v.InputError(f"converged in {path!r} must be true or false, got {converged!r}")
     wl = meta.get("wall_loads")
+    if wl is not None:
+        wl = v.array(f"wall_loads in {path!r}", _numbers(wl, "wall_loads", path), shape=(4,))
     return Packing(
         positions=_frozen(x), radii=_frozen(r), box=Box(float(L[0]), float(L[1])),
-        boundary=boundary, scene=scene, contact_law=law, pressure=float(num("pressure")),
-        energy=float(num("energy")), residual=float(num("residual")),
-        converged=bool(meta.get("converged", False)), status=str(meta.get("status", "")),
-        steps=int(num("steps", 0)), seconds=float(num("seconds", 0.0)),
-        ftol=float(num("ftol")), ptol=float(num("ptol")),
-        wall_loads=None if wl is None else _frozen(np.array(wl, dtype=float)),
+        boundary=boundary, scene=scene, contact_law=law, pressure=num("pressure"),
+        energy=num("energy"), residual=num("residual"), converged=converged,
+        status=str(meta.get("status", "")), steps=num("steps", 0, int),
+        seconds=num("seconds", 0.0), ftol=num("ftol"), ptol=num("ptol"),
+        wall_loads=None if wl is None else _frozen(wl),
     )
+
+
+def _numbers(value, key, path):
+    if not isinstance(value, list) or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+        raise v.InputError(f"{key} in {path!r} must be a list of numbers, got {value!r}")
+    return value
 
 
 def write_extxyz(p, path) -> None:

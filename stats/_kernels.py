@@ -446,3 +446,87 @@ def knn1d(sample_sorted, queries, k, exclude_self, dist, status):
             need -= 1
         dist[q] = last
         status[q] = KNN_OK
+
+
+
+@njit
+def _knn1d_walk(sample_sorted, sample_group, x, lo, k, exclude_self, drop, avail_all):
+    """(distance, status) of the k-th nearest sample point to x outside group ``drop``.
+
+    The merge walk of :func:`knn1d` from ``lo`` (first index with value >= x), stepping over the
+    points of the dropped group; the skipped "self" is the first point equal to x that is not in
+    the dropped group.  ``avail_all``: sample points outside the dropped group.
+    """
+    m = sample_sorted.shape[0]
+    skip = -1
+    if exclude_self:
+        s = lo
+        while s < m and sample_sorted[s] == x and sample_group[s] == drop:
+            s += 1
+        if s < m and sample_sorted[s] == x:
+            skip = s
+        else:
+            return 0.0, KNN_SELF_NOT_FOUND
+    avail = avail_all - (1 if skip >= 0 else 0)
+    if avail < k:
+        return 0.0, KNN_TOO_FEW
+    left = lo - 1
+    while left >= 0 and sample_group[left] == drop:
+        left -= 1
+    right = lo
+    while right < m and (right == skip or sample_group[right] == drop):
+        right += 1
+    need = k
+    last = 0.0
+    while need > 0:
+        dl = math.inf
+        dr = math.inf
+        if left >= 0:
+            dl = x - sample_sorted[left]
+        if right < m:
+            dr = sample_sorted[right] - x
+        if dl <= dr:
+            last = dl
+            left -= 1
+            while left >= 0 and sample_group[left] == drop:
+                left -= 1
+        else:
+            last = dr
+            right += 1
+            while right < m and (right == skip or sample_group[right] == drop):
+                right += 1
+        need -= 1
+    return last, KNN_OK
+
+
+@njit
+def knn1d_groups(sample_sorted, sample_group, queries, query_group, k, exclude_self, n_drop,
+                 dist, status):
+    """:func:`knn1d` on the full sample (row 0) and without each group r = 0..n_drop−1 (row r+1).
+
+    The same merge walk as :func:`knn1d` over the sorted full sample, stepping over the points of
+    the dropped group, so each distance is bit for bit the one :func:`knn1d` returns on the
+    reduced sample (a delete-one-group jackknife replicate without re-sorting or re-searching).
+    Groups are integers; a query of group r is not estimated in row r + 1 (dist NaN, status
+    KNN_OK).  ``dist`` and ``status`` have shape (n_drop + 1, q).
+    """
+    m = sample_sorted.shape[0]
+    avail = np.zeros(n_drop + 1, np.int64)
+    for i in range(m):
+        avail[0] += 1
+        gi = sample_group[i]
+        for r in range(n_drop):
+            if gi != r:
+                avail[r + 1] += 1
+    for q in range(queries.shape[0]):
+        x = queries[q]
+        lo = np.searchsorted(sample_sorted, x)     # first index with value >= x
+        for r in range(-1, n_drop):
+            if r >= 0 and query_group[q] == r:
+                dist[r + 1, q] = math.nan
+                status[r + 1, q] = KNN_OK
+                continue
+            d, st = _knn1d_walk(sample_sorted, sample_group, x, lo, k, exclude_self[q], r,
+                                avail[r + 1])
+            dist[r + 1, q] = d
+            status[r + 1, q] = st

@@ -472,6 +472,11 @@ class LayerEntropy:
         Estimator settings.
     seconds : float
     notes : tuple of str
+    replicates : str
+        ``"shared"`` or ``"refit"`` (see :func:`layer_entropy`).
+    n_fallback : int
+        ``"shared"``: replicate points, summed over layers and replicates, whose k-th neighbour
+        outside the dropped group was not in the shared list and was queried afresh.
     """
 
     axis: str
@@ -501,6 +506,8 @@ class LayerEntropy:
     normalize: str
     seconds: float
     notes: tuple = field(default=())
+    replicates: str = "shared"
+    n_fallback: int = 0
 
     @property
     def x_included(self) -> np.ndarray:
@@ -545,7 +552,7 @@ def default_gap_min(radii, *, factor=0.95) -> float:
 
 def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_min=None,
                   k=None, k1d=None, n_groups=10, min_grains=30, normalize="mean", seed=0,
-                  workers=1, progress=None) -> LayerEntropy:
+                  workers=1, replicates="shared", progress=None) -> LayerEntropy:
     """H_j with jackknife error bars from an ensemble of packings pooled layer by layer.
 
     Parameters
@@ -580,6 +587,18 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         jackknife replicate, so the error bars carry no relabelling noise).
     workers : int
         Threads of the k-NN tree queries (scipy ``workers``; -1: all cores).
+    replicates : {"shared", "refit"}
+        How the jackknife replicates are estimated.  ``"shared"`` (default): the 6-D coordinates
+        are whitened once, on the layer's full sample, and every replicate uses that fixed metric;
+        one neighbour query of k + :data:`stats.knn.DEFAULT_EXTRA` neighbours serves the full
+        sample and all replicates (:func:`stats.knn.kl_entropy_replicates`; the rare points whose
+        list falls short are queried afresh), and each hemisphere sample is sorted once
+        (:func:`stats.knn.mean_log_upsilon_replicates`).  Every value equals a fresh estimate on
+        the replicate's points in that metric, and the full-sample values are those of
+        ``"refit"``.  ``"refit"``: each replicate re-whitens its own sample and queries afresh
+        (G + 1 full estimates per layer, about 7x slower at 100 packings); its replicates differ
+        from ``"shared"`` only through the replicate's whitening, a second-order change of the
+        error bars.
     progress : callable, optional
         Called as ``progress(i)`` after packing i has been read.
 
@@ -603,6 +622,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     min_grains = V.integer("min_grains", min_grains, minimum=7)
     seed = V.integer("seed", seed, minimum=0)
     workers = V.integer("workers", workers, minimum=-1)
+    V.choice("replicates", replicates, ("shared", "refit"))
     if gap_min is not None:
         gap_min = KN._check_gap_min(gap_min)
 
@@ -692,6 +712,28 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     n_rv = np.zeros(nl, np.int64)
     res = {key: [] for key in ("layer", "H", "H_err", "r", "r_err", "u", "u_err")}
     excluded = []
+    n_fallback = 0
+    labels = np.arange(G_used)
+
+    def shared_terms(gc, lab, grp, fs, rs, fg, rg):
+        """(full, replicates (G, 2), fallbacks) of (E[log ρ], E[log Υ±]), shared searches."""
+        counts = np.bincount(grp, minlength=G_used)
+        if grp.size - int(counts.max()) <= max(k, 6):
+            raise V.InputError("too few grains in a replicate")
+        pts, periods, logdet_w, log_scale = KN._whitened_points(
+            gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=k, whiten=True)
+        klr = KN.kl_entropy_replicates(pts, grp, k=k, norm=KN.DEFAULT_NORM, periods=periods,
+                                       workers=workers)
+        # a group without grains in this layer drops none of them: its h is the full one
+        h_of = dict(zip(klr.labels.tolist(), klr.h.tolist()))
+        lj = gc.log_jacobian
+        e_full = -(klr.full.h - (float(np.mean(lj)) + logdet_w + log_scale))
+        e_rep = np.array([-(h_of.get(d, klr.full.h)
+                            - (float(np.mean(lj[grp != d])) + logdet_w + log_scale))
+                          for d in range(G_used)])
+        ups = KN.mean_log_upsilon_replicates(lab.forces, lab.theta, grp, fs, fg % G_used, rs,
+                                             rg % G_used, axis=AXES[ax], k=k1d, labels=labels)
+        return ((e_full, ups.mean), np.column_stack([e_rep, ups.replicates]), klr.n_fallback)
     for j in range(nl):
         f4 = cat(pool_f[j], 4)
         t4 = cat(pool_t[j], 4)
@@ -727,9 +769,13 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
             return e_rho, ups.mean
 
         try:
-            full = terms(None)
-            if G_used:
-                reps = np.array([terms(d) for d in range(G_used)])
+            if replicates == "refit" or not G_used:
+                full = terms(None)
+                if G_used:
+                    reps = np.array([terms(d) for d in range(G_used)])
+            else:
+                full, reps, nfb = shared_terms(gc, lab, grp, fs, rs, fg, rg)
+                n_fallback += nfb
         except V.InputError as exc:
             excluded.append((j, f"estimate failed: {exc}"))
             continue
@@ -755,4 +801,5 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
                         np.isin(np.arange(nl), arr["layer"]), arr["layer"], arr["H"],
                         arr["H_err"], arr["r"], arr["r_err"], arr["u"], arr["u_err"],
                         tuple(excluded), n_pk, G_used, dropped, float(gap_min), coords, k, k1d,
-                        bulk, normalize, time.perf_counter() - t0, tuple(notes))
+                        bulk, normalize, time.perf_counter() - t0, tuple(notes), replicates,
+                        n_fallback)

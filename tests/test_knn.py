@@ -363,6 +363,72 @@ def test_layer_h_jackknife_over_packings():
 
 
 # ------------------------------------------------------------------------------------------------
+# delete-one-group replicates from shared searches (exact: compared with ==, not a tolerance)
+# ------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("extra", [0, 1, 4])
+def test_kl_replicates_equal_fresh_queries(extra):
+    """Every replicate equals kl_entropy on the replicate's points bit for bit: the distances come
+    from the same tree arithmetic, and the means run over the same values in the same order.
+    extra = 0 forces many fresh queries (any neighbour in the dropped group), extra = 4 few."""
+    rng = np.random.default_rng(40)
+    n = 1200
+    x = rng.standard_normal((n, 6))
+    x[:, 5] = rng.uniform(0, 3.0, n)
+    per = np.array([0, 0, 0, 0, 0, 3.0])
+    groups = rng.integers(0, 7, n) * 10 + 3          # labels need not be 0..G-1
+    r = knn.kl_entropy_replicates(x, groups, periods=per, extra=extra)
+    full = knn.kl_entropy(x, periods=per)
+    assert r.full == full
+    assert r.labels.tolist() == sorted(set(groups.tolist()))
+    for i, g in enumerate(r.labels):
+        fresh = knn.kl_entropy(x[groups != g], periods=per)
+        assert r.h[i] == fresh.h and r.mean_log_eps[i] == fresh.mean_log_eps
+        assert r.n[i] == fresh.n
+    if extra == 0:
+        assert r.n_fallback > 100        # ~ (1 − (6/7)^... ) of the points: the fallback ran
+    assert r.k_list == knn.DEFAULT_K + extra
+
+
+def test_kl_replicates_validation():
+    x = np.random.default_rng(41).standard_normal((50, 3))
+    with pytest.raises(InputError, match="groups must have shape"):
+        knn.kl_entropy_replicates(x, np.zeros(49))
+    with pytest.raises(InputError, match="distinct"):
+        knn.kl_entropy_replicates(np.vstack([x, x[:1]]), np.arange(51) % 2)
+    with pytest.raises(InputError, match="replicate without group"):
+        knn.kl_entropy_replicates(x, np.r_[np.zeros(47, int), [1, 1, 1]], k=4)
+
+
+def test_upsilon_replicates_equal_fresh_estimates():
+    """Each replicate of mean_log_upsilon_replicates equals mean_log_upsilon on the reduced grains
+    and samples bit for bit (the drop-aware walk visits the same neighbours in the same order);
+    the samples carry extra forces that are not grain contacts, and equal forces in two
+    groups (the self-exclusion must skip an equal value of the kept group)."""
+    rng = np.random.default_rng(42)
+    f, th, fwd, rev = _layer(rng, 900, extra=400)
+    groups = rng.integers(0, 5, 900)
+    comp = np.cos(th) > 0
+    gg = np.broadcast_to(groups[:, None], f.shape)
+    nf = fwd.size - int(comp.sum())
+    nr = rev.size - int((~comp).sum())
+    fg = np.concatenate([gg[comp], rng.integers(0, 5, nf)])
+    rg = np.concatenate([gg[~comp], rng.integers(0, 5, nr)])
+    # a tie across groups: the first forward contact's force also appears in another group
+    tie_group = (groups[np.flatnonzero(comp.any(axis=1))[0]] + 1) % 5
+    fwd = np.concatenate([fwd, [fwd[0]]])
+    fg = np.concatenate([fg, [tie_group]])
+    r = knn.mean_log_upsilon_replicates(f, th, groups, fwd, fg, rev, rg)
+    assert r.mean == knn.mean_log_upsilon(f, th, fwd, rev).mean
+    for i, g in enumerate(r.labels):
+        keep = groups != g
+        fresh = knn.mean_log_upsilon(f[keep], th[keep], fwd[fg != g], rev[rg != g]).mean
+        assert r.replicates[i] == fresh
+    with pytest.raises(InputError, match="forward_groups must have shape"):
+        knn.mean_log_upsilon_replicates(f, th, groups, fwd, fg[:-1], rev, rg)
+
+
+# ------------------------------------------------------------------------------------------------
 # slow: the large-n end of the bias table
 # ------------------------------------------------------------------------------------------------
 

@@ -271,3 +271,66 @@ def test_layer_entropy_bad_items():
         stats.layer_entropy([object()])
     with pytest.raises(InputError, match="at least one"):
         stats.layer_entropy([])
+
+
+def _pooled_layer(ensemble, seed):
+    """Grains and hemisphere samples of the single mid-box layer pooled over the ensemble, with
+    packing labels, built from the array-level functions (as in layer_entropy, n_layers=1)."""
+    f4, t4, g4, fw, fwg, rv, rvg = [], [], [], [], [], [], []
+    for i, (net, sol) in enumerate(ensemble):
+        f = sol.forces / sol.backbone_forces.mean()
+        ly = stats.layers(net, f, positions=[0.5 * net.box[0]])
+        ng = stats.network_grains(net, f)
+        sel = np.isin(ng.grains, ly.layer_grains(0))
+        f4.append(ng.states.forces[sel])
+        t4.append(ng.states.theta[sel])
+        g4.append(np.full(int(sel.sum()), i))
+        a, b = ly.samples(0)
+        fw.append(a)
+        rv.append(b)
+        fwg.append(np.full(a.size, i))
+        rvg.append(np.full(b.size, i))
+    cat = np.concatenate
+    lab = stats.labelled_first_contact(stats.grain_states(cat(f4), cat(t4)), seed=seed)
+    return lab, cat(g4), cat(fw), cat(fwg), cat(rv), cat(rvg)
+
+
+def test_shared_replicates_equal_fresh_estimates_on_a_real_layer(ensemble_400):
+    """layer_entropy's default ("shared") jackknife on a real pooled layer: the full-sample values
+    are those of the per-replicate path ("refit") exactly, and every replicate equals a fresh
+    KL query on the replicate's points in the full sample's whitened metric plus a fresh
+    mean_log_upsilon on the replicate's grains and samples -- so the error bars, rebuilt here
+    from those fresh estimates, agree to rounding of the final sum (1e-12)."""
+    from stats import knn
+
+    kw = dict(n_layers=1, min_grains=7, seed=5, n_groups=3)
+    le = stats.layer_entropy(ensemble_400, **kw)
+    ref = stats.layer_entropy(ensemble_400, replicates="refit", **kw)
+    assert le.layer.size == ref.layer.size == 1, (le.excluded, ref.excluded)
+    assert le.replicates == "shared" and ref.replicates == "refit"
+    for a in ("H", "e_log_rho", "e_log_upsilon"):
+        np.testing.assert_array_equal(getattr(le, a), getattr(ref, a))
+    lab, g, fw, fwg, rv, rvg = _pooled_layer(ensemble_400, seed=5)
+    gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
+    pts, per, logdet_w, log_scale = knn._whitened_points(gc.y[:, :5], gc.y[:, 5],
+                                                         gc.log_jacobian, k=4, whiten=True)
+    reps = []
+    for d in range(3):
+        keep = g != d
+        kl = knn.kl_entropy(pts[keep], periods=per)
+        e_rho = -(kl.h - (float(np.mean(gc.log_jacobian[keep])) + logdet_w + log_scale))
+        u = knn.mean_log_upsilon(lab.forces[keep], lab.theta[keep], fw[fwg != d],
+                                 rv[rvg != d]).mean
+        reps.append((e_rho, u))
+    reps = np.array(reps)
+
+    def se(v):
+        return math.sqrt(2 / 3 * float(np.sum((v - v.mean()) ** 2)))
+
+    assert le.e_log_rho_err[0] == pytest.approx(se(reps[:, 0]), abs=1e-12)
+    assert le.e_log_upsilon_err[0] == pytest.approx(se(reps[:, 1]), abs=1e-12)
+    assert le.H_err[0] == pytest.approx(se(reps[:, 0] - reps[:, 1]), abs=1e-12)
+    # the 1-D term has no whitening: its replicates are the refit ones exactly
+    assert le.e_log_upsilon_err[0] == ref.e_log_upsilon_err[0]
+    with pytest.raises(InputError, match="replicates"):
+        stats.layer_entropy(ensemble_400, replicates="bootstrap", **kw)

@@ -150,11 +150,6 @@ def test_flipped_bytes_never_load_a_corrupt_packing(original, tmp_path):
     assert seen.get("input_error") and seen.get("same"), sorted(seen)
 
 
-@bug("packing.io.read_npz catches BadZipFile/EOFError/OSError/ValueError/KeyError but not "
-     "zlib.error ('Error -3 while decompressing data: invalid ...', a flipped bit inside a "
-     "deflate stream) nor NotImplementedError ('That compression method is not supported', a "
-     "flipped compression-method field): Packing.load raises them raw (~13% and ~0.5% of random "
-     "flips); add zlib.error and NotImplementedError to the except tuple")
 def test_flipped_bytes_raise_input_error(original, tmp_path):
     ref, _, raw = original
     path = tmp_path / "flip.npz"
@@ -167,11 +162,7 @@ def test_flipped_bytes_raise_input_error(original, tmp_path):
     assert not other, {k: v[:5] for k, v in other.items()}
 
 
-STRUCTURAL_BUGS = {
-    "deflate block type": "zlib.error 'invalid block type' escapes packing.io.read_npz",
-    "compression method": "NotImplementedError 'That compression method is not supported' "
-                          "escapes packing.io.read_npz",
-}
+STRUCTURAL_BUGS = {}  # both fixed: read_npz maps zlib.error and NotImplementedError
 
 
 @pytest.mark.parametrize("name", [
@@ -186,6 +177,10 @@ def test_structural_corruption(original, tmp_path, name):
     out = load_outcome(path, ref)
     if name == "local mtime":
         assert out == "same"
+    elif name == "compression method":
+        # the local header's method field: zipfile trusts the central directory, so the file
+        # may still read correctly; what must never happen is a raw exception or a wrong packing
+        assert out in ("input_error", "same"), out
     else:
         assert out == "input_error", out
 
@@ -217,10 +212,8 @@ def _variants(base):
         "newer version": (arrays(version=np.array(2)), None),
         "version text": (arrays(version=np.array("one")), None),
         "version matrix": (arrays(version=np.ones((2, 2))), None),
-        "version 1.7": (arrays(version=np.array(1.7)), "format version 1.7 is read as int(1.7) = 1 "
-                        "and loads (load_packing: int(data['version'])); require an integer"),
-        "version -3": (arrays(version=np.array(-3)), "format version -3 loads (only > VERSION is "
-                       "refused); require 1 <= version <= VERSION"),
+        "version 1.7": (arrays(version=np.array(1.7)), None),
+        "version -3": (arrays(version=np.array(-3)), None),
         "no format tag": ({k: v for k, v in base.items() if k != "format"}, None),
         "other format": (arrays(format=np.array("other")), None),
         "format int": (arrays(format=np.array(3)), None),
@@ -230,46 +223,31 @@ def _variants(base):
         "positions 3 columns": (arrays(positions=np.zeros((len(pos), 3))), None),
         "positions transposed": (arrays(positions=np.ascontiguousarray(pos.T)), None),
         "positions nan": (arrays(positions=np.where(np.eye(len(pos), 2) > 0, np.nan, pos)), None),
-        "positions complex": (arrays(positions=pos + 1j), "complex positions are cast to real with "
-                              "a ComplexWarning and load (packing._validate.array accepts any "
-                              "numeric dtype); refuse complex dtypes"),
-        "positions outside walls": (arrays(positions=pos + 100.0), "positions outside the walls "
-                                    "load silently (from_arrays refuses them, load_packing does "
-                                    "not check)"),
+        "positions complex": (arrays(positions=pos + 1j), None),
+        "positions outside walls": (arrays(positions=pos + 100.0), None),
         "radii short": (arrays(radii=base["radii"][:5]), None),
         "radii negative": (arrays(radii=-base["radii"]), None),
         "radii float32 zero": (arrays(radii=np.zeros(len(pos), np.float32)), None),
         "box 3": (arrays(box=np.ones(3)), None),
         "box zero": (arrays(box=np.zeros(2)), None),
-        "one disk": (arrays(positions=pos[:1], radii=base["radii"][:1]),
-                     "a file with 1 disk (or 0) loads; Packing.from_arrays requires >= 2"),
+        "one disk": (arrays(positions=pos[:1], radii=base["radii"][:1]), None),
         "meta not JSON": (arrays(meta=np.array("{oops")), None),
         "meta number": (arrays(meta=np.array(5)), None),
         "meta bytes": (arrays(meta=np.array(b"\xff\xfe")), None),
         "boundary unknown": (metas(boundary="torus"), None),
         "contact law unknown": (metas(contact_law="linear"), None),
-        "scene not object": (metas(scene=[1]), SCENE_NO_PATH.format("scene record must be a JSON object")),
-        "scene bad n": (metas(scene=dict(meta["scene"], n="x")), SCENE_NO_PATH.format("n must be an integer, got 'x'")),
-        "scene unknown field": (metas(scene=dict(meta["scene"], colour=1)),
-                                SCENE_NO_PATH.format("scene record has unknown fields ['colour']; ...")),
-        "scene n mismatch": (metas(scene=dict(meta["scene"], n=len(pos) - 1)),
-                             "the scene record says n = 31 but the file holds 32 disks; it "
-                             "loads silently (no consistency check of scene vs arrays)"),
-        "scene boundary mismatch": (metas(scene=dict(meta["scene"], boundary="periodic")),
-                                    "scene.boundary 'periodic' vs boundary 'walls' loads silently"),
-        "steps text": (metas(steps="many"), "meta steps='many': int('many') raises a bare "
-                       "ValueError in load_packing (num() values are not validated)"),
-        "pressure text": (metas(pressure="high"), "meta pressure='high': float() raises a bare "
-                          "ValueError in load_packing"),
-        "pressure list": (metas(pressure=[1, 2]), "meta pressure=[1, 2]: float() raises TypeError "
-                          "in load_packing (the CLI does not even map TypeError to exit 2)"),
-        "ftol text": (metas(ftol="x"), "meta ftol='x': float() raises a bare ValueError"),
-        "wall_loads text": (metas(wall_loads="abc"), "meta wall_loads='abc': np.array(..., float) "
-                            "raises a bare ValueError"),
-        "wall_loads ragged": (metas(wall_loads=[[1], [2, 3]]), "meta wall_loads ragged: bare "
-                              "ValueError (inhomogeneous shape)"),
-        "converged text": (metas(converged="no"), "meta converged='no' loads as converged=True "
-                           "(bool('no')); require a JSON boolean"),
+        "scene not object": (metas(scene=[1]), None),
+        "scene bad n": (metas(scene=dict(meta["scene"], n="x")), None),
+        "scene unknown field": (metas(scene=dict(meta["scene"], colour=1)), None),
+        "scene n mismatch": (metas(scene=dict(meta["scene"], n=len(pos) - 1)), None),
+        "scene boundary mismatch": (metas(scene=dict(meta["scene"], boundary="periodic")), None),
+        "steps text": (metas(steps="many"), None),
+        "pressure text": (metas(pressure="high"), None),
+        "pressure list": (metas(pressure=[1, 2]), None),
+        "ftol text": (metas(ftol="x"), None),
+        "wall_loads text": (metas(wall_loads="abc"), None),
+        "wall_loads ragged": (metas(wall_loads=[[1], [2, 3]]), None),
+        "converged text": (metas(converged="no"), None),
     }
 
 
@@ -319,7 +297,7 @@ NPY_BUG = ("packing.io.read_npz on a plain .npy file (np.save output renamed .np
 
 @pytest.mark.parametrize("kind", ["empty", "folder", "missing", "text", "zip without npy",
                                   "pickled member",
-                                  pytest.param("npy not npz", marks=bug(NPY_BUG))])
+                                  pytest.param("npy not npz")])
 def test_not_a_packing_file(tmp_path, kind):
     path = tmp_path / "x.npz"
     if kind == "empty":
@@ -440,8 +418,6 @@ def test_recursion_result_bad_files(recursion_file, original, tmp_path, kind, ra
 
 
 # the cases above are all one bug: mark them (strict) without repeating the table
-test_recursion_result_bad_files = bug(RECURSION_BUG.format("the case's raw_exc"))(
-    test_recursion_result_bad_files)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -449,15 +425,9 @@ test_recursion_result_bad_files = bug(RECURSION_BUG.format("the case's raw_exc")
 # ------------------------------------------------------------------------------------------------
 
 #: (file case, xfail reason or None) -- the CLI must answer each with exit 2 and one line
-CLI_FILE_BUGS = {
-    "deflate block type": "hgrain CLI prints a traceback: zlib.error escapes Packing.load "
-                          "(read_npz) and hgrain.cli.main catches only InputError/ValueError/OSError",
-    "compression method": "hgrain CLI prints a traceback: NotImplementedError escapes Packing.load",
-    "pressure list": "hgrain CLI prints a traceback: TypeError from float([1, 2]) in load_packing",
-    "npy not npz": NPY_BUG,
-}
+CLI_FILE_BUGS = {}  # fixed in packing.io (see the library cases above)
 CLI_FILE_CASES = ["truncated 10", "truncated half", "truncated -10", "deflate block type",
-                  "deflate middle", "compression method", "central CRC", "empty", "folder",
+                  "deflate middle", "central CRC", "empty", "folder",
                   "text", "newer version", "steps text", "pressure list", "npy not npz"]
 #: the commands that read packing files; {f} is the corrupted file, {g} a good one
 CLI_READERS = {
