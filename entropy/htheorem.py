@@ -23,6 +23,7 @@ import math
 import numpy as np
 from scipy import stats as sps
 
+from entropy.recursion import RecursionResult
 from packing._validate import InputError
 
 #: significance level of both tests (see the module docstring)
@@ -198,7 +199,14 @@ def _first_and_rest(items):
 
     from packing.ensemble import iter_packings
 
-    items = list(items) if not isinstance(items, (list, tuple)) else items
+    if isinstance(items, (str, bytes)) or hasattr(items, "__fspath__"):
+        items = [items]  # one file or folder
+    if not isinstance(items, (list, tuple)):
+        try:
+            items = list(items)
+        except TypeError:
+            raise InputError(f"packings must be an iterable of packings, files or folders, got "
+                             f"{type(items).__name__}") from None
     if len(items) == 0:
         raise InputError("check_htheorem needs at least one packing, got none")
     if all(isinstance(x, (str, bytes)) or hasattr(x, "__fspath__") for x in items):
@@ -233,6 +241,9 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     """
     import stats
 
+    if recursion is not None and not isinstance(recursion, RecursionResult):
+        raise InputError(f"recursion must be an entropy.RecursionResult or None, got "
+                         f"{type(recursion).__name__}")
     first, stream = _first_and_rest(packings)
     if isinstance(first, tuple):  # (network, forces)
         first = first[0]
@@ -371,6 +382,9 @@ def compare_pf(result, packings, *, bulk=4.0) -> PfComparison:
     from stats.layers import _network_and_forces
 
     _, stream = _first_and_rest(packings)
+    if not isinstance(result, RecursionResult):
+        raise InputError(f"result must be an entropy.RecursionResult, got "
+                         f"{type(result).__name__}")
     per = []
     n_grains = 0
     for item in stream:

@@ -15,7 +15,7 @@ from packing._validate import InputError, array, choice, integer, real
 
 __all__ = ["InputError", "NotRigidError", "array", "choice", "integer", "real", "packing_arg",
            "network_arg", "gap_tol", "method", "pressure", "stress", "forces_for", "tolerance",
-           "METHODS"]
+           "law_arrays", "METHODS"]
 
 #: solve_forces methods (see forces.solve.solve_forces)
 METHODS = ("auto", "splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law")
@@ -125,3 +125,18 @@ def forces_for(net, forces):
         return full
     raise InputError(f"forces must have length {m} (all contacts) or {net.n_contacts} "
                      f"(backbone contacts), got {f.shape[0]}")
+
+
+def law_arrays(overlap, sigma):
+    """Arguments of :func:`forces.contact_law_force`: finite ``overlap`` (any shape; negative
+    values are separations) and finite, positive ``sigma`` of the same shape (or a scalar)."""
+    ov = np.asarray(array("overlap", overlap, shape=(None,) * np.ndim(overlap)))
+    if np.ndim(overlap) == 0:
+        ov = ov.reshape(())
+    sg = np.asarray(array("sigma", sigma, shape=(None,) * np.ndim(sigma), positive=True))
+    if np.ndim(sigma) == 0:
+        sg = sg.reshape(())
+    if sg.ndim and sg.shape != ov.shape:
+        raise InputError(f"sigma must have the shape of overlap {ov.shape} (or be a scalar), "
+                         f"got {sg.shape}")
+    return ov, sg

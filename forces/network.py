@@ -242,7 +242,8 @@ def contact_law_force(overlap, sigma, law="harmonic"):
     (harmonic: f = δ/σ) or 5/2 (Hertz: f = (δ/σ)^{3/2}).
     """
     alpha = LAW_EXPONENT[v.choice("contact_law", law, tuple(LAW_EXPONENT))]
-    x = np.clip(np.asarray(overlap, dtype=float) / np.asarray(sigma, dtype=float), 0.0, None)
+    overlap, sigma = v.law_arrays(overlap, sigma)
+    x = np.clip(overlap / sigma, 0.0, None)
     return x if alpha == 2.0 else x ** (alpha - 1.0)
 
 

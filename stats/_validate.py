@@ -14,7 +14,7 @@ import numpy as np
 from packing._validate import InputError, array, choice, integer, real
 
 __all__ = ["InputError", "array", "choice", "integer", "real", "first_bad", "nonnegative",
-           "positive", "mask", "grain_arrays", "loads", "seed"]
+           "positive", "mask", "grain_arrays", "loads", "seed", "workers", "callable_arg"]
 
 
 def first_bad(arr, ok):
@@ -84,3 +84,18 @@ def seed(value):
     if value is None or isinstance(value, np.random.Generator):
         return value
     return integer("seed", value, minimum=0)
+
+
+def workers(value):
+    """Threads of a scipy k-NN query: -1 (all cores) or an int >= 1."""
+    value = integer("workers", value, minimum=-1)
+    if value == 0:
+        raise InputError("workers must be -1 (all cores) or >= 1, got 0")
+    return value
+
+
+def callable_arg(name, value):
+    """Raise unless ``value`` is callable (returns it)."""
+    if not callable(value):
+        raise InputError(f"{name} must be callable, got {type(value).__name__}")
+    return value

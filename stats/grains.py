@@ -151,7 +151,7 @@ def grain_states(forces, theta, *, allow_tensile=False) -> GrainStates:
 
 def sorted_gaps(theta_sorted) -> np.ndarray:
     """Counterclockwise gaps (n, 4) of ascending angles (n, 4) in [0, 2π); they sum to 2π."""
-    t = np.asarray(theta_sorted, dtype=np.float64)
+    t = V.array("theta", theta_sorted, shape=(None, 4))
     gaps = np.empty_like(t)
     gaps[:, :3] = np.diff(t, axis=1)
     gaps[:, 3] = TWO_PI - (t[:, 3] - t[:, 0])
@@ -204,6 +204,9 @@ def labelled_first_contact(states: GrainStates, *, seed=0) -> LabelledGrains:
     seed : int, Generator or None
         Random source of the relabelling (default 0: reproducible).
     """
+    if not isinstance(states, GrainStates):
+        raise V.InputError(f"states must be a stats.GrainStates (from stats.grain_states), got "
+                           f"{type(states).__name__}")
     rng = np.random.default_rng(V.seed(seed))
     n = states.n
     shift = rng.integers(0, 4, size=n).astype(np.int64)

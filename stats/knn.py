@@ -144,7 +144,7 @@ def kl_entropy(points, *, k=DEFAULT_K, norm=DEFAULT_NORM, periods=None, workers=
     n, d = x.shape
     k = V.integer("k", k, minimum=1)
     V.choice("norm", norm, ("euclidean", "max"))
-    workers = V.integer("workers", workers, minimum=-1)
+    workers = V.workers(workers)
     if n <= k:
         raise V.InputError(f"points must have more than k = {k} rows, got {n}")
     if d < 1:
@@ -768,6 +768,7 @@ def jackknife(statistic: Callable, groups) -> Jackknife:
     -------
     Jackknife
     """
+    V.callable_arg("statistic", statistic)
     labels = np.unique(np.asarray(groups))
     gcount = labels.shape[0]
     if gcount < 2:
@@ -900,7 +901,7 @@ def kl_entropy_replicates(points, groups, *, k=DEFAULT_K, norm=DEFAULT_NORM, per
     k = V.integer("k", k, minimum=1)
     extra = V.integer("extra", extra, minimum=0)
     V.choice("norm", norm, ("euclidean", "max"))
-    workers = V.integer("workers", workers, minimum=-1)
+    workers = V.workers(workers)
     grp = np.asarray(groups)
     if grp.shape != (n,):
         raise V.InputError(f"groups must have shape ({n},), got {grp.shape}")

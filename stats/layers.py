@@ -547,6 +547,7 @@ def _network_and_forces(item):
 def default_gap_min(radii, *, factor=0.95) -> float:
     """``factor`` × the smallest steric gap of the mixture (radians): 0.95 × 49.25° = 0.8166 for
     the 1:1.4 mixture; the 5 % margin is far above the soft-overlap deficit (≈ δ/σ rad)."""
+    factor = V.real("factor", factor, nonnegative=True)
     return factor * G.mixture_gap_range(np.unique(np.asarray(radii)))[0]
 
 
@@ -621,10 +622,16 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     n_groups = V.integer("n_groups", n_groups, minimum=2)
     min_grains = V.integer("min_grains", min_grains, minimum=7)
     seed = V.integer("seed", seed, minimum=0)
-    workers = V.integer("workers", workers, minimum=-1)
+    workers = V.workers(workers)
     V.choice("replicates", replicates, ("shared", "refit"))
     if gap_min is not None:
         gap_min = KN._check_gap_min(gap_min)
+    try:
+        items = iter(items)
+    except TypeError:
+        raise V.InputError(f"items must be an iterable of packings, contact networks, "
+                           f"ForceSolutions or (network, forces) pairs, got "
+                           f"{type(items).__name__}") from None
 
     frac = (np.arange(nl) + 0.5) / nl
     pool_f = [[] for _ in range(nl)]

@@ -480,6 +480,8 @@ def p4theta(network, forces=None, *, bulk=None) -> P4Theta:
     P4Theta
     """
     net = network_arg(network)
+    if forces is not None:
+        forces_arg(net, forces)  # not used, but a bad value is still refused
     # angles only: unit forces on every backbone contact keep every Z = 4 grain
     ng = network_grains(net, np.ones(net.i.shape[0]), bulk=bulk, positive=False)
     th = ng.states.theta
@@ -546,9 +548,13 @@ class CorrelationAccumulator:
     (S_g − n_g C̄ = (P_g − n_g P̄)/var)."""
 
     def __init__(self, edges, *, z=None, bulk=None):
+        edges = V.array("edges", edges, shape=(None,))
+        if edges.size < 2 or not np.all(np.diff(edges) > 0) or edges[0] < 0 or edges[-1] > math.pi:
+            raise V.InputError(f"edges must be at least 2 increasing bin edges within [0, π], got "
+                               f"{edges.tolist()}")
         self.edges = edges
-        self.z = z
-        self.bulk = bulk
+        self.z = None if z is None else V.integer("z", z, minimum=1)
+        self.bulk = bulk_arg(bulk)
         nb = edges.size - 1
         self.pairs = np.zeros(nb)
         self.p_sum = np.zeros(nb)        # Σ_g P_g

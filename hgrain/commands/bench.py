@@ -25,6 +25,21 @@ def run(args) -> int:
                    if not m.name.startswith("_"))
     if args.name not in names:
         raise InputError(f"benchmark must be one of {', '.join(names)}, got {args.name!r}")
+    import contextlib
+    import io
+    import sys
+
     module = importlib.import_module(f"benchmarks.{args.name}")
-    module.main(args.args)
+    # A benchmark's own argparse prints a usage block on bad arguments: keep its last line only.
+    # Benchmarks report on stdout, so holding stderr back until the end loses nothing.
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err):
+            module.main(args.args)
+    except SystemExit as exc:
+        if exc.code not in (0, None):
+            lines = [x for x in err.getvalue().splitlines() if x.strip()]
+            raise InputError(f"benchmark {args.name}: " +
+                             (lines[-1] if lines else f"exit status {exc.code}")) from None
+    sys.stderr.write(err.getvalue())
     return 0

@@ -67,12 +67,22 @@ def check_output_path(path, exts=(".npz",)) -> None:
 
 def run(args) -> int:
     import packing
+    from packing import InputError
 
     scene = scene_from_args(args)  # validates every option before any work
     opts = jam_options(args)
-    check_output_path(args.out)
+    check_output_path(args.out)  # every output path is checked before the jam
     if args.plot:
         check_output_path(args.plot, exts=(".png", ".pdf", ".svg"))
+    if args.xyz:
+        check_output_path(args.xyz, exts=(".xyz", ".extxyz"))
+    if args.gsd:
+        check_output_path(args.gsd, exts=(".gsd",))
+        try:
+            import gsd.hoomd  # noqa: F401
+        except ImportError:
+            raise InputError("--gsd needs the optional 'gsd' package: pip install 'hgrain[gsd]'") \
+                from None
     p = packing.jam(scene, progress=not args.json, **opts)
     p.save(args.out)
     if args.gsd:

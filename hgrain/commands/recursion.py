@@ -82,6 +82,12 @@ def _angles_of(path):
 def run(args) -> int:
     from entropy import solve_recursion
 
+    from hgrain.commands.pack import check_output_path
+
+    if args.out:  # every output path is checked before the solve
+        check_output_path(args.out)
+    if args.plot:
+        check_output_path(args.plot, exts=(".png", ".pdf", ".svg"))
     fabric = _load_fabric(args.fabric)
     res = solve_recursion(fabric, samples=args.samples, tol=args.tol, max_iter=args.max_iter,
                           init=args.init, seed=args.seed, theta_min=args.theta_min,

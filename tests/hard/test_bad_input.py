@@ -119,8 +119,7 @@ LIB_CASES = [
     ("find_contacts box 0", lambda c: packing.find_contacts([[0, 0], [1, 1]], [.5, .5], (0, 3)),
      r"box must be > 0, got 0\.0", None),
     ("find_contacts no disks", lambda c: packing.find_contacts(np.zeros((0, 2)), np.zeros(0), (3, 3)),
-     r"positions", "packing.find_contacts(positions of shape (0, 2)) raises a bare ValueError "
-                   "'array is too big' from the cell-list allocation instead of InputError"),
+     r"positions", None),
     ("psi6 boundary", lambda c: packing.psi6([[0, 0], [1, 1]], [.5, .5], (3, 3), "x"), r"boundary", None),
     ("iter_packings missing", lambda c: list(packing.iter_packings("no-such-file.npz")),
      r"no-such-file\.npz", None),
@@ -160,14 +159,10 @@ LIB_CASES = [
     ("virial_stress nan", lambda c: c["net"].virial_stress(np.full(c["m"], NAN)), r"forces must be finite", None),
     ("contact_law_force law", lambda c: forces.contact_law_force(np.ones(3), np.ones(3), "linear"),
      r"contact_law .*'linear'", None),
-    ("contact_law_force nan", lambda c: forces.contact_law_force([NAN], [1.0]), r"overlap",
-     "forces.contact_law_force([nan], [1.0]) validates nothing and returns array([nan]) silently"),
-    ("contact_law_force shapes", lambda c: forces.contact_law_force(np.ones(3), np.ones(2)), r"sigma",
-     "forces.contact_law_force(ones(3), ones(2)) raises numpy's broadcasting ValueError"),
-    ("contact_law_force sigma 0", lambda c: forces.contact_law_force(np.ones(3), np.zeros(3)), r"sigma",
-     "forces.contact_law_force(ones(3), zeros(3)) returns inf (divide-by-zero warning)"),
-    ("contact_law_force str", lambda c: forces.contact_law_force("a", np.ones(3)), r"overlap",
-     "forces.contact_law_force('a', ...) raises numpy's 'could not convert string' ValueError"),
+    ("contact_law_force nan", lambda c: forces.contact_law_force([NAN], [1.0]), r"overlap", None),
+    ("contact_law_force shapes", lambda c: forces.contact_law_force(np.ones(3), np.ones(2)), r"sigma", None),
+    ("contact_law_force sigma 0", lambda c: forces.contact_law_force(np.ones(3), np.zeros(3)), r"sigma", None),
+    ("contact_law_force str", lambda c: forces.contact_law_force("a", np.ones(3)), r"overlap", None),
     # -- stats: arrays --------------------------------------------------------------------------
     ("force_distribution nan", lambda c: stats.force_distribution([1.0, NAN]), r"forces must be finite, got nan at index 1", None),
     ("force_distribution -1", lambda c: stats.force_distribution([1.0, -1.0]), r"forces must be >= 0, got -1\.0", None),
@@ -185,12 +180,9 @@ LIB_CASES = [
      r"forces must be finite, got nan at index \(0, 0\)", None),
     ("grain_states tensile", lambda c: stats.grain_states(-c["f4"], c["th"]), r"forces must be >= 0", None),
     ("grain_states mismatch", lambda c: stats.grain_states(c["f4"], c["th"][:3]), r"same shape", None),
-    ("sorted_gaps 1d", lambda c: stats.sorted_gaps(np.ones(4)), r"theta",
-     "stats.sorted_gaps(np.ones(4)) raises numpy AxisError (not InputError): no shape check"),
-    ("sorted_gaps nan", lambda c: stats.sorted_gaps(np.full((2, 4), NAN)), r"theta",
-     "stats.sorted_gaps(full((2, 4), nan)) returns NaN gaps silently: no finiteness check"),
-    ("labelled_first_contact states", lambda c: stats.labelled_first_contact("x"), r"states",
-     "stats.labelled_first_contact('x') raises AttributeError: 'str' object has no attribute 'n'"),
+    ("sorted_gaps 1d", lambda c: stats.sorted_gaps(np.ones(4)), r"theta", None),
+    ("sorted_gaps nan", lambda c: stats.sorted_gaps(np.full((2, 4), NAN)), r"theta", None),
+    ("labelled_first_contact states", lambda c: stats.labelled_first_contact("x"), r"states", None),
     ("labelled_first_contact seed", lambda c: stats.labelled_first_contact(c["gs"], seed=-1), r"seed must be >= 0", None),
     ("forces_from_state nan", lambda c: stats.forces_from_state([NAN], [1.0], c["th"][:1]), r"wx must be finite", None),
     ("forces_from_state -1", lambda c: stats.forces_from_state([-1.0], [1.0], c["th"][:1]), r"wx must be >= 0", None),
@@ -216,9 +208,7 @@ LIB_CASES = [
     ("kl_entropy periods", lambda c: stats.kl_entropy(c["pts"], periods=[1.0]), r"periods must have shape", None),
     ("kl_entropy duplicates", lambda c: stats.kl_entropy(np.zeros((10, 3))), r"points must be distinct", None),
     ("kl_entropy norm", lambda c: stats.kl_entropy(c["pts"], norm="l7"), r"norm .*'l7'", None),
-    ("kl_entropy workers 0", lambda c: stats.kl_entropy(c["pts"], workers=0), r"workers",
-     "stats.kl_entropy(points, workers=0) raises scipy's bare ValueError 'Invalid number of "
-     "workers 0' (not InputError); stats.layer_entropy checks workers >= -1 but lets 0 through too"),
+    ("kl_entropy workers 0", lambda c: stats.kl_entropy(c["pts"], workers=0), r"workers", None),
     ("grain_coordinates coords", lambda c: stats.grain_coordinates(c["f4"], c["th"], coords="polar"), r"coords .*'polar'", None),
     ("grain_coordinates gap_min", lambda c: stats.grain_coordinates(c["f4"], c["th"], gap_min=-1.0), r"gap_min must be >= 0", None),
     ("state_entropy gaps", lambda c: stats.state_entropy(np.ones(5), np.ones(5), np.ones(5), np.ones((5, 2))),
@@ -238,8 +228,7 @@ LIB_CASES = [
     ("layer_h mask", lambda c: stats.layer_h(c["f4"], c["th"], c["f4"].ravel(), c["f4"].ravel(), mask=[True]),
      r"mask must have shape", None),
     ("jackknife one group", lambda c: stats.jackknife(lambda m: 1.0, [0]), r"at least 2 distinct", None),
-    ("jackknife statistic", lambda c: stats.jackknife("x", [0, 1, 2]), r"statistic",
-     "stats.jackknife('x', groups) raises TypeError: 'str' object is not callable"),
+    ("jackknife statistic", lambda c: stats.jackknife("x", [0, 1, 2]), r"statistic", None),
     ("layer_h_jackknife groups", lambda c: stats.layer_h_jackknife(
         c["f4"], c["th"], np.zeros(50, int), c["f4"].ravel(), np.zeros(200, int), c["f4"].ravel(),
         np.zeros(200, int)), r"groups must hold at least 2 distinct labels", None),
@@ -247,10 +236,8 @@ LIB_CASES = [
         c["f4"], c["th"], np.arange(3), c["f4"].ravel(), np.arange(200) % 2, c["f4"].ravel(),
         np.arange(200) % 2), r"groups", None),
     ("default_gap_min radii", lambda c: stats.default_gap_min([-0.5, 0.7]), r"radii must be > 0", None),
-    ("default_gap_min factor -1", lambda c: stats.default_gap_min([0.5, 0.7], factor=-1.0), r"factor",
-     "stats.default_gap_min(radii, factor=-1) returns a negative gap (-0.86) silently"),
-    ("default_gap_min factor nan", lambda c: stats.default_gap_min([0.5, 0.7], factor=NAN), r"factor",
-     "stats.default_gap_min(radii, factor=nan) returns nan silently"),
+    ("default_gap_min factor -1", lambda c: stats.default_gap_min([0.5, 0.7], factor=-1.0), r"factor", None),
+    ("default_gap_min factor nan", lambda c: stats.default_gap_min([0.5, 0.7], factor=NAN), r"factor", None),
     # -- stats: networks ----------------------------------------------------------------------
     ("cut_load axis", lambda c: stats.cut_load(c["net"], c["sol"], [1.0], axis="z"), r"axis .*'z'", None),
     ("cut_load edge", lambda c: stats.cut_load(c["net"], c["sol"], [1.0], edge="right"), r"edge .*'right'", None),
@@ -267,8 +254,7 @@ LIB_CASES = [
     ("layer_entropy coords", lambda c: stats.layer_entropy([c["net"]], coords="x"), r"coords .*'x'", None),
     ("layer_entropy item", lambda c: stats.layer_entropy(["x", "y"]), r"each item must be", None),
     ("layer_entropy empty", lambda c: stats.layer_entropy([]), r"at least one packing", None),
-    ("layer_entropy int", lambda c: stats.layer_entropy(5), r"items",
-     "stats.layer_entropy(5) raises TypeError: 'int' object is not iterable"),
+    ("layer_entropy int", lambda c: stats.layer_entropy(5), r"items", None),
     ("bulk_mask -1", lambda c: stats.bulk_mask(c["net"], -1.0), r"bulk must be >= 0", None),
     ("contact_populations population", lambda c: stats.contact_populations(c["net"], c["sol"], population="all"),
      r"population .*'all'", None),
@@ -279,14 +265,11 @@ LIB_CASES = [
     ("contact_angles network", lambda c: stats.contact_angles("x"), r"network must be", None),
     ("network_fabric forces", lambda c: stats.network_fabric(c["net"], forces=np.ones(2)), r"forces must have length", None),
     ("z_distribution bulk inf", lambda c: stats.z_distribution(c["net"], bulk=INF), r"bulk must be finite", None),
-    ("p4theta forces nan", lambda c: stats.p4theta(c["net"], np.full(c["m"], NAN)), r"forces",
-     "stats.p4theta(net, forces=full(m, nan)) accepts NaN forces silently (forces not validated)"),
+    ("p4theta forces nan", lambda c: stats.p4theta(c["net"], np.full(c["m"], NAN)), r"forces", None),
     ("force_angle_correlation bins", lambda c: stats.force_angle_correlation(c["net"], c["sol"], bins=0),
      r"bins must be >= 1", None),
     ("contact_ends network", lambda c: stats.contact_ends("x"), r"network must be", None),
-    ("CorrelationAccumulator edges", lambda c: stats.CorrelationAccumulator([0.0, 1.0, NAN]), r"edges",
-     "stats.CorrelationAccumulator([0, 1, nan]) raises AttributeError: 'list' object has no "
-     "attribute 'size' (edges not converted or validated)"),
+    ("CorrelationAccumulator edges", lambda c: stats.CorrelationAccumulator([0.0, 1.0, NAN]), r"edges", None),
     # -- entropy ------------------------------------------------------------------------------
     ("solve_recursion fabric", lambda c: entropy.solve_recursion("anisotropic", **REC), r"fabric .*'anisotropic'", None),
     ("solve_recursion fabric shape", lambda c: entropy.solve_recursion(np.ones((5, 3)), **REC), r"shape \(n, 4\)", None),
@@ -325,15 +308,10 @@ LIB_CASES = [
     ("check_htheorem spacing", lambda c: entropy.check_htheorem([c["net"], c["net"]], spacing=-1.0), r"spacing must be > 0", None),
     ("check_htheorem n_layers", lambda c: entropy.check_htheorem([c["net"], c["net"]], n_layers=0), r"n_layers must be >= 1", None),
     ("check_htheorem empty", lambda c: entropy.check_htheorem([]), r"at least one packing", None),
-    ("check_htheorem path str", lambda c: entropy.check_htheorem("no-such-file.npz"), r"no-such-file\.npz",
-     "entropy.check_htheorem('no-such-file.npz') iterates the string character by character "
-     "(_first_and_rest: list(items)) and reports \"packing file or folder 'n' does not exist\""),
-    ("check_htheorem int", lambda c: entropy.check_htheorem(5), r"packings",
-     "entropy.check_htheorem(5) raises TypeError: 'int' object is not iterable"),
-    ("compare_pf result", lambda c: entropy.compare_pf("x", [c["sol"]]), r"result",
-     "entropy.compare_pf('x', packings) raises AttributeError: 'str' object has no attribute 'edges'"),
-    ("compare_pf packings", lambda c: entropy.compare_pf(None, 5), r"packings",
-     "entropy.compare_pf(result, 5) raises TypeError: 'int' object is not iterable"),
+    ("check_htheorem path str", lambda c: entropy.check_htheorem("no-such-file.npz"), r"no-such-file\.npz", None),
+    ("check_htheorem int", lambda c: entropy.check_htheorem(5), r"packings", None),
+    ("compare_pf result", lambda c: entropy.compare_pf("x", [c["sol"]]), r"result", None),
+    ("compare_pf packings", lambda c: entropy.compare_pf(None, 5), r"packings", None),
 ]
 
 
@@ -357,9 +335,6 @@ def four_packings(periodic_256, periodic_256_low):
     return [periodic_256, periodic_256_low, *more]
 
 
-@bug("entropy.check_htheorem(packings, recursion='x') does not validate recursion up front: "
-     "the whole H check runs and then fails with AttributeError: 'str' object has no attribute "
-     "'h' (htheorem.py, 'if recursion is not None: float(recursion.h)')")
 def test_check_htheorem_validates_recursion(four_packings):
     with pytest.raises(InputError, match="recursion"):
         entropy.check_htheorem(four_packings, recursion="x", min_grains=7, n_groups=2)
@@ -395,7 +370,6 @@ def test_library_cases_cover_every_public_function():
 def test_library_case_count():
     # the counts stated in the report: keep them honest
     assert len(LIB_CASES) >= 200
-    assert sum(why is not None for *_, why in LIB_CASES) >= 15
 
 
 # ------------------------------------------------------------------------------------------------
@@ -536,9 +510,7 @@ CLI_CASES = [
      ["{o}/o.npz"], None),
     ("pack xyz folder", ["pack", "--n", "16", "--out", "{o}/o.npz", "--xyz", "{o}/no-such/o.xyz"],
      ["{o}/o.npz"],
-     "hgrain pack --xyz DIR/missing/o.xyz: the --xyz (and --gsd) paths are not checked before the "
-     "jam (pack.run checks only --out and --plot), so o.npz is written, then the export fails "
-     "(exit 2) and o.npz is left behind; check every output path up front"),
+     None),
     # forces
     ("forces missing", ["forces", "{d}/no-such.npz"], [], None),
     ("forces method", ["forces", "{p}", "--method", "qr"], [], None),
@@ -579,13 +551,10 @@ CLI_CASES = [
     ("recursion init", ["recursion", "--init", "gauss"], [], None),
     ("recursion out folder", ["recursion", "--samples", "1000", "--max-iter", "1",
                               "--out", "{o}/no-such/r.npz"], [],
-     "hgrain recursion --out DIR/missing/r.npz: the output path is not checked before the "
-     "solve (unlike pack/htheorem): the whole recursion runs with its tqdm bar on stderr and only "
-     "then fails on the save, so stderr holds the progress lines plus the error (exit 2)"),
+     None),
     ("recursion plot folder", ["recursion", "--samples", "1000", "--max-iter", "1", "--out", "{o}/r.npz",
                                "--plot", "{o}/no-such/r.png"], ["{o}/r.npz"],
-     "hgrain recursion --out r.npz --plot DIR/missing/r.png: no output path is checked before "
-     "the solve; r.npz is written, then the figure fails (exit 2) and r.npz is left behind"),
+     None),
     # ensemble
     ("ensemble count 0", ["ensemble", "--count", "0", "--out", "{o}/ens"], ["{o}/ens"], None),
     ("ensemble seed", ["ensemble", "--count", "1", "--seed", "3", "--out", "{o}/ens"], ["{o}/ens"], None),
@@ -604,9 +573,7 @@ CLI_CASES = [
     # bench (run from the repository root, where benchmarks/ is importable)
     ("bench unknown", ["bench", "no-such-benchmark"], [], None),
     ("bench bad args", ["bench", "fire", "--", "--bogus-flag"], [],
-     "hgrain bench fire -- --bogus-flag: the benchmark's own argparse parser prints its "
-     "multi-line usage (prog '__main__.py') to stderr; hgrain.commands.bench should hand "
-     "benchmarks a one-line-error parser (or catch SystemExit and print one line)"),
+     None),
     # top level
     ("unknown command", ["no-such-command"], [], None),
 ]
