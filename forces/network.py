@@ -15,15 +15,10 @@ import numpy as np
 
 from forces import _validate as v
 from packing.contacts import WALL_NAMES, find_contacts
+from packing._validate import frozen as _frozen
 
 #: contact-law exponent α of U = (ε/α) σ (δ/σ)^α (DESIGN.md, "The physics, precisely")
 LAW_EXPONENT = {"harmonic": 2.0, "hertz": 2.5}
-
-
-def _frozen(a):
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -85,3 +85,10 @@ def array(name, value, *, shape, dtype=np.float64, finite=True, positive=False):
         idx = idx[0] if len(idx) == 1 else idx
         raise InputError(f"{name} must be > 0, got {arr.ravel()[bad].item()!r} at index {idx}")
     return np.ascontiguousarray(arr)
+
+
+def frozen(a) -> np.ndarray:
+    """A C-contiguous, read-only view of ``a`` (the arrays of hgrain's frozen dataclasses)."""
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a

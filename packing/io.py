@@ -88,7 +88,8 @@ def save_packing(p, path) -> None:
 
 
 def load_packing(path):
-    from packing.packing import Box, Packing, _frozen
+    from packing._validate import frozen as _frozen
+    from packing.packing import Box, Packing
     from packing.scene import Scene
 
     path = os.fspath(path)

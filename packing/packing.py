@@ -10,8 +10,10 @@ import math
 import numpy as np
 
 from packing import _validate as v
+from packing._validate import frozen as _frozen
 from packing.contacts import Contacts, find_contacts, psi6
 from packing.scene import Scene
+
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,12 +37,6 @@ class Box:
     @property
     def area(self) -> float:
         return self.Lx * self.Ly
-
-
-def _frozen(a):
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

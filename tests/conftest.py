@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+import forces
 import packing
 
 
@@ -23,3 +24,17 @@ def periodic_256_low():
 def walls_128():
     """128 bidisperse disks in a walled box, each piston at p = 1e-4."""
     return packing.jam(packing.Scene(n=128, pressure=1e-4, seed=13, boundary="walls"))
+
+
+@pytest.fixture(scope="session")
+def solved_256(periodic_256):
+    """(network, forces.solve_forces) of ``periodic_256``."""
+    net = forces.contact_network(periodic_256)
+    return net, forces.solve_forces(net)
+
+
+@pytest.fixture(scope="session")
+def solved_256_low(periodic_256_low):
+    """(network, forces.solve_forces) of ``periodic_256_low``."""
+    net = forces.contact_network(periodic_256_low)
+    return net, forces.solve_forces(net)

@@ -27,18 +27,6 @@ from stats import layers as SL
 
 
 @pytest.fixture(scope="module")
-def solved_periodic(periodic_256):
-    net = forces.contact_network(periodic_256)
-    return net, forces.solve_forces(net)
-
-
-@pytest.fixture(scope="module")
-def solved_low(periodic_256_low):
-    net = forces.contact_network(periodic_256_low)
-    return net, forces.solve_forces(net)
-
-
-@pytest.fixture(scope="module")
 def ensemble_400():
     """Three periodic packings of 400 disks (p = 1e-4): ~10 Z = 4 grains per line each."""
     import packing
@@ -97,8 +85,8 @@ def reference_load(net, f, X, axis=0, rule="left_edge"):
 
 
 @pytest.mark.parametrize("axis", ["x", "y"])
-def test_load_conserved_periodic_solved(solved_periodic, axis):
-    net, sol = solved_periodic
+def test_load_conserved_periodic_solved(solved_256, axis):
+    net, sol = solved_256
     assert sol.residual < 1e-12
     ly = stats.layers(net, sol, axis=axis, n=97)
     ax = "xy".index(axis)
@@ -123,10 +111,10 @@ def test_load_conserved_walls_equals_wall_load(solved_walls, axis):
 
 
 @pytest.mark.parametrize("axis", ["x", "y"])
-def test_reference_implementation_contact_law_forces(solved_periodic, axis):
+def test_reference_implementation_contact_law_forces(solved_256, axis):
     """The vectorised load equals the plain grain-by-grain recipe on *unbalanced* forces (where
     different definitions of the load give different numbers) to rounding."""
-    net, _ = solved_periodic
+    net, _ = solved_256
     f = np.asarray(net.force)
     X = np.array([0.37, 3.1, 7.77, 11.0]) * net.box["xy".index(axis)] / 12.0
     ly = stats.layers(net, f, axis=axis, positions=X)
@@ -137,8 +125,8 @@ def test_reference_implementation_contact_law_forces(solved_periodic, axis):
                                rtol=1e-13)
 
 
-def test_contact_law_forces_agree_to_the_residual(solved_periodic):
-    net, _ = solved_periodic
+def test_contact_law_forces_agree_to_the_residual(solved_256):
+    net, _ = solved_256
     for axis in "xy":
         ly = stats.layers(net, net.force, axis=axis, n=64)
         # exact bound: |W_j − W_k| <= Σ |net axial force| <= imbalance; and the mean over lines
@@ -149,10 +137,10 @@ def test_contact_law_forces_agree_to_the_residual(solved_periodic):
         assert ly.imbalance / ly.expected < 1e-5   # the minimiser did balance the disks
 
 
-def test_wrong_definition_is_not_conserved(solved_periodic):
+def test_wrong_definition_is_not_conserved(solved_256):
     """The test can fail: classifying partners by their centre instead of their left edge breaks
     the conservation at the 1e-3 level or worse."""
-    net, sol = solved_periodic
+    net, sol = solved_256
     f = sol.forces
     X = np.linspace(0.5, net.box[0] - 0.5, 9)
     good = np.array([reference_load(net, f, x) for x in X])
@@ -163,15 +151,15 @@ def test_wrong_definition_is_not_conserved(solved_periodic):
 
 @settings(max_examples=25, deadline=None)
 @given(st.floats(0.0, 1.0, allow_nan=False, exclude_max=True), st.sampled_from(["x", "y"]))
-def test_property_load_independent_of_line_position(solved_periodic, frac, axis):
-    net, sol = solved_periodic
+def test_property_load_independent_of_line_position(solved_256, frac, axis):
+    net, sol = solved_256
     L = net.box["xy".index(axis)]
     ly = stats.layers(net, sol, axis=axis, positions=[frac * L, (frac * L + 0.123) % L])
     assert ly.max_rel_dev < 1e-10
 
 
-def test_layer_samples_and_grains(solved_periodic):
-    net, sol = solved_periodic
+def test_layer_samples_and_grains(solved_256):
+    net, sol = solved_256
     ly = stats.layers(net, sol, n=10)
     for j in range(ly.n):
         g = ly.layer_grains(j)
@@ -184,7 +172,7 @@ def test_layer_samples_and_grains(solved_periodic):
         assert fw.size + rv.size == int(np.sum(net.z[g]))
 
 
-def test_bad_input(solved_walls, solved_periodic):
+def test_bad_input(solved_walls, solved_256):
     net, sol = solved_walls
     with pytest.raises(InputError, match="positions"):
         stats.layers(net, sol, positions=[-1.0])

@@ -1,7 +1,7 @@
 """Tests of stats.network_stats (populations, Z = 4 grain states, fabric, P₄θ and its steric
 bound, z distribution, force–angle correlation) and of the ``hgrain stats`` / ``layers`` commands.
 
-Tolerances: solved forces balance every disk to ~1e-15 ⟨f⟩ (ForceSolution.residual), so the
+Tolerances: solved_256 forces balance every disk to ~1e-15 ⟨f⟩ (ForceSolution.residual), so the
 grain balance of a Z = 4 grain recomputed from its four sorted forces is ~1e-15 relative; 1e-12
 leaves margin for the sums of four terms.  Soft overlaps δ/σ ~ p = 1e-4 let contact angles come
 closer than the hard-disk bound by O(δ/σ) radians, so steric margins are bounded below by
@@ -25,25 +25,13 @@ from packing._validate import InputError
 
 
 @pytest.fixture(scope="module")
-def solved(periodic_256):
-    net = forces.contact_network(periodic_256)
-    return net, forces.solve_forces(net)
-
-
-@pytest.fixture(scope="module")
-def solved_low(periodic_256_low):
-    net = forces.contact_network(periodic_256_low)
-    return net, forces.solve_forces(net)
-
-
-@pytest.fixture(scope="module")
 def solved_walls(walls_128):
     net = forces.contact_network(walls_128)
     return net, forces.solve_forces(net)
 
 
-def test_contact_ends_match_z(solved, solved_walls):
-    for net, _ in (solved, solved_walls):
+def test_contact_ends_match_z(solved_256, solved_walls):
+    for net, _ in (solved_256, solved_walls):
         ends = stats.contact_ends(net)
         assert np.array_equal(ends.count, np.where(net.rattler, 0, net.z))
         # outward normals: from the grain towards the partner image
@@ -52,8 +40,8 @@ def test_contact_ends_match_z(solved, solved_walls):
         assert np.all((ends.theta >= 0) & (ends.theta < 2 * math.pi))
 
 
-def test_populations(solved, solved_walls):
-    net, sol = solved
+def test_populations(solved_256, solved_walls):
+    net, sol = solved_256
     bb = stats.contact_populations(net, sol, population="backbone")
     assert bb.forces.size == net.n_contacts
     z4 = stats.contact_populations(net, sol, population="z4")
@@ -75,8 +63,8 @@ def test_populations(solved, solved_walls):
         stats.contact_populations(net, sol, population="z5")
 
 
-def test_grain_states_from_network(solved):
-    net, sol = solved
+def test_grain_states_from_network(solved_256):
+    net, sol = solved_256
     ng = stats.network_grains(net, sol)
     g = ng.states
     assert ng.n == int(np.sum((net.z == 4) & ~net.rattler)) - ng.n_nonpositive
@@ -96,8 +84,8 @@ def test_grain_states_from_network(solved):
         stats.network_grains(net, sol, z=5)
 
 
-def test_fabric_z_and_angles(solved):
-    net, _ = solved
+def test_fabric_z_and_angles(solved_256):
+    net, _ = solved_256
     fab = stats.network_fabric(net)
     assert np.trace(fab.tensor) == pytest.approx(1.0, abs=1e-14)
     assert fab.anisotropy < 0.2          # isotropic jamming: a few percent for 256 disks
@@ -110,8 +98,8 @@ def test_fabric_z_and_angles(solved):
     assert zd.counts[:3].sum() == 0      # rattler removal: every backbone disk has z >= 3
 
 
-def test_p4theta_steric(solved, solved_walls):
-    net, _ = solved
+def test_p4theta_steric(solved_256, solved_walls):
+    net, _ = solved_256
     p4 = stats.p4theta(net)
     np.testing.assert_allclose(p4.gaps.sum(axis=1), 2 * math.pi, atol=1e-12)
     lo, hi = stats.mixture_gap_range(np.unique(net.radii))
@@ -124,11 +112,11 @@ def test_p4theta_steric(solved, solved_walls):
     assert pw.min_margin > -1e-2
 
 
-def test_force_angle_correlation_pattern(solved, solved_low):
+def test_force_angle_correlation_pattern(solved_256, solved_256_low):
     """Silbert, Grest, Landry 2002: anticorrelated below about π/2, positively correlated above.
     Measured on hgrain packings (see the report): C ≈ −0.6 at 50–70°, crosses 0 near 80–90°,
     ≈ +1 near 180°.  Asserted with two grain-clustered standard errors."""
-    items = [(n, s.forces / s.backbone_forces.mean()) for n, s in (solved, solved_low)]
+    items = [(n, s.forces / s.backbone_forces.mean()) for n, s in (solved_256, solved_256_low)]
     c = stats.force_angle_correlation(None, networks=items, bins=[0, 5 * math.pi / 12,
                                                                  7 * math.pi / 12, math.pi])
     assert np.all(np.isfinite(c.correlation)) and np.all(c.error >= 0)
@@ -136,7 +124,7 @@ def test_force_angle_correlation_pattern(solved, solved_low):
     assert lo + 2 * c.error[0] < 0, (lo, c.error[0])      # below 75°: anticorrelated
     assert hi - 2 * c.error[2] > 0, (hi, c.error[2])      # 105–180°: positively correlated
     # empty bins (below the steric limit ~49°) are 0 with zero pairs, never NaN
-    e = stats.force_angle_correlation(*solved, bins=18)
+    e = stats.force_angle_correlation(*solved_256, bins=18)
     assert e.pairs[0] == 0 and e.correlation[0] == 0.0 and e.error[0] == 0.0
     assert np.all(np.isfinite(e.correlation))
 
@@ -174,7 +162,7 @@ def test_cli_layers_and_stats(periodic_256, walls_128, tmp_path):
     assert rc == 2
 
 
-def test_plots_draw(solved, tmp_path):
+def test_plots_draw(solved_256, tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -182,7 +170,7 @@ def test_plots_draw(solved, tmp_path):
 
     from stats import plot
 
-    net, sol = solved
+    net, sol = solved_256
     cp = stats.contact_populations(net, sol, population="z4")
     d = stats.force_distribution(cp.forces, bins=20)
     axes = [plot.force_distribution([d], labels=["z4"]),

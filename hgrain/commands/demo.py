@@ -141,6 +141,7 @@ def run(args) -> int:
         with open(tmp, "w") as fh:
             json.dump(_plain(summary), fh, indent=2)
     print(f"hgrain demo: {len(pks)} packings N={scene.n} p={scene.pressure:g}; forces "
-          f"{sols[0].status}; KS(theory, Z=4) = {cmp_own.ks:.3f}; dH/dx consistent with 0: "
-          f"{b.consistent_with_zero}; report in {out}/ ({summary['seconds']:.0f} s)")
+          f"{sols[0].status}; KS(theory, Z=4) = {cmp_iso.ks:.3f} isotropic, {cmp_own.ks:.3f} "
+          f"own fabric; dH/dx consistent with 0: {b.consistent_with_zero}; report in {out}/ "
+          f"({summary['seconds']:.0f} s)")
     return 0
