@@ -28,6 +28,11 @@ from packing._validate import InputError
 
 #: significance level of both tests (see the module docstring)
 ALPHA = 0.01
+#: fewest packings (jackknife groups) for error bars the tests can trust: with 2 or 3 groups
+#: the delete-one variance has 1-2 degrees of freedom, some layers get near-zero errors by
+#: chance, and the chi^2 test rejects constant H (measured: p < 0.01 for 2 and 3 packings of
+#: N = 4096 whose 5- and 10-packing tests give p = 0.81 and 0.89; benchmarks/hcheck.py)
+MIN_PACKINGS = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,7 +229,8 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     ----------
     packings : iterable
         Packings (or files / folders of them, streamed), or anything
-        :func:`stats.layer_entropy` takes.  At least 2 for error bars.
+        :func:`stats.layer_entropy` takes.  At least ``MIN_PACKINGS`` (5) for error bars the
+        tests can trust; 10 or more is better.
     axis : {"x", "y"}
     n_layers : int, optional
         Lines across the box; default one per ``spacing`` so that no grain is in two layers.
@@ -241,6 +247,8 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     """
     import stats
 
+    if not 0 < alpha < 1:
+        raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
     if recursion is not None and not isinstance(recursion, RecursionResult):
         raise InputError(f"recursion must be an entropy.RecursionResult or None, got "
                          f"{type(recursion).__name__}")
@@ -262,9 +270,10 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         stream = list(stream)  # two passes: bulk grains only, then every grain
     le = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk, **layer_options)
     notes = list(le.notes)
-    if le.n_groups < 2:
-        raise InputError(f"the H check needs error bars from at least 2 packings, got "
-                         f"{le.n_packings}")
+    if le.n_groups < MIN_PACKINGS:
+        raise InputError(f"the H check needs jackknife error bars from at least {MIN_PACKINGS} "
+                         f"packings (groups), got {le.n_groups}: with fewer, the errors are too "
+                         f"uncertain for the chi^2 test")
     x = le.x[le.layer]
     inbulk = le.bulk[le.layer]
     keep = np.flatnonzero(inbulk)

@@ -132,3 +132,10 @@ def test_theory_against_packings(periodic_ensemble):
     emp = np.arange(1, cmp.n_forces + 1) / cmp.n_forces
     assert np.max(np.abs(emp - exp_cdf)) > 2 * cmp.ks
     assert np.isfinite(cmp.ks_err) and np.isfinite(cmp.l1_err)
+
+
+def test_too_few_packings_are_refused(periodic_ensemble):
+    # with 3 jackknife groups the per-layer errors are themselves so uncertain that constant H
+    # fails the chi^2 test (benchmarks/hcheck.py); the check refuses rather than mislead
+    with pytest.raises(InputError, match="at least 5 packings"):
+        check_htheorem(periodic_ensemble[:3])
