@@ -116,6 +116,11 @@ class KLEntropy:
     mean_log_eps: float
 
 
+def _kl_formula(n, k, log_vd, d, mean_log_eps) -> float:
+    """Kozachenko–Leonenko: h = ψ(n) − ψ(k) + log V_d + d·⟨log ε_k⟩ (LITERATURE.md)."""
+    return float(digamma(n) - digamma(k) + log_vd + d * mean_log_eps)
+
+
 def kl_entropy(points, *, k=DEFAULT_K, norm=DEFAULT_NORM, periods=None, workers=1) -> KLEntropy:
     """Kozachenko–Leonenko k-NN differential entropy (LITERATURE.md, "Entropy estimation").
 
@@ -170,7 +175,7 @@ def kl_entropy(points, *, k=DEFAULT_K, norm=DEFAULT_NORM, periods=None, workers=
     eps = dist[:, k]
     mean_log_eps = float(np.mean(np.log(eps)))
     logv = log_unit_ball_volume(d, norm)
-    h = float(digamma(n) - digamma(k) + logv + d * mean_log_eps)
+    h = _kl_formula(n, k, logv, d, mean_log_eps)
     return KLEntropy(h, n, d, k, norm, logv, mean_log_eps)
 
 
@@ -929,7 +934,7 @@ def kl_entropy_replicates(points, groups, *, k=DEFAULT_K, norm=DEFAULT_NORM, per
                            f"k-NN estimates)")
     logv = log_unit_ball_volume(d, norm)
     mle = float(np.mean(np.log(dist[:, k])))
-    full = KLEntropy(float(digamma(n) - digamma(k) + logv + d * mle), n, d, k, norm, logv, mle)
+    full = KLEntropy(_kl_formula(n, k, logv, d, mle), n, d, k, norm, logv, mle)
     # column 0 is the point itself (distinct points: the only one at distance 0)
     nb_grp = gid[ind[:, 1:]]
     nd = dist[:, 1:]
@@ -957,7 +962,7 @@ def kl_entropy_replicates(points, groups, *, k=DEFAULT_K, norm=DEFAULT_NORM, per
             eps[bad] = fd[:, k]
             n_fb += bad.size
         mles[g] = float(np.mean(np.log(eps)))
-        h[g] = float(digamma(m) - digamma(k) + logv + d * mles[g])
+        h[g] = _kl_formula(m, k, logv, d, mles[g])
     return KLReplicates(full, labels, h, mles, nrep, kq, n_fb)
 
 
