@@ -1,7 +1,7 @@
 """What accuracy costs, as a figure: FIRE time against the force residual reached (N = 1024,
 p = 1e-4) and recursion Monte Carlo error against samples and time.
 
-``python -m benchmarks.accuracy [--out docs/accuracy.png]``
+``python -m benchmarks.accuracy [--fig docs/accuracy.png]`` (``--out`` is the same option)
 """
 
 from __future__ import annotations
@@ -11,21 +11,15 @@ import time
 
 import numpy as np
 
-from benchmarks._report import header, table
+from benchmarks._report import add_figure_option, header, table, write_figure
 
 
 def main(argv=None):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     import entropy
     import packing
-    from hgrain.commands._common import save_figure
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="docs/accuracy.png")
+    add_figure_option(ap, "accuracy", default="docs/accuracy.png", aliases=("--out",))
     ap.add_argument("--seeds", type=int, default=2)
     args = ap.parse_args(argv)
     print(header("hgrain: what accuracy costs"))
@@ -48,6 +42,25 @@ def main(argv=None):
         mc_rows.append([n, dt, l1_noise])
     print(table(mc_rows, [("samples", "{:.1e}"), ("seconds", "{:.2f}"),
                           ("L1 noise", "{:.1e}")]))
+    figure(args.fig, fire_rows, mc_rows)
+
+
+def figure(path, fire_rows, mc_rows):
+    """Write the accuracy figure from the two tables.
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    fire_rows : list of list
+        ftol, seed, max|F|/<f> reached, FIRE steps, seconds (N = 1024, p = 1e-4).
+    mc_rows : list of list
+        samples, seconds, L1 noise of one recursion step.
+    """
+    return write_figure(path, _draw, fire_rows, mc_rows)
+
+
+def _draw(plt, fire_rows, mc_rows):
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.4))
     r = np.array([[x[2], x[4]] for x in fire_rows])
     axs[0].loglog(r[:, 0], r[:, 1], "o")
@@ -61,8 +74,7 @@ def main(argv=None):
     for ax in axs:
         ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
-    save_figure(fig, args.out)
-    print(f"figure: {args.out}")
+    return fig
 
 
 if __name__ == "__main__":

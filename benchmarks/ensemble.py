@@ -11,6 +11,8 @@ not change a single bit.  The machine's load average is printed before and after
 is timed the same way: a pure-Python busy loop, which shares nothing between processes.  Its
 ratio is what the machine offers at that moment; an ensemble ratio well below the control's
 points at hgrain, one close to a low control ratio at the machine (other work on the cores).
+After the report, the figure (``--fig``, default ``docs/bench_ensemble.png``) shows the
+throughput against workers beside the ideal line, and the ratios beside the control's.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import shutil
 import tempfile
 import time
 
-from benchmarks._report import header
+from benchmarks._report import add_figure_option, header, tidy_log, write_figure
 
 
 def _start(workers):
@@ -92,6 +94,7 @@ def main(argv=None):
     ap.add_argument("--pressure", type=float, default=1e-3, help="target pressure (1e-3)")
     ap.add_argument("--count", type=int, default=None, help="packings per run (default 32)")
     ap.add_argument("--workers", default="1,2", help="worker counts to time (default 1,2)")
+    add_figure_option(ap, "ensemble")
     args = ap.parse_args(argv)
     n = args.n or (256 if args.quick else 512)
     count = args.count or (16 if args.quick else 32)
@@ -105,6 +108,7 @@ def main(argv=None):
     print(f"{'workers':>7} {'start s':>8} {'jam s':>8} {'packings/s':>11} {'ratio':>6}  "
           f"{'steps/s':>10}  bitwise  control")
     base, first_files, ctl_base = None, None, None
+    rows = []
     root = tempfile.mkdtemp(prefix="hgrain-bench-ensemble-")
     try:
         for w in counts:
@@ -125,6 +129,8 @@ def main(argv=None):
             same = "yes" if files == first_files else "NO"
             print(f"{w:>7} {start_s:>8.2f} {r.seconds:>8.2f} {thr:>11.3f} {thr / base:>6.2f}  "
                   f"{steps / r.seconds:>10.0f}  {same:>7}  {ctl_base / ctl:>6.2f}x", flush=True)
+            rows.append([w, start_s, r.seconds, thr, thr / base, steps / r.seconds, same,
+                         ctl_base / ctl])
             if w == counts[0]:
                 ideal = {k: _ideal_ratio(out, k) for k in counts}
             if r.failed:
@@ -139,6 +145,62 @@ def main(argv=None):
     print(f"load after {os.getloadavg()[0]:.2f} (1-min average; > usable cores means the "
           f"timings shared the CPUs)")
     print("goal: ratio >= 1.8 with 2 workers on 2 cores")
+    figure(args.fig, rows, ideal, count=count, n=n, pressure=args.pressure)
+
+
+def figure(path, rows, ideal, count, n, pressure):
+    """Write the ensemble figure: packings per second against workers, and the ratios.
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    rows : list of list
+        One per worker count: workers, start seconds, jam seconds, packings per second, ratio
+        to the first count, FIRE steps per second, files identical ("yes"/"NO"), control
+        ratio.
+    ideal : dict
+        Workers -> speed-up the first run's jam times allow on idle cores.
+    count, n : int
+        Packings per run and disks per packing (titles).
+    pressure : float
+        Target pressure (titles).
+    """
+    return write_figure(path, _draw, rows, ideal, count, n, pressure)
+
+
+def _draw(plt, rows, ideal, count, n, pressure):
+    import numpy as np
+
+    r = np.array([[x[0], x[3], x[4], x[7]] for x in rows], dtype=float)
+    w = r[:, 0]
+    fig, (ax_t, ax_r) = plt.subplots(1, 2, figsize=(10, 4.2))
+    per_worker = r[0, 1] / r[0, 0]
+    ax_t.plot(w, r[:, 1], "o-", label="measured")
+    ax_t.plot(w, per_worker * w, "--", color="0.5",
+              label=f"ideal: linear in workers from {r[0, 0]:g} worker(s)")
+    ax_t.set_xlabel("worker processes")
+    ax_t.set_ylabel("throughput (packings per second)")
+    ax_t.set_title(f"{count} packings, N = {n}, p = {pressure:.0e}")
+    ax_t.set_ylim(bottom=0)
+    ax_t.legend(fontsize=7)
+    base = r[0, 0]
+    ax_r.plot(w, r[:, 2], "o-", label="ensemble (packings/s ratio)")
+    ax_r.plot(w, r[:, 3], "s:", label="control: pure-Python loops, same pool")
+    ax_r.plot(w, [ideal.get(int(k), np.nan) / ideal.get(int(base), 1.0) for k in w], "^--",
+              label="bound from uneven jam times (idle cores)")
+    ax_r.plot(w, w / base, "-", color="0.5", lw=0.8, label="ideal")
+    if any(x[6] != "yes" for x in rows):
+        ax_r.plot([], [], " ", label="files NOT bitwise identical across worker counts")
+    ax_r.set_xlabel("worker processes")
+    ax_r.set_ylabel(f"speed-up over {base:g} worker(s) (ratio)")
+    ax_r.set_title("scaling with workers (goal: 1.8 at 2 workers, 2 cores)")
+    ax_r.legend(fontsize=7)
+    for ax in (ax_t, ax_r):
+        ax.grid(alpha=0.3)
+        tidy_log(ax, w)
+    fig.tight_layout()
+    return fig
 
 
 if __name__ == "__main__":

@@ -1,11 +1,13 @@
 """FIRE benchmark: what a jammed packing costs, and what accuracy costs.
 
-``python -m benchmarks.fire [--quick] [--max-n N]``
+``python -m benchmarks.fire [--quick] [--max-n N] [--fig docs/bench_fire.png]``
 
 1. time and FIRE steps vs N (256 … 65536) at p = 1e-4 (default ftol);
 2. N = 1024 vs target pressure 1e-2 … 1e-7: steps, time, residual, pressure error, excess;
 3. N = 1024 at p = 1e-4 vs ftol: time beside the residual, pressure error and excess reached.
-Every time is printed beside the accuracy it bought.
+Every time is printed beside the accuracy it bought.  The figure (``--fig``, drawn after the
+tables) shows 1 as steps, seconds and µs per step against N, and 2 and 3 as seconds against the
+residual, pressure error and excess contacts reached.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ from __future__ import annotations
 import argparse
 
 import packing
-from benchmarks._report import header, table
+from benchmarks._report import (add_figure_option, guide, header, no_data, table, tidy_log,
+                                write_figure)
 
 
 def _row(p):
@@ -34,6 +37,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=2, help="seeds per row of tables 2 and 3")
     ap.add_argument("--sweep", action="store_true",
                     help="only the FIRE-parameter sweep behind packing.protocols.FIRE_DEFAULTS")
+    add_figure_option(ap, "fire")
     args = ap.parse_args(argv)
     if args.sweep:
         return sweep()
@@ -50,6 +54,7 @@ def main(argv=None):
         print(f"  N={n}: {p.seconds:.1f} s", flush=True)
     print("\n1. time and FIRE steps vs N, p = 1e-4, default ftol")
     print(table(rows, COLUMNS))
+    rows_n = rows
 
     rows = []
     pressures = [1e-2, 1e-4, 1e-6] if args.quick else [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
@@ -58,6 +63,7 @@ def main(argv=None):
             rows.append(_row(packing.jam(packing.Scene(n=1024, pressure=pt, seed=seed))))
     print("\n2. N = 1024 vs target pressure (default ftol: 1e-9 or the double-precision floor)")
     print(table(rows, COLUMNS))
+    rows_p = rows
 
     rows = []
     for ftol in ([1e-4, 1e-7, 1e-10] if args.quick else [1e-3, 1e-5, 1e-7, 1e-9, 1e-10]):
@@ -66,6 +72,96 @@ def main(argv=None):
                                          ftol=ftol)))
     print("\n3. N = 1024, p = 1e-4 vs ftol: what accuracy costs")
     print(table(rows, COLUMNS))
+    figure(args.fig, rows_n, rows_p, rows)
+
+
+def figure(path, rows_n, rows_p, rows_ftol):
+    """Write the FIRE figure from the rows of the three tables (:func:`_row` rows).
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    rows_n, rows_p, rows_ftol : list of list
+        Rows of table 1 (vs N), 2 (vs target pressure) and 3 (vs ftol), as :func:`_row`
+        builds them.
+    """
+    return write_figure(path, _draw, rows_n, rows_p, rows_ftol)
+
+
+# column indices of _row
+_N, _PT, _FTOL, _STEPS, _SEC, _US, _RES, _PERR, _EXCESS = 0, 1, 2, 4, 5, 6, 7, 8, 9
+
+
+def _draw(plt, rows_n, rows_p, rows_ftol):
+    import numpy as np
+
+    fig, axs = plt.subplots(2, 3, figsize=(13.5, 7.6))
+    (a_steps, a_sec, a_us), acc = axs
+    if rows_n:
+        r = np.array([[x[_N], x[_STEPS], x[_SEC], x[_US]] for x in rows_n], dtype=float)
+        pt = rows_n[0][_PT]
+        for ax, col, ylabel, power, what in (
+                (a_steps, 1, "FIRE steps", 0.5, "N^1/2"),
+                (a_sec, 2, "wall time (s)", 1.5, "N^3/2"),
+                (a_us, 3, "time per FIRE step (µs)", 1.0, "N")):
+            ax.loglog(r[:, 0], r[:, col], "o-", label="measured (seed 1)")
+            guide(ax, r[:, 0], power, (r[0, 0], r[0, col]), f"guide ∝ {what} (not a fit)")
+            ax.set_xlabel("N (disks)")
+            ax.set_ylabel(ylabel)
+            ax.set_title(f"jam to p = {pt:.0e}, default ftol")
+            ax.legend(fontsize=8)
+            tidy_log(ax, xticks=r[:, 0])
+    else:
+        for ax in (a_steps, a_sec, a_us):
+            no_data(ax, "table 1 (vs N) not run")
+
+    series = []
+    if rows_ftol:
+        series.append((rows_ftol, _FTOL, "ftol", "o",
+                       f"vs ftol (N = {rows_ftol[0][_N]}, p = {rows_ftol[0][_PT]:.0e})"))
+    if rows_p:
+        series.append((rows_p, _PT, "p", "s",
+                       f"vs target p (N = {rows_p[0][_N]}, default ftol)"))
+    n_acc = (rows_ftol or rows_p or [[None]])[0][_N]
+    for ax, col, xlabel, xscale, title in (
+            (acc[0], _RES, "force residual reached, max|F| / <f>", "log", "time vs residual"),
+            (acc[1], _PERR, "pressure error reached, |p - p_t| / p_t", "log",
+             "time vs pressure error"),
+            (acc[2], _EXCESS, "excess contacts, N_c - N_c,iso", "symlog",
+             "time vs excess contacts")):
+        if not series:
+            no_data(ax, "tables 2 and 3 not run")
+            continue
+        for rows, key, name, marker, label in series:
+            x = np.array([r[col] for r in rows], dtype=float)
+            y = np.array([r[_SEC] for r in rows], dtype=float)
+            if xscale == "log":
+                x = np.where(x > 0, x, np.nan)  # an exact 0 has no place on a log axis
+            ax.plot(x, y, marker, ls="none", alpha=0.8, label=label)
+            seen = set()
+            for xi, yi, r in zip(x, y, rows):
+                if r[key] in seen or not np.isfinite(xi):
+                    continue
+                seen.add(r[key])
+                ax.annotate(f"{name}={r[key]:.0e}", (xi, yi), fontsize=6, xytext=(3, 3),
+                            textcoords="offset points", color="0.3")
+        if xscale == "symlog":
+            ax.set_xscale("symlog", linthresh=1.0)
+        else:
+            ax.set_xscale("log")
+            ax.invert_xaxis()  # more accurate to the right
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("wall time per packing (s)")
+        ax.set_title(f"N = {n_acc}: {title}")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    for ax in (a_steps, a_sec, a_us):
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle("FIRE: cost against N, and what accuracy costs")
+    fig.tight_layout()
+    return fig
 
 
 def sweep():

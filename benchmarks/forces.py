@@ -12,6 +12,9 @@ it.
     python -m benchmarks.forces                          # scaling table, N = 1024 … 65536
     python -m benchmarks.forces --sizes 1024 4096        # a quick one
     python -m benchmarks.forces --agreement --agree-n 1024 --seeds 4
+
+After the tables the figure (``--fig``, default ``docs/bench_forces.png``) shows the times
+against N with the balance residual of each solve, and the agreement against p when measured.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import time
 
 import numpy as np
 
-from benchmarks._report import header
+from benchmarks._report import add_figure_option, guide, header, tidy_log, write_figure
 
 
 def cached_packing(cache, n, p, seed, log):
@@ -99,6 +102,7 @@ def scaling(args, log):
     print(" | ".join(cols))
     print(" | ".join("---" for _ in cols))
     rows = []
+    measured = []
     done = {}
     for n in args.sizes:
         pk, jam = packing_for(args, n, done, log)
@@ -119,10 +123,13 @@ def scaling(args, log):
                f"{sol.residual:.2e}", f"{sol.rel_diff_contact_law:.2e}", f"{t_mn:.3f}",
                f"{mn.residual:.2e}")
         rows.append((net.n_backbone, t_net + t_sol))
+        measured.append([n, jam, net.n_backbone, net.n_contacts, net.excess, t_net, t_sol, t_mn,
+                         sol.condition, sol.residual, sol.rel_diff_contact_law, mn.residual])
         print(" | ".join(map(str, row)), flush=True)
     if len(rows) > 1:
         x, y = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
         print(f"# total time ~ N'^{np.polyfit(x, y, 1)[0]:.2f} over this range")
+    return measured
 
 
 def agreement(args, log):
@@ -136,6 +143,7 @@ def agreement(args, log):
     print(" | ".join(cols))
     print(" | ".join("---" for _ in cols))
     ps, rms_all = [], []
+    measured = []
     for p in args.agree_p:
         rec, skipped, seed = [], 0, 0
         while len(rec) < args.seeds and seed < 3 * args.seeds:
@@ -160,6 +168,7 @@ def agreement(args, log):
         m = r.mean(axis=0)
         print(f"{p:g} | {len(rec)} ({skipped}) | {m[0]:.1f} | {m[1]:.1f} | {m[2]:.3g} | "
               f"{m[3]:.3g} | {m[4]:.2e} | {m[5]:.1f}", flush=True)
+        measured.append([p, len(rec), *m])
         if m[1] >= 1:  # the min-norm solution differs only where the backbone is hyperstatic
             ps.append(p)
             rms_all.append(m[2])
@@ -167,6 +176,7 @@ def agreement(args, log):
         slope = np.polyfit(np.log(ps), np.log(rms_all), 1)[0]
         print(f"# RMS relative difference ~ p^{slope:.2f} over p = {min(ps):g} … {max(ps):g} "
               f"(hyperstatic packings only)")
+    return measured
 
 
 def main(argv=None):
@@ -187,17 +197,90 @@ def main(argv=None):
     ap.add_argument("--agree-n", type=int, default=1024)
     ap.add_argument("--agree-p", type=float, nargs="+", default=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6])
     ap.add_argument("--seeds", type=int, default=4)
+    add_figure_option(ap, "forces")
     args = ap.parse_args(argv)
 
     def log(*a):
         print(*a, file=sys.stderr, flush=True)
 
     print(header("hgrain forces benchmark: network + solve vs N"))
-    if not args.no_scaling:
-        scaling(args, log)
-    if args.agreement:
-        agreement(args, log)
+    scale_rows = scaling(args, log) if not args.no_scaling else []
+    agree_rows = agreement(args, log) if args.agreement else []
+    figure(args.fig, scale_rows, agree_rows, pressure=args.pressure, agree_n=args.agree_n)
     return 0
+
+
+def figure(path, scale_rows, agree_rows=(), pressure=1e-4, agree_n=1024):
+    """Write the forces figure from the rows :func:`scaling` and :func:`agreement` return.
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    scale_rows : list of list
+        N, packing source, N' (backbone disks), N_c, excess, network seconds, solve seconds,
+        min-norm solve seconds, condition estimate, balance residual / <f>, relative
+        difference from the contact law, min-norm residual.
+    agree_rows : list of list, optional
+        p, packings, then the means of excess, null-space dimension, RMS and max min-norm
+        difference, nearest-law difference, tensile forces.
+    pressure : float
+        Pressure of the scaling packings (title).
+    agree_n : int
+        Disks per packing of the agreement rows (title).
+    """
+    return write_figure(path, _draw, list(scale_rows), list(agree_rows), pressure, agree_n)
+
+
+def _draw(plt, scale_rows, agree_rows, pressure, agree_n):
+    panels = (2 if scale_rows else 0) + (1 if agree_rows else 0)
+    fig, axs = plt.subplots(1, max(panels, 1), figsize=(4.6 * max(panels, 1), 4.2),
+                            squeeze=False)
+    axs = list(axs[0])
+    if not panels:
+        axs[0].text(0.5, 0.5, "no rows measured", ha="center", va="center")
+    if scale_rows:
+        r = np.array([[x[0], x[5], x[6], x[7], x[9], x[11], x[8]] for x in scale_rows],
+                     dtype=float)
+        n = r[:, 0]
+        ax = axs.pop(0)
+        ax.loglog(n, r[:, 1], "o-", label="contact network")
+        ax.loglog(n, r[:, 2], "s-", label="force solve (default)")
+        ax.loglog(n, r[:, 1] + r[:, 2], "^-", label="network + solve")
+        ax.loglog(n, r[:, 3], "x:", label="min-norm solve")
+        guide(ax, n, 1.0, (n[0], r[0, 1] + r[0, 2]), "guide ∝ N (not a fit)")
+        tiled = [x[0] for x in scale_rows if x[1] != "jammed"]
+        if tiled:
+            ax.plot([], [], " ", label="N = " + ", ".join(map(str, tiled)) + ": not jammed "
+                    "directly (see table)")
+        ax.set_xlabel("N (disks)")
+        ax.set_ylabel("wall time, best of repeats (s)")
+        ax.set_title(f"network + solve vs N, p = {pressure:.0e}")
+        ax.legend(fontsize=7, loc="upper left")
+        tidy_log(ax, n)
+        ax = axs.pop(0)
+        ax.loglog(n, r[:, 4], "s-", label="default solve")
+        ax.loglog(n, r[:, 5], "x:", label="min-norm solve")
+        ax.set_xlabel("N (disks)")
+        ax.set_ylabel("balance residual / <f> (dimensionless)")
+        ax.set_title(f"accuracy of the solve, p = {pressure:.0e}")
+        ax.legend(fontsize=7)
+        tidy_log(ax, n)
+    if agree_rows:
+        a = np.array([[x[0], x[4], x[5], x[6]] for x in agree_rows], dtype=float)
+        ax = axs.pop(0)
+        ax.loglog(a[:, 0], a[:, 1], "o-", label="RMS |f_minnorm − f_law| / <f>")
+        ax.loglog(a[:, 0], a[:, 2], "s--", label="max |f_minnorm − f_law| / <f>")
+        ax.loglog(a[:, 0], a[:, 3], "^-", label="max |f_nearest − f_law| / <f>")
+        ax.set_xlabel("pressure p (reduced units, ε = d = 1)")
+        ax.set_ylabel("difference from contact-law forces / <f>")
+        ax.set_title(f"agreement with the contact law, N = {agree_n}")
+        ax.invert_xaxis()
+        ax.legend(fontsize=7)
+    for ax in fig.axes:
+        ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    return fig
 
 
 if __name__ == "__main__":

@@ -22,7 +22,9 @@ grains of ``target`` disjoint strips, the goal's pool size, and the whole run (l
 layer_entropy, per-item work included) is timed at the goal's size: *measured*, not
 extrapolated.  The copies are strips of the same packings, not independent packings, so the
 error bar at that size is also given as the real ensemble's error scaled by √(P / target), the
-honest extrapolation; both are printed.
+honest extrapolation; both are printed.  After the tables, the figure (``--fig``, default
+``docs/bench_layers.png``) shows the seconds of each stage and the median jackknife error of H
+against the packings pooled.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ import time
 
 import numpy as np
 
-from benchmarks._report import header, table
+from benchmarks._report import add_figure_option, guide, header, table, tidy_log, write_figure
 
 
 def ensemble_packings(cache, n, p, count, workers):
@@ -84,6 +86,7 @@ def main(argv=None):
     ap.add_argument("--compare", action="store_true",
                     help="also time replicates='refit' (the per-replicate path)")
     ap.add_argument("--cache", default=None)
+    add_figure_option(ap, "layers")
     a = ap.parse_args(argv)
     import forces
 
@@ -144,6 +147,82 @@ def main(argv=None):
             print(f"{name}: shared vs refit: H identical {same}; H_err relative difference "
                   f"median {np.median(rel):.3f}, max {np.max(rel):.3f} (replicate whitening "
                   f"only); speed-up {res[2]['refit'][1] / res[2]['shared'][1]:.1f}x")
+    points = []
+    for name, res in (("real", real), ("goal size", goal)):
+        if res is None:
+            continue
+        t_layers, _dev, out = res
+        le = out["shared"][0]
+        points.append([name, le.n_packings, t_layers, out["shared"][1],
+                       out["refit"][1] if "refit" in out else None,
+                       float(np.median(le.H_err)) if le.H.size else math.nan])
+    figure(a.fig, points, t_solve, P, n=a.n, pressure=a.pressure, n_layers=a.layers)
+
+
+def figure(path, points, t_solve, packings, n, pressure, n_layers):
+    """Write the layers figure: stage seconds and the H error bar against packings pooled.
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    points : list of list
+        One row per measured ensemble: name ("real" or "goal size"), items pooled, seconds of
+        layers + W_j check, of layer_entropy (shared replicates), of layer_entropy (refit
+        replicates, or None), median jackknife error of H (nats).
+    t_solve : float
+        Seconds of the force solves of the real packings.
+    packings : int
+        Real (independent) packings.
+    n, pressure, n_layers :
+        Disks per packing, pressure and layers per packing (titles).
+    """
+    return write_figure(path, _draw, points, t_solve, packings, n, pressure, n_layers)
+
+
+def _draw(plt, points, t_solve, packings, n, pressure, n_layers):
+    k = np.array([x[1] for x in points], dtype=float)
+    t_lay = np.array([x[2] for x in points], dtype=float)
+    t_sh = np.array([x[3] for x in points], dtype=float)
+    fig, (ax_t, ax_e) = plt.subplots(1, 2, figsize=(10.5, 4.3))
+    ax_t.plot(k, t_lay, "o-", label="layers + W_j check")
+    ax_t.plot(k, t_sh, "s-", label="layer_entropy (shared neighbour query)")
+    ax_t.plot(k, t_lay + t_sh, "^-", label="layers + H (what an analysis pays)")
+    refit = [(x[1], x[4]) for x in points if x[4] is not None]
+    if refit:
+        r = np.array(refit, dtype=float)
+        ax_t.plot(r[:, 0], r[:, 1], "x:", label="layer_entropy (replicates refit)")
+    ax_t.plot([packings], [t_solve], "D", color="0.4", label="force solves (not in the goal)")
+    ax_t.axhline(60.0, color="C3", lw=0.8, ls="--", label="goal: 60 s at 100 packings")
+    ax_t.set_xscale("log")
+    ax_t.set_yscale("log")
+    ax_t.set_xlabel("packings pooled per layer (beyond the real ones: translated copies)")
+    ax_t.set_ylabel("wall time (s)")
+    ax_t.set_title(f"layers and H, N = {n}, p = {pressure:.0e}, {n_layers} layers")
+    ax_t.legend(fontsize=7, loc="lower right")
+    tidy_log(ax_t, k)
+    err = np.array([x[5] for x in points], dtype=float)
+    real = [i for i, x in enumerate(points) if x[0] == "real"]
+    other = [i for i, x in enumerate(points) if x[0] != "real"]
+    ax_e.plot(k[real], err[real], "o", ms=7, label="measured, independent packings")
+    if other:
+        ax_e.plot(k[other], err[other], "s", mfc="none", ms=7,
+                  label="measured on translated copies (not independent)")
+    if real and np.isfinite(err[real[0]]):
+        i = real[0]
+        guide(ax_e, [k[i], max(k.max(), 100.0)], -0.5, (k[i], err[i]),
+              "guide ∝ packings^-1/2 (the honest extrapolation)")
+    ax_e.set_xscale("log")
+    ax_e.set_yscale("log")
+    ax_e.set_xlabel("packings pooled per layer")
+    ax_e.set_ylabel("median jackknife error of H per layer (nats)")
+    ax_e.set_title(f"error bar of H, N = {n}, p = {pressure:.0e}")
+    ax_e.legend(fontsize=7)
+    tidy_log(ax_e, list(k) + [max(k.max(), 100.0)])
+    for ax in (ax_t, ax_e):
+        ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    return fig
 
 
 if __name__ == "__main__":

@@ -9,6 +9,9 @@ threads of a step; default 2, the goal's "2 cores").  Prints one plain-text repo
    final distance against the Monte Carlo floor, P(f) at f/<f> = 0, 0.5, 1, 2, 3,
    <f^2>/<f>^2 and H;
 4. Monte Carlo error against samples and time: single steps from the converged P.
+
+After the report, the figure (``--fig``, default ``docs/bench_recursion.png``) shows the
+errors of 4 against samples and seconds with a samples^-1/2 guide, and the convergence of 3.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import time
 
 import numpy as np
 
-from benchmarks._report import header
+from benchmarks._report import add_figure_option, guide, header, tidy_log, write_figure
 
 
 def _l1_noise(step_or_result):
@@ -38,6 +41,7 @@ def main(argv=None):
     ap.add_argument("--samples", type=float, default=None,
                     help="samples per full-size iteration of the converged run (default 1e8, "
                          "1e7 with --quick)")
+    add_figure_option(ap, "recursion")
     args = ap.parse_args(argv)
     R.THREADS = args.threads
     print(header("hgrain recursion benchmark", threads=f"{args.threads} per step"), flush=True)
@@ -83,6 +87,7 @@ def main(argv=None):
     print("\n[accuracy] one step from the converged P: Monte Carlo error against cost")
     print(f"{'samples':>10} {'wall s':>7} {'L1 noise':>9} {'rel err P(1)':>12} "
           f"{'rel err P(3)':>12} {'err <f>':>8} {'err H':>8}")
+    acc_rows = []
     for n in sizes:
         t0 = time.perf_counter()
         st = recursion_step(res.p, samples=n, seed=7, keep=0)
@@ -92,8 +97,70 @@ def main(argv=None):
         p3, e3 = np.interp(3.0, f, st.p), np.interp(3.0, f, st.p_err)
         print(f"{n:10.3g} {wall:7.2f} {_l1_noise(st):9.3g} {e1 / p1:12.2e} {e3 / p3:12.2e} "
               f"{st.mean_err:8.1e} {st.h_err:8.1e}", flush=True)
+        acc_rows.append([n, wall, _l1_noise(st), e1 / p1, e3 / p3, st.mean_err, st.h_err])
     print("(errors are one step's Monte Carlo errors from batch means; they fall like "
           "samples^-1/2)")
+    fixed_rows = [[k + 1, int(res.samples[k]), float(res.distance[k]), float(res.floor[k])]
+                  for k in range(res.iterations)]
+    figure(args.fig, acc_rows, fixed_rows, fixed_seconds=res.seconds, threads=args.threads)
+
+
+def figure(path, acc_rows, fixed_rows=(), fixed_seconds=None, threads=2):
+    """Write the recursion figure from the accuracy rows and the fixed point's history.
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    acc_rows : list of list
+        One single step each: samples, wall seconds, L1 noise, relative errors of P(1) and
+        P(3), errors of <f> and of H (nats).
+    fixed_rows : list of list, optional
+        One per iteration of the converged run: iteration, samples, L1 distance between
+        successive iterates, its Monte Carlo floor.
+    fixed_seconds : float, optional
+        Wall time of the converged run (title of its panel).
+    threads : int
+        Threads per step (titles).
+    """
+    return write_figure(path, _draw, list(acc_rows), list(fixed_rows), fixed_seconds, threads)
+
+
+def _draw(plt, acc_rows, fixed_rows, fixed_seconds, threads):
+    ncol = 3 if fixed_rows else 2
+    fig, axs = plt.subplots(1, ncol, figsize=(4.6 * ncol, 4.2))
+    a = np.array(acc_rows, dtype=float)
+    n, wall = a[:, 0], a[:, 1]
+    series = ((2, "o-", "L1 noise of P(f)"), (3, "s-", "relative error of P(1)"),
+              (4, "^-", "relative error of P(3)"), (6, "x:", "error of H (nats)"))
+    for ax, x, xlabel in ((axs[0], n, "samples in the step"),
+                          (axs[1], wall, f"wall time of the step (s, {threads} threads)")):
+        for col, style, label in series:
+            ax.loglog(x, a[:, col], style, label=label)
+        guide(ax, x, -0.5, (x[0], a[0, 2]), "guide ∝ samples^-1/2 (not a fit)"
+              if ax is axs[0] else "guide ∝ seconds^-1/2 (not a fit)")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("one-step Monte Carlo error (H: nats; others: relative)")
+        ax.legend(fontsize=7)
+        tidy_log(ax, x)
+    axs[0].set_title("recursion error vs samples")
+    axs[1].set_title("recursion error vs time")
+    if fixed_rows:
+        f = np.array(fixed_rows, dtype=float)
+        total = np.cumsum(f[:, 1])
+        ax = axs[2]
+        ax.loglog(total, f[:, 2], "o-", ms=3, label="L1 distance between iterates")
+        ax.loglog(total, f[:, 3], "--", label="Monte Carlo floor of that distance")
+        ax.set_xlabel("samples drawn so far (all iterations)")
+        ax.set_ylabel("L1 distance (dimensionless)")
+        took = f" in {fixed_seconds:.1f} s" if fixed_seconds else ""
+        ax.set_title(f"fixed point: {len(f)} iterations{took}")
+        ax.legend(fontsize=7)
+    for ax in axs:
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle("recursion: what Monte Carlo accuracy costs (isotropic, theta_min = pi/3)")
+    fig.tight_layout()
+    return fig
 
 
 if __name__ == "__main__":

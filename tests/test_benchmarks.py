@@ -1,0 +1,205 @@
+"""The benchmarks' figures: every benchmark draws one from the rows it measured, writes it
+atomically, and prints its tables before drawing (a plotting failure loses nothing measured).
+
+The figure functions are fed small synthetic rows with the structure each benchmark builds, so
+these tests measure nothing and need neither jax-md nor an ensemble on disk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import types
+
+import pytest
+
+from benchmarks import (_report, accuracy, ensemble, fire, forces, hcheck, isostatic, layers,
+                        peer_jaxmd, recursion)
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def assert_only_png(folder, name):
+    """``folder`` holds exactly ``name``, a non-empty PNG (no temporary file left beside it)."""
+    assert sorted(os.listdir(folder)) == [name]
+    path = os.path.join(folder, name)
+    assert os.path.getsize(path) > 1000
+    with open(path, "rb") as fh:
+        assert fh.read(8) == PNG_MAGIC
+
+
+# ------------------------------------------------------------------ synthetic rows ---------
+def fire_row(n, pt, ftol, steps, seconds, residual, perr, excess):
+    """A row as ``benchmarks.fire._row`` builds it."""
+    return [n, pt, ftol, "converged", steps, seconds, 1e6 * seconds / steps, residual, perr,
+            excess, 0.842]
+
+
+FIRE_N = [fire_row(256, 1e-4, 1e-9, 8862, 0.11, 9.7e-10, 2.8e-12, 6),
+          fire_row(1024, 1e-4, 1e-9, 27205, 1.48, 9.4e-10, 2.4e-13, 29),
+          fire_row(4096, 1e-4, 1e-9, 72854, 16.1, 1.0e-9, 3.7e-13, 106)]
+FIRE_P = [fire_row(1024, 1e-2, 1e-9, 4839, 0.26, 4.9e-10, 5.3e-14, 288),
+          fire_row(1024, 1e-4, 1e-9, 27205, 1.38, 9.4e-10, 0.0, 29),
+          fire_row(1024, 1e-6, 7e-8, 60645, 3.36, 6.1e-8, 2.2e-10, 0)]
+FIRE_F = [fire_row(1024, 1e-4, 1e-3, 16374, 0.84, 9.6e-4, 4.3e-7, 15),
+          fire_row(1024, 1e-4, 1e-7, 26369, 1.35, 9.9e-8, 1.0e-10, 29),
+          fire_row(1024, 1e-4, 1e-10, 28054, 1.52, 9.5e-11, 1.1e-12, 29)]
+
+CASES = {
+    "fire": lambda p: fire.figure(p, FIRE_N, FIRE_P, FIRE_F),
+    "isostatic": lambda p: isostatic.figure(
+        p, [[1e-2, 3, 3, 0.868, 4e-4, 0.866, 0.87, 4.57, 0.85, 292.4, 283, 309, 0.3],
+            [1e-3, 3, 3, 0.844, 3e-4, 0.843, 0.846, 4.17, 3.0, 86.4, 80, 91, 0.9],
+            [1e-4, 3, 3, 0.842, 2e-4, 0.841, 0.843, 4.05, 4.4, 23.5, 18, 28, 1.6],
+            [1e-6, 3, 3, 0.842, 2e-4, 0.841, 0.843, 4.00, 4.9, 0.0, 0, 0, 4.0]],
+        [1e-2, 1e-3, 1e-4], 0.56, n=1024, seeds=3),
+    "forces": lambda p: forces.figure(
+        p, [[1024, "jammed", 990, 2100, 29, 0.002, 0.015, 0.03, 2.0e3, 1.6e-15, 1e-8, 2e-15],
+            [4096, "2x2 tiles of 1024", 3960, 8400, 113, 0.007, 0.06, 0.2, 2.6e3, 1.9e-15,
+             1e-8, 3e-15]],
+        [[1e-2, 2, 294, 294, 0.43, 1.8, 1.7e-9, 0], [1e-4, 2, 21, 21, 0.16, 0.74, 3.2e-8, 0]],
+        pressure=1e-4, agree_n=1024),
+    "layers": lambda p: layers.figure(
+        p, [["real", 12, 0.4, 2.2, 8.2, 0.088], ["goal size", 100, 3.1, 20.2, None, 0.034]],
+        1.3, 12, n=4096, pressure=1e-4, n_layers=200),
+    "hcheck": lambda p: hcheck.figure(
+        p, [[5, 53, 0.143, 0.014, 7.1e-4, 6.5e-4, 0.81, True, 0.9],
+            [10, 53, 0.097, 0.012, 1.1e-3, 5.8e-4, 0.89, True, 1.8],
+            [20, 53, 0.070, 0.010, 2.0e-3, 4.0e-4, 0.01, False, 3.5]],
+        n=4096, pressure=1e-4),
+    "recursion": lambda p: recursion.figure(
+        p, [[250_000, 0.02, 1.1e-2, 1.3e-2, 3.8e-2, 1e-3, 3.6e-3],
+            [1_000_000, 0.05, 5.5e-3, 6.4e-3, 1.9e-2, 5e-4, 1.8e-3],
+            [4_000_000, 0.17, 2.8e-3, 3.1e-3, 9.5e-3, 2.5e-4, 9.2e-4]],
+        [[k + 1, 10_000_000, 0.3 * 0.5 ** k + 2e-3, 2.4e-3] for k in range(12)],
+        fixed_seconds=4.2, threads=2),
+    "ensemble": lambda p: ensemble.figure(
+        p, [[1, 0.84, 8.64, 3.705, 1.0, 44148, "yes", 1.0],
+            [2, 0.90, 4.45, 7.196, 1.94, 85750, "yes", 2.04]],
+        {1: 1.0, 2: 1.97}, count=32, n=512, pressure=1e-3),
+    "peer_jaxmd": lambda p: peer_jaxmd.figure(
+        p, [[1024, "0.8425", 1000, 3, 189.3, 189.5, 44.7, 44.8, 4.2, 4.2, 1.2],
+            [4096, "0.8411", 1000, 3, 811.2, 818.6, 194.5, 195.0, 4.2, 4.2, 1.1]],
+        [dict(code="jax-md", protocol="bisection", seed=1, status="converged", seconds=38.9),
+         dict(code="jax-md", protocol="bisection", seed=2, status="time cap 120 s",
+              seconds=120.0),
+         dict(code="hgrain", protocol="bisection", seed=1, status="converged", seconds=4.94),
+         dict(code="hgrain", protocol="enthalpy", seed=1, status="converged", seconds=1.24)]),
+    "accuracy": lambda p: accuracy.figure(
+        p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
+        [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_figure_written_atomically(name, tmp_path, capsys):
+    path = tmp_path / f"bench_{name}.png"
+    assert CASES[name](str(path)) == str(path)
+    assert_only_png(tmp_path, path.name)
+    assert f"figure: {path}" in capsys.readouterr().out
+
+
+def test_empty_path_draws_nothing(tmp_path, capsys):
+    assert CASES["hcheck"]("") is None
+    assert os.listdir(tmp_path) == []
+    assert "figure" not in capsys.readouterr().out
+
+
+def test_missing_folder_is_created(tmp_path):
+    path = tmp_path / "docs" / "bench_ensemble.png"
+    CASES["ensemble"](str(path))
+    assert_only_png(tmp_path / "docs", path.name)
+
+
+def test_failure_leaves_nothing_and_exits_1(tmp_path, capsys):
+    def broken(plt):
+        plt.figure()
+        raise ValueError("no good")
+
+    with pytest.raises(SystemExit) as exc:
+        _report.write_figure(str(tmp_path / "x.png"), broken)
+    assert exc.value.code == 1
+    assert os.listdir(tmp_path) == []
+    assert "figure not written: ValueError: no good" in capsys.readouterr().err
+
+
+def test_figure_options():
+    ap = argparse.ArgumentParser()
+    _report.add_figure_option(ap, "fire")
+    assert ap.parse_args([]).fig == os.path.join("docs", "bench_fire.png")
+    assert ap.parse_args(["--fig", "x.png"]).fig == "x.png"
+    assert ap.parse_args(["--fig", ""]).fig == ""
+    assert ap.parse_args(["--no-fig"]).fig == ""
+    ap = argparse.ArgumentParser()
+    _report.add_figure_option(ap, "accuracy", default="docs/accuracy.png", aliases=("--out",))
+    assert ap.parse_args([]).fig == "docs/accuracy.png"
+    assert ap.parse_args(["--out", "y.png"]).fig == "y.png"
+
+
+# ------------------------------- benchmark mains on a stand-in for packing.jam -------------
+def _fake_jam(scene, ftol=1e-9, **_):
+    """What ``packing.jam`` returns, as far as the fire and isostatic benchmarks read it (no
+    FIRE run: these tests check the order of tables and figure, not the physics)."""
+    steps = int(30 * scene.n ** 0.75)
+    excess = int(scene.n * scene.pressure ** 0.5 + 0.5 * (scene.seed or 0))
+    return types.SimpleNamespace(
+        n=scene.n, scene=scene, ftol=ftol, status="converged", converged=True, steps=steps,
+        seconds=2e-8 * steps * scene.n, residual=0.9 * ftol, pressure=scene.pressure * (1 + 1e-12),
+        excess=excess, phi=0.842 + 1e-4 * (scene.seed or 0), n_rattlers=scene.n // 20,
+        z_backbone=4.0 + 2 * excess / scene.n)
+
+
+@pytest.fixture
+def fake_jam(monkeypatch):
+    import packing
+
+    monkeypatch.setattr(packing, "jam", _fake_jam)
+
+
+def test_fire_main_prints_tables_then_draws(fake_jam, tmp_path, capsys):
+    path = tmp_path / "bench_fire.png"
+    fire.main(["--quick", "--seeds", "1", "--fig", str(path)])
+    out = capsys.readouterr().out
+    assert out.index("3. N = 1024, p = 1e-4 vs ftol") < out.index(f"figure: {path}")
+    assert_only_png(tmp_path, path.name)
+
+
+def test_fire_main_keeps_tables_when_plotting_fails(fake_jam, tmp_path, capsys, monkeypatch):
+    def broken(plt, *rows):
+        raise RuntimeError("plotting broke")
+
+    monkeypatch.setattr(fire, "_draw", broken)
+    with pytest.raises(SystemExit) as exc:
+        fire.main(["--quick", "--seeds", "1", "--fig", str(tmp_path / "bench_fire.png")])
+    assert exc.value.code == 1
+    got = capsys.readouterr()
+    assert "3. N = 1024, p = 1e-4 vs ftol" in got.out and "converged" in got.out
+    assert "figure not written: RuntimeError: plotting broke" in got.err
+    assert os.listdir(tmp_path) == []
+
+
+def test_fire_main_no_fig(fake_jam, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fire.main(["--quick", "--seeds", "1", "--no-fig"])
+    assert "figure:" not in capsys.readouterr().out
+    assert os.listdir(tmp_path) == []
+
+
+def test_isostatic_main_draws_table_1(fake_jam, tmp_path, capsys):
+    path = tmp_path / "bench_isostatic.png"
+    isostatic.main(["--seeds", "2", "--n", "256", "--fig", str(path)])
+    out = capsys.readouterr().out
+    assert out.index("3. bisection vs enthalpy") < out.index(f"figure: {path}")
+    assert_only_png(tmp_path, path.name)
+
+
+def test_matplotlib_imported_lazily():
+    code = ("import sys\n"
+            "import benchmarks._report, benchmarks.fire, benchmarks.isostatic, "
+            "benchmarks.forces, benchmarks.layers, benchmarks.hcheck, benchmarks.recursion, "
+            "benchmarks.ensemble, benchmarks.peer_jaxmd, benchmarks.accuracy\n"
+            "assert 'matplotlib' not in sys.modules, 'matplotlib imported at import time'\n")
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
