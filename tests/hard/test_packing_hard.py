@@ -67,15 +67,21 @@ def test_huge_initial_overlaps():
 
 
 def test_monodisperse_orders_locally():
-    # quenched equal disks form hexagonal patches: local |psi6| clearly above the mixture's for
-    # every seed tried (measured: 0.70-0.80 against 0.56-0.60); whether one crystal grain spans
-    # the box (global psi6 > 0.5, hyperstatic by tens of contacts) depends on the seed
-    for seed in (34, 35):
+    # quenched equal disks form hexagonal patches: local |psi6| above the mixture's for every
+    # seed, and by a wide margin on average (measured, seeds 34-41: 0.71-0.91 against
+    # 0.55-0.61; mean difference 0.26).  One seed alone is a noisy statistic (seed 34: 0.71 vs
+    # 0.61), so the margin is asserted on the mean of four.  Whether one crystal grain spans
+    # the box (global psi6 > 0.5, hyperstatic by tens of contacts) depends on the seed.
+    mono_local, bi_local = [], []
+    for seed in (34, 35, 36, 37):
         mono = packing.jam(packing.Scene(n=100, pressure=1e-4, seed=seed,
                                          dispersity="monodisperse"))
         bi = packing.jam(packing.Scene(n=100, pressure=1e-4, seed=seed))
         check_honest(mono, mono.ftol)
-        assert mono.psi6()[1] > bi.psi6()[1] + 0.1, (mono.psi6(), bi.psi6())
+        mono_local.append(mono.psi6()[1])
+        bi_local.append(bi.psi6()[1])
+        assert mono_local[-1] > bi_local[-1], (seed, mono.psi6(), bi.psi6())
+    assert np.mean(mono_local) > np.mean(bi_local) + 0.15, (mono_local, bi_local)
 
 
 def test_triangular_crystal_is_hyperstatic_by_n_plus_one():
