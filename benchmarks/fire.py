@@ -19,15 +19,16 @@ from benchmarks._report import (add_figure_option, guide, header, no_data, table
                                 write_figure)
 
 
-def _row(p):
+def _row(p, threads=1):
     perr = abs(p.pressure - p.scene.pressure) / p.scene.pressure
     return [p.n, p.scene.pressure, p.ftol, p.status[:24], p.steps, p.seconds,
-            1e6 * p.seconds / max(p.steps, 1), p.residual, perr, p.excess, p.phi]
+            1e6 * p.seconds / max(p.steps, 1), p.residual, perr, p.excess, p.phi, threads]
 
 
 COLUMNS = [("N", "{}"), ("p_t", "{:.0e}"), ("ftol", "{:.0e}"), ("status", "{}"),
            ("steps", "{}"), ("seconds", "{:.2f}"), ("us/step", "{:.1f}"),
-           ("max|F|/<f>", "{:.1e}"), ("|dp|/p", "{:.1e}"), ("excess", "{}"), ("phi", "{:.5f}")]
+           ("max|F|/<f>", "{:.1e}"), ("|dp|/p", "{:.1e}"), ("excess", "{}"), ("phi", "{:.5f}"),
+           ("threads", "{}")]
 
 
 def main(argv=None):
@@ -37,24 +38,36 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=2, help="seeds per row of tables 2 and 3")
     ap.add_argument("--sweep", action="store_true",
                     help="only the FIRE-parameter sweep behind packing.protocols.FIRE_DEFAULTS")
+    ap.add_argument("--min-n", type=int, default=0)
+    ap.add_argument("--threads", type=int, nargs="+", default=[1],
+                    help="thread counts for table 1 (each N is jammed once per count; the "
+                         "packings are bitwise the same, only the time differs)")
+    ap.add_argument("--only-n", action="store_true", help="table 1 only")
     add_figure_option(ap, "fire")
     args = ap.parse_args(argv)
     if args.sweep:
         return sweep()
-    print(header("hgrain FIRE benchmark", kernels="serial numba (thread count irrelevant)"))
+    print(header("hgrain FIRE benchmark",
+                 kernels=f"numba; table 1 with threads {args.threads}, tables 2-3 serial"))
     packing.jam(packing.Scene(n=16, seed=0))  # compile outside the timings
+    if max(args.threads) > 1:
+        packing.jam(packing.Scene(n=16, seed=0), threads=max(args.threads))
 
     sizes = [256, 1024, 4096] if args.quick else [256, 1024, 4096, 16384, 65536]
     rows = []
     for n in sizes:
-        if n > args.max_n:
+        if n > args.max_n or n < args.min_n:
             continue
-        p = packing.jam(packing.Scene(n=n, pressure=1e-4, seed=1))
-        rows.append(_row(p))
-        print(f"  N={n}: {p.seconds:.1f} s", flush=True)
+        for threads in args.threads:
+            p = packing.jam(packing.Scene(n=n, pressure=1e-4, seed=1), threads=threads)
+            rows.append(_row(p, threads))
+            print(f"  N={n}, {threads} thread(s): {p.seconds:.1f} s", flush=True)
     print("\n1. time and FIRE steps vs N, p = 1e-4, default ftol")
     print(table(rows, COLUMNS))
     rows_n = rows
+    if args.only_n:
+        figure(args.fig, rows_n, [], [])
+        return
 
     rows = []
     pressures = [1e-2, 1e-4, 1e-6] if args.quick else [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
@@ -90,7 +103,8 @@ def figure(path, rows_n, rows_p, rows_ftol):
 
 
 # column indices of _row
-_N, _PT, _FTOL, _STEPS, _SEC, _US, _RES, _PERR, _EXCESS = 0, 1, 2, 4, 5, 6, 7, 8, 9
+_N, _PT, _FTOL, _STEPS, _SEC, _US, _RES, _PERR, _EXCESS, _THREADS = \
+    0, 1, 2, 4, 5, 6, 7, 8, 9, 11
 
 
 def _draw(plt, rows_n, rows_p, rows_ftol):
@@ -99,19 +113,23 @@ def _draw(plt, rows_n, rows_p, rows_ftol):
     fig, axs = plt.subplots(2, 3, figsize=(13.5, 7.6))
     (a_steps, a_sec, a_us), acc = axs
     if rows_n:
-        r = np.array([[x[_N], x[_STEPS], x[_SEC], x[_US]] for x in rows_n], dtype=float)
+        threads = sorted({x[_THREADS] if len(x) > _THREADS else 1 for x in rows_n})
         pt = rows_n[0][_PT]
         for ax, col, ylabel, power, what in (
                 (a_steps, 1, "FIRE steps", 0.5, "N^1/2"),
                 (a_sec, 2, "wall time (s)", 1.5, "N^3/2"),
                 (a_us, 3, "time per FIRE step (µs)", 1.0, "N")):
-            ax.loglog(r[:, 0], r[:, col], "o-", label="measured (seed 1)")
+            for k, th in enumerate(threads):
+                r = np.array([[x[_N], x[_STEPS], x[_SEC], x[_US]] for x in rows_n
+                              if (x[_THREADS] if len(x) > _THREADS else 1) == th], dtype=float)
+                ax.loglog(r[:, 0], r[:, col], "os"[k % 2] + "-",
+                          label=f"measured (seed 1), {th} thread{'s' if th > 1 else ''}")
             guide(ax, r[:, 0], power, (r[0, 0], r[0, col]), f"guide ∝ {what} (not a fit)")
             ax.set_xlabel("N (disks)")
             ax.set_ylabel(ylabel)
             ax.set_title(f"jam to p = {pt:.0e}, default ftol")
             ax.legend(fontsize=8)
-            tidy_log(ax, xticks=r[:, 0])
+            tidy_log(ax, xticks=sorted({x[_N] for x in rows_n}))
     else:
         for ax in (a_steps, a_sec, a_us):
             no_data(ax, "table 1 (vs N) not run")

@@ -37,9 +37,11 @@ import math
 import statistics
 import time
 
+import numba
 import numpy as np
 
 import packing
+import packing.protocols
 from benchmarks._report import add_figure_option, header, table, tidy_log, write_figure
 from packing import _kernels as K
 from packing.protocols import FIRE_DEFAULTS, _spatial_order, fire_parameters
@@ -97,15 +99,16 @@ def _hgrain_eval(x, L, rad):
 class _HgrainSteps:
     """``fire_run`` for a fixed number of steps at a fixed box, set up as ``_fire`` does."""
 
-    def __init__(self, s, L, rad, steps):
+    def __init__(self, s, L, rad, steps, threads=1):
         n = s.shape[0]
         self.s0, self.L0, self.rad = s.copy(), L.copy(), rad
+        self.threads = threads
         fire = FIRE_DEFAULTS
         # fixed box like jax-md's fire_descent; never converges or stalls: always `steps` steps
         self.ipar, self.fpar = fire_parameters(
             periodic=True, scale_mode=0, law_exponent=2.0, gravity=0.0, pressure=P_T,
             ftol=1e-300, ptol=PTOL, max_steps=10 ** 12, stall=10 ** 12, fire=fire, chunk=steps,
-            n_uphill_max=10 ** 12, unjam_energy=0.0)
+            n_uphill_max=10 ** 12, unjam_energy=0.0, parallel=threads > 1)
         self.nl = np.empty((12 * n + 64, 4), dtype=np.int64)
         self.steps = steps
 
@@ -118,10 +121,15 @@ class _HgrainSteps:
         vel, F = np.zeros_like(s), np.zeros_like(s)
         vb, Fb = np.zeros(2), np.zeros(2)
         s_ref, L_ref = np.empty_like(s), np.empty(2)
-        t0 = time.perf_counter()
-        status = K.fire_run(s, L, self.rad, vel, vb, F, Fb, self.nl, s_ref, L_ref, self.ipar,
-                            self.fpar, istate, fstate, out)
-        dt = time.perf_counter() - t0
+        saved = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            t0 = time.perf_counter()
+            status = K.fire_run(s, L, self.rad, vel, vb, F, Fb, self.nl, s_ref, L_ref,
+                                self.ipar, self.fpar, istate, fstate, out)
+            dt = time.perf_counter() - t0
+        finally:
+            numba.set_num_threads(saved)
         if status != K.CHUNK_DONE or istate[K.IS_STEP] != self.steps:
             raise RuntimeError(f"hgrain fire_run: status {status}, {istate[K.IS_STEP]} steps")
         return dt
@@ -203,20 +211,28 @@ def step_cost(sizes, reps, steps):
         order = _spatial_order(s, L, float(2.0 * rad.max()))  # hgrain's own ordering, for both
         s, rad = np.ascontiguousarray(s[order]), np.ascontiguousarray(rad[order])
         hg = _HgrainSteps(s, L, rad, steps)
+        two = numba.config.NUMBA_NUM_THREADS >= 2 and packing.protocols.parallel_available()
+        hg2 = _HgrainSteps(s, L, rad, steps, threads=2) if two else None
         jx = _JaxSteps(s * L, L, rad, steps)
         hg.run()
         jx.run()  # warm (caches, thread pool) outside the timings
-        th, tj = [], []
-        for _ in range(reps):      # alternate the two codes
+        if two:
+            hg2.run()
+        th, tj, th2 = [], [], []
+        for _ in range(reps):      # alternate the codes
             th.append(hg.run())
             tj.append(jx.run())
+            if two:
+                th2.append(hg2.run())
         us_h = [1e6 * t / steps for t in th]
         us_j = [1e6 * t / steps for t in tj]
+        us_2 = [1e6 * t / steps for t in th2] or [math.nan]
         rows.append([n, f"{pk.phi:.4f}", steps, reps, min(us_j), statistics.median(us_j),
                      min(us_h), statistics.median(us_h), min(us_j) / min(us_h),
-                     statistics.median(us_j) / statistics.median(us_h), jx.compile_s])
-        print(f"  N={n}: jax-md {min(us_j):.1f} us/step, hgrain {min(us_h):.1f} us/step",
-              flush=True)
+                     statistics.median(us_j) / statistics.median(us_h), jx.compile_s,
+                     min(us_2), min(us_j) / min(us_2)])
+        print(f"  N={n}: jax-md {min(us_j):.1f} us/step, hgrain {min(us_h):.1f} us/step "
+              f"(1 thread), {min(us_2):.1f} us/step (2 threads)", flush=True)
     return rows, pk
 
 
@@ -224,7 +240,8 @@ STEP_COLUMNS = [("N", "{}"), ("phi", "{}"), ("steps/run", "{}"), ("runs", "{}"),
                 ("jax-md best us", "{:.1f}"), ("jax-md median us", "{:.1f}"),
                 ("hgrain best us", "{:.1f}"), ("hgrain median us", "{:.1f}"),
                 ("ratio best", "{:.1f}x"), ("ratio median", "{:.1f}x"),
-                ("jax compile s", "{:.1f}")]
+                ("jax compile s", "{:.1f}"), ("hgrain 2 threads best us", "{:.1f}"),
+                ("ratio 2 threads", "{:.1f}x")]
 
 
 # ------------------------------------------------------------------ 2. the full task -------
@@ -400,7 +417,8 @@ def main(argv=None):
     print(header("hgrain vs jax-md peer benchmark (2D bidisperse harmonic disks, periodic)",
                  peer=_versions() + f"; jax backend {jax.default_backend()}, float64, "
                  f"{jax.device_count()} device(s)",
-                 kernels="hgrain: serial numba; jax-md: XLA CPU (uses all cores)"))
+                 kernels="hgrain: numba, 1 thread (default) and 2 threads (jam(threads=2)); "
+                         "jax-md: XLA CPU (uses all cores)"))
     packing.jam(packing.Scene(n=16, seed=0))  # compile numba outside the timings
     t_all = time.perf_counter()
 
@@ -488,6 +506,9 @@ def _draw(plt, step_rows, task_results):
         ax_s.loglog(n, r[:, 2], "o", mfc="none", color="C1", label="jax-md, median")
         ax_s.loglog(n, r[:, 3], "s-", color="C0", label="hgrain, best of runs")
         ax_s.loglog(n, r[:, 4], "s", mfc="none", color="C0", label="hgrain, median")
+        two = np.array([x[11] if len(x) > 11 else np.nan for x in step_rows], dtype=float)
+        if np.isfinite(two).any():
+            ax_s.loglog(n, two, "D-", color="C2", label="hgrain, 2 threads, best")
         for k in range(len(n)):
             ax_s.annotate(f"jax-md / hgrain {r[k, 1] / r[k, 3]:.1f}x",
                           (n[k], np.sqrt(r[k, 1] * r[k, 3])), ha="center", fontsize=8,

@@ -20,7 +20,14 @@ import math
 
 import numpy as np
 
-from packing._numba import njit
+from numba import prange
+
+from packing._numba import njit, twin
+
+#: most slabs of the race-free pair grouping (group_pairs); most chunks of disks for the
+#: particle passes (n_chunks).  Both are independent of the thread count (packing/_numba.py).
+N_SLAB_MAX = 16
+N_CHUNK = 16
 
 # FIRE status codes (returned by fire_run)
 CONVERGED = 0
@@ -34,8 +41,8 @@ UNJAMMED = 7
 
 # integer parameter slots (ipar)
 IP_PERIODIC, IP_SCALE_MODE, IP_NDELAY, IP_MAX_STEPS, IP_STALL, IP_NPNEG_MAX, IP_CHUNK, \
-    IP_GRAVITY = range(8)
-N_IPAR = 8
+    IP_GRAVITY, IP_PARALLEL = range(9)
+N_IPAR = 9
 # float parameter slots (fpar)
 FP_PT, FP_ALPHA_LAW, FP_G, FP_FTOL, FP_PTOL, FP_DT0, FP_DTMAX, FP_DTMIN, FP_FINC, FP_FDEC, \
     FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM = range(16)
@@ -159,48 +166,136 @@ def build_neighbors(s, L, rad, periodic, skin, nl):
 
 
 @njit
-def compact_pairs(nl, count, pi, pj, px, py):
-    """Copy neighbour-list rows into the pair loop's compact form.
+def group_pairs(s, L, rad, nl, count, skin, pi, pj, px, py, gstart, slab_of):
+    """Copy neighbour-list rows into the pair loop's compact form, sorted into race-free groups.
 
-    ``pi``, ``pj`` (uint32) are the disks and ``px``, ``py`` (float64) the image shifts of
-    rows 0..count-1 of ``nl`` (cap, 4).  Unsigned indices spare the loop numba's negative-index
-    wraparound test on every load and store, and the shifts are added to reduced coordinates
-    without a conversion: together about 20 % off a force evaluation at N = 1024 and 4096
-    (benchmarks/peer_jaxmd.py measures the step).
+    ``pi``, ``pj`` (uint32) are the disks and ``px``, ``py`` (float64) the image shifts.
+    Unsigned indices spare the loop numba's negative-index wraparound test on every load and
+    store (with the float shifts, about 20 % off a force evaluation at N = 1024 and 4096).
+
+    Groups: the box is cut into K slabs along x (K even, 4 <= K <= N_SLAB_MAX, each at least
+    one cutoff wide and holding about 256 disks or more; K = 1 in small systems), by the disks'
+    positions now (``slab_of``).  Group k < K holds the pairs inside slab k, group K + m the
+    pairs across the boundary of slabs 2m and 2m + 1, group K + K/2 + m those across 2m + 1 and
+    2m + 2 (mod K), group 2K the rest (pairs spanning more than one boundary).  Groups of one
+    phase (inside; even boundaries; odd boundaries) touch disjoint sets of disks, so they can be
+    summed concurrently; within a group the rows keep the neighbour-list order.  K depends only
+    on N, the box and the radii, never on the thread count.  Returns K; ``gstart[g]:gstart[g +
+    1]`` are the rows of group g.
     """
+    n = s.shape[0]
+    rmax = 0.0
+    for i in range(n):
+        if rad[i] > rmax:
+            rmax = rad[i]
+    K = int(L[0] // (2.0 * rmax + skin))
+    kmax = min(N_SLAB_MAX, n // 256)  # slabs of >= 256 disks: fewer, longer loops at small N
+    if K > kmax:
+        K = kmax
+    K -= K % 2
+    if K < 4:
+        K = 1
+    for i in range(n):
+        c = int(s[i, 0] * K)
+        slab_of[i] = min(max(c, 0), K - 1)
+    ng = 2 * K + 1
+    gstart[:] = 0
     for k in range(count):
-        pi[k] = nl[k, 0]
-        pj[k] = nl[k, 1]
-        px[k] = nl[k, 2]
-        py[k] = nl[k, 3]
+        g = _group_of(slab_of[nl[k, 0]], slab_of[nl[k, 1]], K)
+        gstart[g + 1] += 1
+    for g in range(ng):
+        gstart[g + 1] += gstart[g]
+    for g in range(ng + 1, gstart.shape[0]):
+        gstart[g] = gstart[ng]
+    fill = gstart[:ng].copy()
+    for k in range(count):
+        g = _group_of(slab_of[nl[k, 0]], slab_of[nl[k, 1]], K)
+        r = fill[g]
+        fill[g] += 1
+        pi[r] = nl[k, 0]
+        pj[r] = nl[k, 1]
+        px[r] = nl[k, 2]
+        py[r] = nl[k, 3]
+    return K
 
 
 @njit
-def pair_forces(s, L, rad, pi, pj, px, py, count, alpha, F, out):
+def _group_of(a, b, K):
+    if a == b:
+        return a
+    if (b - a) % K == 1:
+        lo = a
+    elif (a - b) % K == 1:
+        lo = b
+    else:
+        return 2 * K
+    if lo % 2 == 0:
+        return K + lo // 2
+    return K + K // 2 + lo // 2
+
+
+def _pair_phase(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, F, part):
+    """Pair forces of groups g0 … g0 + ng − 1 (one phase; see :func:`group_pairs`), each group's
+    sums into its row of ``part`` (U, W_xx, W_yy, W_xy, Σf, n_c)."""
+    for q in prange(ng):
+        g = g0 + q
+        if alpha == 2.0:
+            U, wxx, wyy, wxy, fsum, nc = _pairs_harmonic(s, L, rad, pi, pj, px, py, gstart[g],
+                                                         gstart[g + 1], F)
+        else:
+            U, wxx, wyy, wxy, fsum, nc = _pairs_general(s, L, rad, pi, pj, px, py, gstart[g],
+                                                        gstart[g + 1], alpha, F)
+        part[g, 0] = U
+        part[g, 1] = wxx
+        part[g, 2] = wyy
+        part[g, 3] = wxy
+        part[g, 4] = fsum
+        part[g, 5] = nc
+
+
+_pair_phase_serial, _pair_phase_parallel = twin(_pair_phase)
+
+
+@njit
+def pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, F, out, part, par):
     """Add pair forces to F (n, 2); fill energy, virial and contact sums into ``out``.
 
-    The pairs are rows 0..count-1 of the compact list (see :func:`compact_pairs`).
-    out[O_WXX], out[O_WYY], out[O_WXY] receive Σ_c f d_a d_b / d (the virial, = V σ_ab);
-    out[O_FBAR] receives Σ_c f, out[O_NC] the number of overlapping pairs.
-    The harmonic law has its own loop: without the general power law in its body the compiled
-    loop is ~30 % faster (benchmarks/peer_jaxmd.py measures the step).
+    The pairs are the grouped compact rows of :func:`group_pairs` (``nslab`` = its K), summed
+    phase by phase (inside slabs, even boundaries, odd boundaries, the rest), in parallel when
+    ``par``; per-group sums are added in group order, so the result is bitwise the same either
+    way.  out[O_WXX], out[O_WYY], out[O_WXY] receive Σ_c f d_a d_b / d (the virial, = V σ_ab);
+    out[O_FBAR] receives Σ_c f, out[O_NC] the number of overlapping pairs.  The harmonic law has
+    its own loop: without the general power law in its body the compiled loop is ~30 % faster.
     """
-    if alpha == 2.0:
-        U, wxx, wyy, wxy, fsum, nc = _pairs_harmonic(s, L, rad, pi, pj, px, py, count, F)
-    else:
-        U, wxx, wyy, wxy, fsum, nc = _pairs_general(s, L, rad, pi, pj, px, py, count, alpha,
-                                                    F)
-    out[O_U] += U
-    out[O_WXX] += wxx
-    out[O_WYY] += wyy
-    out[O_WXY] += wxy
-    out[O_FBAR] += fsum
-    out[O_NC] += nc
+    K = nslab
+    for ph in range(4):
+        if ph == 0:
+            g0, ng = 0, K
+        elif ph == 1:
+            g0, ng = K, K // 2
+        elif ph == 2:
+            g0, ng = K + K // 2, K // 2
+        else:
+            g0, ng = 2 * K, 1
+        if ng == 0:
+            continue
+        if par and ng > 1:
+            _pair_phase_parallel(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, F, part)
+        else:
+            _pair_phase_serial(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, F, part)
+    for g in range(2 * K + 1):
+        out[O_U] += part[g, 0]
+        out[O_WXX] += part[g, 1]
+        out[O_WYY] += part[g, 2]
+        out[O_WXY] += part[g, 3]
+        out[O_FBAR] += part[g, 4]
+        out[O_NC] += part[g, 5]
 
 
 @njit
-def _pairs_harmonic(s, L, rad, pi, pj, px, py, count, F):
-    """Harmonic pair loop: f = δ/σ, U = δ²/(2σ); one division per contact (q = f/d)."""
+def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, F):
+    """Harmonic pair loop over rows k0 … k1 − 1: f = δ/σ, U = δ²/(2σ); one division per
+    contact (q = f/d)."""
     U = 0.0
     wxx = 0.0
     wyy = 0.0
@@ -209,7 +304,7 @@ def _pairs_harmonic(s, L, rad, pi, pj, px, py, count, F):
     nc = 0
     Lx = L[0]
     Ly = L[1]
-    for k in range(count):
+    for k in range(np.uint64(k0), np.uint64(k1)):  # unsigned: no wraparound test
         i = pi[k]
         j = pj[k]
         dx = (s[j, 0] + px[k] - s[i, 0]) * Lx
@@ -241,8 +336,9 @@ def _pairs_harmonic(s, L, rad, pi, pj, px, py, count, F):
 
 
 @njit
-def _pairs_general(s, L, rad, pi, pj, px, py, count, alpha, F):
-    """Pair loop for any exponent α (Hertz: α = 5/2) through :func:`_law`."""
+def _pairs_general(s, L, rad, pi, pj, px, py, k0, k1, alpha, F):
+    """Pair loop over rows k0 … k1 − 1 for any exponent α (Hertz: α = 5/2), via :func:`_law`.
+    """
     U = 0.0
     wxx = 0.0
     wyy = 0.0
@@ -251,7 +347,7 @@ def _pairs_general(s, L, rad, pi, pj, px, py, count, alpha, F):
     nc = 0
     Lx = L[0]
     Ly = L[1]
-    for k in range(count):
+    for k in range(np.uint64(k0), np.uint64(k1)):  # unsigned: no wraparound test
         i = pi[k]
         j = pj[k]
         dx = (s[j, 0] + px[k] - s[i, 0]) * Lx
@@ -259,10 +355,7 @@ def _pairs_general(s, L, rad, pi, pj, px, py, count, alpha, F):
         sig = rad[i] + rad[j]
         d2 = dx * dx + dy * dy
         if d2 < sig * sig:
-            # coincident centres (a measure-zero start) are pushed apart along x.  Written as
-            # max/select rather than a branch: the branch kept LLVM from scheduling the loop
-            # well and cost ~20 % of the loop (measured, N = 1024); for d2 > 0 both are no-ops.
-            d = max(math.sqrt(d2), 1e-300)
+            d = max(math.sqrt(d2), 1e-300)  # see _pairs_harmonic
             dx = dx + (1e-300 if d2 == 0.0 else 0.0)
             f, e = _law((sig - d) / sig, alpha)
             U += sig * e
@@ -347,35 +440,73 @@ def gravity_forces(s, L, rad, g, F, out):
 
 
 @njit
-def all_forces(s, L, rad, pi, pj, px, py, count, periodic, use_gravity, alpha, g, F, vel, out):
-    """Zero F and ``out``; evaluate every force term the scene has (pairs from the compact
-    list of :func:`compact_pairs`).
+def n_chunks(n):
+    """Chunks of disks in the particle passes: about 256 disks or more each, at most N_CHUNK."""
+    return max(1, min(N_CHUNK, n // 256))
+
+
+def _particle_sums(F, vel, part):
+    """Per chunk of disks (:func:`n_chunks`): max|F_i|², Σ F_i·v_i, Σ |v_i|², Σ |F_i|²."""
+    n = F.shape[0]
+    nch = n_chunks(n)
+    for c in prange(nch):
+        fmax2 = 0.0
+        P = 0.0
+        v2 = 0.0
+        f2 = 0.0
+        for i in range(np.uint64(c * n // nch), np.uint64((c + 1) * n // nch)):
+            fx = F[i, 0]
+            fy = F[i, 1]
+            vx = vel[i, 0]
+            vy = vel[i, 1]
+            a = fx * fx + fy * fy
+            if a > fmax2 or a != a:
+                fmax2 = a
+            f2 += a
+            P += fx * vx + fy * vy
+            v2 += vx * vx + vy * vy
+        part[c, 0] = fmax2
+        part[c, 1] = P
+        part[c, 2] = v2
+        part[c, 3] = f2
+
+
+_particle_sums_serial, _particle_sums_parallel = twin(_particle_sums)
+
+
+@njit
+def all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity, alpha, g, F,
+               vel, out, work, par):
+    """Zero F and ``out``; evaluate every force term the scene has (pairs: the grouped compact
+    rows of :func:`group_pairs`).  ``work`` is scratch (:func:`work_array`); ``par`` runs the
+    pair phases and the particle sums in parallel, with bitwise the same result.
 
     Also returns the particle sums FIRE needs next, in the same pass as max|F_i|:
     (Σ F_i·v_i, Σ |v_i|², Σ |F_i|²) for the velocities ``vel``.
     """
     F[:, :] = 0.0
     out[:] = 0.0
-    pair_forces(s, L, rad, pi, pj, px, py, count, alpha, F, out)
+    pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, F, out,
+                work[:2 * N_SLAB_MAX + 1], par)
     if not periodic:
         wall_forces(s, L, rad, alpha, F, out)
     if use_gravity:
         gravity_forces(s, L, rad, g, F, out)
+    sums = work[2 * N_SLAB_MAX + 1:2 * N_SLAB_MAX + 1 + n_chunks(F.shape[0])]
+    if par:
+        _particle_sums_parallel(F, vel, sums)
+    else:
+        _particle_sums_serial(F, vel, sums)
     fmax2 = 0.0
     P = 0.0
     v2 = 0.0
     f2 = 0.0
-    for i in range(F.shape[0]):
-        fx = F[i, 0]
-        fy = F[i, 1]
-        vx = vel[i, 0]
-        vy = vel[i, 1]
-        a = fx * fx + fy * fy
-        if a > fmax2 or a != a:
-            fmax2 = a
-        f2 += a
-        P += fx * vx + fy * vy
-        v2 += vx * vx + vy * vy
+    for c in range(sums.shape[0]):
+        if sums[c, 0] > fmax2 or sums[c, 0] != sums[c, 0]:
+            fmax2 = sums[c, 0]
+        P += sums[c, 1]
+        v2 += sums[c, 2]
+        f2 += sums[c, 3]
     out[O_FMAX] = math.sqrt(fmax2)
     if out[O_NC] > 0:
         out[O_FBAR] = out[O_FBAR] / out[O_NC]
@@ -384,6 +515,13 @@ def all_forces(s, L, rad, pi, pj, px, py, count, periodic, use_gravity, alpha, g
     out[O_PY] = (out[O_WYY] + out[O_GY]) / V
     out[O_P] = 0.5 * (out[O_PX] + out[O_PY])
     return P, v2, f2
+
+
+@njit
+def work_array():
+    """Scratch of :func:`all_forces` and :func:`fire_run`: per-group pair sums (2·N_SLAB_MAX + 1
+    rows) then per-chunk particle sums (N_CHUNK rows), 6 columns."""
+    return np.zeros((2 * N_SLAB_MAX + 1 + N_CHUNK, 6))
 
 
 @njit
@@ -429,7 +567,10 @@ def _ratio(out, mode, periodic, pt, ftol, ptol, unjam_u, n):
 
 
 @njit
-def _wrap_and_rebuild(s, L, rad, periodic, skin, nl, pi, pj, px, py, s_ref, L_ref, istate):
+def _wrap_and_rebuild(s, L, rad, periodic, skin, nl, pi, pj, px, py, gstart, slab_of, s_ref,
+                      L_ref, istate):
+    """Wrap s into the box, rebuild and group the pair list; returns (rows, K) (rows < 0: the
+    list needs −rows rows)."""
     if periodic:
         for i in range(s.shape[0]):
             for a in range(2):
@@ -437,13 +578,14 @@ def _wrap_and_rebuild(s, L, rad, periodic, skin, nl, pi, pj, px, py, s_ref, L_re
                 if s[i, a] >= 1.0:  # floor rounding at −tiny values
                     s[i, a] = 0.0
     count = build_neighbors(s, L, rad, periodic, skin, nl)
+    nslab = 1
     if count >= 0:
-        compact_pairs(nl, count, pi, pj, px, py)
+        nslab = group_pairs(s, L, rad, nl, count, skin, pi, pj, px, py, gstart, slab_of)
     s_ref[:, :] = s
     L_ref[:] = L
     istate[IS_NL_COUNT] = count
     istate[IS_REBUILDS] += 1
-    return count
+    return count, nslab
 
 
 @njit
@@ -465,6 +607,91 @@ def _list_valid(L, L_ref, D, sigmax, skin):
     now be no closer than λ(σ + skin) − 2D."""
     lam = min(L[0] / L_ref[0], L[1] / L_ref[1])
     return (lam * (sigmax + skin) - sigmax - 2.0 * D >= 0.0) and (lam * skin - 2.0 * D >= 0.0)
+
+
+def _advance(s, vel, F, s_ref, L, keep, c, dt, hx, hy, part):
+    """One pass per chunk of disks: FIRE velocity update and mixing, v <- keep·(v + dt F) + c F,
+    then the move s += v·(dt/L) (hx, hy = dt/L); part[chunk] = (max |v|², max |Δx|² since the
+    list build)."""
+    n = s.shape[0]
+    Lx = L[0]  # locals: the compiler cannot tell that stores into s leave L alone
+    Ly = L[1]
+    nch = n_chunks(n)
+    for ch in prange(nch):
+        vmax2 = 0.0
+        d2max = 0.0
+        for i in range(np.uint64(ch * n // nch), np.uint64((ch + 1) * n // nch)):
+            vx = keep * (vel[i, 0] + dt * F[i, 0]) + c * F[i, 0]
+            vy = keep * (vel[i, 1] + dt * F[i, 1]) + c * F[i, 1]
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            q = vx * vx + vy * vy
+            if q > vmax2:
+                vmax2 = q
+            s[i, 0] += vx * hx
+            s[i, 1] += vy * hy
+            dx = (s[i, 0] - s_ref[i, 0]) * Lx
+            dy = (s[i, 1] - s_ref[i, 1]) * Ly
+            d2 = dx * dx + dy * dy
+            if d2 > d2max:
+                d2max = d2
+        part[ch, 0] = vmax2
+        part[ch, 1] = d2max
+
+
+def _mix(vel, F, keep, c, dt, part):
+    """The velocity half of :func:`_advance` alone; part[chunk, 0] = max |v|²."""
+    n = vel.shape[0]
+    nch = n_chunks(n)
+    for ch in prange(nch):
+        vmax2 = 0.0
+        for i in range(np.uint64(ch * n // nch), np.uint64((ch + 1) * n // nch)):
+            vx = keep * (vel[i, 0] + dt * F[i, 0]) + c * F[i, 0]
+            vy = keep * (vel[i, 1] + dt * F[i, 1]) + c * F[i, 1]
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            q = vx * vx + vy * vy
+            if q > vmax2:
+                vmax2 = q
+        part[ch, 0] = vmax2
+
+
+def _recap(s, vel, s_ref, L, cap, gx, gy, hx, hy, part):
+    """Scale the velocities by ``cap`` and move by v·(gx, gy), replacing a move already made with
+    (hx, hy) (zero if none); part[chunk, 1] = max |Δx|² since the list build."""
+    n = s.shape[0]
+    Lx = L[0]
+    Ly = L[1]
+    nch = n_chunks(n)
+    for ch in prange(nch):
+        d2max = 0.0
+        for i in range(np.uint64(ch * n // nch), np.uint64((ch + 1) * n // nch)):
+            vx = vel[i, 0] * cap
+            vy = vel[i, 1] * cap
+            s[i, 0] += vx * gx - vel[i, 0] * hx
+            s[i, 1] += vy * gy - vel[i, 1] * hy
+            vel[i, 0] = vx
+            vel[i, 1] = vy
+            dx = (s[i, 0] - s_ref[i, 0]) * Lx
+            dy = (s[i, 1] - s_ref[i, 1]) * Ly
+            d2 = dx * dx + dy * dy
+            if d2 > d2max:
+                d2max = d2
+        part[ch, 1] = d2max
+
+
+_advance_serial, _advance_parallel = twin(_advance)
+_mix_serial, _mix_parallel = twin(_mix)
+_recap_serial, _recap_parallel = twin(_recap)
+
+
+@njit(parallel=True)
+def probe_parallel(x):
+    """A trivial parallel loop: starts numba's threading layer, so that it can be asked which
+    layer it is (``packing.protocols.parallel_available``)."""
+    for i in prange(x.shape[0]):
+        x[i] += 1.0
+    return x
 
 
 @njit
@@ -499,17 +726,22 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         if 2.0 * rad[i] > sigmax:
             sigmax = 2.0 * rad[i]
 
+    par = ipar[IP_PARALLEL] != 0
     cap = nl.shape[0]
     pi = np.empty(cap, dtype=np.uint32)
     pj = np.empty(cap, dtype=np.uint32)
     px = np.empty(cap)
     py = np.empty(cap)
-    count = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, pi, pj, px, py, s_ref, L_ref,
-                              istate)
+    gstart = np.zeros(2 * N_SLAB_MAX + 2, dtype=np.int64)
+    slab_of = np.empty(n, dtype=np.int64)
+    work = work_array()
+    chunks = work[2 * N_SLAB_MAX + 1:2 * N_SLAB_MAX + 1 + n_chunks(n)]
+    count, nslab = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, pi, pj, px, py, gstart,
+                                     slab_of, s_ref, L_ref, istate)
     if count < 0:
         return NL_OVERFLOW
-    Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, count, periodic, use_gravity,
-                              alpha_law, g, F, vel, out)
+    Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity,
+                              alpha_law, g, F, vel, out, work, par)
     _box_forces(out, L, mode, pt, Fb)
 
     # Each step makes two passes over the disks besides the force loop: (1) max|F|, F·v, |v|²,
@@ -603,40 +835,26 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         Lx0 = L[0]
         Ly0 = L[1]
         bet = edge * dt <= dmax
-        vmax2 = 0.0
-        d2max = 0.0
         hx = 0.0
         hy = 0.0
         if bet:
             _move_box(L, mode, dt, vb)
-            Lx = L[0]  # locals: the compiler cannot tell that stores into s leave L alone
-            Ly = L[1]
-            hx = dt / Lx
-            hy = dt / Ly
-            for i in range(n):
-                vx = keep * (vel[i, 0] + dt * F[i, 0]) + c * F[i, 0]
-                vy = keep * (vel[i, 1] + dt * F[i, 1]) + c * F[i, 1]
-                vel[i, 0] = vx
-                vel[i, 1] = vy
-                q = vx * vx + vy * vy
-                if q > vmax2:
-                    vmax2 = q
-                s[i, 0] += vx * hx
-                s[i, 1] += vy * hy
-                dx = (s[i, 0] - s_ref[i, 0]) * Lx
-                dy = (s[i, 1] - s_ref[i, 1]) * Ly
-                d2 = dx * dx + dy * dy
-                if d2 > d2max:
-                    d2max = d2
+            hx = dt / L[0]
+            hy = dt / L[1]
+            if par:
+                _advance_parallel(s, vel, F, s_ref, L, keep, c, dt, hx, hy, chunks)
+            else:
+                _advance_serial(s, vel, F, s_ref, L, keep, c, dt, hx, hy, chunks)
         else:
-            for i in range(n):
-                vx = keep * (vel[i, 0] + dt * F[i, 0]) + c * F[i, 0]
-                vy = keep * (vel[i, 1] + dt * F[i, 1]) + c * F[i, 1]
-                vel[i, 0] = vx
-                vel[i, 1] = vy
-                q = vx * vx + vy * vy
-                if q > vmax2:
-                    vmax2 = q
+            if par:
+                _mix_parallel(vel, F, keep, c, dt, chunks)
+            else:
+                _mix_serial(vel, F, keep, c, dt, chunks)
+        vmax2 = 0.0
+        d2max = 0.0
+        for k in range(chunks.shape[0]):
+            vmax2 = max(vmax2, chunks[k, 0])
+            d2max = max(d2max, chunks[k, 1])
         vlim = max(math.sqrt(vmax2), edge)
         cap = 1.0
         if vlim * dt > dmax:
@@ -647,35 +865,24 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
             L[0] = Lx0
             L[1] = Ly0
             _move_box(L, mode, dt, vb)
-            Lx = L[0]
-            Ly = L[1]
-            gx = dt / Lx
-            gy = dt / Ly
+            if par:
+                _recap_parallel(s, vel, s_ref, L, cap, dt / L[0], dt / L[1], hx, hy, chunks)
+            else:
+                _recap_serial(s, vel, s_ref, L, cap, dt / L[0], dt / L[1], hx, hy, chunks)
             d2max = 0.0
-            for i in range(n):
-                vx = vel[i, 0] * cap
-                vy = vel[i, 1] * cap
-                # the speculative move (if any) is replaced by the capped one
-                s[i, 0] += vx * gx - vel[i, 0] * hx
-                s[i, 1] += vy * gy - vel[i, 1] * hy
-                vel[i, 0] = vx
-                vel[i, 1] = vy
-                dx = (s[i, 0] - s_ref[i, 0]) * Lx
-                dy = (s[i, 1] - s_ref[i, 1]) * Ly
-                d2 = dx * dx + dy * dy
-                if d2 > d2max:
-                    d2max = d2
+            for k in range(chunks.shape[0]):
+                d2max = max(d2max, chunks[k, 1])
         fstate[FS_DT] = dt
         fstate[FS_ALPHA] = a
         istate[IS_STEP] = step + 1
 
         if not _list_valid(L, L_ref, math.sqrt(d2max), sigmax, skin):
-            count = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, pi, pj, px, py, s_ref,
-                                      L_ref, istate)
+            count, nslab = _wrap_and_rebuild(s, L, rad, periodic, skin, nl, pi, pj, px, py,
+                                             gstart, slab_of, s_ref, L_ref, istate)
             if count < 0:
                 return NL_OVERFLOW
-        Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, count, periodic, use_gravity,
-                                  alpha_law, g, F, vel, out)
+        Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic,
+                                  use_gravity, alpha_law, g, F, vel, out, work, par)
         _box_forces(out, L, mode, pt, Fb)
     out[O_RATIO] = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
     return CHUNK_DONE
@@ -696,9 +903,11 @@ def evaluate(s, L, rad, periodic, use_gravity, alpha, g, skin, F, out):
     pj = np.empty(count, dtype=np.uint32)
     px = np.empty(count)
     py = np.empty(count)
-    compact_pairs(nl, count, pi, pj, px, py)
-    all_forces(s, L, rad, pi, pj, px, py, count, periodic, use_gravity, alpha, g, F,
-               np.zeros_like(F), out)
+    gstart = np.zeros(2 * N_SLAB_MAX + 2, dtype=np.int64)
+    nslab = group_pairs(s, L, rad, nl, count, skin, pi, pj, px, py, gstart,
+                        np.empty(s.shape[0], dtype=np.int64))
+    all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity, alpha, g, F,
+               np.zeros_like(F), out, work_array(), False)
     return nl[:count].copy()
 
 

@@ -11,11 +11,17 @@ kernels with :func:`njit` from here, so the options are the same everywhere:
 * ``error_model="numpy"`` -- a division by zero gives inf/NaN (which the kernels check and
   turn into a status code) instead of raising inside compiled code.
 
-Kernels are serial (no ``parallel=True``): a packing is bitwise reproducible for a given seed and
-scene whatever the thread count. Ensembles get their parallelism from many processes instead.
+Kernels are serial, except the few FIRE passes made twice by :func:`twin`: once serial and
+once with ``parallel=True``, from the same source.  Their loops run over a *fixed* number of
+chunks (never one per thread) and write one partial sum per chunk, which are then added in chunk
+order, so both compiled versions do the same floating-point operations in the same order: a
+packing is bitwise the same whatever the thread count, serial or parallel.  Ensembles get their
+parallelism from many processes instead.
 """
 
 from __future__ import annotations
+
+import types
 
 import numba
 
@@ -31,3 +37,16 @@ def njit(func=None, **overrides):
     if func is None:
         return lambda f: numba.njit(**options)(f)
     return numba.njit(**options)(func)
+
+
+def twin(func):
+    """(serial, parallel) compilations of one kernel written with ``numba.prange``.
+
+    The parallel one is compiled from a copy of the function under its own name (suffix
+    ``_parallel``), so numba's on-disk cache keeps the two apart.
+    """
+    copy = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_parallel",
+                              func.__defaults__, func.__closure__)
+    copy.__qualname__ = func.__qualname__ + "_parallel"
+    copy.__doc__ = func.__doc__
+    return njit(func), njit(copy, parallel=True)

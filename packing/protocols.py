@@ -24,6 +24,7 @@ import dataclasses
 import math
 import time
 
+import numba
 import numpy as np
 
 from packing import _kernels as K
@@ -85,7 +86,7 @@ def double_precision_floor(L, mean_force) -> float:
 
 def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ftol, ptol,
                     max_steps, stall, fire, chunk=CHUNK_STEPS, n_uphill_max=None,
-                    unjam_energy=UNJAM_ENERGY):
+                    unjam_energy=UNJAM_ENERGY, parallel=False):
     """The (ipar, fpar) arrays of :func:`packing._kernels.fire_run` for these settings."""
     ipar = np.zeros(K.N_IPAR, dtype=np.int64)
     ipar[K.IP_PERIODIC] = 1 if periodic else 0
@@ -96,6 +97,7 @@ def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ft
     ipar[K.IP_NPNEG_MAX] = fire["n_uphill_max"] if n_uphill_max is None else n_uphill_max
     ipar[K.IP_CHUNK] = chunk
     ipar[K.IP_GRAVITY] = 1 if gravity > 0 else 0
+    ipar[K.IP_PARALLEL] = 1 if parallel else 0
     fpar = np.zeros(K.N_FPAR)
     fpar[K.FP_PT] = pressure
     fpar[K.FP_ALPHA_LAW] = law_exponent
@@ -118,7 +120,7 @@ def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ft
 
 
 def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
-          fire, progress_cb=None):
+          fire, progress_cb=None, parallel=False):
     n = s.shape[0]
     # Work in a spatially sorted order (cells of about one large diameter, rows within a
     # column of cells by y): neighbours sit close in memory, which makes the force loop
@@ -130,7 +132,7 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     ipar, fpar = fire_parameters(periodic=periodic, scale_mode=scale_mode,
                                  law_exponent=scene.law_exponent, gravity=scene.gravity,
                                  pressure=pressure, ftol=ftol, ptol=ptol, max_steps=max_steps,
-                                 stall=stall, fire=fire)
+                                 stall=stall, fire=fire, parallel=parallel)
     dt0 = fire["dt0"]
     istate = np.zeros(K.N_ISTATE, dtype=np.int64)
     fstate = np.array([dt0, fire["alpha_start"], np.inf, np.inf])
@@ -170,6 +172,51 @@ def _spatial_order(s, L, cell):
     return np.lexsort((w[:, 1], col))
 
 
+def check_threads(threads) -> int:
+    """Validate a thread count: 1 … numba's thread pool size (NUMBA_NUM_THREADS)."""
+    threads = v.integer("threads", threads, minimum=1)
+    pool = numba.config.NUMBA_NUM_THREADS
+    if threads > pool:
+        raise v.InputError(f"threads must be <= {pool} (numba's thread pool, NUMBA_NUM_THREADS), "
+                           f"got {threads}")
+    return threads
+
+
+_parallel_state = {"pid": None, "layer": None, "warned": False}
+
+
+def parallel_available() -> bool:
+    """Can this process run the parallel FIRE passes?  Probes numba's threading layer once.
+
+    False (with one warning) under the ``workqueue`` layer, whose parallel regions cost ~100 µs
+    each (measured; a FIRE step has five), and in a process forked from one that had started
+    GNU OpenMP threads, where a parallel region would abort the process.  Serial results are
+    bitwise the same, so falling back changes only the time.
+    """
+    import os
+    import warnings
+
+    state = _parallel_state
+    why = None
+    if state["pid"] is None:
+        K.probe_parallel(np.zeros(4))
+        state["pid"] = os.getpid()
+        state["layer"] = numba.threading_layer()
+    if state["layer"] == "workqueue":
+        why = ("numba's workqueue threading layer is too slow for per-step parallel regions; "
+               "install tbb (pip install tbb) or make the omp layer available")
+    elif state["pid"] != os.getpid() and state["layer"] == "omp":
+        why = ("this process was forked from one that used OpenMP threads (not fork-safe); "
+               "use the 'spawn' start method for parallel jams in worker processes")
+    if why is None:
+        return True
+    if not state["warned"]:
+        warnings.warn(f"threads > 1 ignored, running serially (same result): {why}",
+                      RuntimeWarning, stacklevel=3)
+        state["warned"] = True
+    return False
+
+
 def _check_tolerances(ftol, ptol, max_steps, stall):
     v.real("ftol", ftol, positive=True)
     if ftol >= 1:
@@ -205,7 +252,7 @@ def default_stall(scene: Scene) -> int:
 
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
-        positions=None, box=None, diameters=None):
+        positions=None, box=None, diameters=None, threads: int = 1):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
 
     Parameters
@@ -233,6 +280,16 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     diameters : array_like, shape (n,), optional
         Disk *diameters* to use instead of the scene's size distribution (e.g. a packing whose
         two halves hold different mixtures).  The scene's dispersity is then only a label.
+    threads : int
+        Threads for the force loop and the particle passes of FIRE (default 1).  The packing is
+        bitwise the same for every value (:mod:`packing._numba`); only the time differs.  Worth
+        it from N ≈ 4096 on free cores (1.5× at N = 4096 and about 1.8× at N = 65536 with 2
+        threads, benchmarks/fire.py); below N ≈ 2048 the per-step synchronisation costs more
+        than it saves.  The default stays 1 because the threads wait for each other every step:
+        on cores that other work also uses, a 2-thread run was measured up to 10× *slower* than a
+        serial one.  Ensembles run one serial packing per core instead.  Needs numba's ``omp``
+        or ``tbb`` threading layer; with ``workqueue`` (or in a child forked from a process that
+        already used GNU OpenMP, which is not fork-safe) it warns and runs serially.
 
     Returns
     -------
@@ -249,6 +306,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     if stall_steps is None:
         stall_steps = default_stall(scene)
     _check_tolerances(ftol, ptol, max_steps, stall_steps)
+    threads = check_threads(threads)
     t0 = time.perf_counter()
     rng = np.random.default_rng(scene.seed)
     diam = scene.diameters(rng)
@@ -284,8 +342,12 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
             bar.n = tally["base"] + steps
             bar.set_postfix_str(f"r={ratio:.2e}", refresh=True)
 
+    parallel = threads > 1 and parallel_available()
     common = dict(periodic=periodic, scene=scene, ftol=ftol, ptol=ptol, stall=stall_steps,
-                  fire=fire, progress_cb=cb)
+                  fire=fire, progress_cb=cb, parallel=parallel)
+    saved_threads = numba.get_num_threads()
+    if parallel:
+        numba.set_num_threads(threads)
     try:
         if scene.protocol in ("enthalpy", "grow"):
             mode = 2 if (scene.protocol == "enthalpy" and not periodic) else 1
@@ -296,6 +358,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
             run, total_steps, bisect_info = _bisection(s, L, rad, scene=scene, ptol=ptol,
                                                        max_steps=max_steps, common=common)
     finally:
+        if parallel:
+            numba.set_num_threads(saved_threads)
         if bar is not None:
             bar.close()
 

@@ -16,6 +16,14 @@ def register(sub) -> None:
 def run(args) -> int:
     from packing import InputError
 
+    import os
+    import sys
+
+    # The console script does not put the working directory on sys.path (python -m does):
+    # from the root of a checkout, make its benchmarks/ importable.
+    if (importlib.util.find_spec("benchmarks") is None
+            and os.path.isfile(os.path.join(os.getcwd(), "benchmarks", "__init__.py"))):
+        sys.path.insert(0, os.getcwd())
     if importlib.util.find_spec("benchmarks") is None:
         raise InputError("benchmarks/ is not importable: run hgrain bench from the root of an "
                          "hgrain source checkout")
@@ -27,7 +35,6 @@ def run(args) -> int:
         raise InputError(f"benchmark must be one of {', '.join(names)}, got {args.name!r}")
     import contextlib
     import io
-    import sys
 
     module = importlib.import_module(f"benchmarks.{args.name}")
     # A benchmark's own argparse prints a usage block on bad arguments: keep its last line only.

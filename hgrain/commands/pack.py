@@ -41,12 +41,17 @@ def jam_options(args) -> dict:
         opts["ftol"] = args.ftol
     if args.ptol is not None:
         opts["ptol"] = args.ptol
+    if getattr(args, "threads", None) is not None:
+        opts["threads"] = args.threads
     return opts
 
 
 def register(sub) -> None:
     p = sub.add_parser("pack", help="jam a packing at a target pressure and save it (.npz)")
     add_scene_arguments(p)
+    p.add_argument("--threads", type=int, default=None,
+                   help="threads for FIRE (default 1; same packing, faster from N ~ 4096 on free "
+                        "cores)")
     p.add_argument("--out", required=True, help="output .npz file")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.add_argument("--plot", metavar="FILE", help="save a picture of the packing")

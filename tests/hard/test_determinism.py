@@ -123,3 +123,126 @@ def test_other_numba_thread_count_in_a_subprocess(tmp_path):
     rec = entropy.solve_recursion(**REC)
     assert (tmp_path / "rec.bin").read_bytes() == (np.ascontiguousarray(rec.p).tobytes()
                                                    + np.ascontiguousarray(rec.forces).tobytes())
+
+
+# --- threads > 1: the parallel FIRE passes (packing/_numba.py, "twin") -------------------------
+
+needs_two = pytest.mark.skipif(
+    __import__("numba").config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
+
+
+def _slabs(p):
+    """K of the race-free pair grouping for this packing (1 means no parallel phases)."""
+    from packing import _kernels as K
+
+    L = np.array([p.box.Lx, p.box.Ly])
+    s = p.positions / L
+    nl = np.empty((16 * p.n + 64, 4), dtype=np.int64)
+    count = K.build_neighbors(s - np.floor(s), L, p.radii, p.boundary == "periodic", 0.3, nl)
+    m = count
+    return K.group_pairs(s - np.floor(s), L, p.radii, nl, count, 0.3,
+                         np.empty(m, np.uint32), np.empty(m, np.uint32), np.empty(m),
+                         np.empty(m), np.zeros(2 * K.N_SLAB_MAX + 2, np.int64),
+                         np.empty(p.n, np.int64))
+
+
+@needs_two
+@pytest.mark.parametrize("scene", [
+    packing.Scene(n=1100, pressure=1e-3, seed=3),
+    packing.Scene(n=1100, pressure=1e-3, seed=4, boundary="walls", gravity=1e-4),
+    packing.Scene(n=1100, pressure=1e-3, seed=5, contact_law="hertz"),
+    pytest.param(packing.Scene(n=1100, pressure=1e-3, seed=5, protocol="bisection"),
+                 marks=pytest.mark.slow),  # ~30 s: the fixed-box stages of a bisection
+], ids=["periodic", "walls+gravity", "hertz", "bisection"])
+def test_threads_give_bitwise_the_same_packing(scene, tmp_path):
+    # the parallel passes sum fixed groups and chunks in a fixed order, so two threads must
+    # reproduce the serial run to the last bit -- steps, box and positions alike (ptol 1e-2
+    # keeps the bisection to a few stages; the comparison is bitwise whatever the tolerance)
+    a = packing.jam(scene, threads=1, ptol=1e-2)
+    b = packing.jam(scene, threads=2, ptol=1e-2)
+    assert _slabs(a) >= 4  # the pair loop really was split into concurrent groups
+    assert a.converged and b.converged
+    assert a.steps == b.steps
+    assert a.positions.tobytes() == b.positions.tobytes()
+    assert (a.box.Lx, a.box.Ly) == (b.box.Lx, b.box.Ly)
+    # can fail: another seed moves the disks
+    c = packing.jam(scene.replace(seed=scene.seed + 10), threads=2, ptol=1e-2)
+    assert c.positions.tobytes() != a.positions.tobytes()
+
+
+@needs_two
+def test_parallel_forces_equal_serial_and_naive():
+    # one force evaluation through both compiled versions of the pair phases and particle sums,
+    # and against the plain-numpy pair sum of tests/naive_packing.py
+    from scipy.spatial import cKDTree
+
+    from packing import _kernels as K
+
+    p = packing.jam(packing.Scene(n=1200, pressure=1e-3, seed=8), ftol=1e-3)
+    L = np.array([p.box.Lx, p.box.Ly])
+    s = p.positions / L
+    s = s - np.floor(s)
+    nl = np.empty((16 * p.n + 64, 4), dtype=np.int64)
+    count = K.build_neighbors(s, L, p.radii, True, 0.3, nl)
+    pi, pj = np.empty(count, np.uint32), np.empty(count, np.uint32)
+    px, py = np.empty(count), np.empty(count)
+    gstart = np.zeros(2 * K.N_SLAB_MAX + 2, np.int64)
+    ns = K.group_pairs(s, L, p.radii, nl, count, 0.3, pi, pj, px, py, gstart,
+                       np.empty(p.n, np.int64))
+    assert ns >= 4
+    got = []
+    for par in (False, True):
+        F, out = np.zeros_like(s), np.zeros(K.N_OUT)
+        K.all_forces(s, L, p.radii, pi, pj, px, py, gstart, ns, True, False, 2.0, 0.0, F,
+                     np.zeros_like(s), out, K.work_array(), par)
+        got.append((F, out))
+    assert got[0][0].tobytes() == got[1][0].tobytes()
+    assert got[0][1].tobytes() == got[1][1].tobytes()
+    # independent route: scipy's periodic k-d tree finds the pairs, numpy sums the harmonic
+    # forces (the boxes are many diameters wide, so the minimum image is exact)
+    x = p.positions - np.floor(p.positions / L) * L
+    tree = cKDTree(x, boxsize=L * (1 + 1e-15))
+    ij = tree.query_pairs(2 * p.radii.max(), output_type="ndarray")
+    d = x[ij[:, 1]] - x[ij[:, 0]]
+    d -= np.round(d / L) * L
+    dist = np.hypot(d[:, 0], d[:, 1])
+    sig = p.radii[ij[:, 0]] + p.radii[ij[:, 1]]
+    on = dist < sig
+    f = ((sig - dist) / sig)[on]
+    fv = (f / dist[on])[:, None] * d[on]
+    ref = np.zeros_like(x)
+    np.add.at(ref, ij[on, 0], -fv)
+    np.add.at(ref, ij[on, 1], fv)
+    # the kernel works in reduced coordinates: differences of s carry ~eps*L absolute error in
+    # the separation, i.e. ~1e-14 of a diameter here -- far below 1e-9 of the mean force
+    np.testing.assert_allclose(got[1][0], ref, rtol=0, atol=1e-9 * got[1][1][K.O_FBAR])
+    assert got[1][1][K.O_NC] == on.sum()
+
+
+def test_bad_thread_counts_are_refused():
+    import numba
+
+    for bad in (0, -1, 1.5, True, numba.config.NUMBA_NUM_THREADS + 1):
+        with pytest.raises(packing.InputError, match="threads must"):
+            packing.jam(packing.Scene(n=16, seed=0), threads=bad)
+
+
+@needs_two
+def test_unsafe_parallel_falls_back_to_serial_with_a_warning(monkeypatch):
+    # a child forked from a process that started GNU OpenMP must not enter a parallel region:
+    # pretend this process is such a child (the state names another pid); the jam warns once,
+    # runs serially and gives the same bytes
+    from packing import protocols
+
+    scene = packing.Scene(n=1100, pressure=1e-3, seed=3)
+    ref = packing.jam(scene)
+    monkeypatch.setitem(protocols._parallel_state, "pid", os.getpid() + 1)
+    monkeypatch.setitem(protocols._parallel_state, "layer", "omp")
+    monkeypatch.setitem(protocols._parallel_state, "warned", False)
+    with pytest.warns(RuntimeWarning, match="forked"):
+        got = packing.jam(scene, threads=2)
+    assert got.positions.tobytes() == ref.positions.tobytes()
+    monkeypatch.setitem(protocols._parallel_state, "layer", "workqueue")
+    monkeypatch.setitem(protocols._parallel_state, "warned", False)
+    with pytest.warns(RuntimeWarning, match="workqueue"):
+        packing.jam(packing.Scene(n=64, seed=1), threads=2)
