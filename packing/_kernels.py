@@ -12,6 +12,11 @@ and δ = r − (distance from the centre to the wall).
 Neighbour-list rows are (i, j, n_x, n_y): the pair of disk i with the image of disk j shifted by
 (n_x L_x, n_y L_y).  Explicit image shifts make tiny periodic boxes (a disk touching several
 images of a neighbour, or its own image) exact rather than a minimum-image approximation.
+
+Threads: the pair loop and the particle passes of FIRE exist twice, serial and parallel, from
+one source (``packing._numba.twin``).  The pair list is grouped so that concurrent groups never
+touch the same disk (:func:`group_pairs`), and every sum is formed per fixed group or chunk and
+then added in order, so the result is bitwise the same with any thread count.
 """
 
 from __future__ import annotations

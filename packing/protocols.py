@@ -283,11 +283,11 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     threads : int
         Threads for the force loop and the particle passes of FIRE (default 1).  The packing is
         bitwise the same for every value (:mod:`packing._numba`); only the time differs.  Worth
-        it from N ≈ 4096 on free cores (1.5× at N = 4096 and about 1.8× at N = 65536 with 2
-        threads, benchmarks/fire.py); below N ≈ 2048 the per-step synchronisation costs more
-        than it saves.  The default stays 1 because the threads wait for each other every step:
-        on cores that other work also uses, a 2-thread run was measured up to 10× *slower* than a
-        serial one.  Ensembles run one serial packing per core instead.  Needs numba's ``omp``
+        it from N ≈ 4096 on free cores (1.6× at N = 4096 and 1.8× at N = 16384 with 2 threads,
+        benchmarks/fire.py); below N ≈ 2048 the per-step synchronisation costs more than it
+        saves.  The default stays 1 because the threads wait for each other every step: on
+        cores that other work also uses, a 2-thread force evaluation was measured 4–15×
+        *slower* than a serial one (N = 4096, two other busy processes on 2 cores).  Ensembles run one serial packing per core instead.  Needs numba's ``omp``
         or ``tbb`` threading layer; with ``workqueue`` (or in a child forked from a process that
         already used GNU OpenMP, which is not fork-safe) it warns and runs serially.
 
