@@ -65,7 +65,7 @@ def packing_for(args, n, done, log):
         pk = cached_packing(args.cache, n, args.pressure, args.seed, log)
         if pk.converged:
             return pk, "jammed"
-        why = f"jam did not converge ({pk.status[:40]}, p={pk.pressure:.1e}, r={pk.residual:.1e})"
+        why = _not_converged(pk)
     else:
         why = "--source tile"
     for m in sorted(done, reverse=True):
@@ -73,8 +73,16 @@ def packing_for(args, n, done, log):
         if k > 1 and k * k * m == n:
             log(f"N={n}: {why}; using {k}x{k} tiles of the N={m} packing")
             return tile(done[m], k), f"{k}x{k} tiles of {m}"
-    pk = cached_packing(args.cache, n, args.pressure, args.seed, log)
+    if args.source == "tile":  # nothing to tile yet (the smallest size): jam it
+        pk = cached_packing(args.cache, n, args.pressure, args.seed, log)
+        if pk.converged:
+            return pk, "jammed"
+        why = _not_converged(pk)
     return pk, f"not converged: {why}"
+
+
+def _not_converged(pk):
+    return f"jam did not converge ({pk.status[:40]}, p={pk.pressure:.1e}, r={pk.residual:.1e})"
 
 
 def best_of(fn, repeat):

@@ -101,7 +101,9 @@ def main(argv=None):
     load = os.getloadavg()
     print(header("benchmarks.layers: layer loads and H per layer",
                  ensemble=f"{P} periodic packings, N = {a.n}, p = {a.pressure:g}, "
-                          f"{a.layers} layers, {a.groups} jackknife groups",
+                          f"{a.layers} layers, {min(a.groups, P)} jackknife groups"
+                          + (f" (--groups {a.groups} capped at the {P} packings)"
+                             if a.groups > P else ""),
                  load=f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on "
                       f"{os.cpu_count()} cores at start"))
     real = run([(s.network, s.forces) for s in sols], a)
