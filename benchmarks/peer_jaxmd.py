@@ -41,10 +41,10 @@ import numba
 import numpy as np
 
 import packing
-import packing.protocols
 from benchmarks._report import add_figure_option, header, table, tidy_log, write_figure
 from packing import _kernels as K
-from packing.protocols import FIRE_DEFAULTS, _spatial_order, fire_parameters
+from packing.protocols import (FIRE_DEFAULTS, _spatial_order, fire_parameters,
+                               parallel_available)
 from packing.scene import box_for
 
 P_T = 1e-4
@@ -135,20 +135,30 @@ class _HgrainSteps:
         return dt
 
 
+def _jax_system(L, rad):
+    """jax-md's periodic space and harmonic soft-sphere energy with a neighbour list for these
+    radii (species by size, SIGMA their contact distances): (shift, neighbor_fn, energy_fn)."""
+    import jax.numpy as jnp
+    from jax_md import energy, partition, space
+
+    box = jnp.asarray(L)
+    disp, shift = space.periodic(box)
+    sig = jnp.asarray(SIGMA)
+    neighbor_fn, energy_fn = energy.soft_sphere_neighbor_list(
+        disp, box, species=jnp.asarray(_species(rad)), sigma=sig, epsilon=sig, alpha=2.0,
+        dr_threshold=SKIN, format=partition.OrderedSparse)
+    return shift, neighbor_fn, energy_fn
+
+
 class _JaxSteps:
     """jax-md ``fire_descent`` with a neighbour list updated every step, ``steps`` per call."""
 
     def __init__(self, x, L, rad, steps):
         import jax
         import jax.numpy as jnp
-        from jax_md import energy, minimize, partition, space
+        from jax_md import minimize
 
-        box = jnp.asarray(L)
-        disp, shift = space.periodic(box)
-        sig = jnp.asarray(SIGMA)
-        neighbor_fn, energy_fn = energy.soft_sphere_neighbor_list(
-            disp, box, species=jnp.asarray(_species(rad)), sigma=sig, epsilon=sig, alpha=2.0,
-            dr_threshold=SKIN, format=partition.OrderedSparse)
+        shift, neighbor_fn, energy_fn = _jax_system(L, rad)
         init_fn, apply_fn = minimize.fire_descent(energy_fn, shift)
         R = jnp.asarray(x)
         self.nbrs0 = neighbor_fn.allocate(R)
@@ -184,15 +194,9 @@ def _physics_check(pk):
     """max |F_jax − F_hgrain|, relative energy difference, on one packing."""
     import jax
     import jax.numpy as jnp
-    from jax_md import energy, partition, space
 
     x, rad, L = np.asarray(pk.positions), np.asarray(pk.radii), np.array(tuple(pk.box))
-    box = jnp.asarray(L)
-    disp, _ = space.periodic(box)
-    sig = jnp.asarray(SIGMA)
-    nfn, efn = energy.soft_sphere_neighbor_list(
-        disp, box, species=jnp.asarray(_species(rad)), sigma=sig, epsilon=sig, alpha=2.0,
-        dr_threshold=SKIN, format=partition.OrderedSparse)
+    _, nfn, efn = _jax_system(L, rad)
     R = jnp.asarray(x)
     nb = nfn.allocate(R)
     Uj = float(efn(R, neighbor=nb))
@@ -211,7 +215,7 @@ def step_cost(sizes, reps, steps):
         order = _spatial_order(s, L, float(2.0 * rad.max()))  # hgrain's own ordering, for both
         s, rad = np.ascontiguousarray(s[order]), np.ascontiguousarray(rad[order])
         hg = _HgrainSteps(s, L, rad, steps)
-        two = numba.config.NUMBA_NUM_THREADS >= 2 and packing.protocols.parallel_available()
+        two = numba.config.NUMBA_NUM_THREADS >= 2 and parallel_available()
         hg2 = _HgrainSteps(s, L, rad, steps, threads=2) if two else None
         jx = _JaxSteps(s * L, L, rad, steps)
         hg.run()

@@ -227,7 +227,7 @@ def test_triangle_in_box_isostatic():
     f = p * Lx * Ly / (r * (2 + math.cos(phi) + 2 * math.sin(phi)))
     want = {}
     for c in range(len(net.i)):
-        a, b = int(net.i[c]), int(net.j[c])
+        b = int(net.j[c])
         if b >= 0:
             want[c] = f
         elif b in (-1, -2):  # left / right wall

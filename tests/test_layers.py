@@ -23,7 +23,6 @@ from hypothesis import strategies as st
 import forces
 import stats
 from packing._validate import InputError
-from stats import layers as SL
 
 
 @pytest.fixture(scope="module")
@@ -208,25 +207,13 @@ def test_h_matches_array_level_estimator(ensemble_400):
     coordinates + KL, mean_log_upsilon) on the same grains and samples, same relabelling."""
     le = stats.layer_entropy(ensemble_400, n_layers=1, min_grains=7, seed=5, n_groups=3)
     assert le.layer.size == 1, le.excluded
-    f4, t4, fw, rv = [], [], [], []
-    for net, sol in ensemble_400:
-        f = sol.forces / sol.backbone_forces.mean()
-        ly = stats.layers(net, f, positions=[0.5 * net.box[0]])
-        ng = stats.network_grains(net, f)
-        sel = np.isin(ng.grains, ly.layer_grains(0))
-        f4.append(ng.states.forces[sel])
-        t4.append(ng.states.theta[sel])
-        a, b = ly.samples(0)
-        fw.append(a)
-        rv.append(b)
-    lab = stats.labelled_first_contact(stats.grain_states(np.concatenate(f4),
-                                                          np.concatenate(t4)), seed=5)
+    lab, _, fw, _, rv, _ = _pooled_layer(ensemble_400, seed=5)
     gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
     from stats import knn
 
     kl, mlj = knn._whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=knn.DEFAULT_K,
                                     norm="euclidean", whiten=True, workers=1)
-    ups = stats.mean_log_upsilon(lab.forces, lab.theta, np.concatenate(fw), np.concatenate(rv))
+    ups = stats.mean_log_upsilon(lab.forces, lab.theta, fw, rv)
     assert le.H[0] == pytest.approx(-(kl.h - mlj) - ups.mean, abs=1e-12)
     assert le.n_grains[0] == lab.forces.shape[0]
     # one packing: no replicates, the error is NaN and the notes say so

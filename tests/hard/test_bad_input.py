@@ -13,7 +13,6 @@ turn into failures as soon as the bug is fixed, so the marker must then be remov
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import math
 import os
 import subprocess
@@ -642,12 +641,7 @@ def test_cli_real_subprocess(cli_files, tmp_path, name):
     prepared = _prepare([case], tmp_path, _htheorem_available() if case[1][0] == "htheorem" else True)
     if name not in prepared:
         pytest.skip("hgrain htheorem is not part of this build")
-    for f in ("p.npz", "w.npz"):
-        os.link(cli_files / f, tmp_path / f)
-    (tmp_path / "empty").mkdir()
-    (tmp_path / "file.txt").write_text("not a folder\n")
-    args, outs, cwd, o = prepared[name]
-    _check_case(name, args, outs, o, run_cli(args, cwd))
+    _run_prepared(name, prepared, cli_files, tmp_path)
 
 
 @pytest.mark.slow
@@ -657,7 +651,11 @@ def test_cli_bad_input_real_subprocess(cli_files, tmp_path, name):
     case = next(c for c in CLI_CASES if c[0] == name)
     if case[1][0] == "htheorem" and not _htheorem_available():
         pytest.skip("hgrain htheorem is not part of this build")
-    prepared = _prepare([case], tmp_path, True)
+    _run_prepared(name, _prepare([case], tmp_path, True), cli_files, tmp_path)
+
+
+def _run_prepared(name, prepared, cli_files, tmp_path):
+    """Run one prepared case as a real process in tmp_path, with the fixture files beside it."""
     for f in ("p.npz", "w.npz"):
         os.link(cli_files / f, tmp_path / f)
     (tmp_path / "empty").mkdir()

@@ -131,19 +131,22 @@ needs_two = pytest.mark.skipif(
     __import__("numba").config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
 
 
-def _slabs(p):
-    """K of the race-free pair grouping for this packing (1 means no parallel phases)."""
+def _grouped(p):
+    """Reduced positions, box and the grouped compact pair list of packing p:
+    (s, L, pi, pj, px, py, gstart, K), K the slab count (1: no parallel phases)."""
     from packing import _kernels as K
 
     L = np.array([p.box.Lx, p.box.Ly])
     s = p.positions / L
+    s = s - np.floor(s) if p.boundary == "periodic" else s
     nl = np.empty((16 * p.n + 64, 4), dtype=np.int64)
-    count = K.build_neighbors(s - np.floor(s), L, p.radii, p.boundary == "periodic", 0.3, nl)
-    m = count
-    return K.group_pairs(s - np.floor(s), L, p.radii, nl, count, 0.3,
-                         np.empty(m, np.uint32), np.empty(m, np.uint32), np.empty(m),
-                         np.empty(m), np.zeros(2 * K.N_SLAB_MAX + 2, np.int64),
-                         np.empty(p.n, np.int64))
+    count = K.build_neighbors(s, L, p.radii, p.boundary == "periodic", 0.3, nl)
+    pi, pj = np.empty(count, np.uint32), np.empty(count, np.uint32)
+    px, py = np.empty(count), np.empty(count)
+    gstart = np.zeros(2 * K.N_SLAB_MAX + 2, np.int64)
+    ns = K.group_pairs(s, L, p.radii, nl, count, 0.3, pi, pj, px, py, gstart,
+                       np.empty(p.n, np.int64))
+    return s, L, pi, pj, px, py, gstart, ns
 
 
 @needs_two
@@ -160,7 +163,7 @@ def test_threads_give_bitwise_the_same_packing(scene, tmp_path):
     # keeps the bisection to a few stages; the comparison is bitwise whatever the tolerance)
     a = packing.jam(scene, threads=1, ptol=1e-2)
     b = packing.jam(scene, threads=2, ptol=1e-2)
-    assert _slabs(a) >= 4  # the pair loop really was split into concurrent groups
+    assert _grouped(a)[-1] >= 4  # the pair loop really was split into concurrent groups
     assert a.converged and b.converged
     assert a.steps == b.steps
     assert a.positions.tobytes() == b.positions.tobytes()
@@ -179,16 +182,7 @@ def test_parallel_forces_equal_serial_and_naive():
     from packing import _kernels as K
 
     p = packing.jam(packing.Scene(n=1200, pressure=1e-3, seed=8), ftol=1e-3)
-    L = np.array([p.box.Lx, p.box.Ly])
-    s = p.positions / L
-    s = s - np.floor(s)
-    nl = np.empty((16 * p.n + 64, 4), dtype=np.int64)
-    count = K.build_neighbors(s, L, p.radii, True, 0.3, nl)
-    pi, pj = np.empty(count, np.uint32), np.empty(count, np.uint32)
-    px, py = np.empty(count), np.empty(count)
-    gstart = np.zeros(2 * K.N_SLAB_MAX + 2, np.int64)
-    ns = K.group_pairs(s, L, p.radii, nl, count, 0.3, pi, pj, px, py, gstart,
-                       np.empty(p.n, np.int64))
+    s, L, pi, pj, px, py, gstart, ns = _grouped(p)
     assert ns >= 4
     got = []
     for par in (False, True):

@@ -26,7 +26,7 @@ import entropy
 import packing
 from packing import InputError
 from packing.io import read_npz, write_npz
-from tests.hard.test_bad_input import _env, bug, check_refused, run_cli_forked  # noqa: F401
+from tests.hard.test_bad_input import bug, check_refused, run_cli_forked
 
 N_FLIPS = 300        # seeded single-bit flips per file
 N_TRUNCATIONS = 250  # truncation offsets per file (spread over the file, plus the last bytes)
