@@ -17,7 +17,7 @@ from hgrain import __version__
 
 # Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ["pack", "forces", "stats", "layers", "htheorem", "recursion", "ensemble", "demo",
-            "bench", "criticality"]
+            "criticality"]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -206,15 +206,18 @@ def _numbers(value, key, path):
 
 
 def write_extxyz(p, path) -> None:
-    """Extended XYZ: one frame, Lattice from the box, columns species, pos (z = 0), radius."""
+    """Extended XYZ: one frame, Lattice from the box, columns species (A small, B large), pos
+    (z = 0), radius, and Z = 0 (the dummy element: ASE takes the atomic numbers from Z, so it
+    reads the frame although A is no element)."""
     pbc = "T T F" if p.boundary == "periodic" else "F F F"
     lines = [str(p.n),
              f'Lattice="{p.box.Lx!r} 0.0 0.0 0.0 {p.box.Ly!r} 0.0 0.0 0.0 1.0" '
-             f'Properties=species:S:1:pos:R:3:radius:R:1 pbc="{pbc}"']
+             f'Properties=species:S:1:pos:R:3:radius:R:1:Z:I:1 pbc="{pbc}"']
     small = float(p.radii.min())
-    for (x, y), r in zip(p.positions, p.radii):
+    for (x, y), r in zip(p.positions.tolist(), p.radii.tolist()):
+        # .tolist(): Python floats; a numpy 2 scalar's repr is "np.float64(...)", unreadable
         kind = "A" if r <= small * (1 + 1e-9) else "B"
-        lines.append(f"{kind} {x!r} {y!r} 0.0 {r!r}")
+        lines.append(f"{kind} {x!r} {y!r} 0.0 {r!r} 0")
     with atomic_path(path) as tmp:
         with open(tmp, "w") as fh:
             fh.write("\n".join(lines) + "\n")
@@ -231,7 +234,15 @@ def write_gsd(p, path) -> None:
     frame.configuration.box = [p.box.Lx, p.box.Ly, 0.0, 0.0, 0.0, 0.0]
     frame.configuration.dimensions = 2
     frame.particles.N = p.n
-    frame.particles.position = p.points.astype(np.float32)
+    pos = p.points.astype(np.float32)
+    # HOOMD's box is [-L/2, L/2): float32 rounding can carry a centre just below L/2 onto L/2
+    half = np.array([p.box.Lx, p.box.Ly], dtype=np.float32) / np.float32(2)
+    xy = pos[:, :2]
+    if p.boundary == "periodic":
+        xy -= np.where(xy >= half, 2 * half, np.float32(0))
+    else:
+        np.minimum(xy, np.nextafter(half, np.float32(0)), out=xy)
+    frame.particles.position = pos
     frame.particles.diameter = (2.0 * p.radii).astype(np.float32)
     small = float(p.radii.min())
     frame.particles.types = ["A", "B"]

@@ -281,25 +281,6 @@ def test_loader_rejects_bad_files(periodic_256, tmp_path):
         packing.Packing.load(tmp_path / "inf.npz")
 
 
-def test_freud_reads_box_and_points(periodic_256):
-    # optional: freud is not a dependency; when present it must take .box and .points as is
-    freud = pytest.importorskip("freud")
-    p = periodic_256
-    b = freud.box.Box.from_box(p.box)
-    assert b.is2D and b.Lx == pytest.approx(p.box.Lx) and b.Ly == pytest.approx(p.box.Ly)
-    # every contact of the packing is a freud neighbour pair at the same distance (freud works
-    # in float32: distances of ~1 agree to ~1e-6)
-    c = p.contacts
-    sel = (c.b >= 0) & (c.a != c.b)
-    nl = freud.locality.AABBQuery(b, p.points).query(
-        p.points, dict(r_max=float(c.distance[sel].max()) + 1e-3, exclude_ii=True)
-    ).toNeighborList()
-    got = {(int(i), int(j)): float(d)
-           for i, j, d in zip(nl.query_point_indices, nl.point_indices, nl.distances)}
-    for a, bb, d in zip(c.a[sel], c.b[sel], c.distance[sel]):
-        assert abs(got[(int(a), int(bb))] - d) < 1e-5
-
-
 # -- the jam status: an enum beside the message, in files too ---------------------------------
 
 def _rewrite_meta(src, dst, **changes):

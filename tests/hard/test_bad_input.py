@@ -716,10 +716,6 @@ CLI_CASES = [
     ("demo n 1", ["demo", "--n", "1", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo pressure 2", ["demo", "--pressure", "2", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo out file", ["demo", "--n", "16", "--count", "2", "--out", "{d}/file.txt"], [], None),
-    # bench (run from the repository root, where benchmarks/ is importable)
-    ("bench unknown", ["bench", "no-such-benchmark"], [], None),
-    ("bench bad args", ["bench", "fire", "--", "--bogus-flag"], [],
-     None),
     # top level
     ("unknown command", ["no-such-command"], [], None),
 ]
@@ -739,8 +735,7 @@ def _prepare(case_list, d, have_ht):
             return (x.replace("{d}", str(d)).replace("{p}", str(d / "p.npz"))
                     .replace("{w}", str(d / "w.npz")).replace("{o}", str(o)))
 
-        cwd = ROOT if args[0] == "bench" else o
-        out[name] = ([fill(x) for x in args], [fill(x) for x in outs], cwd, o)
+        out[name] = ([fill(x) for x in args], [fill(x) for x in outs], o, o)
     return out
 
 
@@ -818,5 +813,5 @@ def test_fork_driver_sees_tracebacks(cli_results):
 def test_cli_case_count():
     assert len(CLI_CASES) >= 75
     assert {a[0] for _, a, _, _ in CLI_CASES} >= {"pack", "forces", "stats", "layers", "htheorem",
-                                                  "recursion", "ensemble", "demo", "bench",
+                                                  "recursion", "ensemble", "demo",
                                                   "criticality"}
