@@ -233,3 +233,137 @@ def test_matplotlib_imported_lazily():
             "benchmarks.criticality, benchmarks.knn_bias, benchmarks.paper_case\n"
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported at import time'\n")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
+
+
+# ------------------------------------ how benchmarks run, and who may import them ----------
+def benchmark_names():
+    import pkgutil
+
+    import benchmarks
+
+    return sorted(m.name for m in pkgutil.iter_modules(benchmarks.__path__)
+                  if not m.name.startswith("_"))
+
+
+def test_every_benchmark_is_registered_here():
+    """A new benchmark module must get a figure case above (and so be imported by this file)."""
+    assert benchmark_names() == sorted(CASES)
+
+
+def test_every_benchmark_runs_as_python_m_from_the_root():
+    """``python -m benchmarks.NAME --help`` from the root of a checkout, for every benchmark.
+
+    One interpreter for all of them (each alone pays ~1 s of imports): ``runpy.run_module``
+    with ``alter_sys=True`` and ``run_name="__main__"`` is what ``python -m`` runs, with the
+    working directory first on sys.path as ``python -m`` puts it.  ``--help`` exercises the
+    module's ``__main__`` block and its parser, and measures nothing.
+    """
+    code = (
+        "import contextlib, io, runpy, sys\n"
+        "for name in sys.argv[1:]:\n"
+        "    sys.argv = [name, '--help']\n"
+        "    out = io.StringIO()\n"
+        "    with contextlib.redirect_stdout(out):\n"
+        "        try:\n"
+        "            runpy.run_module('benchmarks.' + name, run_name='__main__', alter_sys=True)\n"
+        "        except SystemExit as exc:\n"
+        "            assert exc.code in (0, None), (name, exc.code)\n"
+        "        else:\n"
+        "            raise AssertionError(name + ': --help did not exit')\n"
+        "    assert out.getvalue().startswith('usage:'), (name, out.getvalue()[:200])\n"
+        "    print(name, 'ok')\n")
+    names = benchmark_names()
+    env = dict(os.environ, MPLBACKEND="Agg")
+    res = subprocess.run([sys.executable, "-c", code, *names], cwd=ROOT, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.split() == [w for n in names for w in (n, "ok")]
+
+
+def installed_packages():
+    """The top-level packages pyproject.toml installs (``[tool.setuptools] packages``)."""
+    import re
+
+    with open(os.path.join(ROOT, "pyproject.toml")) as fh:
+        text = fh.read()
+    m = re.search(r"^packages\s*=\s*\[([^\]]*)\]", text, flags=re.M)
+    assert m, "no [tool.setuptools] packages list in pyproject.toml"
+    names = re.findall(r'"([^"]+)"', m.group(1))
+    return sorted({n.split(".")[0] for n in names})
+
+
+#: the layers, lowest first: a module may import its own layer and those before it only
+LAYERS = ["packing", "forces", "stats", "entropy", "hgrain"]
+
+
+def imported_names(path):
+    """Absolute module names a source file imports anywhere (module level or inside functions,
+    ``import x``, ``from x import y``, ``importlib.import_module("x")`` with a literal)."""
+    import ast
+
+    with open(path, encoding="utf-8") as fh:
+        tree = ast.parse(fh.read(), filename=path)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield node.lineno, a.name
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            yield node.lineno, node.module
+        elif (isinstance(node, ast.Call) and node.args
+              and getattr(node.func, "attr", getattr(node.func, "id", None)) == "import_module"
+              and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+            yield node.lineno, node.args[0].value
+
+
+def test_installed_packages_never_import_benchmarks_and_go_one_way():
+    """Imports go one way: packing <- forces <- stats <- entropy <- hgrain, with benchmarks on
+    top of everything and imported by none of the installed packages (a static scan of every
+    module, lazy imports included)."""
+    pkgs = installed_packages()
+    assert pkgs == sorted(LAYERS)
+    bad, scanned = [], 0
+    for pkg in pkgs:
+        for folder, _, files in os.walk(os.path.join(ROOT, pkg)):
+            for f in sorted(files):
+                if not f.endswith(".py"):
+                    continue
+                path = os.path.join(folder, f)
+                scanned += 1
+                for line, name in imported_names(path):
+                    top = name.split(".")[0]
+                    if top == "benchmarks" or (top in LAYERS
+                                               and LAYERS.index(top) > LAYERS.index(pkg)):
+                        bad.append(f"{os.path.relpath(path, ROOT)}:{line} imports {name}")
+    assert scanned > 30
+    assert bad == []
+
+
+def test_importing_every_installed_module_loads_no_benchmark():
+    """The same at run time: import every module of the installed packages and build the
+    command line's parser (which imports every subcommand); benchmarks stays unloaded."""
+    code = ("import importlib, pkgutil, sys\n"
+            "n = 0\n"
+            "for top in sys.argv[1:]:\n"
+            "    pkg = importlib.import_module(top)\n"
+            "    for m in pkgutil.walk_packages(pkg.__path__, top + '.'):\n"
+            "        if not m.name.endswith('.__main__'):  # that one runs the command line\n"
+            "            importlib.import_module(m.name); n += 1\n"
+            "import hgrain.cli\n"
+            "hgrain.cli.build_parser()\n"
+            "assert n > 30, n\n"
+            "loaded = sorted(m for m in sys.modules if m.split('.')[0] == 'benchmarks')\n"
+            "assert not loaded, loaded\n"
+            "assert 'hgrain.commands.bench' not in sys.modules\n")
+    res = subprocess.run([sys.executable, "-c", code, *installed_packages()], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+
+
+def test_hgrain_has_no_bench_command():
+    """Benchmarks are run as python -m benchmarks.NAME; the command line does not offer them."""
+    from hgrain.cli import COMMANDS, build_parser
+
+    assert "bench" not in COMMANDS
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["bench", "fire"])
+    assert exc.value.code == 2
