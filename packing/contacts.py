@@ -12,6 +12,7 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _validate as v
+from packing.rattlers import gravity_rattlers
 
 WALL_NAMES = ("left", "right", "bottom", "top")
 
@@ -34,7 +35,9 @@ class Contacts:
     overlap : ndarray, shape (m,)
         δ = r_a + r_b − d (r_a − d for walls); negative within ``gap_tol`` of touching.
     rattler : ndarray of bool, shape (n,)
-        Rattlers, removed iteratively (fewer than 3 contacts, or all in one half-plane).
+        Rattlers, removed iteratively (:mod:`packing.rattlers`): without gravity fewer than 3
+        contacts or all in one half-plane; with gravity, no non-negative set of contact forces
+        balances the disk's weight.
     z : ndarray of int64, shape (n,)
         Contacts of each disk with non-rattlers and walls (0 for rattlers).
     backbone : ndarray of bool, shape (m,)
@@ -52,6 +55,13 @@ class Contacts:
     backbone: np.ndarray
     periodic: bool
     gap_tol: float
+    #: gravity g along −y the rattler rule used (0: the zero-load rule)
+    gravity: float = 0.0
+
+    @property
+    def rattler_rule(self) -> str:
+        """"zero load" or "gravity": which rule of :mod:`packing.rattlers` made ``rattler``."""
+        return "gravity" if self.gravity > 0 else "zero load"
 
     @property
     def n_backbone(self) -> int:
@@ -87,7 +97,8 @@ class Contacts:
         return self.n_contacts - self.isostatic_count
 
 
-def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0) -> Contacts:
+def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
+                  gravity=0.0) -> Contacts:
     """Contacts (overlapping pairs and disk–wall overlaps) and rattlers.
 
     Parameters
@@ -102,6 +113,10 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0) ->
         Pairs with surface gap below ``gap_tol`` (in small diameters) count as contacts, so that
         hard-disk packings made by other programs, whose contacts touch to rounding, can be
         read.  Default 0: strict overlap, as for soft packings.
+    gravity : float
+        Gravity g >= 0 along −y (walls only).  g > 0 selects the gravity rattler rule of
+        :mod:`packing.rattlers` (a disk is held when its contacts can balance its weight);
+        0 the zero-load rule.
     """
     x = v.array("positions", positions, shape=(None, 2))
     n = x.shape[0]
@@ -111,7 +126,11 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0) ->
     L = v.array("box", box, shape=(2,), positive=True)
     v.choice("boundary", boundary, ("periodic", "walls"))
     gap_tol = v.real("gap_tol", gap_tol, nonnegative=True)
+    gravity = v.real("gravity", gravity, nonnegative=True)
     periodic = boundary == "periodic"
+    if gravity > 0 and periodic:
+        raise v.InputError(f"gravity needs boundary='walls' (in a periodic box nothing carries "
+                           f"the weight), got gravity={gravity!r} with boundary='periodic'")
     s = x / L
     if periodic:
         s = s - np.floor(s)
@@ -127,7 +146,10 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0) ->
     a, b, shift, normal, dist = K.contact_list(s, L, r, periodic, gap_tol, nl, count)
     rb = np.where(b >= 0, r[np.maximum(b, 0)], 0.0)
     overlap = r[a] + rb - dist
-    rattler, _ = K.rattler_mask(n, a, b, normal)
+    if gravity > 0:
+        rattler = gravity_rattlers(n, a, b, normal)
+    else:
+        rattler, _ = K.rattler_mask(n, a, b, normal)
     backbone = ~rattler[a] & ((b < 0) | ~rattler[np.maximum(b, 0)])
     z = np.zeros(n, dtype=np.int64)
     np.add.at(z, a[backbone], 1)
@@ -136,7 +158,8 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0) ->
     for arr in (a, b, shift, normal, dist, overlap, rattler, z, backbone):
         arr.setflags(write=False)
     return Contacts(a=a, b=b, shift=shift, normal=normal, distance=dist, overlap=overlap,
-                    rattler=rattler, z=z, backbone=backbone, periodic=periodic, gap_tol=gap_tol)
+                    rattler=rattler, z=z, backbone=backbone, periodic=periodic, gap_tol=gap_tol,
+                    gravity=float(gravity))
 
 
 def psi6(positions, radii, box, boundary="periodic", *, contacts: Contacts | None = None):

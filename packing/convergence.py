@@ -22,10 +22,9 @@ A packing is called converged only when it is a jammed packing (docs/physics.md 
     gravity the zero-load rattler rule of :func:`packing.find_contacts` is wrong: a disk resting
     in a pocket on two contacts is held by its weight, yet has fewer than three contacts; the
     rule then strips whole packings down to no backbone (measured, N = 128, g = 1e-4,
-    p_t = 1e-4: all 128 disks "rattlers" for each of 3 seeds).  With gravity the count here uses the same rule with
-    the weight as one more constraint direction (straight up, acting with every load-bearing
-    disk): a disk is held when it has at least two contacts with held disks or walls and its
-    contact directions together with +y leave no half-plane empty (:func:`gravity_rattlers`).
+    p_t = 1e-4: all 128 disks "rattlers" for each of 3 seeds).  With gravity the count uses the
+    packing's own rule, :mod:`packing.rattlers` (a disk is held when a non-negative set of its
+    contact forces balances its weight), through ``p.contacts``.
 
 The status is a :class:`JamStatus` beside a human message (``Packing.status``).
 """
@@ -36,6 +35,8 @@ import enum
 import math
 
 import numpy as np
+
+from packing.rattlers import gravity_rattlers  # noqa: F401  (the rule's home; re-exported)
 
 #: max|F| must stay below this fraction of the weakest backbone contact force (see (a) above)
 WEAK_FRACTION = 0.1
@@ -208,75 +209,20 @@ def floor_warnings(scene, ftol, *, ftol_given) -> list[str]:
 
 
 # -- rigidity -------------------------------------------------------------------------------
-def gravity_rattlers(n, a, b, normal) -> np.ndarray:
-    """Rattlers of a packing under gravity along −y (see the module docstring, (c)).
-
-    Parameters
-    ----------
-    n : int
-        Disks.
-    a, b : ndarray of int64, shape (m,)
-        Contacts as in :class:`packing.Contacts` (b = −1 − w for wall w).
-    normal : ndarray, shape (m, 2)
-        Unit normal from a towards b.
-
-    Returns
-    -------
-    ndarray of bool, shape (n,)
-        True for disks that are not held: fewer than two contacts with held disks or walls, or
-        contact directions that, with +y (the weight's reaction), leave a gap wider than π.
-        Removal is repeated until nothing changes, as for the zero-load rule.
-    """
-    ang_a = np.arctan2(normal[:, 1], normal[:, 0])
-    ang_b = np.arctan2(-normal[:, 1], -normal[:, 0])
-    disk = np.concatenate([a, b[b >= 0]])
-    other = np.concatenate([b, a[b >= 0]])
-    ang = np.concatenate([ang_a, ang_b[b >= 0]])
-    order = np.argsort(disk, kind="stable")
-    disk, other, ang = disk[order], other[order], ang[order]
-    start = np.searchsorted(disk, np.arange(n + 1))
-    rattler = np.zeros(n, dtype=bool)
-    up = 0.5 * math.pi
-    changed = True
-    while changed:
-        changed = False
-        for i in np.flatnonzero(~rattler):
-            o = other[start[i]:start[i + 1]]
-            t = ang[start[i]:start[i + 1]][(o < 0) | ~rattler[np.maximum(o, 0)]]
-            held = t.size >= 2
-            if held:
-                t = np.sort(np.append(t, up))
-                gap = max(float(np.max(np.diff(t))), float(t[0] + 2 * math.pi - t[-1]))
-                held = gap <= math.pi
-            if not held:
-                rattler[i] = True
-                changed = True
-    return rattler
-
-
 def rigidity(p) -> dict:
-    """The counts of condition (c) for a packing ``p``.
+    """The counts of condition (c) for a packing ``p``, under the rattler rule of its scene
+    (:mod:`packing.rattlers`: the zero-load rule, or the weight rule under gravity; the same
+    rule as ``p.contacts`` and ``p.excess``).
 
     Returns
     -------
     dict
         ``n_backbone`` (N′), ``n_contacts`` (N_c), ``isostatic`` (N_iso), ``excess``
-        (N_c − N_iso), ``rule`` ("zero load" or "gravity") and, for gravity, the ``rattler``
-        mask it used (the zero-load mask otherwise: ``p.contacts.rattler``).
+        (N_c − N_iso), ``rule`` ("zero load" or "gravity") and the ``rattler`` mask.
     """
     c = p.contacts
-    gravity = p.scene is not None and p.scene.gravity > 0
-    if not gravity:
-        return dict(n_backbone=c.n_backbone, n_contacts=c.n_contacts,
-                    isostatic=c.isostatic_count, excess=c.excess, rule="zero load",
-                    rattler=c.rattler)
-    rat = gravity_rattlers(p.n, c.a, c.b, c.normal)
-    bb = ~rat[c.a] & ((c.b < 0) | ~rat[np.maximum(c.b, 0)])
-    nb = int(np.count_nonzero(~rat))
-    nc = int(np.count_nonzero(bb))
-    iso = 0 if nb == 0 else (2 * (nb - 1) + 1 if c.periodic else 2 * nb + 1)
-    return dict(n_backbone=nb, n_contacts=nc, isostatic=iso, excess=nc - iso, rule="gravity",
-                rattler=rat)
+    return dict(n_backbone=c.n_backbone, n_contacts=c.n_contacts, isostatic=c.isostatic_count,
+                excess=c.excess, rule=c.rattler_rule, rattler=c.rattler)
 
 
 def weakest_contact(p, rattler) -> float:

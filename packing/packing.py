@@ -190,10 +190,20 @@ class Packing:
         pts[:, 1] = self.positions[:, 1] - 0.5 * self.box.Ly
         return pts
 
+    @property
+    def gravity(self) -> float:
+        """g along −y the packing was jammed under (its scene's; 0 when none or imported)."""
+        return float(self.scene.gravity) if self.scene is not None else 0.0
+
     @functools.cached_property
     def contacts(self) -> Contacts:
-        """Contacts and rattlers (strict overlap; see :func:`packing.contacts.find_contacts`)."""
-        return find_contacts(self.positions, self.radii, tuple(self.box), self.boundary)
+        """Contacts and rattlers (strict overlap; see :func:`packing.contacts.find_contacts`).
+
+        The rattler rule is the scene's: under gravity a disk is held when its contacts can
+        balance its weight (:mod:`packing.rattlers`); the counts ``n_rattlers``,
+        ``n_backbone``, ``n_contacts`` and ``excess`` all follow it."""
+        return find_contacts(self.positions, self.radii, tuple(self.box), self.boundary,
+                             gravity=self.gravity)
 
     @property
     def n_contacts(self) -> int:
@@ -211,7 +221,8 @@ class Packing:
 
     @property
     def excess(self) -> int:
-        """N_c − 2(N′ − 1) − 1 in a periodic box (N_c − 2N′ − 1 with walls)."""
+        """N_c − 2(N′ − 1) − 1 in a periodic box (N_c − 2N′ − 1 with walls; under gravity over
+        the backbone of the gravity rattler rule, docs/physics.md §4.1)."""
         return self.contacts.excess
 
     @property

@@ -225,4 +225,7 @@ def test_gravity_packing_is_judged_with_its_weight():
     check_honest(p, p.ftol)
     assert p.converged, p.status
     rig = rigidity(p)
-    assert p.n_backbone < 10 and rig["n_backbone"] >= 60 and rig["excess"] >= 0
+    zero_load = packing.find_contacts(p.positions, p.radii, tuple(p.box), p.boundary)
+    assert zero_load.n_backbone < 10 and rig["n_backbone"] >= 60 and rig["excess"] >= 0
+    # the packing's own counts follow the same (gravity) rule as the verdict
+    assert p.n_backbone == rig["n_backbone"] and p.excess == rig["excess"]
