@@ -75,6 +75,24 @@ def gap_tol(value):
     return value
 
 
+def gravity(value, boundary):
+    """The ``gravity`` argument of :func:`forces.contact_network`: g >= 0 along −y, given as a
+    number or as the body-force acceleration vector (0, −g); walls only."""
+    if np.ndim(value) == 1:
+        vec = array("gravity", value, shape=(2,))
+        if vec[0] != 0.0 or vec[1] > 0.0:
+            raise InputError(f"gravity must point along -y, (0, -g) with g >= 0, got "
+                             f"({vec[0]!r}, {vec[1]!r}): a tilted body force is not handled "
+                             f"(the layer and rattler rules take gravity along -y; rotate the "
+                             f"packing instead)")
+        value = -float(vec[1])
+    g = real("gravity", value, nonnegative=True)
+    if g > 0 and boundary != "walls":
+        raise InputError(f"gravity needs boundary='walls' (in a periodic box nothing carries the "
+                         f"weight), got gravity={g!r} with boundary={boundary!r}")
+    return g
+
+
 def method(value):
     return choice("method", value, METHODS)
 

@@ -41,7 +41,9 @@ class ContactNetwork:
     gap_tol : float
         Surfaces closer than this (small diameters) counted as touching.
     gravity : float
-        The scene's gravity (0 for imported packings); the force solve handles only 0.
+        Gravity g >= 0 along −y (the scene's; 0 for imported packings unless given to
+        :func:`contact_network`).  Each backbone disk then carries the weight m g = π r² g
+        (unit areal density, as the minimiser applies it; docs/physics.md §5.1).
     i, j : ndarray of int64, shape (m,)
         The bodies of each contact: disks i < j (i == j for a disk touching its own periodic
         image), or j = −1 − w for wall w (0 left, 1 right, 2 bottom, 3 top).
@@ -65,7 +67,9 @@ class ContactNetwork:
     z : ndarray of int64, shape (n,)
         Contacts of each disk with non-rattlers and walls (0 for rattlers).
     rattler : ndarray of bool, shape (n,)
-        Rattlers, removed iteratively (fewer than 3 contacts, or all in one half-plane).
+        Rattlers, removed iteratively (:mod:`packing.rattlers`): without gravity fewer than 3
+        contacts or all in one half-plane; under gravity, no non-negative set of contact forces
+        balances the disk's weight.
     in_backbone : ndarray of bool, shape (m,)
         Contacts between two non-rattlers (or a non-rattler and a wall).
     backbone : ndarray of int64, shape (N′,)
@@ -124,6 +128,16 @@ class ContactNetwork:
     @property
     def n_rattlers(self) -> int:
         return self.n - self.n_backbone
+
+    @property
+    def weights(self) -> np.ndarray:
+        """(n,) weight m_i g = π r_i² g of every disk (force units; 0 without gravity)."""
+        return math.pi * np.asarray(self.radii) ** 2 * self.gravity
+
+    @property
+    def backbone_weight(self) -> float:
+        """Σ of the weights of the backbone disks (what the walls carry beyond the pistons)."""
+        return float(np.sum(self.weights[self.backbone]))
 
     @property
     def is_wall(self) -> np.ndarray:
@@ -227,7 +241,8 @@ class ContactNetwork:
                     n_rattlers=self.n_rattlers, n_contacts=self.n_contacts,
                     n_wall_contacts=int(np.count_nonzero(self.is_wall & self.in_backbone)),
                     isostatic_count=self.isostatic_count, excess=self.excess,
-                    pressure=self.pressure)
+                    pressure=self.pressure, gravity=self.gravity,
+                    rattler_rule="gravity" if self.gravity > 0 else "zero load")
 
 
 def contact_law_force(overlap, sigma, law="harmonic"):
@@ -242,7 +257,7 @@ def contact_law_force(overlap, sigma, law="harmonic"):
     return x if alpha == 2.0 else x ** (alpha - 1.0)
 
 
-def contact_network(packing, *, gap_tol=0.0) -> ContactNetwork:
+def contact_network(packing, *, gap_tol=0.0, gravity=None) -> ContactNetwork:
     """Build the :class:`ContactNetwork` of ``packing``.
 
     Parameters
@@ -254,21 +269,32 @@ def contact_network(packing, *, gap_tol=0.0) -> ContactNetwork:
         for packings made elsewhere whose contacts touch only to rounding (hard disks).  Default
         0: strict overlap, right for soft packings.  Contacts within the tolerance but not
         overlapping get contact-law force 0 (pass ``pressure=`` to the solve).
+    gravity : float or array_like of shape (2,), optional
+        Gravity g >= 0 along −y (or the vector (0, −g)); walls only.  Default: the packing's
+        own (``packing.gravity``: its scene's, 0 for imported packings).  Give it for a packing
+        made elsewhere under gravity; a tilted body force is refused.
 
     Returns
     -------
     ContactNetwork
         Frozen; see its attributes.  Rattlers are those of :func:`packing.find_contacts`
-        (docs/physics.md §4: fewer than 3 contacts or all in one
-        half-plane, removed iteratively).
+        under the rule of the gravity (docs/physics.md §4: without gravity fewer than 3
+        contacts or all in one half-plane; with it, contacts that cannot balance the weight;
+        removed iteratively).
     """
     p = v.packing_arg(packing)
     gap_tol = v.gap_tol(gap_tol)
+    own = float(getattr(p, "gravity", 0.0) or 0.0)
+    gravity = v.gravity(own if gravity is None else gravity, p.boundary)
+    if float(getattr(p.box, "xy", 0.0) or 0.0) != 0.0:
+        raise v.InputError(f"the box is sheared (tilt xy = {p.box.xy!r}): contact networks and "
+                           f"the balance equations are built for rectangular boxes only")
     box = (float(p.box.Lx), float(p.box.Ly))
-    if gap_tol == 0.0:
+    if gap_tol == 0.0 and gravity == own:
         c = p.contacts  # cached on the packing
     else:
-        c = find_contacts(p.positions, p.radii, box, p.boundary, gap_tol=gap_tol)
+        c = find_contacts(p.positions, p.radii, box, p.boundary, gap_tol=gap_tol,
+                          gravity=gravity)
     a = np.asarray(c.a, dtype=np.int64)
     b = np.asarray(c.b, dtype=np.int64)
     wall = b < 0
@@ -280,11 +306,6 @@ def contact_network(packing, *, gap_tol=0.0) -> ContactNetwork:
     force = contact_law_force(c.overlap, sigma, p.contact_law)
     backbone = np.flatnonzero(~c.rattler).astype(np.int64)
     bc = np.flatnonzero(c.backbone).astype(np.int64)
-    gravity = 0.0
-    if p.scene is not None:
-        gravity = float(getattr(p.scene, "gravity", 0.0) or 0.0)
-    if not math.isfinite(gravity):
-        gravity = 0.0
     return ContactNetwork(
         positions=_frozen(np.asarray(p.positions, dtype=float)), radii=_frozen(r), box=box,
         boundary=p.boundary, contact_law=p.contact_law, gap_tol=gap_tol, gravity=gravity,

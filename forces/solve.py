@@ -3,16 +3,21 @@
 Unknowns: one magnitude f_c per backbone contact (wall contacts included; compressive > 0).
 Equations, in this order:
 
-* force balance Σ_c f_c (±n_c) = 0 on each backbone disk, two rows per disk (x, y).  In a
-  periodic box the 2N′ rows sum to zero (each contact pushes its two disks oppositely), so the
-  two rows of one disk (the last backbone disk) are dropped.  With walls nothing is dropped: the
-  walls take the net force.
+* force balance Σ_c f_c (±n_c) = w_k on each backbone disk k, two rows per disk (x, y), w the
+  load the contacts must carry: 0 without body forces; under gravity (walls only) the weight's
+  reaction w = (0, m_k g), m_k = π r_k² (docs/physics.md §5.1).  In a periodic box the 2N′ rows
+  sum to zero (each contact pushes its two disks oppositely), so the two rows of one disk (the
+  last backbone disk) are dropped.  With walls nothing is dropped: the walls take the net force
+  (and, under gravity, the whole weight).
 * the scale: the virial pressure p = (1/2V) Σ_c f_c |r_c| (one row), or, with ``stress=``, the
   virial stress σ_ab = (1/V) Σ_c f_c n_a r_b (rows xx, yy, xy periodic; xx, yy with walls, whose
   frictionless contacts carry no shear).  For wall contacts r_c is the vector from the centre to
   the wall, so at balance σ_xx = (load on the right wall)/L_y: imposing the pressure fixes the
   wall loads.  Each scale row is multiplied by V/⟨|r_c|⟩ so that its entries are O(1) like the
-  balance rows; residuals are reported unscaled.
+  balance rows; residuals are reported unscaled.  Under gravity the weights fix the force unit
+  (forces are in ε units, not relative), yet a closed box can still carry any confining pressure
+  on top of its weight, so the scale row stays: it fixes the contact virial pressure, which then
+  includes the weight's share (docs/physics.md §5.1, Eq. 5.4).
 
 With M rows and N_c unknowns: N_c < M is hypostatic (an error naming the missing count); N_c = M
 and nonsingular is isostatic (unique forces, SuperLU); N_c > M with full row rank is hyperstatic
@@ -64,13 +69,13 @@ class ForceSolution:
     n_equations, n_unknowns : int
         M rows and N_c columns of the equilibrium matrix.
     residual : float
-        max over all 2N′ balance rows (the dropped disk included) of |Σ_c f_c n_c|, divided by
-        the mean backbone force ⟨|f|⟩.
+        max over all 2N′ balance rows (the dropped disk included) of |Σ_c f_c n_c − w_k| (w the
+        weight's reaction under gravity, else 0), divided by the mean backbone force ⟨|f|⟩.
     residual_rms : float
         Root mean square of the same, divided by ⟨|f|⟩.
     row_residual : ndarray, shape (2N′,)
-        The balance residual of every backbone disk (x, y rows of disk ``network.backbone[k]``
-        at 2k, 2k+1), in force units.
+        The balance residual (net force, weight included) of every backbone disk (x, y rows of
+        disk ``network.backbone[k]`` at 2k, 2k+1), in force units.
     scale_residual : float
         |S f − target| / |target| of the scale row(s) (max over rows; relative to the largest
         target entry).
@@ -94,6 +99,7 @@ class ForceSolution:
     rel_diff_contact_law : float
         max_c |f_c − f_c^law| / ⟨f^law⟩ over the backbone, f^law the network's contact-law
         forces scaled to the same pressure (NaN when they are all zero, e.g. touching hard disks).
+        Under gravity f^law is not scaled: the weights fix the units.
     wall_loads : ndarray, shape (4,) or None
         Load per length on the left, right, bottom, top walls (walls only).
     converged : bool
@@ -102,6 +108,11 @@ class ForceSolution:
         Iterations of lsmr/lsqr (refinement steps for the direct solves).
     tol : float
         Tolerance of the iterative solve (atol = btol; NaN for the direct ones).
+    gravity : float
+        g along −y of the network (0: force-free backbone).
+    total_weight : float
+        Σ m_k g over the backbone disks (force units): what the bottom wall carries beyond the
+        top wall's load, at balance.
     message : str
         One line saying what was solved and how (null space, choice made, stop reason).
     seconds : float
@@ -131,6 +142,8 @@ class ForceSolution:
     converged: bool
     iterations: int
     tol: float
+    gravity: float
+    total_weight: float
     message: str
     seconds: float
     network: ContactNetwork = dataclasses.field(repr=False)
@@ -154,7 +167,7 @@ class ForceSolution:
             sigma=self.stress.tolist(), pressure=self.pressure, mean_force=self.mean_force,
             rel_diff_contact_law=self.rel_diff_contact_law,
             wall_loads=None if self.wall_loads is None else self.wall_loads.tolist(),
-            converged=self.converged, iterations=self.iterations, message=self.message,
+            gravity=self.gravity, total_weight=self.total_weight, converged=self.converged, iterations=self.iterations, message=self.message,
             seconds=self.seconds,
         )
 
@@ -188,6 +201,20 @@ def equilibrium_matrix(network) -> sp.csr_matrix:
     B.sum_duplicates()
     B.eliminate_zeros()
     return B
+
+
+def body_load(network) -> np.ndarray:
+    """The right-hand side w of the balance rows, shape (2N′,): B f = w at balance.
+
+    Row 2k+1 is m_k g = π r_k² g for backbone disk ``network.backbone[k]`` (the contacts must
+    push it up by its weight; docs/physics.md §5.1, Eq. 5.3), every other row 0.  All zero
+    without gravity.
+    """
+    net = v.network_arg(network)
+    w = np.zeros(2 * net.n_backbone)
+    if net.gravity > 0:
+        w[1::2] = net.weights[net.backbone]
+    return w
 
 
 def _scale_rows(net, pressure, stress):
@@ -298,11 +325,27 @@ class _Bordered:
             out, r, size = trial, r_t, size_t
         return out
 
-    def f0(self, yB):
-        """Bᵀ(BBᵀ)⁻¹ y_B: the minimum-norm solution of B f = y_B."""
+    def f0(self, yB, refine=False):
+        """Bᵀ(BBᵀ)⁻¹ y_B: the minimum-norm solution of B f = y_B (refined to rounding on the
+        residual y_B − B f when ``refine``, as :meth:`project` is)."""
         if self.m == 0:
             return np.zeros((self.B.shape[1],) + np.shape(yB)[1:])
-        return self.BT @ self._y(yB)
+        out = self.BT @ self._y(yB)
+        if not refine:
+            return out
+        scale = max(float(np.abs(yB).max()), 1e-300)
+        r = yB - self.B @ out
+        size = float(np.abs(r).max()) / scale
+        for _ in range(6):
+            if size < 1e-15:
+                break
+            trial = out + self.BT @ self._y(r)
+            r_t = yB - self.B @ trial
+            size_t = float(np.abs(r_t).max()) / scale
+            if not size_t < 0.5 * size:
+                break
+            out, r, size = trial, r_t, size_t
+        return out
 
     def pinv(self, y):
         """A⁺ y, y of shape (m + k,) or (m + k, q) (unrefined: for the condition estimate)."""
@@ -317,10 +360,12 @@ class _Bordered:
         top = self._y(self.B @ (u - self.S.T @ w)) if self.m else np.zeros((0,) + u.shape[1:])
         return np.concatenate([top, w])
 
-    def solve(self, t, f_ref=None):
-        """Minimum-norm solution of B f = 0, S f = t; or, given f_ref, the solution nearest it:
-        P f_ref + Q G⁻¹(t − S P f_ref)."""
-        base = np.zeros(self.B.shape[1]) if f_ref is None else self.project(f_ref)
+    def solve(self, yB, t, f_ref=None):
+        """Minimum-norm solution of B f = y_B, S f = t: f₀ + Q G⁻¹(t − S f₀); or, given f_ref,
+        the solution nearest it: with base = f₀ + P f_ref, base + Q G⁻¹(t − S base)."""
+        base = self.f0(yB, refine=True) if np.any(yB) else np.zeros(self.B.shape[1])
+        if f_ref is not None:
+            base = base + self.project(f_ref)
         f = base + self.Q @ np.linalg.solve(self.G, t - self.S @ base)
         return f
 
@@ -394,9 +439,19 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         direct method for the diagnosis).  ``contact_law``: the network's contact-law forces
         scaled to the target pressure, unchanged, with the diagnostics of the direct
         factorisation (status, null space, condition) and their own balance residual.
+
+        Under gravity (walled networks with ``network.gravity`` > 0) the weights enter the
+        right-hand side of the balance rows (:func:`body_load`) and every method solves
+        A f = [w; target].  The contact-law forces are then the reference unscaled (the weights
+        fix the units): ``contact_law`` refuses a pressure other than the network's own, and
+        ``nearest_law`` at another pressure returns the balanced forces at that pressure nearest
+        the packing's own contact-law forces.
     pressure : float, optional
         Target virial pressure p > 0 (units of ε per small diameter).  Default: the network's
-        own contact-law virial pressure (:attr:`ContactNetwork.pressure`).
+        own contact-law virial pressure (:attr:`ContactNetwork.pressure`).  Under gravity this
+        is the virial of the contact forces, which includes the weight's share: at balance
+        σ_yy = (top wall load + Σ_k m_k g y_k / L_y)/L_x (docs/physics.md Eq. 5.4); a pressure
+        below the weight's share gives tensile forces (``n_tensile``).
     stress : array_like, shape (2, 2), optional
         Impose the virial stress tensor instead of the pressure: rows xx, yy, xy periodic (a
         fixed box then needs 2(N′−1)+3 contacts), xx, yy with walls (2N′+2).
@@ -417,7 +472,8 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         Hypostatic count (the message names how many constraints are missing), or a singular /
         numerically singular equilibrium matrix (floppy mode).
     InputError
-        Bad arguments, no backbone, gravity (not handled), no contact-law pressure to default to.
+        Bad arguments, no backbone, gravity in a periodic box, no contact-law pressure to default
+        to.
     """
     t0 = time.perf_counter()
     net = v.network_arg(network)
@@ -427,9 +483,10 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     tol = v.tolerance("tol", tol)
     if pressure is not None and stress is not None:
         raise v.InputError("give pressure or stress, not both")
-    if net.gravity > 0:
-        raise v.InputError(f"solve_forces handles force-free backbones only; this packing has "
-                           f"gravity = {net.gravity!r} (body forces are not in the equations)")
+    gravity = float(net.gravity)
+    if gravity > 0 and net.periodic:
+        raise v.InputError(f"gravity = {gravity!r} needs a walled network: in a periodic box the "
+                           f"balance rows sum to the total weight, which nothing carries")
     nb, nc = net.n_backbone, net.n_contacts
     if nb == 0:
         raise v.NotRigidError(f"the packing has no backbone: all {net.n} disks are rattlers",
@@ -455,7 +512,9 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     S, target, labels, factor = _scale_rows(net, pressure, stress)
     A = sp.vstack([keep, sp.csr_matrix(S)], format="csc")
     m_rows = A.shape[0]
-    rhs = np.concatenate([np.zeros(keep.shape[0]), target])
+    w_all = body_load(net)
+    w_keep = w_all[: keep.shape[0]]
+    rhs = np.concatenate([w_keep, target])
     n_bal = keep.shape[0]
     counted = (f"{n_bal} balance rows ({'2(N′−1)' if net.periodic else '2N′'} with "
                f"N′ = {nb}) + {len(labels)} scale row{'s' if len(labels) > 1 else ''}")
@@ -478,7 +537,15 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     if method in ("contact_law", "nearest_law") and not law_ok:
         raise v.InputError(f"method {method!r} needs overlapping contacts, but the backbone's "
                            f"mean contact-law force is {net.mean_force:.3g}: use 'min_norm'")
-    f_ref = f_law * (p_target / p_law) if law_ok else None
+    if gravity > 0:
+        # the weights fix the units: the contact-law forces are the reference as they are
+        f_ref = f_law.copy() if law_ok else None
+        if method == "contact_law" and abs(p_target - p_law) > 1e-12 * p_law:
+            raise v.InputError(f"method 'contact_law' under gravity cannot rescale the contact-law "
+                               f"forces to pressure {p_target!r} (their own is {p_law!r}): the "
+                               f"weights would no longer balance; use 'nearest_law'")
+    else:
+        f_ref = f_law * (p_target / p_law) if law_ok else None
     if method == "auto":
         # the elastic choice needs elastic forces on every contact: a soft packing (all
         # backbone contacts overlap); touching or gap_tol contacts → the geometric choice
@@ -527,11 +594,11 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
                 method = "splu"
                 how = "unique solution (LU of the square matrix)"
         elif method == "nearest_law":
-            f = bord.solve(target, f_ref)
+            f = bord.solve(w_keep, target, f_ref)
             how = (f"balanced forces nearest the contact-law forces of a backbone with {sstr} "
                    f"(semi-normal equations, SuperLU on BBᵀ)")
         else:
-            f = bord.solve(target)
+            f = bord.solve(w_keep, target)
             method = "min_norm"
             how = (f"minimum-norm solution of a backbone with {sstr} (semi-normal equations, "
                    f"SuperLU on BBᵀ)")
@@ -544,7 +611,7 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     full = np.zeros(net.i.shape[0])
     full[net.backbone_contacts] = f
     fbar = float(np.mean(np.abs(f))) if nc else 0.0
-    res = B @ f
+    res = B @ f - w_all
     scale = fbar if fbar > 0 else 1.0
     residual = float(np.max(np.abs(res)) / scale) if res.size else 0.0
     residual_rms = float(np.sqrt(np.mean(res ** 2)) / scale) if res.size else 0.0
@@ -560,7 +627,11 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         w = net.is_wall & net.in_backbone
         np.add.at(wall_loads, -1 - net.j[w], full[w])
         wall_loads /= np.array([net.box[1], net.box[1], net.box[0], net.box[0]])
+    total_weight = float(np.sum(w_all))
     message = f"{status}: {nc} contacts, {m_rows} equations ({counted}); {how}"
+    if gravity > 0:
+        message += (f"; gravity g = {gravity:g} along -y, backbone weight {total_weight:.6g} in "
+                    f"the balance rows")
     for arr in (full, res, sigma):
         arr.setflags(write=False)
     if wall_loads is not None:
@@ -571,7 +642,8 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         scale_residual=scale_residual, condition=cond, n_tensile=n_tensile,
         min_force=float(f.min()) if nc else math.nan, stress=sigma, pressure=float(p_target),
         mean_force=fbar, rel_diff_contact_law=rel, wall_loads=wall_loads, converged=converged,
-        iterations=iterations, tol=used_tol, message=message,
+        iterations=iterations, tol=used_tol, gravity=gravity, total_weight=total_weight,
+        message=message,
         seconds=time.perf_counter() - t0, network=net)
 
 

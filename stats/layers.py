@@ -36,6 +36,17 @@ changes between two lines by at most Σ |net x-force| of the disks between them.
 With walls (translation along x and walls at x = 0, L_x): W_j is the load on the right wall,
 and σ_xx L_y as well at balance (the virial of wall contacts uses the centre–wall vector).
 
+Under gravity (walls, g along −y; docs/physics.md §7.1).  The same balance argument, applied to
+the set B of backbone disks wholly above a line y = y_j, gives the exact identity
+
+    W_j = T + Σ_{k ∈ backbone, y_k − r_k > y_j} m_k g,        m_k = π r_k²,
+
+T the load on the top wall: B is pushed up by A (W_j), down by the top wall and by its weight.
+A disk the line cuts is in A (in S_j), so its weight is not counted.  The centre-segment route
+(:func:`cut_load`) partitions by centre instead, and equals T + Σ_{y_k > y_j} m_k g.  Along x
+(lines x = x_j) gravity has no x component and W_j stays the right-wall load.  Rattlers carry no
+force in the solve, so their weight is in neither side.
+
 Hemispheres: the contact ends of S_j grains with cos θ > 0 (sin θ > 0 along y) form the forward
 sample (P′_j), the others the reverse one (P_j) — the criterion of :func:`stats.mean_log_upsilon`,
 so every Z = 4 grain of the layer finds its own forces in its hemisphere samples.
@@ -148,18 +159,20 @@ class Layers:
         W_j (force units): see the module docstring.
     expected : float
         Periodic: σ_aa L_⊥ with σ the virial stress of the forces.  Walls: the total force on
-        the wall at x = L (``"x"``) or y = L_y (``"y"``).
+        the wall at x = L (``"x"``) or y = L_y (``"y"``; under gravity the load at the top).
     stress_load : float
         σ_aa L_⊥ in both cases.
     max_rel_dev : float
-        max_j |W_j − expected| / |expected|.
+        max_j |W_j − E_j| / |E_j|, E = ``expected_loads``.
     spread : float
-        (max_j W_j − min_j W_j) / |expected|.
+        (max_j W_j − min_j W_j) / |expected| (under gravity along the axis: the spread of
+        W_j − E_j).
     cut_loads : ndarray, shape (n,)
         The same load by the centre-segment crossing sum (:func:`cut_load`), a second route.
     imbalance : float
-        Σ over backbone disks of |net force along the axis| (force units): the bound on
-        |W_j − W_k| for unbalanced forces (0 to rounding for solved forces).
+        Σ over backbone disks of |net force along the axis| (weight included; force units): the
+        bound on |(W_j − E_j) − (W_k − E_k)| for unbalanced forces (0 to rounding for solved
+        forces).
     grain_offsets : ndarray of int64, shape (n + 1,)
     grains : ndarray of int64
         Disk indices of S_j (backbone disks intersected by line j).
@@ -186,6 +199,15 @@ class Layers:
     layer_bulk : ndarray of bool, shape (n,)
         Line more than ``bulk`` from the walls it runs between (True when periodic or bulk=None).
     boundary : str
+    expected_loads : ndarray, shape (n,)
+        E_j, what W_j must be at balance: ``expected`` at every line, except under gravity
+        along the axis ("y"), where E_j = T + (weight of the backbone disks wholly above line j)
+        (module docstring; docs/physics.md Eq. 7.4).
+    cut_expected : ndarray, shape (n,)
+        The same for ``cut_loads`` (under gravity: the weight of the disks whose centre is
+        above the line).
+    gravity : float
+        g along −y of the network.
     """
 
     axis: str
@@ -215,6 +237,9 @@ class Layers:
     bulk: float | None
     layer_bulk: np.ndarray
     boundary: str
+    expected_loads: np.ndarray = None
+    cut_expected: np.ndarray = None
+    gravity: float = 0.0
 
     @property
     def n(self) -> int:
@@ -242,9 +267,19 @@ class Layers:
                     expected=self.expected, stress_load=self.stress_load,
                     max_rel_dev=self.max_rel_dev, spread=self.spread,
                     cut_loads=self.cut_loads.tolist(),
-                    cut_max_rel_dev=float(np.max(np.abs(self.cut_loads - self.expected))
-                                          / abs(self.expected)) if self.expected else None,
-                    imbalance=self.imbalance, n_grains=self.n_grains.tolist())
+                    cut_max_rel_dev=float(np.max(np.abs(self.cut_loads - self.cut_expected)
+                                                 / np.abs(self.cut_expected)))
+                    if np.all(self.cut_expected) else None,
+                    imbalance=self.imbalance, n_grains=self.n_grains.tolist(),
+                    gravity=self.gravity, expected_loads=self.expected_loads.tolist(),
+                    cut_expected=self.cut_expected.tolist())
+
+
+def _weight_above(low, mg, X):
+    """(n,) Σ of ``mg`` over the disks with ``low`` > X_j, for every line X_j (sorted sums)."""
+    order = np.argsort(low, kind="stable")
+    tail = np.concatenate([np.cumsum(mg[order][::-1])[::-1], [0.0]])
+    return tail[np.searchsorted(low[order], X, side="right")]
 
 
 def cut_load(network, forces, positions, *, axis="x", edge="centre") -> np.ndarray:
@@ -396,12 +431,30 @@ def layers(network, forces, *, axis="x", n=100, positions=None, bulk=None) -> La
         w = np.asarray(net.is_wall) & np.asarray(net.in_backbone) & (-1 - np.asarray(net.j)
                                                                      == (1 if ax == 0 else 3))
         expected = float(np.sum(f[w]))
-    dev = np.abs(loads - expected)
-    max_rel = float(dev.max() / abs(expected)) if expected != 0 else math.inf
-    spread = float((loads.max() - loads.min()) / abs(expected)) if expected != 0 else math.inf
-    # net force on each backbone disk along the axis (the bound for unbalanced forces)
+    gravity = float(getattr(net, "gravity", 0.0))
+    along_gravity = gravity > 0 and ax == 1
+    exp_loads = np.full(nl, expected)
+    cut_exp = np.full(nl, expected)
+    if along_gravity:
+        # E_j = T + weight of the backbone disks wholly above the line (centre above: cut route)
+        mg = np.asarray(net.weights)[bb]
+        exp_loads = expected + _weight_above(pos[bb, 1] - rad[bb], mg, X)
+        cut_exp = expected + _weight_above(pos[bb, 1], mg, X)
+    if along_gravity:
+        dev = np.abs(loads - exp_loads) / np.abs(exp_loads)
+        max_rel = float(dev.max())
+        d = loads - exp_loads
+        spread = float((d.max() - d.min()) / abs(expected)) if expected != 0 else math.inf
+    else:
+        dev = np.abs(loads - expected)
+        max_rel = float(dev.max() / abs(expected)) if expected != 0 else math.inf
+        spread = float((loads.max() - loads.min()) / abs(expected)) if expected != 0 else math.inf
+    # net force on each backbone disk along the axis, weight included (the bound for
+    # unbalanced forces)
     net_f = np.zeros(net.n)
     np.add.at(net_f, ends.grain, -f[ends.contact] * ends.normal[:, ax])
+    if ax == 1 and gravity > 0:
+        net_f -= np.asarray(net.weights)
     imbalance = float(np.sum(np.abs(net_f[bb])))
     if bulk is None or periodic:
         layer_bulk = np.ones(nl, bool)
@@ -411,7 +464,7 @@ def layers(network, forces, *, axis="x", n=100, positions=None, bulk=None) -> La
     return Layers(AXES[ax], X, L, W_perp, loads, expected, stress_load, max_rel, spread, cut,
                   imbalance, grain_offsets, grains, img, boundary_offsets, e_contact[outside],
                   fx[outside], end_offsets, e_grain, e_contact, e_force, e_theta, forward,
-                  inb[e_grain], bulk, layer_bulk, net.boundary)
+                  inb[e_grain], bulk, layer_bulk, net.boundary, exp_loads, cut_exp, gravity)
 
 
 # H per layer pooled over an ensemble: its own module (imported last, it builds on the above)

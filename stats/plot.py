@@ -74,7 +74,7 @@ def gap_distribution(p4, ax=None, bins=60):
 def layer_loads(ly, ax=None):
     """W_j along the axis against the expected σ L (:class:`stats.Layers`)."""
     ax = _axes(ax)
-    ax.plot(ly.x, ly.loads / ly.expected - 1.0, "o-", ms=2)
+    ax.plot(ly.x, ly.loads / ly.expected_loads - 1.0, "o-", ms=2)
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel(ly.axis)
     ax.set_ylabel("W_j / expected − 1")

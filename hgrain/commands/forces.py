@@ -65,6 +65,12 @@ def run(args) -> int:
         s = sol.stress
         emit(f"stress [[{s[0, 0]:.6g}, {s[0, 1]:.6g}], [{s[1, 0]:.6g}, {s[1, 1]:.6g}]], "
              f"p = {sol.pressure:.6g}; max |f - f_law|/<f_law> = {sol.rel_diff_contact_law:.2e}")
+        if sol.gravity > 0:
+            wl = sol.wall_loads
+            emit(f"gravity g = {sol.gravity:g} along -y: backbone weight {sol.total_weight:.6g} "
+                 f"in the balance rows; wall loads per length left {wl[0]:.6g}, right "
+                 f"{wl[1]:.6g}, bottom {wl[2]:.6g}, top {wl[3]:.6g} (bottom - top = weight/L_x "
+                 f"= {sol.total_weight / net.box[0]:.6g}); rattlers by the weight rule")
         if args.plot:
             log(f"wrote {args.plot}")
     return 0

@@ -13,7 +13,9 @@ def register(subparsers):
         description="Solve the contact forces of a packing file and compute, for lines across "
                     "the box, the load W_j that the grains cut by the line pass to the grains "
                     "wholly on its +axis side. Force balance makes W_j the same for every line "
-                    "(sigma_xx L_y periodic; the wall load with walls).")
+                    "(sigma_xx L_y periodic; the wall load with walls). Under gravity, along y, W_j "
+                    "grows by the weight of the disks above the line: the expected profile and "
+                    "the deviation from it are reported.")
     p.add_argument("file", metavar="FILE", help="packing file (.npz)")
     p.add_argument("--axis", choices=["x", "y"], default="x", help="translation axis (default x)")
     p.add_argument("--layers", "-n", type=int, default=100, help="number of lines (default 100)")
@@ -57,10 +59,23 @@ def run(args) -> int:
     else:
         print(f"{args.file}: {ly.n} lines along {ly.axis} ({ly.boundary}), "
               f"{ly.n_grains.mean():.1f} grains per line")
-        print(f"expected load {ly.expected:.10g} ({'sigma L' if net.periodic else 'wall'}); "
-              f"W_j in [{ly.loads.min():.10g}, {ly.loads.max():.10g}]; "
-              f"max |rel. dev.| {ly.max_rel_dev:.2e}; imbalance bound "
-              f"{ly.imbalance / abs(ly.expected):.2e}")
+        if ly.gravity > 0 and ly.axis == "y":
+            dev = ly.loads - ly.expected_loads
+            print(f"gravity g = {ly.gravity:g} along -y: expected W_j = top wall load "
+                  f"{ly.expected:.10g} + weight of the backbone disks above the line, from "
+                  f"{ly.expected_loads.min():.10g} to {ly.expected_loads.max():.10g} (load "
+                  f"change {ly.expected_loads.max() / ly.expected - 1:+.4f} of the top load)")
+            print(f"W_j in [{ly.loads.min():.10g}, {ly.loads.max():.10g}]; W_j - expected in "
+                  f"[{dev.min():.3g}, {dev.max():.3g}]; max |rel. dev.| {ly.max_rel_dev:.2e}; "
+                  f"imbalance bound {ly.imbalance / abs(ly.expected):.2e}")
+        else:
+            what = "sigma L" if net.periodic else "wall"
+            if ly.gravity > 0:
+                what += f"; gravity g = {ly.gravity:g} along -y has no x component: conserved"
+            print(f"expected load {ly.expected:.10g} ({what}); "
+                  f"W_j in [{ly.loads.min():.10g}, {ly.loads.max():.10g}]; "
+                  f"max |rel. dev.| {ly.max_rel_dev:.2e}; imbalance bound "
+                  f"{ly.imbalance / abs(ly.expected):.2e}")
         if args.plot:
             log(f"wrote {args.plot}")
     return 0
