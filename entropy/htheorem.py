@@ -22,6 +22,15 @@ form of paper Eq. (conneqn).  Three tests are built on the measured H_j; what ea
   can fail in a layer whose ρ_j is not the equilibrium form, on periodic, walled and gradient
   ensembles alike.
 
+Under gravity (walled packings, g along −y; docs/physics.md §10.1) the same tests run, and the
+check states how the load changes along the axis (``load_change``: the growth of W_j from the
+top line to the bottom one, relative to the top, mean and standard error over the packings).
+Along y the Cartesian load W_j is not conserved — it grows by the weight above the line — so the
+premise of the paper's theorem (a load conserved from layer to layer, paper Sec. II A) fails:
+a dH/dy ≠ 0 there is neither a violation nor a confirmation of the theorem, only a measurement
+of how H follows the growing load.  Across gravity (lines x = x_j) W_j stays conserved and the
+tests mean what they mean for walled packings without gravity.
+
 Layers used in the tests are spaced at least one largest diameter apart, so that no grain belongs
 to two of them: the χ² then adds terms that share no grains (their forces are still weakly
 correlated through the network; the remaining dependence is one reason the level is set at 1 %,
@@ -167,6 +176,9 @@ SCOPE = {
     "theory": "H_j - H_theory,j with the theory solved for each layer's own fabric: the test "
               "with the theorem's content (fails where rho_j is not the equilibrium form, or "
               "where the recursion's closure misses the packings' correlations)",
+    "gravity": "along gravity the load W_j grows by the weight above each line, so the paper's "
+               "conservation premise does not hold: dH/dy is measured, not predicted to be 0; "
+               "across gravity W_j is conserved and the tests keep their meaning",
 }
 
 
@@ -215,6 +227,13 @@ class HCheck:
     wall: object = None
     theory: object = None
     periodic: bool = True
+    #: g along −y of the packings (0 without gravity)
+    gravity: float = 0.0
+    #: (W_first − W_last) / W_last over the lines along the axis (along y: bottom against top),
+    #: mean over the packings and its standard error (NaN without gravity; ~1e-16 across
+    #: gravity, where W_j is conserved)
+    load_change: float = math.nan
+    load_change_err: float = math.nan
 
     @property
     def consistent_with_zero(self) -> bool:
@@ -233,7 +252,8 @@ class HCheck:
             boundary=dict(x=self.boundary_x.tolist(), H=self.boundary_h.tolist(),
                           H_err=self.boundary_err.tolist()),
             notes=list(self.notes), periodic=self.periodic,
-            scope=dict(SCOPE),
+            scope=dict(SCOPE), gravity=self.gravity, load_change=self.load_change,
+            load_change_err=self.load_change_err,
         )
         if self.wall is not None:
             out["wall"] = self.wall.summary()
@@ -326,6 +346,15 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         stream = _pairs(stream)  # several passes: solve the forces once
     le = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk, **layer_options)
     notes = list(le.notes)
+    gravity, load_change, load_change_err = 0.0, math.nan, math.nan
+    if not periodic:
+        gravity = max(float(getattr(net, "gravity", 0.0)) for net, _ in stream)
+    if gravity > 0:
+        load_change, load_change_err = _load_change(stream, axis, n_layers)
+        ends = "top line to the bottom one" if axis == "y" else "right line to the left one"
+        notes.append(f"gravity g = {gravity:g} along -y: the load W_j changes by "
+                     f"{load_change:+.4g} +- {load_change_err:.2g} of the {ends.split()[0]} "
+                     f"line's load from the {ends} ({SCOPE['gravity']})")
     if le.n_groups < MIN_PACKINGS:
         raise InputError(f"the H check needs jackknife error bars from at least {MIN_PACKINGS} "
                          f"packings (groups), got {le.n_groups}: with fewer, the errors are too "
@@ -386,4 +415,19 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     return HCheck(layers=le, bulk=btest, boundary_x=bx, boundary_h=bh,
                   boundary_err=be, with_boundary=wtest, h_recursion=hr,
                   h_recursion_err=hre, n_packings=le.n_packings, spacing=spacing,
-                  notes=tuple(notes), wall=wall, theory=lt, periodic=periodic)
+                  notes=tuple(notes), wall=wall, theory=lt, periodic=periodic,
+                  gravity=gravity, load_change=load_change, load_change_err=load_change_err)
+
+
+def _load_change(pairs, axis, n_layers):
+    """Mean and standard error over packings of (W_first − W_last)/W_last along the axis, the
+    lines (j + ½) L/n_layers (first: lowest y or x; W from :func:`stats.layers`)."""
+    import stats
+
+    rel = []
+    for net, f in pairs:
+        ly = stats.layers(net, f, axis=axis, n=n_layers)
+        rel.append((ly.loads[0] - ly.loads[-1]) / ly.loads[-1])
+    rel = np.asarray(rel)
+    err = float(rel.std(ddof=1) / math.sqrt(rel.size)) if rel.size > 1 else math.nan
+    return float(rel.mean()), err

@@ -163,7 +163,8 @@ class Layers:
     stress_load : float
         σ_aa L_⊥ in both cases.
     max_rel_dev : float
-        max_j |W_j − E_j| / |E_j|, E = ``expected_loads``.
+        max_j |W_j − expected| / |expected|; under gravity along the axis
+        max_j |W_j − E_j| / max_j |E_j|, E = ``expected_loads``.
     spread : float
         (max_j W_j − min_j W_j) / |expected| (under gravity along the axis: the spread of
         W_j − E_j).
@@ -267,9 +268,9 @@ class Layers:
                     expected=self.expected, stress_load=self.stress_load,
                     max_rel_dev=self.max_rel_dev, spread=self.spread,
                     cut_loads=self.cut_loads.tolist(),
-                    cut_max_rel_dev=float(np.max(np.abs(self.cut_loads - self.cut_expected)
-                                                 / np.abs(self.cut_expected)))
-                    if np.all(self.cut_expected) else None,
+                    cut_max_rel_dev=float(np.max(np.abs(self.cut_loads - self.cut_expected))
+                                          / np.max(np.abs(self.cut_expected)))
+                    if np.any(self.cut_expected) else None,
                     imbalance=self.imbalance, n_grains=self.n_grains.tolist(),
                     gravity=self.gravity, expected_loads=self.expected_loads.tolist(),
                     cut_expected=self.cut_expected.tolist())
@@ -441,8 +442,8 @@ def layers(network, forces, *, axis="x", n=100, positions=None, bulk=None) -> La
         exp_loads = expected + _weight_above(pos[bb, 1] - rad[bb], mg, X)
         cut_exp = expected + _weight_above(pos[bb, 1], mg, X)
     if along_gravity:
-        dev = np.abs(loads - exp_loads) / np.abs(exp_loads)
-        max_rel = float(dev.max())
+        scale = float(np.max(np.abs(exp_loads)))  # E_j can be 0 (no top load, nothing above)
+        max_rel = float(np.max(np.abs(loads - exp_loads)) / scale) if scale > 0 else math.inf
         d = loads - exp_loads
         spread = float((d.max() - d.min()) / abs(expected)) if expected != 0 else math.inf
     else:

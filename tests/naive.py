@@ -154,3 +154,69 @@ def fabric(theta, weights=None):
         n = np.array([math.cos(ti), math.sin(ti)])
         m += wi * np.outer(n, n)
     return m / w.sum()
+
+
+# -- forces under gravity (tests/test_gravity.py) ---------------------------------------------
+def pocket_stack(r=0.5, R=0.5, g=1e-3, p=1e-3, height=None):
+    """Hand-solved forces of two disks of radius ``r`` on the floor of a box of width 4r (each
+    touching a side wall and the other) and a disk of radius ``R`` resting in their pocket.
+
+    Derivation (gravity g along −y, masses m = π r², top disk M = π R²; h = √((r+R)² − r²) the
+    height of the top centre above the bottom centres; c the force between the two bottom
+    disks, a the x part of a pocket contact):
+      top disk:  2 f h/(r+R) = M g                 -> f = M g (r+R) / (2h)
+      bottom:    floor F = m g + f h/(r+R) = m g + M g/2;  side wall S = c + a, a = f r/(r+R)
+      virial:    2 p V = r (2S + 2F) + 2r c + 2 f (r+R)   (|r_c| = r for wall contacts)
+                 -> c = (2pV − 2r a − 2r F − 2f(r+R)) / (4r)
+    Returns (positions (3, 2), radii (3,), box, forces dict by name).  ``height`` is the box
+    height (default: 1 above the top disk, so that the top wall is not touched).
+    """
+    h = math.sqrt((r + R) ** 2 - r ** 2)
+    pos = np.array([[r, r], [3 * r, r], [2 * r, r + h]])
+    rad = np.array([r, r, R])
+    Ly = (r + h + R + 1.0) if height is None else height
+    box = (4 * r, Ly)
+    m, M = math.pi * r * r * g, math.pi * R * R * g
+    f = M * (r + R) / (2 * h)
+    F = m + M / 2
+    a = f * r / (r + R)
+    V = box[0] * box[1]
+    c = (2 * p * V - 2 * r * a - 2 * r * F - 2 * f * (r + R)) / (4 * r)
+    return pos, rad, box, dict(pocket=f, floor=F, side=c + a, middle=c)
+
+
+def dense_solve(positions, radii, box, i, j, normal, distance, gravity, pressure):
+    """Minimum-norm forces of a walled network under gravity by a dense ``numpy.linalg.lstsq``.
+
+    The equilibrium matrix is assembled here by Python loops from its definition: for every
+    contact c (disks i < j, or j = −1 − w for wall w) with unit normal n from i to j, disk i is
+    pushed by −f n and disk j by +f n; each disk k must be pushed up by its weight π r_k² g;
+    one more row fixes the virial pressure (1/2V) Σ_c f_c d_c.  Every disk listed must be held
+    (callers pass backbone disks only).  Returns (forces (m,), A (M, m), b (M,)).
+    """
+    n = len(radii)
+    m = len(i)
+    A = np.zeros((2 * n + 1, m))
+    b = np.zeros(2 * n + 1)
+    for c in range(m):
+        for ax in range(2):
+            A[2 * i[c] + ax, c] -= normal[c][ax]
+            if j[c] >= 0:
+                A[2 * j[c] + ax, c] += normal[c][ax]
+        A[2 * n, c] = distance[c] / (2.0 * box[0] * box[1])
+    for k in range(n):
+        b[2 * k + 1] = math.pi * radii[k] ** 2 * gravity
+    b[2 * n] = pressure
+    f = np.linalg.lstsq(A, b, rcond=None)[0]
+    return f, A, b
+
+
+def weight_above(positions, radii, gravity, y, *, by="bottom"):
+    """Σ π r² g over the disks wholly above the line y (bottom edge y_k − r_k > y), or with the
+    centre above it (``by="centre"``), by a Python loop."""
+    tot = 0.0
+    for (x, yk), rk in zip(positions, radii):
+        low = yk - rk if by == "bottom" else yk
+        if low > y:
+            tot += math.pi * rk * rk * gravity
+    return tot

@@ -158,6 +158,12 @@ def run(args) -> int:
     print(f"  mean H = {b.mean:.3f} +- {b.mean_err:.3f} nats; isotropic recursion H = "
           f"{hc.h_recursion:.3f}")
     print(f"  consistent with dH/dx = 0: {'yes' if b.consistent_with_zero else 'NO'}")
+    if hc.gravity > 0:
+        ends = "bottom line vs top line" if args.axis == "y" else "left line vs right line"
+        print(f"  gravity g = {hc.gravity:g} along -y: load change along {args.axis} ({ends}) "
+              f"{hc.load_change:+.4g} +- {hc.load_change_err:.2g} of the "
+              f"{'top' if args.axis == 'y' else 'right'} line's load")
+        print(f"  (what this shows: {SCOPE['gravity']})")
     if hc.periodic:
         print(f"  (what this shows: {SCOPE['periodic']})")
     if hc.with_boundary is not None:
