@@ -254,3 +254,76 @@ def test_layer_identity_fails_without_the_weight(gravity_box):
     sol = forces.solve_forces(net)
     ly = stats.layers(net, sol, axis="y", n=20)
     assert np.max(np.abs(ly.loads - ly.expected)) / ly.expected > 0.1
+
+
+# -- the H check and the command line ----------------------------------------------------------
+@pytest.fixture(scope="module")
+def gravity_ensemble():
+    """5 walled packings of 256 disks grown under gravity (weight ~ the wall load), ~1 s each."""
+    out = []
+    for seed in range(5):
+        pk = packing.jam(Scene(n=256, pressure=1e-4, seed=seed, boundary="walls", gravity=1e-5,
+                               protocol="grow"))
+        assert pk.converged, pk.status
+        out.append(pk)
+    return out
+
+
+def test_htheorem_states_the_load_change(gravity_ensemble):
+    import entropy
+
+    opts = dict(min_grains=8, n_groups=5)
+    pairs = [(net, forces.solve_forces(net))
+             for net in map(forces.contact_network, gravity_ensemble)]
+    along = entropy.check_htheorem(pairs, axis="y", **opts)
+    assert along.gravity == 1e-5
+    # the load change by hand: top wall load and the weight of the disks wholly above each of
+    # the first and last lines (the check's lines (j + ½) L / n_layers)
+    n_layers = max(3, int(pairs[0][0].box[1] // (2 * pairs[0][0].radii.max())))
+    rel = []
+    for net, sol in pairs:
+        L = net.box[1]
+        y0, y1 = 0.5 * L / n_layers, (n_layers - 0.5) * L / n_layers
+        top = sol.wall_loads[3] * net.box[0]
+        bb = net.backbone
+        w0 = top + naive.weight_above(net.positions[bb], net.radii[bb], net.gravity, y0)
+        w1 = top + naive.weight_above(net.positions[bb], net.radii[bb], net.gravity, y1)
+        rel.append((w0 - w1) / w1)
+    assert along.load_change == pytest.approx(np.mean(rel), rel=1e-12)
+    assert along.load_change_err == pytest.approx(np.std(rel, ddof=1) / math.sqrt(5), rel=1e-9)
+    assert along.load_change > 0.3
+    assert any("gravity" in note and "does not hold" in note for note in along.notes)
+    # H comes with error bars along gravity as anywhere
+    assert np.all(np.isfinite(along.bulk.h_err)) and np.all(along.bulk.h_err > 0)
+    across = entropy.check_htheorem(pairs, axis="x", **opts)
+    assert abs(across.load_change) < 1e-12 and across.gravity == 1e-5
+    s = across.summary()
+    assert s["gravity"] == 1e-5 and "gravity" in s["scope"]
+
+
+def test_cli_forces_and_layers_on_a_gravity_packing(gravity_box, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    f = tmp_path / "g.npz"
+    gravity_box.save(f)
+    run = lambda *a: subprocess.run([sys.executable, "-m", "hgrain", *a], capture_output=True,
+                                    text=True, timeout=300)
+    r = run("forces", str(f), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["gravity"] == 1e-5 and out["residual"] < 1e-12
+    assert out["total_weight"] == pytest.approx(
+        forces.contact_network(gravity_box).backbone_weight, rel=1e-12)
+    r = run("layers", str(f), "--axis", "y", "--layers", "30", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    E, W = np.array(out["expected_loads"]), np.array(out["loads"])
+    assert E.max() / E.min() > 1.2 and out["max_rel_dev"] < 1e-13
+    np.testing.assert_allclose(W, E, rtol=1e-13)
+    r = run("layers", str(f), "--axis", "y", "--layers", "30")
+    assert r.returncode == 0 and "weight of the backbone disks above the line" in r.stdout
+    assert "W_j - expected" in r.stdout
+    r = run("layers", str(f), "--axis", "x", "--layers", "30")
+    assert r.returncode == 0 and "conserved" in r.stdout

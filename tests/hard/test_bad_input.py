@@ -13,6 +13,7 @@ turn into failures as soon as the bug is fixed, so the marker must then be remov
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import subprocess
@@ -52,7 +53,7 @@ def ctx(periodic_256, walls_128):
     # a valid recursion result and theory entropy, so the cases below can get past their first
     # argument (one iteration of 20000 samples and two draws of 30: ~0.2 s)
     rec = entropy.solve_recursion(samples=20_000, max_iter=1, bins=20, seed=0)
-    return dict(p=periodic_256, net=net, sol=sol, wnet=wnet, th=th, f4=f4, m=net.i.size,
+    return dict(p=periodic_256, net=net, sol=sol, wnet=wnet, walls=walls_128, th=th, f4=f4, m=net.i.size,
                 gs=stats.grain_states(f4, th, allow_tensile=True), pts=rng.normal(size=(100, 3)),
                 rec=rec, te=entropy.theory_entropy(rec, 30, replicates=2),
                 ls=entropy.LayerSample(0.0, f4, th, np.arange(50) % 2))
@@ -436,6 +437,20 @@ LIB_CASES = [
     ("pool_layers bulk -1", lambda c: entropy.pool_layers([c["p"]], bulk=-1.0), r"bulk must be >= 0, got -1\.0", None),
     ("pool_layers spacing nan", lambda c: entropy.pool_layers([c["p"]], spacing=NAN), r"spacing must be finite", None),
     ("pool_layers n_groups 0", lambda c: entropy.pool_layers([c["p"]], n_groups=0), r"n_groups must be >= 1, got 0", None),
+    # -- gravity (docs/physics.md §4.1, §5.1) -------------------------------------------------
+    ("body_load str", lambda c: forces.body_load("x"), r"network must be a forces\.ContactNetwork", None),
+    ("contact_network gravity nan", lambda c: forces.contact_network(c["walls"], gravity=NAN), r"gravity must be finite", None),
+    ("contact_network gravity -1", lambda c: forces.contact_network(c["walls"], gravity=-1.0), r"gravity must be >= 0, got -1\.0", None),
+    ("contact_network gravity str", lambda c: forces.contact_network(c["walls"], gravity="down"), r"gravity must be a real number", None),
+    ("contact_network gravity tilted", lambda c: forces.contact_network(c["walls"], gravity=(1e-6, -1e-5)), r"gravity must point along -y.*tilted", None),
+    ("contact_network gravity up", lambda c: forces.contact_network(c["walls"], gravity=(0.0, 1e-5)), r"gravity must point along -y", None),
+    ("contact_network gravity shape", lambda c: forces.contact_network(c["walls"], gravity=(0.0, -1e-5, 0.0)), r"gravity must have shape", None),
+    ("contact_network gravity periodic", lambda c: forces.contact_network(c["p"], gravity=1e-5), r"gravity needs boundary='walls'", None),
+    ("contact_network sheared", lambda c: forces.contact_network(dataclasses.replace(c["walls"], box=packing.Box(*c["walls"].box, xy=0.2))), r"box is sheared", None),
+    ("find_contacts gravity -1", lambda c: packing.find_contacts([[1, 1], [2, 1]], [.5, .5], (3, 3), "walls", gravity=-1.0), r"gravity must be >= 0", None),
+    ("find_contacts gravity periodic", lambda c: packing.find_contacts([[1, 1], [2, 1]], [.5, .5], (3, 3), gravity=1e-3), r"gravity needs boundary='walls'", None),
+    ("solve gravity periodic", lambda c: forces.solve_forces(dataclasses.replace(c["net"], gravity=1e-5)), r"needs a walled network", None),
+    ("solve gravity contact_law pressure", lambda c: forces.solve_forces(forces.contact_network(c["walls"], gravity=1e-7), method="contact_law", pressure=1.0), r"contact_law.* under gravity", None),
 ]
 
 
