@@ -13,10 +13,12 @@ import subprocess
 import sys
 import types
 
+import numpy as np
 import pytest
 
-from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces, hcheck,
-                        isostatic, knn_bias, layers, paper_case, peer_jaxmd, recursion)
+from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces,
+                        gravity_box, hcheck, isostatic, knn_bias, layers, paper_case, peer_jaxmd,
+                        recursion)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -117,6 +119,15 @@ CASES = {
             ("own fabric, matched", [0.05, 0.5, 1.5, 3.0, 4.5], [0.5, 1.0, 0.3, 0.03, 0.002])],
         [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0], [0.7, 0.8, 0.4, 0.06, 0.0, 0.003], 4100,
         [0.03, 0.03, 0.02, 0.006, 0.0, 0.001]),
+    "gravity_box": lambda p: gravity_box.figure(
+        p, dict(positions=np.array([[0.5, 0.5], [1.5, 0.5], [1.0, 1.37]]),
+                radii=np.full(3, 0.5), rattler=np.zeros(3, bool), box=(2.0, 2.4),
+                segments=np.array([[[1.0, 1.37], [0.5, 0.5]], [[1.0, 1.37], [1.5, 0.5]],
+                                   [[0.5, 0.5], [0.5, 0.0]], [[1.5, 0.5], [1.5, 0.0]]]),
+                forces=np.array([1.0, 1.0, 1.5, 1.5])),
+        np.array([[0.3, 0.8, 0.8], [1.2, 0.0, 0.0], [2.0, 0.0, 0.0]]),
+        dict(n=3, gravity=1e-3, pressure=1e-3, protocol="grow", top=0.0, max_rel_dev=1e-15,
+             load_change=0.8)),
     "accuracy": lambda p: accuracy.figure(
         p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
         [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),
@@ -230,6 +241,7 @@ def test_matplotlib_imported_lazily():
             "import benchmarks._report, benchmarks.fire, benchmarks.isostatic, "
             "benchmarks.forces, benchmarks.layers, benchmarks.hcheck, benchmarks.recursion, "
             "benchmarks.ensemble, benchmarks.peer_jaxmd, benchmarks.accuracy, benchmarks.floor, "
-            "benchmarks.criticality, benchmarks.knn_bias, benchmarks.paper_case\n"
+            "benchmarks.criticality, benchmarks.knn_bias, benchmarks.paper_case, "
+            "benchmarks.gravity_box\n"
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported at import time'\n")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)

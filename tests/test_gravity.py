@@ -327,3 +327,22 @@ def test_cli_forces_and_layers_on_a_gravity_packing(gravity_box, tmp_path):
     assert "W_j - expected" in r.stdout
     r = run("layers", str(f), "--axis", "x", "--layers", "30")
     assert r.returncode == 0 and "conserved" in r.stdout
+
+
+def test_isostatic_nearest_law_is_the_unique_solution():
+    # the stack with radii grown by 1e-6 (relative): every contact overlaps, so the contact-law
+    # reference exists; on a square system nearest_law must return the unique solution, which
+    # the hand formulas give for the grown radii to O(1e-6) of the geometry (rounding aside)
+    pos, rad, box, hand = naive.pocket_stack(g=G, p=P)
+    pk = Packing.from_arrays(pos, rad * (1 + 1e-6), box, boundary="walls")
+    net = forces.contact_network(pk, gravity=G)
+    assert net.n_contacts == 7 and net.excess == 0 and net.mean_force > 0
+    lu = forces.solve_forces(net, pressure=P)
+    nl = forces.solve_forces(net, pressure=P, method="nearest_law")
+    assert lu.status == nl.status == "isostatic" and nl.method == "nearest_law"
+    np.testing.assert_allclose(nl.forces, lu.forces, rtol=0, atol=1e-13 * np.abs(lu.forces).max())
+    assert nl.residual < 1e-13
+    # and it is not the contact-law forces (they do not carry the weight): the diagnostic says so
+    assert nl.rel_diff_contact_law > 1.0
+    f = lu.forces[contact_of(net, 0, 2)]
+    assert f == pytest.approx(hand["pocket"], rel=1e-5)
