@@ -1,4 +1,5 @@
-"""The rattler rule of a packing: which disks the backbone holds (docs/physics.md §4).
+"""The rattler rule of a packing: which disks the backbone holds (docs/physics.md §4, Eq. 4.1;
+§4.1, Eq. 4.5).
 
 One rule, chosen by the scene:
 
@@ -75,7 +76,7 @@ def holds_weight(nx, ny) -> bool:
 
 
 def gravity_rattlers(n, a, b, normal) -> np.ndarray:
-    """Rattlers of a packing under gravity along −y (module docstring).
+    """Rattlers of a packing under gravity along −y (module docstring; docs/physics.md Eq. 4.5).
 
     Parameters
     ----------

@@ -203,7 +203,7 @@ class Layers:
     expected_loads : ndarray, shape (n,)
         E_j, what W_j must be at balance: ``expected`` at every line, except under gravity
         along the axis ("y"), where E_j = T + (weight of the backbone disks wholly above line j)
-        (module docstring; docs/physics.md Eq. 7.4).
+        (module docstring; docs/physics.md Eq. 7.6).
     cut_expected : ndarray, shape (n,)
         The same for ``cut_loads`` (under gravity: the weight of the disks whose centre is
         above the line).
