@@ -220,3 +220,32 @@ def weight_above(positions, radii, gravity, y, *, by="bottom"):
         if low > y:
             tot += math.pi * rk * rk * gravity
     return tot
+
+
+def weight_rattlers(n, a, b, normal, tol=1e-12):
+    """Rattlers under gravity along −y by non-negative least squares, repeated over all disks
+    until nothing changes: disk i is held when nnls finds f >= 0 with Σ_c f_c (−n_c) = ŷ to
+    ``tol`` over its contacts with held disks and walls, and not all of them have n_x = 0."""
+    from scipy.optimize import nnls
+
+    rattler = np.zeros(n, dtype=bool)
+    changed = True
+    while changed:
+        changed = False
+        for i in range(n):
+            if rattler[i]:
+                continue
+            dirs = []
+            for c in range(len(a)):
+                if a[c] == i and (b[c] < 0 or not rattler[b[c]]):
+                    dirs.append(-np.asarray(normal[c], dtype=float))
+                elif b[c] == i and not rattler[a[c]]:
+                    dirs.append(np.asarray(normal[c], dtype=float))
+            held = bool(dirs) and any(d[0] != 0.0 for d in dirs)
+            if held:
+                _, res = nnls(np.array(dirs).T, np.array([0.0, 1.0]))
+                held = res < tol
+            if not held:
+                rattler[i] = True
+                changed = True
+    return rattler

@@ -55,9 +55,9 @@ def test_pocket_disks_are_held_and_counts_follow_the_rule():
     net, _, (pos, rad, box) = stack()
     assert net.n_rattlers == 0 and net.n_contacts == 7
     assert net.isostatic_count == 7 and net.excess == 0  # 2N' + 1 over the gravity backbone
-    # without the weight the top disk (2 contacts) is a rattler, and so the whole stack goes
+    # without the weight the top disk (2 contacts) is a rattler of the zero-load rule
     zero = packing.find_contacts(pos, rad, box, "walls", gap_tol=1e-9)
-    assert zero.rattler[2] and zero.n_backbone < 3
+    assert zero.rattler[2] and zero.n_backbone == 2
 
 
 def test_weight_rule_cases():
@@ -346,3 +346,25 @@ def test_isostatic_nearest_law_is_the_unique_solution():
     assert nl.rel_diff_contact_law > 1.0
     f = lu.forces[contact_of(net, 0, 2)]
     assert f == pytest.approx(hand["pocket"], rel=1e-5)
+
+
+def test_weight_rule_matches_nnls_fixed_point(gravity_box):
+    # the worklist of packing.rattlers against a plain fixed point with an NNLS balance test per
+    # disk, on the contacts of a real gravity packing and on the same contacts with half of
+    # them removed (which leaves many disks that cannot hold their weight)
+    from packing.rattlers import gravity_rattlers
+
+    c = gravity_box.contacts
+    ref = naive.weight_rattlers(gravity_box.n, c.a, c.b, c.normal)
+    np.testing.assert_array_equal(gravity_rattlers(gravity_box.n, c.a, c.b, c.normal), ref)
+    keep = np.random.default_rng(3).random(c.a.size) < 0.5
+    sub = naive.weight_rattlers(gravity_box.n, c.a[keep], c.b[keep], c.normal[keep])
+    assert 10 < sub.sum() < gravity_box.n
+    np.testing.assert_array_equal(
+        gravity_rattlers(gravity_box.n, c.a[keep], c.b[keep], c.normal[keep]), sub)
+
+
+def test_gravity_solve_is_deterministic(gravity_box):
+    a = forces.solve_forces(forces.contact_network(gravity_box))
+    b = forces.solve_forces(forces.contact_network(gravity_box))
+    assert a.forces.tobytes() == b.forces.tobytes() and a.condition == b.condition
