@@ -252,7 +252,8 @@ class HCheck:
             boundary=dict(x=self.boundary_x.tolist(), H=self.boundary_h.tolist(),
                           H_err=self.boundary_err.tolist()),
             notes=list(self.notes), periodic=self.periodic,
-            scope=dict(SCOPE), gravity=self.gravity, load_change=self.load_change,
+            scope={k: t for k, t in SCOPE.items() if k != "gravity" or self.gravity > 0},
+            gravity=self.gravity, load_change=self.load_change,
             load_change_err=self.load_change_err,
         )
         if self.wall is not None:
