@@ -301,32 +301,37 @@ def test_htheorem_states_the_load_change(gravity_ensemble):
     assert s["gravity"] == 1e-5 and "gravity" in s["scope"]
 
 
-def test_cli_forces_and_layers_on_a_gravity_packing(gravity_box, tmp_path):
+def test_cli_forces_and_layers_on_a_gravity_packing(gravity_box, tmp_path, capsys):
     import json
-    import subprocess
-    import sys
+
+    from hgrain.cli import main
+
+    def run(*argv):
+        rc = main(list(argv))
+        return rc, capsys.readouterr().out
 
     f = tmp_path / "g.npz"
     gravity_box.save(f)
-    run = lambda *a: subprocess.run([sys.executable, "-m", "hgrain", *a], capture_output=True,
-                                    text=True, timeout=300)
-    r = run("forces", str(f), "--json")
-    assert r.returncode == 0, r.stderr
-    out = json.loads(r.stdout)
+    png = tmp_path / "w.png"
+    rc, text = run("forces", str(f), "--json")
+    assert rc == 0
+    out = json.loads(text)
     assert out["gravity"] == 1e-5 and out["residual"] < 1e-12
     assert out["total_weight"] == pytest.approx(
         forces.contact_network(gravity_box).backbone_weight, rel=1e-12)
-    r = run("layers", str(f), "--axis", "y", "--layers", "30", "--json")
-    assert r.returncode == 0, r.stderr
-    out = json.loads(r.stdout)
+    rc, text = run("forces", str(f))
+    assert rc == 0 and "backbone weight" in text and "rattlers by the weight rule" in text
+    rc, text = run("layers", str(f), "--axis", "y", "--layers", "30", "--json", "--plot", str(png))
+    assert rc == 0 and png.stat().st_size > 1000
+    out = json.loads(text)
     E, W = np.array(out["expected_loads"]), np.array(out["loads"])
     assert E.max() / E.min() > 1.2 and out["max_rel_dev"] < 1e-13
     np.testing.assert_allclose(W, E, rtol=1e-13)
-    r = run("layers", str(f), "--axis", "y", "--layers", "30")
-    assert r.returncode == 0 and "weight of the backbone disks above the line" in r.stdout
-    assert "W_j - expected" in r.stdout
-    r = run("layers", str(f), "--axis", "x", "--layers", "30")
-    assert r.returncode == 0 and "conserved" in r.stdout
+    rc, text = run("layers", str(f), "--axis", "y", "--layers", "30")
+    assert rc == 0 and "weight of the backbone disks above the line" in text
+    assert "W_j - expected" in text
+    rc, text = run("layers", str(f), "--axis", "x", "--layers", "30")
+    assert rc == 0 and "conserved" in text
 
 
 def test_isostatic_nearest_law_is_the_unique_solution():
@@ -368,3 +373,22 @@ def test_gravity_solve_is_deterministic(gravity_box):
     a = forces.solve_forces(forces.contact_network(gravity_box))
     b = forces.solve_forces(forces.contact_network(gravity_box))
     assert a.forces.tobytes() == b.forces.tobytes() and a.condition == b.condition
+
+
+@pytest.mark.slow
+def test_cli_htheorem_along_gravity(tmp_path, capsys):
+    # 6 packings of 1024 disks grown under gravity (~3 s each): the command runs the checks
+    # along gravity and states the load change with its error
+    from hgrain.cli import main
+
+    files = []
+    for seed in range(6):
+        pk = packing.jam(Scene(n=1024, pressure=1e-4, seed=seed, boundary="walls",
+                               gravity=3e-6, protocol="grow"))
+        assert pk.converged, pk.status
+        files.append(str(tmp_path / f"g{seed}.npz"))
+        pk.save(files[-1])
+    assert main(["htheorem", *files, "--axis", "y", "--recursion-samples", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "gravity g = 3e-06 along -y: load change along y (bottom line vs top line) +" in out
+    assert "conservation premise does not hold" in out and "dH/dx" in out
