@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-TWO_PI = 2.0 * math.pi
+from stats._angles import TWO_PI
+
 PEAK_WIDTH = 0.1            # standard deviation of the "peak" initial P, in units of <f>
 RELIABLE = 0.25             # relative error below which a histogram bin counts as resolved
 TAIL_MIN_DECAY = 1.0        # the regularised tail decays at least like exp(-f / <f>)

@@ -7,11 +7,11 @@ import math
 import numpy as np
 
 from packing._validate import InputError, array, choice, integer, real
+from stats._angles import TWO_PI
 
 __all__ = ["InputError", "choice", "integer", "real", "array", "angle_rows", "executor",
            "pair"]
 
-TWO_PI = 2.0 * math.pi
 
 
 def angle_rows(name, value):

@@ -305,7 +305,7 @@ def measured_h(sample, *, axis="x", coords="cone", gap_min=0.0, seed=0):
     jackknife over the sample's groups (at least 2).
     """
     import stats
-    from stats.hsample import jackknife_se
+    from stats._jackknife import jackknife_se
 
     g = np.asarray(sample.groups, dtype=np.int64)
     labels, gi = np.unique(g, return_inverse=True)

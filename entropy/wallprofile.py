@@ -53,6 +53,7 @@ import numpy as np
 from scipy import stats as sps
 
 from packing._validate import InputError, integer, real
+from stats._jackknife import jackknife_cov
 
 #: default level of the near-wall test
 ALPHA = 0.01
@@ -279,13 +280,6 @@ def _exp_fit(d, h, e, *, n_grid=400):
             ell_err, bound, float(chi[q]), int(d.size - 3))
 
 
-def _jk_cov(v):
-    """Delete-one-group jackknife covariance of replicate values v, shape (p, G)."""
-    g = v.shape[1]
-    c = v - v.mean(axis=1, keepdims=True)
-    return (g - 1) / g * (c @ c.T)
-
-
 def wall_profile(rank, d, h, h_err, *, reference=None, near=4.0, alpha=ALPHA, z_reach=2.0,
                  n_packings=0, axes=("x",), replicates=None) -> WallProfile:
     """The folded wall profile of lines and its tests (module docstring).
@@ -361,7 +355,7 @@ def wall_profile(rank, d, h, h_err, *, reference=None, near=4.0, alpha=ALPHA, z_
         M[inv, np.arange(inv.size)] = wl
         M /= M.sum(axis=1, keepdims=True)
         rank_rep = M @ rep
-        em = np.sqrt(np.diag(_jk_cov(rank_rep)))
+        em = np.sqrt(np.diag(jackknife_cov(rank_rep)))
         if not np.all(em > 0):
             raise InputError("a rank's replicates do not vary: no jackknife error")
     near_dof = int(near_m.sum())
@@ -378,11 +372,11 @@ def wall_profile(rank, d, h, h_err, *, reference=None, near=4.0, alpha=ALPHA, z_
         near_p = float(sps.chi2.sf(near_chi2, near_dof))
     else:
         ref_rep = (w / w.sum()) @ rank_rep[ref]
-        eref = math.sqrt(float(_jk_cov(ref_rep[None, :])[0, 0]))
+        eref = math.sqrt(float(jackknife_cov(ref_rep[None, :])[0, 0]))
         diff_rep = rank_rep - ref_rep[None, :]
-        sd = np.sqrt(np.diag(_jk_cov(diff_rep)))
+        sd = np.sqrt(np.diag(jackknife_cov(diff_rep)))
         G = rep.shape[1]
-        C = _jk_cov(diff_rep[near_m])
+        C = jackknife_cov(diff_rep[near_m])
         near_chi2 = float(r_all[near_m] @ np.linalg.solve(C, r_all[near_m]))
         if G > near_dof:
             test = "hotelling"

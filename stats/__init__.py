@@ -22,21 +22,23 @@ from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ForcesFromStat
                           LabelledGrains, cone_basis, cone_coordinates, forces_from_state,
                           grain_states, labelled_first_contact, mixture_gap_range, psi,
                           sorted_gaps, stable_state, steric_min_gap)
-from stats.knn import (GrainCoordinates, GrainEntropy, HEstimate, Jackknife, KLEntropy,
-                       LogDensity1D, Upsilon, grain_coordinates, grain_entropy, jackknife,
-                       kl_entropy, layer_h, layer_h_jackknife, log_density_1d,
-                       log_unit_ball_volume, mean_log_upsilon, state_entropy)
+from stats._jackknife import Jackknife, jackknife
+from stats.grainspace import (GrainCoordinates, GrainEntropy, grain_coordinates, grain_entropy,
+                              state_entropy)
+from stats.hlayer import HEstimate, layer_h, layer_h_jackknife
+from stats.kl import KLEntropy, kl_entropy, log_unit_ball_volume
+from stats.upsilon import LogDensity1D, Upsilon, log_density_1d, mean_log_upsilon
 from stats.upsilon import z4_hemisphere_samples
 from stats.hsample import SampleH, sample_h
 from stats.layers import LayerEntropy, Layers, cut_load, default_gap_min, layer_entropy, layers
 from stats.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
 from stats.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
-from stats.network_stats import (ContactEnds, ContactPopulation, CorrelationAccumulator,
-                                 ForceAngleCorrelation,
-                                 NetworkGrains, P4Theta, ZDistribution, bulk_mask, contact_angles,
-                                 contact_ends, contact_populations, force_angle_correlation,
-                                 grain_states_from_network, network_fabric, network_grains,
-                                 p4theta, z_distribution)
+from stats.network_stats import (ContactEnds, ContactPopulation, NetworkGrains, P4Theta,
+                                 ZDistribution, bulk_mask, contact_angles, contact_ends,
+                                 contact_populations, grain_states_from_network, network_fabric,
+                                 network_grains, p4theta, z_distribution)
+from stats.correlation import (CorrelationAccumulator, ForceAngleCorrelation,
+                               force_angle_correlation)
 
 __all__ = [
     "AngleHistogram", "CONE_STATUS", "ConeBasis", "FabricTensor", "ForceDistribution",

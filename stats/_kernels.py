@@ -18,8 +18,8 @@ import math
 import numpy as np
 
 from packing._numba import njit
+from stats._angles import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 
 # --- status codes of grain_inverse ---------------------------------------------------------
 INV_OK = 0                      # well conditioned 2x2 load map; unique forces

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stats import _validate as V
+from stats._angles import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)

@@ -38,15 +38,14 @@ weights by (docs/physics.md §9).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from stats import _kernels as K
 from stats import _validate as V
+from stats._angles import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 
 #: status codes of :func:`forces_from_state` and what they mean
 INVERSE_STATUS = {

@@ -31,16 +31,17 @@ whitened metric.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from stats import _validate as V
 from stats import grains as G
-from stats import knn as KN
+from stats import grainspace as GS
 from stats import replicates as R
 from stats import upsilon as U
+from stats._jackknife import jackknife_se  # noqa: F401  (importable from here)
+from stats.kl import DEFAULT_K, DEFAULT_NORM
 
 UPSILON_POPULATIONS = ("z4", "all")
 REPLICATE_MODES = ("shared", "refit")
@@ -89,7 +90,7 @@ class SampleH:
 
 def sample_h(forces, theta, *, forward_sample=None, reverse_sample=None, groups=None,
              forward_groups=None, reverse_groups=None, n_groups=None, axis="x", coords="cone",
-             gap_min=0.0, k=KN.DEFAULT_K, k1d=KN.DEFAULT_K1D, seed=0, workers=1,
+             gap_min=0.0, k=DEFAULT_K, k1d=U.DEFAULT_K1D, seed=0, workers=1,
              replicates="shared") -> SampleH:
     """H of a sample of Z = 4 grains by the per-layer estimator (module docstring).
 
@@ -162,7 +163,7 @@ def sample_h(forces, theta, *, forward_sample=None, reverse_sample=None, groups=
             for name, lb, arr in (("forward_groups", fg, fs), ("reverse_groups", rg, rs)):
                 if lb.shape != arr.shape:
                     raise V.InputError(f"{name} must have shape {arr.shape}, got {lb.shape}")
-    gc = KN.grain_coordinates(lab.forces, lab.theta, coords=coords, gap_min=gap_min,
+    gc = GS.grain_coordinates(lab.forces, lab.theta, coords=coords, gap_min=gap_min,
                               labelled=True)
     if grp is None:
         full = _terms(gc, lab, fs, rs, None, None, None, None, axis, k, k1d, workers)
@@ -185,8 +186,8 @@ def _terms(gc, lab, fs, rs, grp, fg, rg, drop, axis, k, k1d, workers):
     if keep.sum() <= max(k, 6):
         raise V.InputError(f"forces must hold more than max(k, 6) = {max(k, 6)} grains in every "
                            f"replicate, got {int(keep.sum())}")
-    kl, mlj = KN._whitened_entropy(gc.y[keep, :5], gc.y[keep, 5], gc.log_jacobian[keep], k=k,
-                                   norm=KN.DEFAULT_NORM, whiten=True, workers=workers)
+    kl, mlj = GS._whitened_entropy(gc.y[keep, :5], gc.y[keep, 5], gc.log_jacobian[keep], k=k,
+                                   norm=DEFAULT_NORM, whiten=True, workers=workers)
     e_rho = -(kl.h - mlj)
     fsk = fs if drop is None else fs[fg != drop]
     rsk = rs if drop is None else rs[rg != drop]
@@ -201,9 +202,9 @@ def _shared_terms(gc, lab, grp, fs, rs, fg, rg, n_groups, axis, k, k1d, workers)
     if grp.size - int(counts.max()) <= max(k, 6):
         raise V.InputError(f"forces must hold more than max(k, 6) = {max(k, 6)} grains in every "
                            f"replicate, got {grp.size - int(counts.max())}")
-    pts, periods, logdet_w, log_scale = KN._whitened_points(
+    pts, periods, logdet_w, log_scale = GS._whitened_points(
         gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=k, whiten=True)
-    klr = R.kl_entropy_replicates(pts, grp, k=k, norm=KN.DEFAULT_NORM, periods=periods,
+    klr = R.kl_entropy_replicates(pts, grp, k=k, norm=DEFAULT_NORM, periods=periods,
                                   workers=workers)
     # a group without grains in this sample drops none of them: its h is the full one
     h_of = dict(zip(klr.labels.tolist(), klr.h.tolist()))
@@ -216,10 +217,3 @@ def _shared_terms(gc, lab, grp, fs, rs, fg, rg, n_groups, axis, k, k1d, workers)
                                         rg % n_groups, axis=axis, k=k1d,
                                         labels=np.arange(n_groups))
     return (e_full, ups.mean), np.column_stack([e_rep, ups.replicates]), klr.n_fallback
-
-
-def jackknife_se(values) -> float:
-    """Delete-one-group jackknife standard error sqrt((G−1)/G Σ (θ₍ᵢ₎ − θ̄)²) of replicates."""
-    v = np.asarray(values, dtype=float)
-    g = v.shape[0]
-    return math.sqrt((g - 1) / g * float(np.sum((v - v.mean()) ** 2)))

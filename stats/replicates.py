@@ -1,21 +1,17 @@
-"""Error bars from replicate groups (packings): the delete-one-group jackknife and the estimates
-of every replicate from one shared neighbour search (docs/physics.md §8).
+"""Every delete-one-group replicate of the k-NN estimates from one shared neighbour search
+(docs/physics.md §8).
 
-* :func:`jackknife`, :func:`layer_h_jackknife` -- error bars from replicate groups (packings).
 * :func:`kl_entropy_replicates`, :func:`mean_log_upsilon_replicates` -- the full-sample estimate
   and every delete-one-group replicate from one shared neighbour search (one k + extra tree query;
   one sort per hemisphere), each replicate equal to a fresh estimate on its points.
 
-Never bootstrap with replacement: duplicated points give zero neighbour distances and break every
-nearest-neighbour estimator (they are rejected with an InputError).  Formerly part of
-:mod:`stats.knn`, which still exports these names.
+The jackknife itself is in :mod:`stats._jackknife` and :func:`layer_h_jackknife` in
+:mod:`stats.hlayer`; both stay importable from here.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -23,111 +19,10 @@ from scipy.special import digamma
 
 from stats import _kernels as Kn
 from stats import _validate as V
-from stats.knn import (DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, layer_h,
-                       log_unit_ball_volume)
+from stats._jackknife import Jackknife, jackknife  # noqa: F401  (importable from here)
+from stats.hlayer import layer_h_jackknife  # noqa: F401  (importable from here)
+from stats.kl import DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, log_unit_ball_volume
 from stats.upsilon import DEFAULT_K1D, mean_log_upsilon  # noqa: F401  (cited in docstrings)
-
-
-@dataclass(frozen=True)
-class Jackknife:
-    """Delete-one-group jackknife of a statistic.
-
-    Attributes
-    ----------
-    estimate : float
-        The statistic on all groups.
-    se : float
-        Jackknife standard error sqrt((G−1)/G Σ (θ₍ᵢ₎ − θ̄)²).
-    bias_corrected : float
-        G θ − (G−1) θ̄ (first-order bias correction; note the k-NN bias does not scale like 1/n,
-        so prefer ``estimate`` with the bias table of the estimator).
-    replicates : ndarray, shape (G,)
-        θ₍ᵢ₎, the statistic without group i.
-    groups : ndarray, shape (G,)
-        The group labels, in the order of ``replicates``.
-    """
-
-    estimate: float
-    se: float
-    bias_corrected: float
-    replicates: np.ndarray
-    groups: np.ndarray
-
-    @property
-    def n_groups(self) -> int:
-        return int(self.groups.shape[0])
-
-
-def jackknife(statistic: Callable, groups) -> Jackknife:
-    """Delete-one-group jackknife: error bars from independent replicates (packings).
-
-    Parameters
-    ----------
-    statistic : callable
-        ``statistic(drop)`` returns the statistic (float) computed without group ``drop``, and
-        on everything for ``drop=None``.
-    groups : array_like, shape (G,)
-        The distinct group labels (G >= 2), e.g. ``numpy.unique(packing_id)``.
-
-    Returns
-    -------
-    Jackknife
-    """
-    V.callable_arg("statistic", statistic)
-    labels = np.unique(np.asarray(groups))
-    gcount = labels.shape[0]
-    if gcount < 2:
-        raise V.InputError(f"groups must hold at least 2 distinct labels, got {gcount}")
-    full = float(statistic(None))
-    reps = np.array([float(statistic(g)) for g in labels])
-    if not (np.isfinite(full) and np.all(np.isfinite(reps))):
-        raise V.InputError("statistic returned a non-finite value")
-    mean = reps.mean()
-    se = math.sqrt((gcount - 1) / gcount * float(np.sum((reps - mean) ** 2)))
-    return Jackknife(full, se, gcount * full - (gcount - 1) * mean, reps, labels)
-
-
-def layer_h_jackknife(forces, theta, groups, forward_sample, forward_groups, reverse_sample,
-                      reverse_groups, **kwargs) -> Jackknife:
-    """:func:`layer_h` with a delete-one-packing jackknife error bar.
-
-    Parameters
-    ----------
-    forces, theta : array_like, shape (n, 4)
-        Z = 4 grains of the layer pooled over packings.
-    groups : array_like, shape (n,)
-        Packing label of each grain.
-    forward_sample, reverse_sample : array_like
-        Hemisphere force samples pooled over the same packings.
-    forward_groups, reverse_groups : array_like
-        Packing label of each sample force.
-    **kwargs
-        Passed to :func:`layer_h` (not ``mask``).
-
-    Returns
-    -------
-    Jackknife
-        ``estimate`` is H on all packings.
-    """
-    if "mask" in kwargs:
-        raise V.InputError("layer_h_jackknife does not take mask; select the grains beforehand")
-    f, t = V.grain_arrays(forces, theta)
-    g = np.asarray(groups)
-    fs = V.array("forward_sample", forward_sample, shape=(None,))
-    rs = V.array("reverse_sample", reverse_sample, shape=(None,))
-    fg = np.asarray(forward_groups)
-    rg = np.asarray(reverse_groups)
-    for name, lab, arr in (("groups", g, f), ("forward_groups", fg, fs),
-                           ("reverse_groups", rg, rs)):
-        if lab.shape != (arr.shape[0],):
-            raise V.InputError(f"{name} must have shape ({arr.shape[0]},), got {lab.shape}")
-
-    def stat(drop):
-        if drop is None:
-            return layer_h(f, t, fs, rs, **kwargs).H
-        return layer_h(f[g != drop], t[g != drop], fs[fg != drop], rs[rg != drop], **kwargs).H
-
-    return jackknife(stat, np.unique(g))
 
 
 # ------------------------------------------------------------------------------------------------
