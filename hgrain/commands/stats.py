@@ -41,13 +41,9 @@ def run(args) -> int:
         raise InputError(f"--fmax must be > 0, got {args.fmax}")
     t0 = time.perf_counter()
     edges = np.linspace(0.0, args.fmax, args.bins + 1)
-    counts = {"backbone": np.zeros(args.bins, np.int64), "z4": np.zeros(args.bins, np.int64)}
-    n_all = {"backbone": 0, "z4": 0}
-    moments = {"backbone": [0.0, 0.0], "z4": [0.0, 0.0]}
+    pooled = {"backbone": [], "z4": []}      # f / <f> of each packing's population
     zc = np.zeros(1, np.int64)
-    fab = np.zeros((2, 2))
-    n_ends = 0
-    angle_counts = np.zeros(36, np.int64)
+    angles = []
     gap_edges = np.linspace(0.0, math.pi, 91)
     gap_counts = np.zeros(90, np.int64)
     n_gaps = n_viol = 0
@@ -63,20 +59,12 @@ def run(args) -> int:
         for name, pop in (("backbone", "bulk" if bulk else "backbone"),
                           ("z4", "z4_bulk" if bulk else "z4")):
             cp = stats.contact_populations(net, sol, population=pop, bulk=args.bulk)
-            x = cp.forces / mean_f
-            counts[name] += np.histogram(x, bins=edges)[0]
-            n_all[name] += x.size
-            moments[name][0] += float(x.sum())
-            moments[name][1] += float((x * x).sum())
+            pooled[name].append(cp.forces / mean_f)
         zd = stats.z_distribution(net, bulk=bulk)
         if zd.counts.size > zc.size:
             zc = np.pad(zc, (0, zd.counts.size - zc.size))
         zc[:zd.counts.size] += zd.counts
-        th = stats.contact_angles(net, bulk=bulk)
-        fab += np.array([[np.sum(np.cos(th) ** 2), np.sum(np.cos(th) * np.sin(th))],
-                         [np.sum(np.cos(th) * np.sin(th)), np.sum(np.sin(th) ** 2)]])
-        n_ends += th.size
-        angle_counts += np.histogram(th, bins=np.linspace(0, 2 * math.pi, 37))[0]
+        angles.append(stats.contact_angles(net, bulk=bulk))
         p4 = stats.p4theta(net, bulk=bulk)
         gap_counts += np.histogram(p4.gaps.ravel(), bins=gap_edges)[0]
         n_gaps += p4.gaps.size
@@ -93,20 +81,26 @@ def run(args) -> int:
     if n_pk == 0:
         raise InputError("no converged packing among the files")
     corr = corr_acc.result()
-    width = np.diff(edges)
     out = dict(files=args.files, n_packings=n_pk, bulk=args.bulk, edges=edges)
-    for name in counts:
-        n = n_all[name]
-        m1 = moments[name][0] / n if n else math.nan
-        m2 = moments[name][1] / n if n else math.nan
-        out[f"pf_{name}"] = dict(n=n, density=counts[name] / (max(n, 1) * width),
-                                 counts=counts[name], mean=m1, ratio=m2 / m1 ** 2 if n else None)
+    n_all = {}
+    for name, parts in pooled.items():
+        x = np.concatenate(parts)
+        n_all[name] = x.size
+        if x.size:
+            pf = stats.force_distribution(x, normalize="none", bins=edges)
+            out[f"pf_{name}"] = dict(n=pf.n, density=pf.density, counts=pf.counts, mean=pf.mean,
+                                     ratio=pf.ratio)
+        else:  # no such grain in any packing
+            out[f"pf_{name}"] = dict(n=0, density=np.zeros(args.bins),
+                                     counts=np.zeros(args.bins, np.int64), mean=math.nan,
+                                     ratio=None)
     out["z"] = dict(values=list(range(zc.size)), counts=zc, fraction=zc / max(zc.sum(), 1),
                     mean=float(np.dot(np.arange(zc.size), zc) / max(zc.sum(), 1)))
-    F = fab / max(n_ends, 1)
-    lam = np.linalg.eigvalsh(F)[::-1]
-    out["fabric"] = dict(tensor=F, eigenvalues=lam, anisotropy=float(2 * (lam[0] - lam[1])),
-                         n=n_ends, angle_counts=angle_counts)
+    th = np.concatenate(angles)
+    fab = stats.fabric_tensor(th)
+    out["fabric"] = dict(tensor=fab.tensor, eigenvalues=fab.eigenvalues,
+                         anisotropy=fab.anisotropy, n=fab.n,
+                         angle_counts=stats.angle_histogram(th, bins=36).counts)
     out["gaps"] = dict(edges=gap_edges, counts=gap_counts, n=n_gaps,
                        violation_fraction=n_viol / max(n_gaps, 1), min_margin=min_margin,
                        min_bound=min_bound)
