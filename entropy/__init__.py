@@ -4,7 +4,8 @@ Public API of the recursion solver (see :mod:`entropy.recursion`):
 
 * :func:`solve_recursion` -- iterate Eqs. (conneqn) and (colleq) of the paper to a fixed point;
 * :func:`recursion_step` -- one Monte Carlo step from a given P(f);
-* :class:`RecursionResult`, :class:`RecursionStep` -- their frozen results.
+* :class:`RecursionResult`, :class:`RecursionStep` -- their frozen results;
+  :class:`RecursionStatus` -- how the iteration ended (``RecursionResult.recursion_status``).
 
 The H-theorem check (see :mod:`entropy.htheorem`) and the theory against packings
 (:mod:`entropy.compare`):
@@ -26,10 +27,12 @@ from entropy.htheorem import ConstancyTest, HCheck, check_htheorem, constancy_te
 from entropy.layertheory import LayerSample, LayerTheory, layer_theory, pool_layers
 from entropy.htheory import HDifference, TheoryEntropy, h_difference, theory_entropy
 from entropy.recursion import RecursionResult, RecursionStep, recursion_step, solve_recursion
+from entropy.result import RecursionStatus
 from entropy.wallprofile import WallProfile, wall_profile
 from entropy.table import TheoryTable, theory_table
 
 __all__ = ["solve_recursion", "recursion_step", "RecursionResult", "RecursionStep",
+           "RecursionStatus",
            "check_htheorem", "HCheck", "constancy_test", "ConstancyTest", "compare_pf",
            "PfComparison", "compare_forces", "theory_table", "TheoryTable",
            "theory_entropy", "TheoryEntropy", "h_difference", "HDifference",

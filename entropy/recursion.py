@@ -87,7 +87,7 @@ from entropy._pmodel import (
     _model_from_hist,
     _rescale,
 )
-from entropy.result import RecursionResult, RecursionStep
+from entropy.result import RecursionResult, RecursionStatus, RecursionStep
 
 THREADS = None              # threads of a step without executor (None: all usable CPUs)
 BLOCK_CHUNKS = 8            # chunks per executor task
@@ -325,7 +325,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
     n_now = samples if (not ramp or samples <= RAMP_MIN) else max(RAMP_MIN, samples // 64)
     hist_d, hist_floor, hist_ess, hist_n, hist_mean, hist_f2 = [], [], [], [], [], []
     hist_acc, hist_chi2 = [], []
-    status, converged, streak = "max_iter", False, 0
+    status, streak = RecursionStatus.MAX_ITER, 0
     last = None
     collapsed_at = []
     bar = None
@@ -341,7 +341,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
                 warn.append(f"iteration {it}: {int(s[K.ST_BAD])} samples had a non-finite or "
                             "overflowing weight and were dropped")
             if not s[K.ST_W] > 0:
-                status = "ess_zero"
+                status = RecursionStatus.ESS_ZERO
                 warn.append(f"iteration {it}: every sample had weight 0 (effective sample size "
                             "collapsed to 0); stopped with the previous iterate")
                 break
@@ -379,7 +379,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
                     and summ["ess"] >= ESS_MIN):
                 streak += 1
                 if streak >= PATIENCE:
-                    status, converged = "converged", True
+                    status = RecursionStatus.CONVERGED
                     hist_acc.append(False)
                     break
             else:
@@ -429,7 +429,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
         worst = min(collapsed_at, key=lambda t: t[1])
         warn.append(f"effective sample size fell below {ESS_MIN:g} in {len(collapsed_at)} "
                     f"iteration(s) (lowest {worst[1]:.3g} at iteration {worst[0]})")
-    if status == "max_iter":
+    if status is RecursionStatus.MAX_ITER:
         warn.append(f"not converged after {max_iter} iterations")
     if last is None:  # the very first step had no weight at all
         p0 = x
@@ -446,7 +446,8 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
     return RecursionResult(
         edges=edges, f=centres, p=last["p"], p_err=last["err"], p_overflow=last["over"],
         mean=float(summ["mean"]), mean_err=float(summ["mean_err"]), f2_ratio=float(ratio),
-        converged=converged, status=status, iterations=len(hist_d),
+        converged=status is RecursionStatus.CONVERGED, status=status.value,
+        recursion_status=status, iterations=len(hist_d),
         distance=np.array(hist_d), floor=np.array(hist_floor), ess=np.array(hist_ess),
         samples=np.array(hist_n, dtype=np.int64), mean_history=np.array(hist_mean),
         f2_history=np.array(hist_f2), chi2=np.array(hist_chi2), accelerated=np.array(hist_acc, dtype=bool),

@@ -7,6 +7,7 @@ as a versioned .npz and read back with its format checked.
 from __future__ import annotations
 
 import dataclasses
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +84,22 @@ class RecursionStep:
     fabric_sampled_err: np.ndarray
 
 
+class RecursionStatus(enum.Enum):
+    """How :func:`entropy.solve_recursion` ended (``RecursionResult.recursion_status``;
+    ``RecursionResult.status`` holds its value as text, which is what result files store).
+
+    Only ``CONVERGED`` is a converged result (``RecursionResult.converged``).
+    """
+
+    #: the distance reached max(tol, 1.5 floor) with chi^2 below its quantile, on ``PATIENCE``
+    #: consecutive iterations at the full sample size
+    CONVERGED = "converged"
+    #: ``max_iter`` iterations ran first
+    MAX_ITER = "max_iter"
+    #: every sample of an iteration had weight 0 (stopped with the previous iterate)
+    ESS_ZERO = "ess_zero"
+
+
 RESULT_FORMAT = "hgrain-recursion"
 RESULT_VERSION = 2   # 2: fabric moments added (a version-1 file reads them as nan)
 
@@ -102,7 +119,9 @@ class RecursionResult:
         of the unscaled map; the drift the scale fixing removes).
     f2_ratio : <f^2>/<f>^2 of the solution.
     converged : the distance reached max(tol, 1.5 floor) on ``PATIENCE`` consecutive iterations at
-        the full sample size.  status : "converged", "max_iter" or "ess_zero".
+        the full sample size; always ``recursion_status is RecursionStatus.CONVERGED``.
+    status : the human message, "converged", "max_iter" or "ess_zero" (the value of
+        ``recursion_status``).
     iterations : steps taken.
     distance : (iterations,) L1 distance int |P_{n+1} - P_n| df between successive iterates.
     floor : (iterations,) expected L1 distance from Monte Carlo noise alone,
@@ -132,6 +151,8 @@ class RecursionResult:
         not flat: Z depends on the gaps and on the set's orientation to the lab axes through
         |det| and Upsilon, which shows in <cos 4 theta> and the gap spread.
     warnings : tuple of human-readable warnings.  seconds : wall time.
+    recursion_status : :class:`RecursionStatus`, how the iteration ended, as an enum (derived
+        from ``status`` when not given, e.g. for files, which store the text).
     """
 
     edges: np.ndarray
@@ -176,6 +197,23 @@ class RecursionResult:
     fabric_sampled_err: np.ndarray
     warnings: tuple = ()
     seconds: float = 0.0
+    recursion_status: RecursionStatus | None = None
+
+    def __post_init__(self):
+        rs = self.recursion_status
+        if rs is None:
+            try:
+                rs = RecursionStatus(str(self.status))
+            except ValueError:
+                raise V.InputError(f"status must be one of "
+                                   f"{[m.value for m in RecursionStatus]}, got "
+                                   f"{self.status!r}") from None
+            object.__setattr__(self, "recursion_status", rs)
+        elif not isinstance(rs, RecursionStatus):
+            raise V.InputError(f"recursion_status must be an entropy.RecursionStatus, got {rs!r}")
+        if rs.value != self.status or bool(self.converged) != (rs is RecursionStatus.CONVERGED):
+            raise V.InputError(f"recursion_status {rs.value!r} disagrees with status "
+                               f"{self.status!r} / converged={self.converged!r}")
 
     P_AT = (0.0, 0.5, 1.0, 2.0, 3.0)
 
@@ -215,6 +253,8 @@ class RecursionResult:
         data = {"format": np.array(RESULT_FORMAT),
                 "version": np.array(RESULT_VERSION, dtype=np.int64)}
         for fld in dataclasses.fields(self):
+            if fld.name == "recursion_status":
+                continue  # stored as its text, ``status``
             v = getattr(self, fld.name)
             if fld.name == "warnings":
                 v = np.array(list(v), dtype=str)
@@ -239,6 +279,8 @@ class RecursionResult:
         kw = {}
         try:
             for fld in dataclasses.fields(cls):
+                if fld.name == "recursion_status":
+                    continue  # derived from ``status``
                 if fld.name.startswith("fabric_s") and fld.name not in z and int(ver) < 2:
                     kw[fld.name] = np.full(len(FABRIC_MOMENTS), np.nan)
                     continue

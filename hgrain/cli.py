@@ -1,8 +1,9 @@
 """``hgrain`` command line: argparse subcommands, thin.
 
 Each subcommand lives in ``hgrain/commands/<name>.py`` and defines ``register(subparsers)`` (adds
-its parser and sets ``func``).  Errors a user can cause (bad values, bad files) are printed as one
-line ``hgrain <command>: error: ...`` on stderr with exit status 2, never a traceback; warnings
+its parser and sets ``func``).  Errors a user can cause (bad values, bad files: the library's
+``InputError`` and ``OSError``) are printed as one line ``hgrain <command>: error: ...`` on stderr
+with exit status 2, never a traceback; any other exception is a bug and keeps its traceback.  Warnings
 (e.g. ``packing.FloorWarning`` before a jam below the double-precision floor) as one line
 ``hgrain <command>: warning: ...`` on stderr.
 """
@@ -61,7 +62,7 @@ def main(argv=None) -> int:
         with warnings.catch_warnings():
             warnings.showwarning = one_line  # restored when the block ends
             return int(args.func(args) or 0)
-    except (InputError, ValueError, OSError) as exc:
+    except (InputError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"hgrain {args.command}: error: {msg}", file=sys.stderr)
         return 2

@@ -22,6 +22,7 @@ from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ForcesFromStat
                           LabelledGrains, cone_basis, cone_coordinates, forces_from_state,
                           grain_states, labelled_first_contact, mixture_gap_range, psi,
                           sorted_gaps, stable_state, steric_min_gap)
+from stats import knn  # noqa: F401  (stats.knn: every k-NN name in one place, as before)
 from stats._jackknife import Jackknife, jackknife
 from stats.grainspace import (GrainCoordinates, GrainEntropy, grain_coordinates, grain_entropy,
                               state_entropy)

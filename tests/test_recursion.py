@@ -8,6 +8,7 @@ paper taken literally -- instead of in cone coordinates with a Jacobian.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from concurrent.futures import ProcessPoolExecutor
@@ -15,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from entropy import RecursionResult, recursion_step, solve_recursion
+from entropy import RecursionResult, RecursionStatus, recursion_step, solve_recursion
 from entropy import _kernels as K
 from entropy import recursion as R
 from packing._validate import InputError
@@ -270,6 +271,7 @@ def test_fixed_point_independent_of_initial_p():
                for init in ("exponential", "flat", "peak")}
     for r in results.values():
         assert r.converged, (r.init, r.status, r.chi2)
+        assert r.recursion_status is RecursionStatus.CONVERGED
         assert r.distance[-1] <= R.FLOOR_FACTOR * r.floor[-1]
         assert abs(r.mean - 1) < 0.01 and np.all(np.isfinite(r.p))
         assert abs((r.p * r.f).sum() * H - 1) < 0.01  # the scale is fixed: <f> = 1
@@ -459,6 +461,14 @@ def test_save_load_roundtrip(tmp_path):
     assert np.array_equal(q.p, r.p) and q.warnings == r.warnings and q.beta == r.beta
     assert q.converged == r.converged and q.iterations == r.iterations
     assert [p.name for p in tmp_path.iterdir()] == ["rec.npz"]  # no temporary left behind
+    # the status enum: two iterations cannot meet PATIENCE = 2 at full size after a ramp, so the
+    # run stops at max_iter; the file stores the text and the enum comes back from it
+    assert r.recursion_status is RecursionStatus.MAX_ITER and r.status == "max_iter"
+    assert not r.converged and q.recursion_status is r.recursion_status
+    with pytest.raises(InputError, match="disagrees"):
+        dataclasses.replace(r, recursion_status=RecursionStatus.CONVERGED)
+    with pytest.raises(InputError, match="status must be one of"):
+        dataclasses.replace(r, status="done", recursion_status=None)
 
 
 def test_cli_json_out_and_fabric_file(tmp_path, capsys):

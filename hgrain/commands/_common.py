@@ -39,7 +39,15 @@ def log(*parts) -> None:
 
 def save_figure(fig, path) -> None:
     """Write a matplotlib figure atomically (see :func:`packing._atomic.atomic_path`)."""
-    from packing._atomic import atomic_path
+    import os
 
+    from packing._atomic import atomic_path
+    from packing._validate import InputError
+
+    ext = os.path.splitext(os.fspath(path))[1].lstrip(".").lower()
+    kinds = fig.canvas.get_supported_filetypes()
+    if ext and ext not in kinds:  # no extension: matplotlib's default format
+        raise InputError(f"--plot {os.fspath(path)!r}: format {ext!r} is not supported "
+                         f"(supported formats: {', '.join(sorted(kinds))})")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, bbox_inches="tight")
