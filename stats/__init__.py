@@ -18,7 +18,7 @@ from stats.criticality import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, G
                                packing_sample)
 from stats.distribution import ForceDistribution, force_distribution
 from stats.fabric import AngleHistogram, FabricTensor, angle_histogram, fabric_tensor
-from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ForcesFromState, GrainStates,
+from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ConeCoordinates, ForcesFromState, GrainStates,
                           LabelledGrains, cone_basis, cone_coordinates, forces_from_state,
                           grain_states, labelled_first_contact, mixture_gap_range, psi,
                           sorted_gaps, stable_state, steric_min_gap)
@@ -42,7 +42,7 @@ from stats.correlation import (CorrelationAccumulator, ForceAngleCorrelation,
                                force_angle_correlation)
 
 __all__ = [
-    "AngleHistogram", "CONE_STATUS", "ConeBasis", "FabricTensor", "ForceDistribution",
+    "AngleHistogram", "CONE_STATUS", "ConeBasis", "ConeCoordinates", "FabricTensor", "ForceDistribution",
     "ForcesFromState", "GrainCoordinates", "GrainEntropy", "GrainStates", "HEstimate",
     "INVERSE_STATUS", "InputError", "Jackknife", "KLEntropy", "LabelledGrains", "LogDensity1D",
     "Upsilon", "angle_histogram", "cone_basis", "cone_coordinates", "fabric_tensor",

@@ -421,7 +421,32 @@ def cone_basis(theta, *, ccw_ordered=False, rtol_singular=1e-14) -> ConeBasis:
     return ConeBasis(rays, kmat, det, status)
 
 
-def cone_coordinates(forces, theta, *, ccw_ordered=False):
+@dataclass(frozen=True)
+class ConeCoordinates:
+    """Cone coordinates of balanced forces (see :func:`cone_coordinates`).
+
+    Attributes
+    ----------
+    coords : ndarray, shape (n, 2)
+        (a, b) in force units, f ≈ a r_A + b r_B; both > 0 for a grain with four positive
+        balanced forces.
+    residual : ndarray, shape (n,)
+        |f − a r_A − b r_B|: the unbalanced part of f (force units).
+    basis : ConeBasis
+        The rays and the load map of each grain.
+
+    It unpacks as ``coords, residual, basis`` (the tuple this function returned before).
+    """
+
+    coords: np.ndarray
+    residual: np.ndarray
+    basis: ConeBasis
+
+    def __iter__(self):
+        return iter((self.coords, self.residual, self.basis))
+
+
+def cone_coordinates(forces, theta, *, ccw_ordered=False) -> ConeCoordinates:
     """Cone coordinates (a, b) of balanced forces: f = a r_A + b r_B (least squares).
 
     Parameters
@@ -433,18 +458,15 @@ def cone_coordinates(forces, theta, *, ccw_ordered=False):
 
     Returns
     -------
-    coords : ndarray, shape (n, 2)
-        (a, b) in force units; both > 0 for a grain with four positive balanced forces.
-    residual : ndarray, shape (n,)
-        |f − a r_A − b r_B|: the unbalanced part of f (force units).
-    basis : ConeBasis
+    ConeCoordinates
+        ``coords`` (n, 2), ``residual`` (n,) and the ``basis``.
     """
     f, t = V.grain_arrays(forces, theta, allow_tensile=True)
     basis = cone_basis(t, ccw_ordered=ccw_ordered)
     coords = np.empty((f.shape[0], 2))
     res = np.empty(f.shape[0])
     K.cone_coordinates(f, basis.rays, coords, res)
-    return coords, res, basis
+    return ConeCoordinates(coords=coords, residual=res, basis=basis)
 
 
 # ------------------------------------------------------------------------------------------------

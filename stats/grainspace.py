@@ -186,7 +186,8 @@ def _state_coordinates(x, y, t1, gp, coords, m):
 
 
 def _cone_coordinates(lab, m):
-    ab, _res, basis = G.cone_coordinates(lab.forces, lab.theta, ccw_ordered=True)
+    cc = G.cone_coordinates(lab.forces, lab.theta, ccw_ordered=True)
+    ab, basis = cc.coords, cc.basis
     bad = basis.status == Kn.CONE_NOT_SPANNING
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])

@@ -359,7 +359,9 @@ def test_cone_not_spanning_and_coordinates():
     assert basis.status[0] == K.CONE_NOT_SPANNING and np.all(basis.rays[0] == 0)
     assert basis.status[1] == K.CONE_OK
     f = basis.forces([0.0, 1.5], [0.0, 0.25])
-    ab, res, _ = G.cone_coordinates(f[1:], th[1:])
+    cc = G.cone_coordinates(f[1:], th[1:])
+    ab, res, _ = cc                       # still unpacks like the tuple it used to be
+    assert ab is cc.coords and res is cc.residual and cc.basis.status[0] == K.CONE_OK
     np.testing.assert_allclose(ab[0], [1.5, 0.25], rtol=1e-14)
     assert res[0] < 1e-15
 
