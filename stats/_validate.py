@@ -14,7 +14,8 @@ import numpy as np
 from packing._validate import InputError, array, choice, integer, real
 
 __all__ = ["InputError", "array", "choice", "integer", "real", "first_bad", "nonnegative",
-           "positive", "mask", "grain_arrays", "loads", "seed", "workers", "callable_arg"]
+           "positive", "mask", "grain_arrays", "loads", "seed", "workers", "callable_arg",
+           "hemisphere_groups"]
 
 
 def first_bad(arr, ok):
@@ -99,3 +100,21 @@ def callable_arg(name, value):
     if not callable(value):
         raise InputError(f"{name} must be callable, got {type(value).__name__}")
     return value
+
+
+def hemisphere_groups(f, groups, forward_sample, forward_groups, reverse_sample, reverse_groups):
+    """Check the group label of each grain row of ``f`` (n, 4) and of each hemisphere sample force.
+
+    Returns (groups, forward_sample, forward_groups, reverse_sample, reverse_groups) as arrays:
+    the samples as float64 (m,), the labels as given, each of the length of what it labels.
+    """
+    g = np.asarray(groups)
+    fs = array("forward_sample", forward_sample, shape=(None,))
+    rs = array("reverse_sample", reverse_sample, shape=(None,))
+    fg = np.asarray(forward_groups)
+    rg = np.asarray(reverse_groups)
+    for name, lab, arr in (("groups", g, f), ("forward_groups", fg, fs),
+                           ("reverse_groups", rg, rs)):
+        if lab.shape != (arr.shape[0],):
+            raise InputError(f"{name} must have shape ({arr.shape[0]},), got {lab.shape}")
+    return g, fs, fg, rs, rg

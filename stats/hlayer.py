@@ -110,15 +110,8 @@ def layer_h_jackknife(forces, theta, groups, forward_sample, forward_groups, rev
     if "mask" in kwargs:
         raise V.InputError("layer_h_jackknife does not take mask; select the grains beforehand")
     f, t = V.grain_arrays(forces, theta)
-    g = np.asarray(groups)
-    fs = V.array("forward_sample", forward_sample, shape=(None,))
-    rs = V.array("reverse_sample", reverse_sample, shape=(None,))
-    fg = np.asarray(forward_groups)
-    rg = np.asarray(reverse_groups)
-    for name, lab, arr in (("groups", g, f), ("forward_groups", fg, fs),
-                           ("reverse_groups", rg, rs)):
-        if lab.shape != (arr.shape[0],):
-            raise V.InputError(f"{name} must have shape ({arr.shape[0]},), got {lab.shape}")
+    g, fs, fg, rs, rg = V.hemisphere_groups(f, groups, forward_sample, forward_groups,
+                                            reverse_sample, reverse_groups)
 
     def stat(drop):
         if drop is None:

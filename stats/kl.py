@@ -73,6 +73,33 @@ def _kl_formula(n, k, log_vd, d, mean_log_eps) -> float:
     return float(digamma(n) - digamma(k) + log_vd + d * mean_log_eps)
 
 
+def periodic_tree(x, periods):
+    """(k-d tree, boxsize) of the points x (n, d), wrapped in place into [0, period) along the
+    columns with a period > 0 (``periods`` (d,) or None; 0 for a non-periodic column; boxsize
+    None when no column is periodic)."""
+    d = x.shape[1]
+    box = None
+    if periods is not None:
+        per = V.array("periods", periods, shape=(d,))
+        V.nonnegative("periods", per)
+        if np.any(per > 0):
+            box = per
+            cols = per > 0
+            x[:, cols] = np.mod(x[:, cols], per[cols])
+            x[:, cols] = np.where(x[:, cols] >= per[cols], 0.0, x[:, cols])
+    return cKDTree(x, boxsize=box), box
+
+
+def check_distinct(dist):
+    """Raise unless every point's nearest other point (column 1 of a self-query) is at a
+    distance > 0."""
+    if np.any(dist[:, 1] <= 0):
+        i = int(np.flatnonzero(dist[:, 1] <= 0)[0])
+        raise V.InputError(f"points must be distinct, got a duplicate of row {i} "
+                           f"(zero neighbour distance; never resample with replacement for "
+                           f"k-NN estimates)")
+
+
 def kl_entropy(points, *, k=DEFAULT_K, norm=DEFAULT_NORM, periods=None, workers=1) -> KLEntropy:
     """Kozachenko–Leonenko k-NN differential entropy (docs/literature.md, "Entropy estimation").
 
@@ -106,24 +133,11 @@ def kl_entropy(points, *, k=DEFAULT_K, norm=DEFAULT_NORM, periods=None, workers=
         raise V.InputError(f"points must have more than k = {k} rows, got {n}")
     if d < 1:
         raise V.InputError("points must have at least one column")
-    box = None
-    if periods is not None:
-        per = V.array("periods", periods, shape=(d,))
-        V.nonnegative("periods", per)
-        if np.any(per > 0):
-            box = per
-            cols = per > 0
-            x[:, cols] = np.mod(x[:, cols], per[cols])
-            x[:, cols] = np.where(x[:, cols] >= per[cols], 0.0, x[:, cols])
-    tree = cKDTree(x, boxsize=box)
+    tree, _ = periodic_tree(x, periods)
     p = 2.0 if norm == "euclidean" else np.inf
     dist, _ = tree.query(x, k=k + 1, p=p, workers=workers)
     # column 0 is the point itself (distance 0); column 1 is 0 only for a duplicate
-    if np.any(dist[:, 1] <= 0):
-        i = int(np.flatnonzero(dist[:, 1] <= 0)[0])
-        raise V.InputError(f"points must be distinct, got a duplicate of row {i} "
-                           f"(zero neighbour distance; never resample with replacement for "
-                           f"k-NN estimates)")
+    check_distinct(dist)
     eps = dist[:, k]
     mean_log_eps = float(np.mean(np.log(eps)))
     logv = log_unit_ball_volume(d, norm)

@@ -21,7 +21,8 @@ from stats import _kernels as Kn
 from stats import _validate as V
 from stats._jackknife import Jackknife, jackknife  # noqa: F401  (importable from here)
 from stats.hlayer import layer_h_jackknife  # noqa: F401  (importable from here)
-from stats.kl import DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, log_unit_ball_volume
+from stats.kl import (DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, check_distinct,
+                      log_unit_ball_volume, periodic_tree)
 from stats.upsilon import DEFAULT_K1D, mean_log_upsilon  # noqa: F401  (cited in docstrings)
 
 
@@ -110,24 +111,11 @@ def kl_entropy_replicates(points, groups, *, k=DEFAULT_K, norm=DEFAULT_NORM, per
     gid = gid.astype(np.int64).reshape(-1)
     if n <= k:
         raise V.InputError(f"points must have more than k = {k} rows, got {n}")
-    box = None
-    if periods is not None:
-        per = V.array("periods", periods, shape=(d,))
-        V.nonnegative("periods", per)
-        if np.any(per > 0):
-            box = per
-            cols = per > 0
-            x[:, cols] = np.mod(x[:, cols], per[cols])
-            x[:, cols] = np.where(x[:, cols] >= per[cols], 0.0, x[:, cols])
-    tree = cKDTree(x, boxsize=box)
+    tree, box = periodic_tree(x, periods)
     p = 2.0 if norm == "euclidean" else np.inf
     kq = min(k + extra, n - 1)
     dist, ind = tree.query(x, k=kq + 1, p=p, workers=workers)
-    if np.any(dist[:, 1] <= 0):
-        i = int(np.flatnonzero(dist[:, 1] <= 0)[0])
-        raise V.InputError(f"points must be distinct, got a duplicate of row {i} "
-                           f"(zero neighbour distance; never resample with replacement for "
-                           f"k-NN estimates)")
+    check_distinct(dist)
     logv = log_unit_ball_volume(d, norm)
     mle = float(np.mean(np.log(dist[:, k])))
     full = KLEntropy(_kl_formula(n, k, logv, d, mle), n, d, k, norm, logv, mle)
@@ -214,15 +202,8 @@ def mean_log_upsilon_replicates(forces, theta, groups, forward_sample, forward_g
     V.choice("axis", axis, ("x", "y"))
     V.choice("transform", transform, ("log", "none"))
     k = V.integer("k", k, minimum=1)
-    g = np.asarray(groups)
-    fs = V.array("forward_sample", forward_sample, shape=(None,))
-    rs = V.array("reverse_sample", reverse_sample, shape=(None,))
-    fg = np.asarray(forward_groups)
-    rg = np.asarray(reverse_groups)
-    for name, lab, arr in (("groups", g, f), ("forward_groups", fg, fs),
-                           ("reverse_groups", rg, rs)):
-        if lab.shape != (arr.shape[0],):
-            raise V.InputError(f"{name} must have shape ({arr.shape[0]},), got {lab.shape}")
+    g, fs, fg, rs, rg = V.hemisphere_groups(f, groups, forward_sample, forward_groups,
+                                            reverse_sample, reverse_groups)
     labels = np.unique(g) if labels is None else np.asarray(labels)
     # integer codes: labels[i] -> i, anything else -> -2 (never dropped); -1 means "drop none"
     lorder = np.argsort(labels, kind="stable")
