@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stats import _kernels as K
+from stats import _kernels_cone as KC
 from stats import _validate as V
 from stats._angles import TWO_PI
 
@@ -413,7 +414,7 @@ def cone_basis(theta, *, ccw_ordered=False, rtol_singular=1e-14) -> ConeBasis:
     kmat = np.empty((n, 2, 2))
     det = np.empty(n)
     status = np.empty(n, dtype=np.int8)
-    K.cone_rays(tccw, rays_ccw, kmat, det, status, rt)
+    KC.cone_rays(tccw, rays_ccw, kmat, det, status, rt)
     rays = np.empty_like(rays_ccw)
     rows = np.arange(n)[:, None]
     rays[rows, 0, order] = rays_ccw[:, 0, :]
@@ -465,7 +466,7 @@ def cone_coordinates(forces, theta, *, ccw_ordered=False) -> ConeCoordinates:
     basis = cone_basis(t, ccw_ordered=ccw_ordered)
     coords = np.empty((f.shape[0], 2))
     res = np.empty(f.shape[0])
-    K.cone_coordinates(f, basis.rays, coords, res)
+    KC.cone_coordinates(f, basis.rays, coords, res)
     return ConeCoordinates(coords=coords, residual=res, basis=basis)
 
 
