@@ -436,15 +436,25 @@ class ConeCoordinates:
     basis : ConeBasis
         The rays and the load map of each grain.
 
-    It unpacks as ``coords, residual, basis`` (the tuple this function returned before).
+    It unpacks and indexes as ``(coords, residual, basis)``, the tuple this function returned
+    before.
     """
 
     coords: np.ndarray
     residual: np.ndarray
     basis: ConeBasis
 
+    def _astuple(self):
+        return (self.coords, self.residual, self.basis)
+
     def __iter__(self):
-        return iter((self.coords, self.residual, self.basis))
+        return iter(self._astuple())
+
+    def __getitem__(self, i):
+        return self._astuple()[i]
+
+    def __len__(self):
+        return 3
 
 
 def cone_coordinates(forces, theta, *, ccw_ordered=False) -> ConeCoordinates:

@@ -362,6 +362,7 @@ def test_cone_not_spanning_and_coordinates():
     cc = G.cone_coordinates(f[1:], th[1:])
     ab, res, _ = cc                       # still unpacks like the tuple it used to be
     assert ab is cc.coords and res is cc.residual and cc.basis.status[0] == K.CONE_OK
+    assert cc[1] is cc.residual and len(cc) == 3
     np.testing.assert_allclose(ab[0], [1.5, 0.25], rtol=1e-14)
     assert res[0] < 1e-15
 
