@@ -1,7 +1,7 @@
-"""Slow, plain-numpy reference implementations for the tests of ``stats``.
+"""Slow, plain-numpy reference implementations for the tests of ``stats`` and ``forces``.
 
 Each one takes a different route from the fast code: explicit Python loops, a dense 4x4 solve,
-SVD null spaces, brute-force O(n²) distances.  None of them imports ``stats``.
+SVD null spaces, brute-force O(n²) distances.  None of them imports the library.
 """
 
 from __future__ import annotations
@@ -154,3 +154,29 @@ def fabric(theta, weights=None):
         n = np.array([math.cos(ti), math.sin(ti)])
         m += wi * np.outer(n, n)
     return m / w.sum()
+
+
+def balance_matrix(backbone, contacts, i, j, normal):
+    """Dense force-balance matrix (2 N', N_c) by a Python loop over the contacts.
+
+    Row 2k (2k + 1) is the x (y) net force on disk ``backbone[k]``, column q the force of contact
+    ``contacts[q]`` between disks ``i[c]`` and ``j[c]`` (``j[c] < 0``: a wall) with unit normal
+    ``normal[c]`` pointing from i to j.  A compressive force f pushes i by −f n and j by +f n
+    (docs/physics.md §5); a disk touching its own periodic image gets both (a zero column).
+    """
+    row = {}
+    for k, d in enumerate(backbone):
+        row[int(d)] = k
+    B = np.zeros((2 * len(backbone), len(contacts)))
+    for q, c in enumerate(contacts):
+        nx, ny = float(normal[c][0]), float(normal[c][1])
+        a = row.get(int(i[c]))
+        if a is not None:
+            B[2 * a, q] -= nx
+            B[2 * a + 1, q] -= ny
+        if j[c] >= 0:
+            b = row.get(int(j[c]))
+            if b is not None:
+                B[2 * b, q] += nx
+                B[2 * b + 1, q] += ny
+    return B

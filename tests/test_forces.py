@@ -22,6 +22,7 @@ import forces
 import packing
 from forces import NotRigidError
 from packing import InputError, Packing, Scene
+from tests import naive
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -44,8 +45,9 @@ def net_force(net, f):
 
 
 def reduced_matrix(net):
-    """Dense A (M × N_c) of the pressure-scaled system, built here from the definition."""
-    B = forces.equilibrium_matrix(net).toarray()
+    """Dense A (M × N_c) of the pressure-scaled system, built here from the definition (the
+    balance block by tests/naive.py's loop over contacts, not by ``equilibrium_matrix``)."""
+    B = naive.balance_matrix(net.backbone, net.backbone_contacts, net.i, net.j, net.normal)
     if net.periodic:
         B = B[:-2]
     d = net.distance[net.backbone_contacts]
@@ -341,8 +343,8 @@ def test_tiled_isostatic_packing_is_hypostatic(soft):
     # 2(k²N′ − 1) + 1 needed → k² − 1 constraints missing (the Bloch modes of the tiling).
     pk = soft[0]
     net0 = forces.contact_network(pk)
-    if net0.excess != 0:
-        pytest.skip("seed not isostatic")
+    # precondition (asserted, not skipped): seed 1 at p = 1e-6 jams isostatic (excess 0)
+    assert net0.excess == 0, f"soft[0] must be isostatic for this test, excess {net0.excess}"
     k = 2
     with pytest.raises(NotRigidError, match=f"{k * k - 1} constraints missing"):
         forces.solve_forces(forces.contact_network(tiled(pk, k)))
@@ -528,8 +530,8 @@ def test_nearly_collinear_nearly_rattling_disk(soft, beta):
     # κ₁ grows like 1/β.  The solve must stay accurate to ~κ·ε: compare with numpy's dense
     # solve of the same equations.
     net0 = forces.contact_network(soft[0])
-    if net0.excess != 0:
-        pytest.skip("seed not isostatic")
+    # precondition (asserted, not skipped): seed 1 at p = 1e-6 jams isostatic (excess 0)
+    assert net0.excess == 0, f"soft[0] must be isostatic for this test, excess {net0.excess}"
     k, cs = _three_contact_disk(net0)
     th = 0.3
     net = _with_directions(net0, k, cs, [th, th + math.pi - beta, th + math.pi + beta])
@@ -572,8 +574,8 @@ def test_exactly_collinear_disk_is_an_error(soft):
     # β = 0: the disk's three contacts are parallel, its transverse motion stretches none of
     # them (a floppy mode): singular, a NotRigidError; β = 1e-15 is numerically singular.
     net0 = forces.contact_network(soft[0])
-    if net0.excess != 0:
-        pytest.skip("seed not isostatic")
+    # precondition (asserted, not skipped): seed 1 at p = 1e-6 jams isostatic (excess 0)
+    assert net0.excess == 0, f"soft[0] must be isostatic for this test, excess {net0.excess}"
     k, cs = _three_contact_disk(net0)
     for beta in (0.0, 1e-15):
         net = _with_directions(net0, k, cs, [0.0, math.pi - beta, math.pi + beta])
