@@ -194,7 +194,7 @@ def _summarise(hists, s, h):
                 fabric_sampled=fs_m, fabric_sampled_err=fs_err)
 
 
-def _entropy(fab, matched, s, log_ref, beta, loads, summ):
+def _entropy(fab, matched, s, log_ref, beta, summ):
     """H of Eq. (Hdef) at the fixed point, where rho = G Psi Upsilon e^{-beta.w} / Z, so
     log(rho / Upsilon) = log G - beta.w - log Z and H = E[log G] - beta.E[w] - log Z.
 

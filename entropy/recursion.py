@@ -198,13 +198,13 @@ def recursion_step(p, *, fabric="isotropic", samples=1_000_000, seed=0, f_max=15
     n_sets = -(-samples // loads)
     hsum, s, log_ref, g, f, w = _mc_pass(fab, model, h, nb, n_sets, loads, seed, iteration,
                                          beta, fw == "matched", keep, executor)
-    return _step_result(fab, fw, hsum, s, log_ref, beta, loads, h, nb, g, f, w)
+    return _step_result(fab, fw, hsum, s, log_ref, beta, h, nb, g, f, w)
 
 
 FABRIC_KEYS = ("fabric_solution", "fabric_solution_err", "fabric_sampled", "fabric_sampled_err")
 
 
-def _step_result(fab, fw, hsum, s, log_ref, beta, loads, h, nb, g, f, w):
+def _step_result(fab, fw, hsum, s, log_ref, beta, h, nb, g, f, w):
     W = s[K.ST_W]
     edges = np.arange(nb + 1) * h
     nsamp = int(s[K.ST_NSAMP])
@@ -223,7 +223,7 @@ def _step_result(fab, fw, hsum, s, log_ref, beta, loads, h, nb, g, f, w):
                              h_err=math.nan, coarse_mass=zc, coarse_err=zc,
                              **{k: nanf for k in FABRIC_KEYS}, **common)
     summ = _summarise(hsum, s, h)
-    hval, herr = _entropy(fab, fw == "matched", s, log_ref, beta, loads, summ)
+    hval, herr = _entropy(fab, fw == "matched", s, log_ref, beta, summ)
     return RecursionStep(p=summ["mass"] / h, p_err=np.sqrt(summ["var_density"]),
                          p_overflow=summ["over"], mean=summ["mean"], mean_err=summ["mean_err"],
                          f2_ratio=summ["f2"] / summ["mean"] ** 2, ess=summ["ess"], h=hval,
@@ -367,7 +367,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
             hist_f2.append(summ["f2"] / summ["mean"] ** 2)
             if summ["ess"] < ESS_MIN:
                 collapsed_at.append((it, summ["ess"]))
-            hval, herr = _entropy(fab, matched, s, log_ref, beta, loads, summ)
+            hval, herr = _entropy(fab, matched, s, log_ref, beta, summ)
             last = dict(p=p, err=err, over=over, summ=summ, g=g, f=fs, w=ws, h=hval, herr=herr,
                         nocone=s[K.ST_NOCONE] / s[K.ST_NSETS],
                         singular=s[K.ST_SING] / s[K.ST_NSETS])

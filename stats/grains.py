@@ -260,8 +260,7 @@ class ForcesFromState:
 
     def stable(self, tol=0.0) -> np.ndarray:
         """Ψ(g): forces consistent with the loads (status 0, 1 or 2) and all four >= −tol."""
-        return (self.status <= K.INV_SINGULAR_CONSISTENT) & psi(self.forces, tol=tol,
-                                                                allow_tensile=True)
+        return (self.status <= K.INV_SINGULAR_CONSISTENT) & psi(self.forces, tol=tol)
 
     def counts(self) -> dict:
         """Number of grains per status message."""
@@ -316,7 +315,7 @@ def forces_from_state(wx, wy, theta, *, rcond_singular=1e-14, rcond_ill=1e-6,
     return ForcesFromState(forces, status, jac, rc, lres, bres)
 
 
-def psi(forces, *, tol=0.0, allow_tensile=True) -> np.ndarray:
+def psi(forces, *, tol=0.0) -> np.ndarray:
     """Stable-region indicator Ψ (paper Sec. III, Eq. counting): all four forces >= −tol.
 
     Parameters

@@ -183,7 +183,7 @@ class PressureScaling:
                     phi_exponent=self.phi_exponent)
 
 
-def _weights(sem, value):
+def _weights(sem):
     """1/sem² with a floor: an ensemble of identical packings (sem 0 or NaN) gets the largest
     finite weight of the others instead of an infinite one."""
     sem = np.asarray(sem, dtype=float)
@@ -230,7 +230,7 @@ def pressure_scaling(ensembles, *, pn2_min=10.0) -> PressureScaling:
     exponent = exponent_se = prefactor = prefactor_se = math.nan
     if np.any(fit):
         d, e, p = col["dz"][fit], col["dz_sem"][fit], col["pressure"][fit]
-        w = _weights(e, d)
+        w = _weights(e)
         q = d / np.sqrt(p)
         wq = w * p                                    # sem of Δz/√p is sem/√p
         prefactor = float(np.sum(wq * q) / np.sum(wq))
@@ -254,7 +254,7 @@ def pressure_scaling(ensembles, *, pn2_min=10.0) -> PressureScaling:
         if np.unique(x).size < 2:
             continue
         X = np.column_stack([np.ones(x.size), x])
-        w = _weights(col["phi_sem"][sel], col["phi"][sel])
+        w = _weights(col["phi_sem"][sel])
         A = X.T @ (w[:, None] * X)
         beta = np.linalg.solve(A, X.T @ (w * col["phi"][sel]))
         pj[k], pb[k] = beta

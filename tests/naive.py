@@ -41,9 +41,64 @@ def forward(forces, theta):
 
 
 def system_matrix(theta):
-    """The 4x4 matrices [cos θ; sin θ; |cos θ|; |sin θ|] (n, 4, 4)."""
+    """The 4x4 matrices M = [cos θ; sin θ; |cos θ|; |sin θ|] (..., 4, 4) of angle sets (..., 4):
+    M f = (0, 0, 2 w_x, 2 w_y) for balanced forces f with loads w."""
     c, s = np.cos(theta), np.sin(theta)
-    return np.stack([c, s, np.abs(c), np.abs(s)], axis=1)
+    return np.stack([c, s, np.abs(c), np.abs(s)], axis=-2)
+
+
+def loads(theta, f):
+    """(w_x, w_y) = ½ Σ f |cos θ|, ½ Σ f |sin θ| (..., 2) of forces f at angles theta (..., 4)."""
+    return np.stack([0.5 * (f * np.abs(np.cos(theta))).sum(-1),
+                     0.5 * (f * np.abs(np.sin(theta))).sum(-1)], axis=-1)
+
+
+def iso_angles(rng, n, theta_min=math.pi / 3):
+    """Isotropic angle sets (n, 4), ccw from a uniform first contact, flat gaps >= theta_min:
+    gaps theta_min + (2π − 4 theta_min) Dirichlet(1, 1, 1, 1), wrapped to [0, 2π)."""
+    span = TWO_PI - 4 * theta_min
+    gaps = theta_min + span * rng.dirichlet(np.ones(4), size=n)
+    th = rng.uniform(0, TWO_PI, n)[:, None] + np.concatenate(
+        [np.zeros((n, 1)), np.cumsum(gaps[:, :3], axis=1)], axis=1)
+    return np.mod(th, TWO_PI)
+
+
+def brute_step(logp_fn, n, seed, coarse, h, f_max, box=14.0, theta_min=math.pi / 3):
+    """One recursion step by brute force: theta ~ G (isotropic), (w_x, w_y) ~ U[0, box]², the dense
+    4x4 solve, keep f >= 0 (Psi), weight Upsilon = Π sqrt(P(f_i)) (paper Eqs. (conneqn),
+    (colleq); the measure Dg taken literally, flat in the loads).
+
+    ``coarse`` (nb,) is the coarse bin of each fine bin of width ``h`` on [0, f_max) (the last
+    coarse bin also takes f >= f_max).  Returns the coarse-bin masses of the next P, their errors,
+    <f>, and log Z with its error, Z = E_theta ∫ Psi Upsilon dw (box area times the mean weight).
+    """
+    rng = np.random.default_rng(seed)
+    nb = coarse.size
+    out = []
+    for _ in range(n // 200_000):
+        th = iso_angles(rng, 200_000, theta_min)
+        w = rng.uniform(0, box, (200_000, 2))
+        f = dense_inverse(w[:, 0], w[:, 1], th)
+        ok = np.all(f >= 0, axis=1)
+        wt = np.where(ok, np.exp(0.5 * logp_fn(np.where(ok[:, None], f, 0.0)).sum(1)), 0.0)
+        out.append((f, wt))
+    f = np.concatenate([o[0] for o in out])
+    wt = np.concatenate([o[1] for o in out])
+    nc = coarse.max() + 1
+    kf = np.minimum((f / h).astype(np.int64), nb - 1)
+    cb = np.where(f < f_max, coarse[np.clip(kf, 0, nb - 1)], nc - 1)
+    # per-sample contributions to each coarse bin (ratio estimator, iid samples)
+    a = np.zeros((f.shape[0], nc))
+    for i in range(4):
+        np.add.at(a, (np.arange(f.shape[0]), cb[:, i]), 0.25 * wt)
+    W = wt.sum()
+    mass = a.sum(0) / W
+    err = np.sqrt(((a - mass * wt[:, None]) ** 2).sum(0)) / W
+    mean = (wt * f.mean(1)).sum() / W
+    zs = wt * box * box
+    logz = math.log(zs.mean())
+    logz_err = zs.std() / math.sqrt(zs.size) / zs.mean()
+    return mass, err, mean, logz, logz_err
 
 
 def dense_inverse(wx, wy, theta):

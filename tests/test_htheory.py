@@ -28,6 +28,7 @@ import stats
 from entropy import htheory as HT
 from packing._validate import InputError
 from stats import grains as G
+from tests import naive
 
 TWO_PI = 2 * math.pi
 GAP_EDGE = math.pi / 3
@@ -39,10 +40,7 @@ H_GAMMA2 = 2.0 - (1.0 - EULER)    # of Gamma(2, 1): k + log Γ(k) + (1 − k) ψ
 
 def iso_angles(rng, n):
     """Labelled ccw angle sets: θ₁ uniform, gaps θ_min + (2π − 4θ_min) Dirichlet(1,1,1,1)."""
-    gaps = GAP_EDGE + (TWO_PI - 4 * GAP_EDGE) * rng.dirichlet(np.ones(4), size=n)
-    t1 = rng.uniform(0, TWO_PI, n)
-    th = t1[:, None] + np.concatenate([np.zeros((n, 1)), np.cumsum(gaps[:, :3], axis=1)], axis=1)
-    return np.mod(th, TWO_PI)
+    return naive.iso_angles(rng, n, GAP_EDGE)
 
 
 def cone_sample(rng, n, law):

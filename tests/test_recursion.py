@@ -1,6 +1,6 @@
 """Tests of the recursion solver (entropy.recursion, entropy._kernels).
 
-The independent route is plain numpy (helpers at the top): the naive 4x4 solve of
+The independent route is plain numpy (tests/naive.py): the naive 4x4 solve of
 (balance, w_x, w_y) for the forces of a grain state, and a brute-force Monte Carlo of one
 recursion step that samples the loads *flat in (w_x, w_y)* inside a box -- the measure Dg of the
 paper taken literally -- instead of in cone coordinates with a Jacobian.
@@ -20,6 +20,7 @@ from entropy import RecursionResult, RecursionStatus, recursion_step, solve_recu
 from entropy import _kernels as K
 from entropy import recursion as R
 from packing._validate import InputError
+from tests import naive
 
 TWO_PI = 2.0 * math.pi
 F_MAX = 15.0
@@ -32,67 +33,20 @@ CENTRES = (np.arange(NB) + 0.5) * H
 # plain-numpy reference helpers
 # ----------------------------------------------------------------------------------------------
 
-def naive_matrix(theta):
-    """(..., 4, 4) matrix M with M f = (0, 0, 2 w_x, 2 w_y) for angle sets theta (..., 4)."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.stack([c, s, np.abs(c), np.abs(s)], axis=-2)
+naive_matrix = naive.system_matrix
+loads_of = naive.loads
+iso_angles = naive.iso_angles
 
 
 def naive_forces(theta, w):
     """Forces from g = (w, theta) by the naive 4x4 solve (singular on whole families)."""
-    rhs = np.zeros(theta.shape[:-1] + (4,))
-    rhs[..., 2] = 2.0 * w[..., 0]
-    rhs[..., 3] = 2.0 * w[..., 1]
-    return np.linalg.solve(naive_matrix(theta), rhs[..., None])[..., 0]
-
-
-def loads_of(theta, f):
-    return np.stack([0.5 * (f * np.abs(np.cos(theta))).sum(-1),
-                     0.5 * (f * np.abs(np.sin(theta))).sum(-1)], axis=-1)
-
-
-def iso_angles(rng, n, theta_min=math.pi / 3):
-    """Isotropic angle sets: a uniform first contact and flat gaps >= theta_min."""
-    span = TWO_PI - 4 * theta_min
-    gaps = theta_min + span * rng.dirichlet(np.ones(4), size=n)
-    th = rng.uniform(0, TWO_PI, n)[:, None] + np.concatenate(
-        [np.zeros((n, 1)), np.cumsum(gaps[:, :3], axis=1)], axis=1)
-    return np.mod(th, TWO_PI)
+    return naive.dense_inverse(w[..., 0], w[..., 1], theta)
 
 
 def naive_step(logp_fn, n, seed, box=14.0, theta_min=math.pi / 3):
-    """One recursion step, brute force: theta ~ G, (w_x, w_y) ~ U[0, box]^2, naive solve,
-    keep f >= 0 (Psi), weight Upsilon = prod sqrt(P(f_i)) (Eqs. (conneqn), (colleq)).
-
-    Returns coarse-bin masses of the next P, their errors, <f>, and log Z with its error, where
-    Z = E_theta int Psi Upsilon dw (box area times the mean weight)."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n // 200_000):
-        th = iso_angles(rng, 200_000, theta_min)
-        w = rng.uniform(0, box, (200_000, 2))
-        f = naive_forces(th, w)
-        ok = np.all(f >= 0, axis=1)
-        wt = np.where(ok, np.exp(0.5 * logp_fn(np.where(ok[:, None], f, 0.0)).sum(1)), 0.0)
-        out.append((f, wt))
-    f = np.concatenate([o[0] for o in out])
-    wt = np.concatenate([o[1] for o in out])
-    coarse = R._coarse_of(CENTRES)
-    nc = coarse.max() + 1
-    kf = np.minimum((f / H).astype(np.int64), NB - 1)
-    cb = np.where(f < F_MAX, coarse[np.clip(kf, 0, NB - 1)], nc - 1)
-    # per-sample contributions to each coarse bin (ratio estimator, iid samples)
-    a = np.zeros((f.shape[0], nc))
-    for i in range(4):
-        np.add.at(a, (np.arange(f.shape[0]), cb[:, i]), 0.25 * wt)
-    W = wt.sum()
-    mass = a.sum(0) / W
-    err = np.sqrt(((a - mass * wt[:, None]) ** 2).sum(0)) / W
-    mean = (wt * f.mean(1)).sum() / W
-    zs = wt * box * box
-    logz = math.log(zs.mean())
-    logz_err = zs.std() / math.sqrt(zs.size) / zs.mean()
-    return mass, err, mean, logz, logz_err
+    """:func:`tests.naive.brute_step` on this module's grid."""
+    return naive.brute_step(logp_fn, n, seed, R._coarse_of(CENTRES), H, F_MAX, box=box,
+                            theta_min=theta_min)
 
 
 def coarse_masses(step):
