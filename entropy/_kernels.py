@@ -416,8 +416,8 @@ def mc_iterate(fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, beta_x
         set1 = min(set0 + chunk_sets, n_sets)
         keep_n[c] = _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s,
                            beta_x, beta_y, lam, log_ref, matched, row_logi, qs_x, qs_w, qt_x,
-                           qt_w, set0, set1, loads_per_set, seed, iteration, coarse_of, hist[c], histc[c], stat[c], keep_g[c],
-                           keep_f[c], keep_w[c])
+                           qt_w, set0, set1, loads_per_set, seed, iteration, coarse_of, hist[c],
+                           histc[c], stat[c], keep_g[c], keep_f[c], keep_w[c])
     return 0
 
 

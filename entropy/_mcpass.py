@@ -79,7 +79,8 @@ def _run_block(payload, c0, c1):
     K.mc_iterate(payload["kind"], payload["rows"], payload["theta_min"], payload["logp"],
                  payload["inv_h"], payload["tail_a"], payload["tail_s"], payload["beta_x"],
                  payload["beta_y"], payload["lam"], payload["log_ref"], payload["matched"],
-                 payload["row_logi"], *payload["quad"], payload["n_sets"], payload["loads_per_set"], payload["chunk_sets"], c0, c1,
+                 payload["row_logi"], *payload["quad"], payload["n_sets"],
+                 payload["loads_per_set"], payload["chunk_sets"], c0, c1,
                  payload["seed"], payload["iteration"], coarse_of, hist, histc, stat, keep_g,
                  keep_f, keep_w, keep_n)
     return hist, stat, keep_g, keep_f, keep_w, keep_n, histc
@@ -129,7 +130,8 @@ def mc_pass(fab, model, h, nb, n_sets, loads, seed, iteration, beta, matched, ke
         row_logi = np.empty(fab.rows.shape[0])
         K.rows_log_integral(fab.rows, model.logp, 1.0 / h, model.tail_a, model.tail_s,
                             beta[0], beta[1], log_ref, *quad, row_logi)
-    payload = dict(row_logi=row_logi, quad=quad, kind=fab.kind, rows=fab.rows, theta_min=fab.theta_min, logp=model.logp,
+    payload = dict(row_logi=row_logi, quad=quad, kind=fab.kind, rows=fab.rows,
+                   theta_min=fab.theta_min, logp=model.logp,
                    inv_h=1.0 / h, tail_a=model.tail_a, tail_s=model.tail_s, beta_x=beta[0],
                    beta_y=beta[1], lam=LAMBDA, log_ref=log_ref, matched=bool(matched),
                    n_sets=int(n_sets), loads_per_set=int(loads), chunk_sets=CHUNK_SETS,

@@ -3,9 +3,9 @@
 Each subcommand lives in ``hgrain/commands/<name>.py`` and defines ``register(subparsers)`` (adds
 its parser and sets ``func``).  Errors a user can cause (bad values, bad files: the library's
 ``InputError`` and ``OSError``) are printed as one line ``hgrain <command>: error: ...`` on stderr
-with exit status 2, never a traceback; any other exception is a bug and keeps its traceback.  Warnings
-(e.g. ``packing.FloorWarning`` before a jam below the double-precision floor) as one line
-``hgrain <command>: warning: ...`` on stderr.
+with exit status 2, never a traceback; any other exception is a bug and keeps its traceback.
+Warnings (e.g. ``packing.FloorWarning`` before a jam below the double-precision floor) are printed
+as one line ``hgrain <command>: warning: ...`` on stderr.
 """
 
 from __future__ import annotations

@@ -18,10 +18,11 @@ from stats.criticality import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, G
                                packing_sample)
 from stats.distribution import ForceDistribution, force_distribution
 from stats.fabric import AngleHistogram, FabricTensor, angle_histogram, fabric_tensor
-from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ConeCoordinates, ForcesFromState, GrainStates,
-                          LabelledGrains, cone_basis, cone_coordinates, forces_from_state,
-                          grain_states, labelled_first_contact, mixture_gap_range, psi,
-                          sorted_gaps, stable_state, steric_min_gap)
+from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ConeCoordinates,
+                          ForcesFromState, GrainStates, LabelledGrains, cone_basis,
+                          cone_coordinates, forces_from_state, grain_states,
+                          labelled_first_contact, mixture_gap_range, psi, sorted_gaps,
+                          stable_state, steric_min_gap)
 from stats import knn  # noqa: F401  (stats.knn: every k-NN name in one place, as before)
 from stats._jackknife import Jackknife, jackknife
 from stats.grainspace import (GrainCoordinates, GrainEntropy, grain_coordinates, grain_entropy,
@@ -42,7 +43,8 @@ from stats.correlation import (CorrelationAccumulator, ForceAngleCorrelation,
                                force_angle_correlation)
 
 __all__ = [
-    "AngleHistogram", "CONE_STATUS", "ConeBasis", "ConeCoordinates", "FabricTensor", "ForceDistribution",
+    "AngleHistogram", "CONE_STATUS", "ConeBasis", "ConeCoordinates", "FabricTensor",
+    "ForceDistribution",
     "ForcesFromState", "GrainCoordinates", "GrainEntropy", "GrainStates", "HEstimate",
     "INVERSE_STATUS", "InputError", "Jackknife", "KLEntropy", "LabelledGrains", "LogDensity1D",
     "Upsilon", "angle_histogram", "cone_basis", "cone_coordinates", "fabric_tensor",
@@ -52,7 +54,8 @@ __all__ = [
     "mixture_gap_range", "psi", "sorted_gaps", "stable_state", "state_entropy",
     "steric_min_gap", "SampleH", "sample_h", "z4_hemisphere_samples",
     # network level (stats.network_stats, stats.layers)
-    "ContactEnds", "ContactPopulation", "CorrelationAccumulator", "ForceAngleCorrelation", "LayerEntropy", "Layers",
+    "ContactEnds", "ContactPopulation", "CorrelationAccumulator", "ForceAngleCorrelation",
+    "LayerEntropy", "Layers",
     "NetworkGrains", "P4Theta", "ZDistribution", "bulk_mask", "contact_angles", "contact_ends",
     "contact_populations", "cut_load", "default_gap_min", "force_angle_correlation",
     "grain_states_from_network", "layer_entropy", "layers", "network_fabric", "network_grains",

@@ -222,7 +222,8 @@ def criticality(packings, *, f_hi=0.1, h_hi=0.01, h_max=0.5, rule="weakest", n_f
     V.choice("rule", rule, RULES)
     floor_factor = V.real("floor_factor", floor_factor, minimum=1.0)
     # the fit options too, before any packing is solved (and named as here, not as in the fit)
-    n_floor, n_boot = V.integer("n_floor", n_floor, minimum=1), V.integer("n_boot", n_boot, minimum=0)
+    n_floor = V.integer("n_floor", n_floor, minimum=1)
+    n_boot = V.integer("n_boot", n_boot, minimum=0)
     per_packing = V.real("per_packing", per_packing, nonnegative=True)
     decades, seed = V.real("decades", decades, positive=True), V.integer("seed", seed, minimum=0)
     if progress is not None:

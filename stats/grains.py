@@ -401,8 +401,9 @@ def cone_basis(theta, *, ccw_ordered=False, rtol_singular=1e-14) -> ConeBasis:
         d = np.mod(np.diff(t, axis=1), TWO_PI).sum(axis=1)
         if n and not np.all(d <= TWO_PI):
             i = int(np.flatnonzero(~(d <= TWO_PI))[0])
-            raise V.InputError(f"theta rows must be in counterclockwise order when ccw_ordered=True,"
-                               f" got row {i} = {t[i].tolist()} (its ccw steps sum to {d[i]!r} > 2π)")
+            raise V.InputError(f"theta rows must be in counterclockwise order when "
+                               f"ccw_ordered=True, got row {i} = {t[i].tolist()} (its ccw steps "
+                               f"sum to {d[i]!r} > 2π)")
         tccw = t
         order = np.broadcast_to(np.arange(4), (n, 4))
     else:

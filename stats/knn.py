@@ -2,8 +2,9 @@
 one place to import them from; each lives in its own module.
 
 * :mod:`stats.kl` -- :func:`kl_entropy`, the Kozachenko–Leonenko k-NN differential entropy in d
-  dimensions (docs/literature.md, "Entropy estimation"), h ≈ ψ(n) − ψ(k) + log V_d + (d/n) Σ log ε_i,
-  on :class:`scipy.spatial.cKDTree` with periodic coordinates through ``boxsize``;
+  dimensions (docs/literature.md, "Entropy estimation"),
+  h ≈ ψ(n) − ψ(k) + log V_d + (d/n) Σ log ε_i, on :class:`scipy.spatial.cKDTree` with periodic
+  coordinates through ``boxsize``;
 * :mod:`stats.grainspace` -- :func:`grain_coordinates`, :func:`grain_entropy` /
   :func:`state_entropy`: h of the density ρ(g) of Z = 4 grains in the flat measure
   dw_x dw_y dθ₁..dθ₄ (docs/physics.md §6), estimated in better-conditioned coordinates and mapped

@@ -168,7 +168,9 @@ def test_singular_fabric_is_reported_not_nan():
 def test_step_matches_bruteforce_flat_measure():
     """Cone sampling + Jacobian reproduces the literal flat-measure Monte Carlo of one step
     (next P on coarse bins, <f>, and Z, hence H = -log V - log Z)."""
-    logp = lambda f: -f  # P = e^{-f}
+    def logp(f):  # P = e^{-f}
+        return -f
+
     step = recursion_step(np.exp(-CENTRES), samples=2_000_000, seed=5, keep=0)
     m_ref, e_ref, mean_ref, logz_ref, logz_err = naive_step(logp, 1_200_000, seed=6)
     m = coarse_masses(step)
@@ -210,8 +212,12 @@ def test_anisotropic_beta_tilts_loads():
     ani = recursion_step(p, samples=200_000, seed=8, beta=(1.0, 0.0))
     for s in (iso, ani):
         assert np.all(np.isfinite(s.p))
-    wx = lambda s: (s.weights * s.g[:, 0]).sum() / s.weights.sum()
-    wy = lambda s: (s.weights * s.g[:, 1]).sum() / s.weights.sum()
+    def wx(s):
+        return (s.weights * s.g[:, 0]).sum() / s.weights.sum()
+
+    def wy(s):
+        return (s.weights * s.g[:, 1]).sum() / s.weights.sum()
+
     assert abs(wx(iso) / wy(iso) - 1) < 0.05  # isotropic: <w_x> = <w_y> to noise (~1 %)
     assert wx(ani) / wy(ani) < 0.9             # beta_x = 1 suppresses the x load (~0.82)
 
