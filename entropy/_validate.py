@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from packing._validate import InputError, array, choice, integer, real
-from stats._angles import TWO_PI
+from stats._angles import TWO_PI, cyclic_gaps
 
 __all__ = ["InputError", "choice", "integer", "real", "array", "angle_rows", "executor",
            "pair"]
@@ -23,7 +23,7 @@ def angle_rows(name, value):
     rows = array(name, value, shape=(None, 4))
     if rows.shape[0] < 1:
         raise InputError(f"{name} must hold at least one angle set, got 0 rows")
-    gaps = np.mod(np.diff(np.concatenate([rows, rows[:, :1]], axis=1), axis=1), TWO_PI)
+    gaps = cyclic_gaps(rows)
     turns = gaps.sum(axis=1) / TWO_PI
     bad = np.flatnonzero(np.abs(turns - 1.0) > 1e-9)
     if bad.size:

@@ -48,9 +48,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from entropy import _validate as V
+from stats._angles import TWO_PI
 
 #: decimals of the angle key that identifies one packing row across the sets that reuse it
 ROW_DECIMALS = 9
+
+
+def row_keys(angles):
+    """(n, 4) keys of angle sets (radians) that identify one packing row whatever its cyclic
+    relabelling: the angles wrapped to [0, 2π), sorted, rounded to ROW_DECIMALS."""
+    return np.round(np.sort(np.mod(angles, TWO_PI), axis=1), ROW_DECIMALS)
 
 
 @dataclass(frozen=True)
@@ -215,7 +222,7 @@ def _draw(pools, rng):
         idx = np.clip(np.searchsorted(cw, target, side="right"), first[acc], last[acc])
         fs.append(f[idx])
         ts.append(ang[idx])
-        keys.append(np.round(np.sort(np.mod(ang[idx], 2 * math.pi), axis=1), ROW_DECIMALS))
+        keys.append(row_keys(ang[idx]))
     if not fs:
         raise V.InputError("the result holds no weighted samples with positive weight (solve "
                            "with keep > 0)")
@@ -330,8 +337,7 @@ def theory_entropy(result, n, *, replicates=20, seed=0, rows="per_sample",
     opts.update(estimator_options)
     if "gap_min" not in estimator_options or opts["gap_min"] is None:
         t = draws.theta
-        gaps = np.mod(np.diff(np.concatenate([t, t[:, :1] + 2 * math.pi], axis=1), axis=1),
-                      2 * math.pi)
+        gaps = np.mod(np.diff(np.concatenate([t, t[:, :1] + TWO_PI], axis=1), axis=1), TWO_PI)
         opts["gap_min"] = 0.95 * float(gaps.min())
     # forces as the solution holds them, in units of its <f> (the layers use each packing's mean
     # backbone force): H is exactly scale invariant, E[log ρ] and E[log Υ±] each shift by

@@ -322,7 +322,7 @@ MAX_STEPS = 12
 def _drawable_rows(pool) -> int:
     """Distinct fabric rows (angle sets, sorted, rounded as :mod:`entropy.htheory` identifies
     them) that hold positive weight somewhere in the pool."""
-    from entropy.htheory import ROW_DECIMALS
+    from entropy.htheory import row_keys
 
     keys = []
     for st in pool:
@@ -334,7 +334,7 @@ def _drawable_rows(pool) -> int:
         first = np.flatnonzero(start)
         W = np.add.reduceat(w, first)
         sets = ang[first[W > 0]]
-        keys.append(np.round(np.sort(np.mod(sets, 2.0 * math.pi), axis=1), ROW_DECIMALS))
+        keys.append(row_keys(sets))
     if not keys:
         return 0
     return int(np.unique(np.concatenate(keys), axis=0).shape[0])

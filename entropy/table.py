@@ -20,6 +20,7 @@ from entropy.compare import TAIL, PfComparison, compare_forces, z4_groups
 from entropy.recursion import RecursionResult, solve_recursion
 from entropy.result import FABRIC_MOMENTS
 from packing._validate import InputError, integer, real
+from stats._angles import cyclic_gaps
 
 FABRICS = ("isotropic", "packings")
 WEIGHTINGS = ("sampled", "matched")
@@ -119,7 +120,7 @@ class TheoryTable:
 def _fabric_moments(angles):
     """FABRIC_MOMENTS of (n, 4) ccw angle sets with a stable cone (every gap < pi)."""
     th = np.asarray(angles, dtype=float)
-    gaps = np.mod(np.diff(np.concatenate([th, th[:, :1]], axis=1), axis=1), 2 * math.pi)
+    gaps = cyclic_gaps(th)
     ok = gaps.max(axis=1) < math.pi
     th, gaps = th[ok], gaps[ok]
     return np.array([np.mean(np.cos(4 * th)), np.mean(np.cos(2 * th)), np.mean(np.sin(2 * th)),
