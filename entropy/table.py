@@ -81,10 +81,12 @@ class TheoryTable:
     seconds: float
 
     def cell(self, fabric, weighting) -> TableCell:
+        """The cell of fabric ("isotropic" | "packings") and weighting ("sampled" | "matched")."""
         for c in self.cells:
             if c.fabric == fabric and c.weighting == weighting:
                 return c
-        raise KeyError((fabric, weighting))
+        have = [(c.fabric, c.weighting) for c in self.cells]
+        raise InputError(f"the table has no cell ({fabric!r}, {weighting!r}); it has {have}")
 
     def summary(self) -> dict:
         """Plain dict for JSON output (the four cells, the floors, the ensemble)."""

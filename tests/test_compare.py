@@ -104,6 +104,8 @@ def test_theory_table_structure(small_table):
         ("packings", "matched")]
     assert t.cell("packings", "matched").result.fabric == "rows"
     assert t.cell("isotropic", "sampled").result.fabric == "isotropic"
+    with pytest.raises(InputError, match=r"no cell \('packings', 'flat'\)"):
+        t.cell("packings", "flat")
     for c in t.cells:
         # two packings: each cut into 4 strips along x, 8 units, C(8, 4) / 2 = 35 half-splits
         assert c.comparison.n_packings == 8 and c.comparison.n_splits == 35
