@@ -38,15 +38,15 @@ weights by (docs/physics.md §9).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from stats import _kernels as K
+from stats import _kernels_cone as KC
 from stats import _validate as V
+from stats._angles import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 
 #: status codes of :func:`forces_from_state` and what they mean
 INVERSE_STATUS = {
@@ -260,8 +260,7 @@ class ForcesFromState:
 
     def stable(self, tol=0.0) -> np.ndarray:
         """Ψ(g): forces consistent with the loads (status 0, 1 or 2) and all four >= −tol."""
-        return (self.status <= K.INV_SINGULAR_CONSISTENT) & psi(self.forces, tol=tol,
-                                                                allow_tensile=True)
+        return (self.status <= K.INV_SINGULAR_CONSISTENT) & psi(self.forces, tol=tol)
 
     def counts(self) -> dict:
         """Number of grains per status message."""
@@ -316,7 +315,7 @@ def forces_from_state(wx, wy, theta, *, rcond_singular=1e-14, rcond_ill=1e-6,
     return ForcesFromState(forces, status, jac, rc, lres, bres)
 
 
-def psi(forces, *, tol=0.0, allow_tensile=True) -> np.ndarray:
+def psi(forces, *, tol=0.0) -> np.ndarray:
     """Stable-region indicator Ψ (paper Sec. III, Eq. counting): all four forces >= −tol.
 
     Parameters
@@ -402,8 +401,9 @@ def cone_basis(theta, *, ccw_ordered=False, rtol_singular=1e-14) -> ConeBasis:
         d = np.mod(np.diff(t, axis=1), TWO_PI).sum(axis=1)
         if n and not np.all(d <= TWO_PI):
             i = int(np.flatnonzero(~(d <= TWO_PI))[0])
-            raise V.InputError(f"theta rows must be in counterclockwise order when ccw_ordered=True,"
-                               f" got row {i} = {t[i].tolist()} (its ccw steps sum to {d[i]!r} > 2π)")
+            raise V.InputError(f"theta rows must be in counterclockwise order when "
+                               f"ccw_ordered=True, got row {i} = {t[i].tolist()} (its ccw steps "
+                               f"sum to {d[i]!r} > 2π)")
         tccw = t
         order = np.broadcast_to(np.arange(4), (n, 4))
     else:
@@ -414,7 +414,7 @@ def cone_basis(theta, *, ccw_ordered=False, rtol_singular=1e-14) -> ConeBasis:
     kmat = np.empty((n, 2, 2))
     det = np.empty(n)
     status = np.empty(n, dtype=np.int8)
-    K.cone_rays(tccw, rays_ccw, kmat, det, status, rt)
+    KC.cone_rays(tccw, rays_ccw, kmat, det, status, rt)
     rays = np.empty_like(rays_ccw)
     rows = np.arange(n)[:, None]
     rays[rows, 0, order] = rays_ccw[:, 0, :]
@@ -422,7 +422,42 @@ def cone_basis(theta, *, ccw_ordered=False, rtol_singular=1e-14) -> ConeBasis:
     return ConeBasis(rays, kmat, det, status)
 
 
-def cone_coordinates(forces, theta, *, ccw_ordered=False):
+@dataclass(frozen=True)
+class ConeCoordinates:
+    """Cone coordinates of balanced forces (see :func:`cone_coordinates`).
+
+    Attributes
+    ----------
+    coords : ndarray, shape (n, 2)
+        (a, b) in force units, f ≈ a r_A + b r_B; both > 0 for a grain with four positive
+        balanced forces.
+    residual : ndarray, shape (n,)
+        |f − a r_A − b r_B|: the unbalanced part of f (force units).
+    basis : ConeBasis
+        The rays and the load map of each grain.
+
+    It unpacks and indexes as ``(coords, residual, basis)``, the tuple this function returned
+    before.
+    """
+
+    coords: np.ndarray
+    residual: np.ndarray
+    basis: ConeBasis
+
+    def _astuple(self):
+        return (self.coords, self.residual, self.basis)
+
+    def __iter__(self):
+        return iter(self._astuple())
+
+    def __getitem__(self, i):
+        return self._astuple()[i]
+
+    def __len__(self):
+        return 3
+
+
+def cone_coordinates(forces, theta, *, ccw_ordered=False) -> ConeCoordinates:
     """Cone coordinates (a, b) of balanced forces: f = a r_A + b r_B (least squares).
 
     Parameters
@@ -434,18 +469,15 @@ def cone_coordinates(forces, theta, *, ccw_ordered=False):
 
     Returns
     -------
-    coords : ndarray, shape (n, 2)
-        (a, b) in force units; both > 0 for a grain with four positive balanced forces.
-    residual : ndarray, shape (n,)
-        |f − a r_A − b r_B|: the unbalanced part of f (force units).
-    basis : ConeBasis
+    ConeCoordinates
+        ``coords`` (n, 2), ``residual`` (n,) and the ``basis``.
     """
     f, t = V.grain_arrays(forces, theta, allow_tensile=True)
     basis = cone_basis(t, ccw_ordered=ccw_ordered)
     coords = np.empty((f.shape[0], 2))
     res = np.empty(f.shape[0])
-    K.cone_coordinates(f, basis.rays, coords, res)
-    return coords, res, basis
+    KC.cone_coordinates(f, basis.rays, coords, res)
+    return ConeCoordinates(coords=coords, residual=res, basis=basis)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 """Tests of the recursion solver (entropy.recursion, entropy._kernels).
 
-The independent route is plain numpy (helpers at the top): the naive 4x4 solve of
+The independent route is plain numpy (tests/naive.py): the naive 4x4 solve of
 (balance, w_x, w_y) for the forces of a grain state, and a brute-force Monte Carlo of one
 recursion step that samples the loads *flat in (w_x, w_y)* inside a box -- the measure Dg of the
 paper taken literally -- instead of in cone coordinates with a Jacobian.
@@ -8,6 +8,7 @@ paper taken literally -- instead of in cone coordinates with a Jacobian.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from concurrent.futures import ProcessPoolExecutor
@@ -15,10 +16,11 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from entropy import RecursionResult, recursion_step, solve_recursion
+from entropy import RecursionResult, RecursionStatus, recursion_step, solve_recursion
 from entropy import _kernels as K
 from entropy import recursion as R
 from packing._validate import InputError
+from tests import naive
 
 TWO_PI = 2.0 * math.pi
 F_MAX = 15.0
@@ -31,67 +33,20 @@ CENTRES = (np.arange(NB) + 0.5) * H
 # plain-numpy reference helpers
 # ----------------------------------------------------------------------------------------------
 
-def naive_matrix(theta):
-    """(..., 4, 4) matrix M with M f = (0, 0, 2 w_x, 2 w_y) for angle sets theta (..., 4)."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.stack([c, s, np.abs(c), np.abs(s)], axis=-2)
+naive_matrix = naive.system_matrix
+loads_of = naive.loads
+iso_angles = naive.iso_angles
 
 
 def naive_forces(theta, w):
     """Forces from g = (w, theta) by the naive 4x4 solve (singular on whole families)."""
-    rhs = np.zeros(theta.shape[:-1] + (4,))
-    rhs[..., 2] = 2.0 * w[..., 0]
-    rhs[..., 3] = 2.0 * w[..., 1]
-    return np.linalg.solve(naive_matrix(theta), rhs[..., None])[..., 0]
-
-
-def loads_of(theta, f):
-    return np.stack([0.5 * (f * np.abs(np.cos(theta))).sum(-1),
-                     0.5 * (f * np.abs(np.sin(theta))).sum(-1)], axis=-1)
-
-
-def iso_angles(rng, n, theta_min=math.pi / 3):
-    """Isotropic angle sets: a uniform first contact and flat gaps >= theta_min."""
-    span = TWO_PI - 4 * theta_min
-    gaps = theta_min + span * rng.dirichlet(np.ones(4), size=n)
-    th = rng.uniform(0, TWO_PI, n)[:, None] + np.concatenate(
-        [np.zeros((n, 1)), np.cumsum(gaps[:, :3], axis=1)], axis=1)
-    return np.mod(th, TWO_PI)
+    return naive.dense_inverse(w[..., 0], w[..., 1], theta)
 
 
 def naive_step(logp_fn, n, seed, box=14.0, theta_min=math.pi / 3):
-    """One recursion step, brute force: theta ~ G, (w_x, w_y) ~ U[0, box]^2, naive solve,
-    keep f >= 0 (Psi), weight Upsilon = prod sqrt(P(f_i)) (Eqs. (conneqn), (colleq)).
-
-    Returns coarse-bin masses of the next P, their errors, <f>, and log Z with its error, where
-    Z = E_theta int Psi Upsilon dw (box area times the mean weight)."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n // 200_000):
-        th = iso_angles(rng, 200_000, theta_min)
-        w = rng.uniform(0, box, (200_000, 2))
-        f = naive_forces(th, w)
-        ok = np.all(f >= 0, axis=1)
-        wt = np.where(ok, np.exp(0.5 * logp_fn(np.where(ok[:, None], f, 0.0)).sum(1)), 0.0)
-        out.append((f, wt))
-    f = np.concatenate([o[0] for o in out])
-    wt = np.concatenate([o[1] for o in out])
-    coarse = R._coarse_of(CENTRES)
-    nc = coarse.max() + 1
-    kf = np.minimum((f / H).astype(np.int64), NB - 1)
-    cb = np.where(f < F_MAX, coarse[np.clip(kf, 0, NB - 1)], nc - 1)
-    # per-sample contributions to each coarse bin (ratio estimator, iid samples)
-    a = np.zeros((f.shape[0], nc))
-    for i in range(4):
-        np.add.at(a, (np.arange(f.shape[0]), cb[:, i]), 0.25 * wt)
-    W = wt.sum()
-    mass = a.sum(0) / W
-    err = np.sqrt(((a - mass * wt[:, None]) ** 2).sum(0)) / W
-    mean = (wt * f.mean(1)).sum() / W
-    zs = wt * box * box
-    logz = math.log(zs.mean())
-    logz_err = zs.std() / math.sqrt(zs.size) / zs.mean()
-    return mass, err, mean, logz, logz_err
+    """:func:`tests.naive.brute_step` on this module's grid."""
+    return naive.brute_step(logp_fn, n, seed, R._coarse_of(CENTRES), H, F_MAX, box=box,
+                            theta_min=theta_min)
 
 
 def coarse_masses(step):
@@ -213,7 +168,9 @@ def test_singular_fabric_is_reported_not_nan():
 def test_step_matches_bruteforce_flat_measure():
     """Cone sampling + Jacobian reproduces the literal flat-measure Monte Carlo of one step
     (next P on coarse bins, <f>, and Z, hence H = -log V - log Z)."""
-    logp = lambda f: -f  # P = e^{-f}
+    def logp(f):  # P = e^{-f}
+        return -f
+
     step = recursion_step(np.exp(-CENTRES), samples=2_000_000, seed=5, keep=0)
     m_ref, e_ref, mean_ref, logz_ref, logz_err = naive_step(logp, 1_200_000, seed=6)
     m = coarse_masses(step)
@@ -255,8 +212,12 @@ def test_anisotropic_beta_tilts_loads():
     ani = recursion_step(p, samples=200_000, seed=8, beta=(1.0, 0.0))
     for s in (iso, ani):
         assert np.all(np.isfinite(s.p))
-    wx = lambda s: (s.weights * s.g[:, 0]).sum() / s.weights.sum()
-    wy = lambda s: (s.weights * s.g[:, 1]).sum() / s.weights.sum()
+    def wx(s):
+        return (s.weights * s.g[:, 0]).sum() / s.weights.sum()
+
+    def wy(s):
+        return (s.weights * s.g[:, 1]).sum() / s.weights.sum()
+
     assert abs(wx(iso) / wy(iso) - 1) < 0.05  # isotropic: <w_x> = <w_y> to noise (~1 %)
     assert wx(ani) / wy(ani) < 0.9             # beta_x = 1 suppresses the x load (~0.82)
 
@@ -270,6 +231,7 @@ def test_fixed_point_independent_of_initial_p():
                for init in ("exponential", "flat", "peak")}
     for r in results.values():
         assert r.converged, (r.init, r.status, r.chi2)
+        assert r.recursion_status is RecursionStatus.CONVERGED
         assert r.distance[-1] <= R.FLOOR_FACTOR * r.floor[-1]
         assert abs(r.mean - 1) < 0.01 and np.all(np.isfinite(r.p))
         assert abs((r.p * r.f).sum() * H - 1) < 0.01  # the scale is fixed: <f> = 1
@@ -459,6 +421,14 @@ def test_save_load_roundtrip(tmp_path):
     assert np.array_equal(q.p, r.p) and q.warnings == r.warnings and q.beta == r.beta
     assert q.converged == r.converged and q.iterations == r.iterations
     assert [p.name for p in tmp_path.iterdir()] == ["rec.npz"]  # no temporary left behind
+    # the status enum: two iterations cannot meet PATIENCE = 2 at full size after a ramp, so the
+    # run stops at max_iter; the file stores the text and the enum comes back from it
+    assert r.recursion_status is RecursionStatus.MAX_ITER and r.status == "max_iter"
+    assert not r.converged and q.recursion_status is r.recursion_status
+    with pytest.raises(InputError, match="disagrees"):
+        dataclasses.replace(r, recursion_status=RecursionStatus.CONVERGED)
+    with pytest.raises(InputError, match="status must be one of"):
+        dataclasses.replace(r, status="done", recursion_status=None)
 
 
 def test_cli_json_out_and_fabric_file(tmp_path, capsys):
