@@ -304,6 +304,8 @@ def weight_rattlers(n, a, b, normal, tol=1e-12):
                 rattler[i] = True
                 changed = True
     return rattler
+
+
 def balance_matrix(backbone, contacts, i, j, normal):
     """Dense force-balance matrix (2 N', N_c) by a Python loop over the contacts.
 
