@@ -16,9 +16,7 @@ import numpy as np
 from forces import _validate as v
 from packing.contacts import WALL_NAMES, find_contacts
 from packing._validate import frozen as _frozen
-
-#: contact-law exponent α of U = (ε/α) σ (δ/σ)^α (docs/physics.md §2)
-LAW_EXPONENT = {"harmonic": 2.0, "hertz": 2.5}
+from packing.law import CONTACT_LAWS, LAW_EXPONENT, law_force  # noqa: F401  (the law's one home)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -37,7 +35,8 @@ class ContactNetwork:
     box : tuple of float
         (L_x, L_y).
     boundary : {"periodic", "walls"}
-    contact_law : {"harmonic", "hertz"}
+    contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
+        :mod:`packing.law`.
     gap_tol : float
         Surfaces closer than this (small diameters) counted as touching.
     gravity : float
@@ -60,8 +59,9 @@ class ContactNetwork:
     overlap : ndarray, shape (m,)
         δ_c = σ_c − d_c (r_i − h for walls); may be negative within ``gap_tol``.
     force : ndarray, shape (m,)
-        Contact-law force f_c = (max(δ_c, 0)/σ_c)^(α−1) (ε = 1; α = 2 harmonic, 5/2 Hertz;
-        docs/physics.md §2).  Compressive forces are positive.
+        Contact-law force f_c = (1/σ_c)(max(δ_c, 0)/σ_c)^(α−1), without the 1/σ_c for the
+        ``_scaled`` laws (ε = 1; α = 2 harmonic, 5/2 Hertz; docs/physics.md Eqs. 2.1, 2.2).
+        Compressive forces are positive.
     z : ndarray of int64, shape (n,)
         Contacts of each disk with non-rattlers and walls (0 for rattlers).
     rattler : ndarray of bool, shape (n,)
@@ -231,15 +231,15 @@ class ContactNetwork:
 
 
 def contact_law_force(overlap, sigma, law="harmonic"):
-    """Contact-law force magnitude f = (max(δ, 0)/σ)^(α−1), same shape as ``overlap``.
+    """Contact-law force magnitude f = −dU/dd, same shape as ``overlap`` (0 where δ <= 0).
 
-    docs/physics.md §2: U = (ε/α) σ (δ/σ)^α, f = −dU/dd with ε = 1; α = 2
-    (harmonic: f = δ/σ) or 5/2 (Hertz: f = (δ/σ)^{3/2}).
+    docs/physics.md §2 (:func:`packing.law.law_force`), ε = 1: ``harmonic`` / ``hertz``
+    (default convention) U = (1/α)(δ/σ)^α, f = (1/σ)(δ/σ)^(α−1); ``harmonic_scaled`` /
+    ``hertz_scaled`` U = (1/α) σ (δ/σ)^α, f = (δ/σ)^(α−1); α = 2 or 5/2.
     """
-    alpha = LAW_EXPONENT[v.choice("contact_law", law, tuple(LAW_EXPONENT))]
+    law = v.choice("contact_law", law, CONTACT_LAWS)
     overlap, sigma = v.law_arrays(overlap, sigma)
-    x = np.clip(overlap / sigma, 0.0, None)
-    return x if alpha == 2.0 else x ** (alpha - 1.0)
+    return law_force(overlap, sigma, law)
 
 
 def contact_network(packing, *, gap_tol=0.0) -> ContactNetwork:

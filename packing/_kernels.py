@@ -4,9 +4,12 @@ Plain C-contiguous float64/int64 arrays in and out, integer status codes out, no
 (docs/README.md, "Layout").  Positions are *reduced*: s in [0, 1)² (unwrapped between
 neighbour-list rebuilds), real position x = s ∘ L with L = (L_x, L_y).  Sizes are *radii*.
 
-Contact law (docs/physics.md §2): a pair with σ = r_i + r_j at distance d overlaps by
-δ = σ − d > 0 and has U = (1/α) σ (δ/σ)^α, force magnitude f = −dU/dd = (δ/σ)^(α−1) (ε = 1),
-α = 2 (harmonic) or 5/2 (Hertz).  A disk–wall contact uses the same law with σ replaced by the
+Contact law (docs/physics.md §2, Eq. 2.3): a pair with σ = r_i + r_j at distance d overlaps
+by δ = σ − d > 0 and has U = σ^s (1/α) (δ/σ)^α, force magnitude f = −dU/dd = σ^(s−1) (δ/σ)^(α−1)
+(ε = 1), α = 2 (harmonic) or 5/2 (Hertz); s = 0 is the default law (O'Hern et al. 2003),
+s = 1 the scaled one (``packing.law``).  The kernels take α and the flag ``scaled`` (s = 1) as
+plain numbers; the scaled law's arithmetic is the one these loops had before the default law
+existed, operation for operation.  A disk–wall contact uses the same law with σ replaced by the
 disk *diameter* 2r and δ = r − (distance from the centre to the wall).
 
 Neighbour-list rows are (i, j, n_x, n_y): the pair of disk i with the image of disk j shifted by
@@ -50,8 +53,8 @@ IP_PERIODIC, IP_SCALE_MODE, IP_NDELAY, IP_MAX_STEPS, IP_STALL, IP_NPNEG_MAX, IP_
 N_IPAR = 9
 # float parameter slots (fpar)
 FP_PT, FP_ALPHA_LAW, FP_G, FP_FTOL, FP_PTOL, FP_DT0, FP_DTMAX, FP_DTMIN, FP_FINC, FP_FDEC, \
-    FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM = range(16)
-N_FPAR = 16
+    FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM, FP_LAW_SCALED = range(17)
+N_FPAR = 17
 # integer state slots (istate)
 IS_STEP, IS_NPOS, IS_NNEG, IS_LAST_IMPROVE, IS_NL_COUNT, IS_REBUILDS = range(6)
 N_ISTATE = 6
@@ -239,17 +242,17 @@ def _group_of(a, b, K):
     return K + K // 2 + lo // 2
 
 
-def _pair_phase(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, F, part):
+def _pair_phase(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, scaled, F, part):
     """Pair forces of groups g0 … g0 + ng − 1 (one phase; see :func:`group_pairs`), each group's
     sums into its row of ``part`` (U, W_xx, W_yy, W_xy, Σf, n_c)."""
     for q in prange(ng):
         g = g0 + q
         if alpha == 2.0:
             U, wxx, wyy, wxy, fsum, nc = _pairs_harmonic(s, L, rad, pi, pj, px, py, gstart[g],
-                                                         gstart[g + 1], F)
+                                                         gstart[g + 1], scaled, F)
         else:
             U, wxx, wyy, wxy, fsum, nc = _pairs_general(s, L, rad, pi, pj, px, py, gstart[g],
-                                                        gstart[g + 1], alpha, F)
+                                                        gstart[g + 1], alpha, scaled, F)
         part[g, 0] = U
         part[g, 1] = wxx
         part[g, 2] = wyy
@@ -262,7 +265,7 @@ _pair_phase_serial, _pair_phase_parallel = twin(_pair_phase)
 
 
 @njit
-def pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, F, out, part, par):
+def pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, scaled, F, out, part, par):
     """Add pair forces to F (n, 2); fill energy, virial and contact sums into ``out``.
 
     The pairs are the grouped compact rows of :func:`group_pairs` (``nslab`` = its K), summed
@@ -285,9 +288,9 @@ def pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, F, out, part, p
         if ng == 0:
             continue
         if par and ng > 1:
-            _pair_phase_parallel(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, F, part)
+            _pair_phase_parallel(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, scaled, F, part)
         else:
-            _pair_phase_serial(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, F, part)
+            _pair_phase_serial(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, scaled, F, part)
     for g in range(2 * K + 1):
         out[O_U] += part[g, 0]
         out[O_WXX] += part[g, 1]
@@ -298,9 +301,9 @@ def pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, F, out, part, p
 
 
 @njit
-def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, F):
-    """Harmonic pair loop over rows k0 … k1 − 1: f = δ/σ, U = δ²/(2σ); one division per
-    contact (q = f/d)."""
+def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, scaled, F):
+    """Harmonic pair loop over rows k0 … k1 − 1: f = δ/σ², U = δ²/(2σ²), or f = δ/σ,
+    U = δ²/(2σ) when ``scaled``; one division per contact (q = f/d)."""
     U = 0.0
     wxx = 0.0
     wyy = 0.0
@@ -323,7 +326,10 @@ def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, F):
             d = max(math.sqrt(d2), 1e-300)
             dx = dx + (1e-300 if d2 == 0.0 else 0.0)
             delta = sig - d
-            q = delta / (sig * d)
+            den = sig * d
+            if not scaled:  # loop-invariant: the scaled law's operations are unchanged
+                den = den * sig
+            q = delta / den
             f = q * d
             U += 0.5 * f * delta
             fx = q * dx
@@ -341,7 +347,7 @@ def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, F):
 
 
 @njit
-def _pairs_general(s, L, rad, pi, pj, px, py, k0, k1, alpha, F):
+def _pairs_general(s, L, rad, pi, pj, px, py, k0, k1, alpha, scaled, F):
     """Pair loop over rows k0 … k1 − 1 for any exponent α (Hertz: α = 5/2), via :func:`_law`.
     """
     U = 0.0
@@ -363,7 +369,11 @@ def _pairs_general(s, L, rad, pi, pj, px, py, k0, k1, alpha, F):
             d = max(math.sqrt(d2), 1e-300)  # see _pairs_harmonic
             dx = dx + (1e-300 if d2 == 0.0 else 0.0)
             f, e = _law((sig - d) / sig, alpha)
-            U += sig * e
+            if scaled:
+                U += sig * e
+            else:
+                f = f / sig
+                U += e
             q = f / d
             fx = q * dx
             fy = q * dy
@@ -380,7 +390,7 @@ def _pairs_general(s, L, rad, pi, pj, px, py, k0, k1, alpha, F):
 
 
 @njit
-def wall_forces(s, L, rad, alpha, F, out):
+def wall_forces(s, L, rad, alpha, scaled, F, out):
     """Add the forces of the four flat frictionless walls x = 0, L_x, y = 0, L_y.
 
     The virial gets f·(distance from centre to wall) per contact (so that, at mechanical
@@ -406,7 +416,11 @@ def wall_forces(s, L, rad, alpha, F, out):
                 h = L[1] - s[i, 1] * L[1]
             if h < r:
                 f, e = _law((r - h) / sig, alpha)
-                U += sig * e
+                if scaled:
+                    U += sig * e
+                else:
+                    f = f / sig
+                    U += e
                 if w == 0:
                     F[i, 0] += f
                     wxx += f * h
@@ -480,8 +494,8 @@ _particle_sums_serial, _particle_sums_parallel = twin(_particle_sums)
 
 
 @njit
-def all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity, alpha, g, F,
-               vel, out, work, par):
+def all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity, alpha, scaled,
+               g, F, vel, out, work, par):
     """Zero F and ``out``; evaluate every force term the scene has (pairs: the grouped compact
     rows of :func:`group_pairs`).  ``work`` is scratch (:func:`work_array`); ``par`` runs the
     pair phases and the particle sums in parallel, with bitwise the same result.
@@ -491,10 +505,10 @@ def all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity, 
     """
     F[:, :] = 0.0
     out[:] = 0.0
-    pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, F, out,
+    pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, scaled, F, out,
                 work[:2 * N_SLAB_MAX + 1], par)
     if not periodic:
-        wall_forces(s, L, rad, alpha, F, out)
+        wall_forces(s, L, rad, alpha, scaled, F, out)
     if use_gravity:
         gravity_forces(s, L, rad, g, F, out)
     sums = work[2 * N_SLAB_MAX + 1:2 * N_SLAB_MAX + 1 + n_chunks(F.shape[0])]
@@ -721,6 +735,7 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
     ndelay = ipar[IP_NDELAY]
     pt = fpar[FP_PT]
     alpha_law = fpar[FP_ALPHA_LAW]
+    scaled = fpar[FP_LAW_SCALED] != 0.0
     g = fpar[FP_G]
     ftol = fpar[FP_FTOL]
     ptol = fpar[FP_PTOL]
@@ -746,7 +761,7 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
     if count < 0:
         return NL_OVERFLOW
     Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity,
-                              alpha_law, g, F, vel, out, work, par)
+                              alpha_law, scaled, g, F, vel, out, work, par)
     _box_forces(out, L, mode, pt, Fb)
 
     # Each step makes two passes over the disks besides the force loop: (1) max|F|, F·v, |v|²,
@@ -887,16 +902,16 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
             if count < 0:
                 return NL_OVERFLOW
         Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic,
-                                  use_gravity, alpha_law, g, F, vel, out, work, par)
+                                  use_gravity, alpha_law, scaled, g, F, vel, out, work, par)
         _box_forces(out, L, mode, pt, Fb)
     out[O_RATIO] = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
     return CHUNK_DONE
 
 
 @njit
-def evaluate(s, L, rad, periodic, use_gravity, alpha, g, skin, F, out):
-    """Forces and sums at one configuration (builds its own neighbour list).  Returns the
-    neighbour list actually used (rows, 4)."""
+def evaluate(s, L, rad, periodic, use_gravity, alpha, scaled, g, skin, F, out):
+    """Forces and sums at one configuration (builds its own neighbour list).  ``scaled``
+    (bool): the scaled contact law.  Returns the neighbour list actually used (rows, 4)."""
     cap = 16 * s.shape[0] + 64
     while True:
         nl = np.empty((cap, 4), dtype=np.int64)
@@ -911,8 +926,8 @@ def evaluate(s, L, rad, periodic, use_gravity, alpha, g, skin, F, out):
     gstart = np.zeros(2 * N_SLAB_MAX + 2, dtype=np.int64)
     nslab = group_pairs(s, L, rad, nl, count, skin, pi, pj, px, py, gstart,
                         np.empty(s.shape[0], dtype=np.int64))
-    all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity, alpha, g, F,
-               np.zeros_like(F), out, work_array(), False)
+    all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity, alpha, scaled,
+               g, F, np.zeros_like(F), out, work_array(), False)
     return nl[:count].copy()
 
 

@@ -66,12 +66,15 @@ from typing import Iterable
 
 from packing import _validate as v
 from packing._atomic import atomic_path
-from packing.io import _json_safe, iter_packings  # noqa: F401  (iter_packings: its old home)
+from packing.io import _json_safe, format1_scene  # noqa: F401
+from packing.io import iter_packings  # noqa: F401  (iter_packings: its old home)
 from packing.scene import Scene
 
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = "hgrain-ensemble"
-MANIFEST_VERSION = 1
+#: 2: scene records name the contact laws of packing.law; a version-1 manifest's scene is read
+#: with packing.io.format1_scene (its ``harmonic`` was today's ``harmonic_scaled``)
+MANIFEST_VERSION = 2
 FILE_PREFIX = "packing-"
 #: how many tasks a local pool holds per worker (queued + running): enough to keep every worker
 #: busy, few enough that an interrupt cancels the rest at once
@@ -272,6 +275,9 @@ def _read_manifest(path: str, out_dir: str, scene_rec: dict, ftol: float, ptol: 
     if int(man.get("version", 0)) > MANIFEST_VERSION:
         raise v.InputError(f"{path!r} was written by a newer hgrain (manifest version "
                            f"{man.get('version')}): upgrade hgrain")
+    if int(man.get("version", 0)) < 2 and isinstance(man.get("scene"), dict):
+        man["scene"] = format1_scene(man["scene"])  # written before packing.law's names
+    man["version"] = MANIFEST_VERSION
     if man.get("scene") != scene_rec:
         have, want = _scene_difference(man.get("scene") or {}, scene_rec)
         raise _different("scene", have, want, out_dir)

@@ -23,9 +23,13 @@ import numpy as np
 from packing import _validate as v
 from packing._atomic import atomic_path
 from packing.convergence import JamStatus, mean_contact_force, verdict
+from packing.law import CONTACT_LAWS, DEFAULT_LAW, FORMAT1_NAMES
 
 FORMAT = "hgrain-packing"
-VERSION = 1
+#: 2: the contact-law names of packing.law (``harmonic``/``hertz`` are U = (ε/α)(δ/σ)^α).
+#: Files of version 1 were written when those names meant the σ-scaled law: they load as
+#: ``harmonic_scaled``/``hertz_scaled`` (packing.law.FORMAT1_NAMES), with their own forces.
+VERSION = 2
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
@@ -133,12 +137,19 @@ def load_packing(path):
         if bad.size:
             raise v.InputError(f"positions in {path!r} must lie inside the walls, got "
                                f"{tuple(x[bad[0]])} at index {bad[0]}")
-    law = meta.get("contact_law", "harmonic")
-    v.choice(f"contact_law in {path!r}", law, ("harmonic", "hertz"))
+    law = meta.get("contact_law", DEFAULT_LAW)
+    if version == 1:
+        v.choice(f"contact_law in {path!r}", law, tuple(FORMAT1_NAMES))
+    else:
+        v.choice(f"contact_law in {path!r}", law, CONTACT_LAWS)
+    law = format1_law(law) if version == 1 else law
     scene = None
     if meta.get("scene") is not None:
+        rec = meta["scene"]
+        if version == 1 and isinstance(rec, dict):
+            rec = format1_scene(rec)
         try:
-            scene = Scene.from_json(json.dumps(meta["scene"]))
+            scene = Scene.from_json(json.dumps(rec))
         except (v.InputError, TypeError) as exc:
             raise v.InputError(f"scene record in {path!r}: {_first_line(exc)}") from None
         if scene.n != n or scene.boundary != boundary:
@@ -178,6 +189,21 @@ def load_packing(path):
         if js is not JamStatus.CONVERGED:
             p = p._judged(js, status)
     return p
+
+
+def format1_law(name):
+    """The contact law that a name of format 1 (packing files, ensemble manifests) meant:
+    ``harmonic`` → ``harmonic_scaled``, ``hertz`` → ``hertz_scaled``; other values unchanged
+    (for the caller to reject)."""
+    return FORMAT1_NAMES.get(name, name) if isinstance(name, str) else name
+
+
+def format1_scene(rec: dict) -> dict:
+    """A scene record of format 1 with its contact law renamed (:func:`format1_law`); a record
+    without one had the default of then, the scaled harmonic law."""
+    rec = dict(rec)
+    rec["contact_law"] = format1_law(rec.get("contact_law", "harmonic"))
+    return rec
 
 
 def _jam_status(meta, converged, path):

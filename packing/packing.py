@@ -13,8 +13,9 @@ from packing import _validate as v
 from packing._validate import frozen as _frozen
 from packing.contacts import Contacts, find_contacts, psi6
 from packing.convergence import JamStatus, status_from_text
+from packing.law import DEFAULT_LAW, LawBalance, LawWarning, check_law, contact_sigma, \
+    force_balance, law_force
 from packing.scene import Scene
-
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +56,10 @@ class Packing:
     boundary : {"periodic", "walls"}
     scene : Scene or None
         The scene it was jammed from (None for packings made elsewhere).
-    contact_law : {"harmonic", "hertz"}
+    contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
+        The law that turns overlaps into forces (:mod:`packing.law`, docs/physics.md §2):
+        ``harmonic`` (default) and ``hertz`` are U = (ε/α)(δ/σ)^α (O'Hern et al. 2003, jax-md),
+        the ``_scaled`` ones U = (ε/α) σ (δ/σ)^α.
     pressure : float
         Virial pressure (1/2V) Σ_c f_c d_c (docs/physics.md §1; walls: mean wall load per length).
     energy : float
@@ -88,7 +92,7 @@ class Packing:
     box: Box
     boundary: str = "periodic"
     scene: Scene | None = None
-    contact_law: str = "harmonic"
+    contact_law: str = DEFAULT_LAW
     pressure: float = math.nan
     energy: float = math.nan
     residual: float = math.nan
@@ -123,7 +127,8 @@ class Packing:
 
     # -- construction --------------------------------------------------------------------
     @classmethod
-    def from_arrays(cls, positions, radii, box, boundary="periodic", *, contact_law="harmonic"):
+    def from_arrays(cls, positions, radii, box, boundary="periodic", *,
+                    contact_law=DEFAULT_LAW, warn=True):
         """Wrap a packing made by another program so the rest of hgrain can analyse it.
 
         Parameters
@@ -134,8 +139,22 @@ class Packing:
             Disk *radii* > 0 (pass diameters / 2 if your program stores diameters).
         box : (L_x, L_y)
         boundary : {"periodic", "walls"}
-        contact_law : {"harmonic", "hertz"}
-            The law used to turn overlaps into forces (``forces.contact_network``).
+        contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
+            The law the packing was minimised with, used to turn overlaps into forces
+            (pressure, ``forces.contact_network``).  Default ``harmonic``: U = ½(δ/σ)², as
+            jax-md's ``soft_sphere`` with ε = 1 and the O'Hern et al. (2003) papers.
+        warn : bool
+            Issue a :class:`~packing.law.LawWarning` when the geometry is not force-balanced
+            under ``contact_law`` (default True).  The check itself is always made and kept as
+            :attr:`law_balance` (which also names the law it is balanced under, if any).
+
+        Warns
+        -----
+        LawWarning
+            Overlapping contacts whose contact-law forces leave some disk off balance by more
+            than :data:`packing.law.BALANCE_TOL` of the mean force: the geometry was not
+            minimised under this law (e.g. it was under the other convention, which the
+            message then names), or not minimised at all.
         """
         x = v.array("positions", positions, shape=(None, 2))
         n = x.shape[0]
@@ -147,7 +166,9 @@ class Packing:
         except TypeError:
             raise v.InputError(f"box must be (Lx, Ly), got {box!r}") from None
         v.choice("boundary", boundary, ("periodic", "walls"))
-        v.choice("contact_law", contact_law, ("harmonic", "hertz"))
+        check_law(contact_law)
+        if not isinstance(warn, bool):
+            raise v.InputError(f"warn must be True or False, got {warn!r}")
         if boundary == "periodic":
             x = x - np.floor(x / L) * L
             x[x >= L] = 0.0
@@ -159,6 +180,10 @@ class Packing:
         p = cls(positions=_frozen(x), radii=_frozen(r), box=Box(float(L[0]), float(L[1])),
                 boundary=boundary, contact_law=contact_law)
         object.__setattr__(p, "pressure", p._virial_pressure())
+        if warn and not p.law_balance.balanced:
+            import warnings
+
+            warnings.warn(p.law_balance.message, LawWarning, stacklevel=2)
         return p
 
     @classmethod
@@ -230,16 +255,27 @@ class Packing:
     def law_forces(self) -> np.ndarray:
         """Contact-law force of every contact of :attr:`contacts`, from its overlap.
 
-        f = (δ/σ)^(α−1) (docs/physics.md §2), σ = r_a + r_b (the diameter 2 r_a for a wall),
-        α = 2 (harmonic) or 5/2 (Hertz), as the FIRE kernel computes it; 0 where δ <= 0.
-        Shape (m,), aligned with ``contacts.a``.
+        f = (1/σ)(δ/σ)^(α−1), or (δ/σ)^(α−1) for the ``_scaled`` laws (docs/physics.md Eqs.
+        2.1, 2.2; :func:`packing.law.law_force`), σ = r_a + r_b (the diameter 2 r_a for a
+        wall), as the FIRE kernel computes it; 0 where δ <= 0.  Shape (m,), aligned with
+        ``contacts.a``.
         """
         c = self.contacts
-        alpha = 2.0 if self.contact_law == "harmonic" else 2.5
-        sig = np.where(c.b >= 0, self.radii[c.a] + self.radii[np.maximum(c.b, 0)],
-                       2.0 * self.radii[c.a])
-        x = np.clip(c.overlap / sig, 0.0, None)
-        return x ** (alpha - 1.0)
+        return law_force(c.overlap, contact_sigma(c.a, c.b, self.radii), self.contact_law)
+
+    @functools.cached_property
+    def law_balance(self) -> LawBalance:
+        """Is this geometry force-balanced under :attr:`contact_law`?  (:class:`LawBalance`:
+        status, max_i |F_i|/⟨f⟩ under every law, the laws it is balanced under, a message.)
+
+        Weights under the scene's gravity are included.  ``Packing.from_arrays`` warns when
+        this is not balanced (docs/physics.md §2, Eq. 2.4)."""
+        c = self.contacts
+        weight = None
+        if self.scene is not None and self.scene.gravity > 0:
+            weight = math.pi * self.radii ** 2 * self.scene.gravity
+        return force_balance(c.a, c.b, c.normal, c.overlap, self.radii, tuple(self.box),
+                             self.contact_law, weight=weight)
 
     def _virial_pressure(self) -> float:
         f = self.law_forces()

@@ -30,6 +30,7 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _validate as v
+from packing.law import kernel_parameters
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
@@ -75,10 +76,15 @@ class _Run:
     rebuilds: int
 
 
-def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ftol, ptol,
+def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, ftol, ptol,
                     max_steps, stall, fire, chunk=CHUNK_STEPS, n_uphill_max=None,
                     unjam_energy=UNJAM_ENERGY, parallel=False):
-    """The (ipar, fpar) arrays of :func:`packing._kernels.fire_run` for these settings."""
+    """The (ipar, fpar) arrays of :func:`packing._kernels.fire_run` for these settings.
+
+    ``contact_law`` is a name of :data:`packing.law.CONTACT_LAWS`; the kernel gets its exponent
+    and σ-scaling flag as plain numbers (:func:`packing.law.kernel_parameters`).
+    """
+    alpha, scaled = kernel_parameters(contact_law)
     ipar = np.zeros(K.N_IPAR, dtype=np.int64)
     ipar[K.IP_PERIODIC] = 1 if periodic else 0
     ipar[K.IP_SCALE_MODE] = scale_mode
@@ -91,7 +97,8 @@ def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ft
     ipar[K.IP_PARALLEL] = 1 if parallel else 0
     fpar = np.zeros(K.N_FPAR)
     fpar[K.FP_PT] = pressure
-    fpar[K.FP_ALPHA_LAW] = law_exponent
+    fpar[K.FP_ALPHA_LAW] = alpha
+    fpar[K.FP_LAW_SCALED] = scaled
     fpar[K.FP_G] = gravity
     fpar[K.FP_FTOL] = ftol
     fpar[K.FP_PTOL] = ptol
@@ -121,7 +128,7 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     s = np.ascontiguousarray(s[order])
     rad = np.ascontiguousarray(rad[order])
     ipar, fpar = fire_parameters(periodic=periodic, scale_mode=scale_mode,
-                                 law_exponent=scene.law_exponent, gravity=scene.gravity,
+                                 contact_law=scene.contact_law, gravity=scene.gravity,
                                  pressure=pressure, ftol=ftol, ptol=ptol, max_steps=max_steps,
                                  stall=stall, fire=fire, parallel=parallel)
     dt0 = fire["dt0"]

@@ -14,13 +14,11 @@ import math
 import numpy as np
 
 from packing import _validate as v
+from packing.law import CONTACT_LAWS, DEFAULT_LAW, LAW_EXPONENT, check_law  # noqa: F401
 
 DISPERSITIES = ("bidisperse", "monodisperse", "polydisperse")
 BOUNDARIES = ("periodic", "walls")
 PROTOCOLS = ("enthalpy", "bisection", "grow")
-CONTACT_LAWS = ("harmonic", "hertz")
-#: contact-law exponent α of U = (ε/α) σ (δ/σ)^α (docs/physics.md §2)
-LAW_EXPONENT = {"harmonic": 2.0, "hertz": 2.5}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,8 +45,11 @@ class Scene:
     pressure : float
         Target pressure p_t > 0 in units of ε per small diameter (virial pressure in a periodic
         box; the load per length on each wall with walls).
-    contact_law : {"harmonic", "hertz"}
-        U = (ε/α) σ (δ/σ)^α with α = 2 or 5/2, σ = r_i + r_j, δ = σ − d (docs/physics.md §2).
+    contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
+        ``harmonic`` (default) and ``hertz``: U = (ε/α)(δ/σ)^α with α = 2 or 5/2, σ = r_i + r_j,
+        δ = σ − d (O'Hern et al. 2003; jax-md's ``soft_sphere``; docs/physics.md Eq. 2.1).
+        ``harmonic_scaled``, ``hertz_scaled``: U = (ε/α) σ (δ/σ)^α, hgrain's law before file
+        format 2 (Eq. 2.2).  :mod:`packing.law`.
     gravity : float
         Acceleration g >= 0 along −y acting on disks of unit areal mass density (m = π r²).
         Only with walls.
@@ -70,7 +71,7 @@ class Scene:
     boundary: str = "periodic"
     aspect: float = 1.0
     pressure: float = 1e-4
-    contact_law: str = "harmonic"
+    contact_law: str = DEFAULT_LAW
     gravity: float = 0.0
     protocol: str = "enthalpy"
     phi_init: float = 0.80
@@ -92,7 +93,7 @@ class Scene:
         v.real("pressure", self.pressure, positive=True)
         if self.pressure > 1.0:
             raise v.InputError(f"pressure must be <= 1 (overlaps comparable to diameters beyond), got {self.pressure!r}")
-        v.choice("contact_law", self.contact_law, CONTACT_LAWS)
+        check_law(self.contact_law)
         v.real("gravity", self.gravity, nonnegative=True)
         if self.gravity > 0 and self.boundary != "walls":
             raise v.InputError(f"gravity needs boundary='walls', got gravity={self.gravity!r} with boundary={self.boundary!r}")
@@ -103,7 +104,7 @@ class Scene:
     # -- derived -------------------------------------------------------------------------
     @property
     def law_exponent(self) -> float:
-        """α of the contact law (2 harmonic, 2.5 Hertz)."""
+        """α of the contact law (2 harmonic, 2.5 Hertz, either convention)."""
         return LAW_EXPONENT[self.contact_law]
 
     def diameters(self, rng: np.random.Generator) -> np.ndarray:

@@ -19,11 +19,12 @@ import math
 
 import numpy as np
 
+from packing.law import LAW_EXPONENT
 from stats import _validate as V
 from stats.criticality import Criticality, PackingSample, _packings
 
-#: exponent α of U ∝ δ^α of each contact law (forces.network.LAW_EXPONENT)
-LAW_ALPHA = {"harmonic": 2.0, "hertz": 2.5}
+#: exponent α of U ∝ δ^α of each contact law (packing.law.LAW_EXPONENT)
+LAW_ALPHA = LAW_EXPONENT
 
 
 @dataclasses.dataclass(frozen=True)

@@ -20,7 +20,11 @@ def add_scene_arguments(p) -> None:
                    help="polydisperse half-width: diameters uniform on [1, 1+2*spread]")
     p.add_argument("--aspect", type=float, default=1.0, help="Lx/Ly (default 1)")
     p.add_argument("--protocol", default="enthalpy", help="enthalpy (default), bisection or grow")
-    p.add_argument("--contact-law", default="harmonic", help="harmonic (default) or hertz")
+    p.add_argument("--contact-law", default="harmonic",
+                   help="harmonic (default) or hertz: U = (1/alpha)(delta/sigma)^alpha as in "
+                        "O'Hern et al. 2003 and jax-md; harmonic_scaled or hertz_scaled: the "
+                        "energy times sigma, hgrain's law before file format 2 "
+                        "(docs/physics.md section 2)")
     p.add_argument("--gravity", type=float, default=0.0, help="gravity along -y (walls only)")
     p.add_argument("--ftol", type=float, default=None, help="force tolerance (default: jam's)")
     p.add_argument("--ptol", type=float, default=None, help="pressure tolerance (default: jam's)")
