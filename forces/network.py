@@ -60,7 +60,7 @@ class ContactNetwork:
         δ_c = σ_c − d_c (r_i − h for walls); may be negative within ``gap_tol``.
     force : ndarray, shape (m,)
         Contact-law force f_c = (1/σ_c)(max(δ_c, 0)/σ_c)^(α−1), without the 1/σ_c for the
-        ``_scaled`` laws (ε = 1; α = 2 harmonic, 5/2 Hertz; docs/physics.md Eqs. 2.1, 2.2).
+        ``_scaled`` laws (ε = 1; α = 2 harmonic, 5/2 Hertz; docs/physics.md Eqs. 2.2, 2.3).
         Compressive forces are positive.
     z : ndarray of int64, shape (n,)
         Contacts of each disk with non-rattlers and walls (0 for rattlers).

@@ -40,13 +40,14 @@ import numpy as np
 #: max|F| must stay below this fraction of the weakest backbone contact force (see (a) above)
 WEAK_FRACTION = 0.1
 #: the prediction of :func:`predicted_floor` is this many times above the floor FIRE can actually
-#: reach, at most (measured at N = 1024: 8e-9 reached at p = 1e-6 against 6.7e-8 predicted,
-#: 1e-7 at p = 1e-7 against 6.7e-7): an ftol is reported as out of reach only below
+#: reach, at most (measured at N = 1024: 8e-9 reached at p = 1e-6 against 2.9e-8 predicted,
+#: 1e-7 at p = 1e-7 against 2.9e-7): an ftol is reported as out of reach only below
 #: predicted / FLOOR_MARGIN
 FLOOR_MARGIN = 10.0
 #: a jam whose predicted floor is above this fraction of the bound is near the limit: some seeds
-#: fail there (benchmarks/floor.py, 3 seeds: one failed, not rigid, at floor/bound = 0.33 for
-#: N = 1024, p = 1e-9 and at 0.26 for N = 4096, p = 1e-8; none failed at <= 0.04)
+#: fail there (benchmarks/floor.py, 3 seeds: one failed, not rigid, at floor/bound = 0.14 for
+#: N = 1024, p = 1e-9 and at 0.11 for N = 4096, p = 1e-8; none failed at <= 0.017; ratios with
+#: the virial ⟨f⟩ of :func:`predicted_mean_force`, measured under the scaled harmonic law)
 NEAR_FLOOR = 0.1
 #: median weakest backbone contact force, f_min/⟨f⟩ ≈ TYPICAL_FMIN_N / N (measured, see (a));
 #: used only to predict, before a run, the lowest pressure double precision can resolve
@@ -99,8 +100,9 @@ def double_precision_floor(L, mean_force) -> float:
     """Smallest attainable max|F| / ⟨f⟩ from rounding alone.
 
     A position of magnitude ~L carries an absolute rounding error ~ε_mach·L; an overlap δ is
-    the difference of two such numbers, so each contact force f = δ/σ carries an absolute error
-    of order 4·ε_mach·L (a few contacts summed per disk).  Relative to the mean force this is the
+    the difference of two such numbers, so each contact force carries an absolute error of
+    order 4·ε_mach·L times the contact stiffness df/dδ (1/σ² … 1/σ for the harmonic laws, of
+    order 1 with σ ≈ 1; a few contacts summed per disk).  Relative to the mean force this is the
     floor below which ``ftol`` cannot be met (docs/physics.md §3: overlaps near 1e-16/p
     relative).
 
@@ -116,26 +118,48 @@ def double_precision_floor(L, mean_force) -> float:
     return 4.0 * np.finfo(float).eps * float(max(L)) / float(mean_force)
 
 
-def predicted_box(scene):
-    """(L_x, L_y) the scene's box will have near jamming (φ ≈ 0.84), before any run."""
-    from packing.scene import box_for
-
+def _predicted_diameters(scene) -> np.ndarray:
+    """Representative diameters of the scene's mixture (small diameter 1), without its seed."""
     diam = np.where(np.arange(scene.n) < scene.n // 2, 1.0, scene.ratio)
     if scene.dispersity == "monodisperse":
         diam = np.ones(scene.n)
     elif scene.dispersity == "polydisperse":
         diam = np.full(scene.n, 1.0 + scene.spread)
-    return box_for(diam / diam.min(), 0.84, scene.aspect)
+    return diam / diam.min()
+
+
+def predicted_box(scene):
+    """(L_x, L_y) the scene's box will have near jamming (φ ≈ 0.84), before any run."""
+    from packing.scene import box_for
+
+    return box_for(_predicted_diameters(scene), 0.84, scene.aspect)
+
+
+def predicted_mean_force(scene, pressure=None) -> float:
+    """⟨f⟩ a packing of ``scene`` will have at pressure p, before any run (docs/physics.md
+    Eq. 3.9).
+
+    From the virial pressure p = (1/2V) Σ_c f_c d_c (Eq. 1.3): with N_c ≈ 2N contacts (the
+    isostatic count, rattlers neglected) of mean length d_c ≈ ⟨D⟩ (the mean disk diameter,
+    for contacts between disks drawn at random from the mixture), ⟨f⟩ ≈ p V / (N ⟨D⟩), V the
+    box area near jamming (:func:`predicted_box`).  Bidisperse 1:1.4: ⟨f⟩ ≈ 1.15 p, against
+    1.17 p measured (N = 1024, harmonic) and 1.10 … 1.17 p (N = 256, harmonic and Hertz); it
+    holds for either contact law, since the virial relation does not involve the law.
+    """
+    p = scene.pressure if pressure is None else pressure
+    diam = _predicted_diameters(scene)
+    Lx, Ly = predicted_box(scene)
+    return float(p * Lx * Ly / (scene.n * float(np.mean(diam))))
 
 
 def predicted_floor(scene, pressure=None) -> float:
     """The double-precision floor of max|F|/⟨f⟩ predicted before a run.
 
-    :func:`double_precision_floor` of :func:`predicted_box` with ⟨f⟩ ≈ p_t/2 (2D packings near
-    jamming).  It is the level a run cannot go below; the default ftol is raised to it.
+    :func:`double_precision_floor` of :func:`predicted_box` with ⟨f⟩ from the virial relation
+    (:func:`predicted_mean_force`, ≈ 1.15 p_t on the default mixture).  It is the level a run
+    cannot go below; the default ftol is raised to it.
     """
-    p = scene.pressure if pressure is None else pressure
-    return double_precision_floor(predicted_box(scene), 0.5 * p)
+    return double_precision_floor(predicted_box(scene), predicted_mean_force(scene, pressure))
 
 
 def residual_bound(n) -> float:
@@ -282,8 +306,9 @@ def rigidity(p) -> dict:
 def weakest_contact(p, rattler) -> float:
     """f_min: the smallest contact force among contacts between held disks (and walls).
 
-    Forces from the overlaps, f = (δ/σ)^(α−1) with σ = r_a + r_b (the diameter 2r for a wall),
-    as the FIRE kernel computes them; NaN when the backbone has no contact.
+    Forces from the overlaps by the packing's contact law (``Packing.law_forces``, σ = r_a + r_b,
+    the diameter 2r for a wall), as the FIRE kernel computes them; NaN when the backbone has no
+    contact.
     """
     c = p.contacts
     bb = ~rattler[c.a] & ((c.b < 0) | ~rattler[np.maximum(c.b, 0)])

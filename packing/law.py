@@ -7,9 +7,9 @@ centre distance d overlaps by δ = σ − d; a disk touching a wall has σ = 2 r
 
 ``harmonic``, ``hertz`` (the default; O'Hern, Silbert, Liu & Nagel, PRE 68, 011306 (2003), and
 jax-md's ``energy.soft_sphere``)
-    U = (ε/α) (δ/σ)^α,      f = −dU/dd = (ε/σ) (δ/σ)^(α−1)       (docs/physics.md Eq. 2.1)
+    U = (ε/α) (δ/σ)^α,      f = −dU/dd = (ε/σ) (δ/σ)^(α−1)       (docs/physics.md Eq. 2.2)
 ``harmonic_scaled``, ``hertz_scaled`` (hgrain's law before file format 2)
-    U = (ε/α) σ (δ/σ)^α,    f = ε (δ/σ)^(α−1)                     (docs/physics.md Eq. 2.2)
+    U = (ε/α) σ (δ/σ)^α,    f = ε (δ/σ)^(α−1)                     (docs/physics.md Eq. 2.3)
 
 The scaled law is the default law with the energy of each contact multiplied by its σ, so its
 forces are σ_c times larger contact by contact; where every σ is 1 (monodisperse disks of unit
@@ -31,7 +31,7 @@ from packing import _validate as v
 CONTACT_LAWS = ("harmonic", "hertz", "harmonic_scaled", "hertz_scaled")
 #: exponent α of U ∝ δ^α
 LAW_EXPONENT = {"harmonic": 2.0, "hertz": 2.5, "harmonic_scaled": 2.0, "hertz_scaled": 2.5}
-#: whether the law's energy carries the extra factor σ (docs/physics.md Eq. 2.2)
+#: whether the law's energy carries the extra factor σ (docs/physics.md Eq. 2.3)
 SIGMA_SCALED = {"harmonic": False, "hertz": False, "harmonic_scaled": True, "hertz_scaled": True}
 #: what the names of files of format 1 (and ensemble manifests of version 1) meant: they were
 #: written when ``harmonic`` and ``hertz`` named the scaled law
@@ -55,13 +55,13 @@ def other_convention(law: str) -> str:
 
 def kernel_parameters(law: str) -> tuple[float, float]:
     """(α, s) for the FIRE kernel: the exponent, and s = 1.0 for the scaled law, 0.0 for the
-    default one (the power of σ multiplying the energy, docs/physics.md Eq. 2.3)."""
+    default one (the power of σ multiplying the energy, docs/physics.md Eq. 2.6)."""
     law = check_law(law)
     return LAW_EXPONENT[law], 1.0 if SIGMA_SCALED[law] else 0.0
 
 
 def law_force(overlap, sigma, law: str = DEFAULT_LAW) -> np.ndarray:
-    """Contact-law force magnitude of each contact (docs/physics.md Eq. 2.1 / 2.2).
+    """Contact-law force magnitude of each contact (docs/physics.md Eqs. 2.2, 2.3).
 
     Parameters
     ----------
@@ -174,7 +174,7 @@ def net_forces(a, b, normal, f, n, weight=None) -> np.ndarray:
 
 
 def force_balance(a, b, normal, overlap, radii, box, law, *, weight=None) -> LawBalance:
-    """Check that a geometry is force-balanced under ``law`` (docs/physics.md §2, Eq. 2.4).
+    """Check that a geometry is force-balanced under ``law`` (docs/physics.md §2, Eq. 2.7).
 
     Parameters
     ----------

@@ -256,7 +256,7 @@ class Packing:
         """Contact-law force of every contact of :attr:`contacts`, from its overlap.
 
         f = (1/σ)(δ/σ)^(α−1), or (δ/σ)^(α−1) for the ``_scaled`` laws (docs/physics.md Eqs.
-        2.1, 2.2; :func:`packing.law.law_force`), σ = r_a + r_b (the diameter 2 r_a for a
+        2.2, 2.3; :func:`packing.law.law_force`), σ = r_a + r_b (the diameter 2 r_a for a
         wall), as the FIRE kernel computes it; 0 where δ <= 0.  Shape (m,), aligned with
         ``contacts.a``.
         """
@@ -269,7 +269,7 @@ class Packing:
         status, max_i |F_i|/⟨f⟩ under every law, the laws it is balanced under, a message.)
 
         Weights under the scene's gravity are included.  ``Packing.from_arrays`` warns when
-        this is not balanced (docs/physics.md §2, Eq. 2.4)."""
+        this is not balanced (docs/physics.md §2, Eq. 2.7)."""
         c = self.contacts
         weight = None
         if self.scene is not None and self.scene.gravity > 0:

@@ -230,9 +230,10 @@ def default_ftol(scene: Scene) -> float:
     """The default force tolerance: 1e-9, or the double-precision floor where that is higher.
 
     The floor is estimated before the run from the box the scene will have near jamming
-    (φ ≈ 0.84) and a mean contact force ≈ p_t/2 (periodic 2D packings near jamming), with
-    :func:`packing.convergence.predicted_floor`; the estimate is a few times above the floor
-    measured at N = 1024 (8e-9 at p = 1e-6, 1e-7 at p = 1e-7), so the default can always be met.
+    (φ ≈ 0.84) and the mean contact force the virial relation gives (≈ 1.15 p_t on the default
+    mixture), with :func:`packing.convergence.predicted_floor`; the estimate is about three
+    times the floor measured at N = 1024 (2.9e-8 against 8e-9 at p = 1e-6, 2.9e-7 against 1e-7
+    at p = 1e-7), so the default can be met.
     Meeting it does not by itself make a packing converged: see :func:`jam`, Returns.
     """
     return max(1e-9, predicted_floor(scene))

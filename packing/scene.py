@@ -47,9 +47,9 @@ class Scene:
         box; the load per length on each wall with walls).
     contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
         ``harmonic`` (default) and ``hertz``: U = (ε/α)(δ/σ)^α with α = 2 or 5/2, σ = r_i + r_j,
-        δ = σ − d (O'Hern et al. 2003; jax-md's ``soft_sphere``; docs/physics.md Eq. 2.1).
+        δ = σ − d (O'Hern et al. 2003; jax-md's ``soft_sphere``; docs/physics.md Eq. 2.2).
         ``harmonic_scaled``, ``hertz_scaled``: U = (ε/α) σ (δ/σ)^α, hgrain's law before file
-        format 2 (Eq. 2.2).  :mod:`packing.law`.
+        format 2 (Eq. 2.3).  :mod:`packing.law`.
     gravity : float
         Acceleration g >= 0 along −y acting on disks of unit areal mass density (m = π r²).
         Only with walls.

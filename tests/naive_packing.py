@@ -7,11 +7,14 @@ import itertools
 import numpy as np
 
 
-def energy_forces(positions, radii, box, boundary="periodic", alpha=2.0, gravity=0.0):
+def energy_forces(positions, radii, box, boundary="periodic", alpha=2.0, gravity=0.0,
+                  scaled=False):
     """U, forces (n, 2), virial (2, 2) by brute force over all pairs and images.
 
-    U = Σ (1/α) σ (δ/σ)^α, σ = r_i + r_j (walls: σ = 2r, δ = r − h); gravity −π r² g ŷ.
+    U = Σ (1/α) (δ/σ)^α (O'Hern et al. 2003), or Σ (1/α) σ (δ/σ)^α when ``scaled``;
+    σ = r_i + r_j (walls: σ = 2r, δ = r − h); gravity −π r² g ŷ.
     """
+    k_s = 1.0 if scaled else 0.0  # power of σ multiplying each contact's energy
     x = np.asarray(positions, float)
     r = np.asarray(radii, float)
     L = np.asarray(box, float)
@@ -33,8 +36,8 @@ def energy_forces(positions, radii, box, boundary="periodic", alpha=2.0, gravity
                 sig = r[i] + r[j]
                 if dist < sig:
                     q = (sig - dist) / sig
-                    f = q ** (alpha - 1)
-                    U += sig * q ** alpha / alpha
+                    f = sig ** (k_s - 1) * q ** (alpha - 1)
+                    U += sig ** k_s * q ** alpha / alpha
                     nvec = d / dist
                     F[i] -= f * nvec
                     F[j] += f * nvec
@@ -45,8 +48,8 @@ def energy_forces(positions, radii, box, boundary="periodic", alpha=2.0, gravity
                                   (x[i, 1], 1, 1), (L[1] - x[i, 1], 1, -1)):
                 if h < r[i]:
                     q = (r[i] - h) / (2 * r[i])
-                    f = q ** (alpha - 1)
-                    U += 2 * r[i] * q ** alpha / alpha
+                    f = (2 * r[i]) ** (k_s - 1) * q ** (alpha - 1)
+                    U += (2 * r[i]) ** k_s * q ** alpha / alpha
                     F[i, axis] += sign * f
                     W[axis, axis] += f * h
         m = np.pi * r ** 2
@@ -96,3 +99,61 @@ def rattlers(positions, radii, box, boundary="periodic"):
         if (new == rat).all():
             return rat
         rat = new
+
+
+def _pair_forces(x, r, L, alpha, scaled):
+    """Vectorised all-pairs forces (n, 2), minimum image (needs L > 2 σ_max), and the list of
+    overlapping pairs (i, j, f, unit normal i → j, distance)."""
+    d = x[None, :, :] - x[:, None, :]
+    d -= np.round(d / L) * L
+    dist = np.hypot(d[..., 0], d[..., 1])
+    sig = r[:, None] + r[None, :]
+    iu = np.triu_indices(len(r), 1)
+    on = dist[iu] < sig[iu]
+    i, j = iu[0][on], iu[1][on]
+    dd, sg = dist[i, j], sig[i, j]
+    q = (sg - dd) / sg
+    f = (sg if scaled else 1.0) / sg * q ** (alpha - 1)
+    nv = d[i, j] / dd[:, None]
+    F = np.zeros_like(x)
+    np.add.at(F, i, -f[:, None] * nv)
+    np.add.at(F, j, f[:, None] * nv)
+    return F, (i, j, f, nv, dd)
+
+
+def fire_minimize(positions, radii, box, *, alpha=2.0, scaled=False, ftol=1e-13,
+                  max_steps=200_000, dt0=0.02):
+    """Plain FIRE (Bitzek et al. 2006, the original rules) at a fixed periodic box, all pairs.
+
+    Minimises U = Σ (1/α) σ^s (δ/σ)^α (s = 1 if ``scaled`` else 0) over the positions until
+    max_i |F_i| <= ftol · ⟨f⟩.  Slow and simple on purpose: an independent route to a packing
+    balanced under a chosen law.  Returns (positions wrapped into the box, residual
+    max|F|/⟨f⟩, steps).
+    """
+    x = np.array(positions, float)
+    r = np.asarray(radii, float)
+    L = np.asarray(box, float)
+    assert L.min() > 2 * 2 * r.max(), "minimum image needs L > 2 sigma_max"
+    v = np.zeros_like(x)
+    dt, dtmax, a, npos = dt0, 10 * dt0, 0.1, 0
+    F, c = _pair_forces(x, r, L, alpha, scaled)
+    res = np.inf
+    for step in range(max_steps):
+        fbar = c[2].mean() if c[2].size else 0.0
+        res = np.abs(np.hypot(F[:, 0], F[:, 1])).max() / fbar if fbar > 0 else np.inf
+        if res <= ftol:
+            break
+        P = np.sum(F * v)
+        if P > 0:
+            vn, fn = np.linalg.norm(v), np.linalg.norm(F)
+            v = (1 - a) * v + a * vn * F / fn
+            npos += 1
+            if npos > 5:
+                dt, a = min(1.1 * dt, dtmax), 0.99 * a
+        else:
+            v[:] = 0.0
+            dt, a, npos = 0.5 * dt, 0.1, 0
+        v += dt * F  # semi-implicit Euler, unit mass
+        x += dt * v
+        F, c = _pair_forces(x, r, L, alpha, scaled)
+    return x - np.floor(x / L) * L, float(res), step

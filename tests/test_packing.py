@@ -14,12 +14,13 @@ from packing import _kernels as K
 from tests import naive_packing as naive
 
 
-def kernel_forces(p, alpha=2.0, gravity=0.0):
+def kernel_forces(p, alpha=2.0, gravity=0.0, scaled=False):
     L = np.array([p.box.Lx, p.box.Ly])
     s = np.ascontiguousarray(p.positions / L)
     F = np.zeros_like(s)
     out = np.zeros(K.N_OUT)
-    K.evaluate(s, L, p.radii, p.boundary == "periodic", gravity > 0, alpha, gravity, 0.3, F, out)
+    K.evaluate(s, L, p.radii, p.boundary == "periodic", gravity > 0, alpha, scaled, gravity, 0.3,
+               F, out)
     return F, out
 
 
@@ -29,10 +30,11 @@ def test_periodic_converged_state_matches_plain_numpy(periodic_256):
     p = periodic_256
     assert p.converged, p.status
     U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box))
-    # mean contact force from the plain reference: f = δ/σ over overlapping pairs
+    # mean contact force from the plain reference: f = δ/σ² (the default law, docs/physics.md
+    # Eq. 2.2) over overlapping pairs
     c = p.contacts
     sig = p.radii[c.a] + p.radii[c.b]
-    fbar = np.mean((sig - c.distance) / sig)
+    fbar = np.mean((sig - c.distance) / sig ** 2)
     # the stopping rule was max|F| <= ftol·<f> with ftol = 1e-9; the plain sum differs from the
     # kernel's only by summation order (rounding ~1e-16 per term), far below 1e-9·<f>
     assert np.abs(F).max() <= 1e-9 * fbar * 1.01 + 1e-15
@@ -103,13 +105,14 @@ def test_grow_keeps_container_shape():
     np.testing.assert_allclose(0.5 * (right + top), 1e-4, rtol=2e-3)
 
 
-@pytest.mark.parametrize("law", ["harmonic", "hertz"])
+@pytest.mark.parametrize("law", ["harmonic", "hertz", "hertz_scaled"])
 def test_bisection_reaches_target(law):
     sc = packing.Scene(n=64, pressure=1e-3, seed=5, protocol="bisection", contact_law=law)
     p = packing.jam(sc, ftol=1e-7, ptol=1e-3)
     assert p.converged, p.status
     alpha = sc.law_exponent
-    U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box), alpha=alpha)
+    U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box), alpha=alpha,
+                                  scaled=law.endswith("_scaled"))
     assert abs(np.trace(W) / (2 * p.box.area) - 1e-3) <= 1e-3 * 1e-3 * 1.01
 
 
@@ -125,8 +128,8 @@ def test_hertz_forces_follow_the_law():
 
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 2**31), phi=st.floats(0.75, 1.1), walls=st.booleans(),
-       alpha=st.sampled_from([2.0, 2.5]))
-def test_forces_are_minus_energy_gradient(seed, phi, walls, alpha):
+       alpha=st.sampled_from([2.0, 2.5]), scaled=st.booleans())
+def test_forces_are_minus_energy_gradient(seed, phi, walls, alpha, scaled):
     rng = np.random.default_rng(seed)
     n = 12
     r = np.where(rng.random(n) < 0.5, 0.5, 0.7)
@@ -134,9 +137,9 @@ def test_forces_are_minus_energy_gradient(seed, phi, walls, alpha):
     Lx = Ly = math.sqrt(area / phi)
     x = rng.random((n, 2)) * [Lx, Ly]
     boundary = "walls" if walls else "periodic"
-    p = packing.Packing.from_arrays(x, r, (Lx, Ly), boundary)
-    F, out = kernel_forces(p, alpha=alpha)
-    U0, Fn, _ = naive.energy_forces(x, r, (Lx, Ly), boundary, alpha=alpha)
+    p = packing.Packing.from_arrays(x, r, (Lx, Ly), boundary, warn=False)  # random: unbalanced
+    F, out = kernel_forces(p, alpha=alpha, scaled=scaled)
+    U0, Fn, _ = naive.energy_forces(x, r, (Lx, Ly), boundary, alpha=alpha, scaled=scaled)
     np.testing.assert_allclose(out[K.O_U], U0, rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(F, Fn, rtol=1e-9, atol=1e-12)
     # central differences, step 1e-6: truncation error ~h^2 U''' ~ 1e-12 (harmonic U'' jumps at
@@ -148,8 +151,8 @@ def test_forces_are_minus_energy_gradient(seed, phi, walls, alpha):
             xp[i, a] += h
             xm = x.copy()
             xm[i, a] -= h
-            up = naive.energy_forces(xp, r, (Lx, Ly), boundary, alpha=alpha)[0]
-            um = naive.energy_forces(xm, r, (Lx, Ly), boundary, alpha=alpha)[0]
+            up = naive.energy_forces(xp, r, (Lx, Ly), boundary, alpha=alpha, scaled=scaled)[0]
+            um = naive.energy_forces(xm, r, (Lx, Ly), boundary, alpha=alpha, scaled=scaled)[0]
             assert abs(-(up - um) / (2 * h) - F[i, a]) < 1e-6
 
 
@@ -159,8 +162,8 @@ def test_translation_leaves_contacts_and_forces_unchanged(periodic_256):
     q = packing.Packing.from_arrays(p.positions + shift, p.radii, tuple(p.box))
     F0, o0 = kernel_forces(p)
     F1, o1 = kernel_forces(q)
-    # wrapping shifts each coordinate by rounding (~1e-15 absolute): forces f = δ/σ move by the
-    # same amount, tiny against the mean force ~1e-4
+    # wrapping shifts each coordinate by rounding (~1e-15 absolute): forces f = δ/σ² move by
+    # about the same amount, tiny against the mean force ~1e-4
     np.testing.assert_allclose(F1, F0, atol=1e-12)
     assert q.n_contacts == p.n_contacts and q.n_rattlers == p.n_rattlers
 
@@ -390,18 +393,20 @@ def test_floor_warning_comes_before_the_work():
     with warnings.catch_warnings():
         warnings.simplefilter("error", packing.FloorWarning)
         with pytest.raises(packing.FloorWarning, match=r"p_t = 1e-10 is below the lowest "
-                                                       r"pressure .* N = 1024 .*~3e-10"):
+                                                       r"pressure .* N = 1024 .*~1e-10"):
             packing.jam(sc)
         # a decade above the limit, where one seed of three failed (benchmarks/floor.py)
         with pytest.raises(packing.FloorWarning, match=r"p_t = 1e-09 is within a decade of "
                                                        r"the lowest pressure"):
             packing.jam(sc.replace(pressure=1e-9))
-    # the prediction (floor ~ 4 eps L / (p/2) against 0.1 x 2/N) by hand: L = sqrt(N <A> / 0.84)
+    # the prediction (floor ~ 4 eps L / <f> against 0.1 x 2/N, <f> = p L^2 / (N <D>) from the
+    # virial, docs/physics.md Eq. 3.9) by hand: L = sqrt(N <A> / 0.84), <D> = 1.2
     from packing.convergence import lowest_pressure
 
     L = math.sqrt(1024 * math.pi / 4 * (1 + 1.4 ** 2) / 2 / 0.84)
-    np.testing.assert_allclose(lowest_pressure(sc), 8 * np.finfo(float).eps * L / (0.2 / 1024),
-                               rtol=1e-12)
+    f_over_p = L * L / (1024 * 1.2)
+    np.testing.assert_allclose(lowest_pressure(sc),
+                               4 * np.finfo(float).eps * L / f_over_p / (0.2 / 1024), rtol=1e-12)
     # a pressure above the limit and a reachable ftol do not warn
     with warnings.catch_warnings():
         warnings.simplefilter("error", packing.FloorWarning)

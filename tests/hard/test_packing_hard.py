@@ -31,11 +31,13 @@ def check_honest(p, ftol):
     if not p.converged:
         assert p.status != "converged" and p.status  # says why
         return
+    k_s = 1.0 if p.contact_law.endswith("_scaled") else 0.0  # docs/physics.md Eq. 2.6
     U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box), p.boundary,
-                                  alpha=p.scene.law_exponent, gravity=p.scene.gravity)
+                                  alpha=p.scene.law_exponent, gravity=p.scene.gravity,
+                                  scaled=k_s == 1.0)
     c = p.contacts
     sig = np.where(c.b >= 0, p.radii[c.a] + p.radii[np.maximum(c.b, 0)], 2 * p.radii[c.a])
-    f = (c.overlap / sig) ** (p.scene.law_exponent - 1)
+    f = sig ** (k_s - 1) * (c.overlap / sig) ** (p.scene.law_exponent - 1)
     fbar = np.mean(f)
     # force residual within ftol of the mean contact force (1 % slack: summation order)
     assert np.abs(F).max() <= 1.01 * ftol * fbar
