@@ -6,9 +6,9 @@ jax-md (https://github.com/jax-md/jax-md) is optional and never a dependency of 
 it this prints how to install it and exits 0.
 
 Same physics in both codes: 2D bidisperse 50:50 disks, diameters 1 and 1.4, periodic square box,
-harmonic contacts U = ½ σ (δ/σ)² with σ = r_i + r_j (hgrain's law).  jax-md's ``soft_sphere`` is
-U = (ε/α)(1 − d/σ)^α; with α = 2 and ε_ij = σ_ij per species pair it is the same function (the
-script checks energy and forces of both codes on one packing).  jax-md runs in float64.
+harmonic contacts U = ½ σ (δ/σ)² with σ = r_i + r_j (hgrain's ``harmonic_scaled``, ``LAW``).
+jax-md's ``soft_sphere`` is U = (ε/α)(1 − d/σ)^α; with α = 2 and ε_ij = σ_ij per species pair it
+is the same function (the script checks energy and forces of both codes on one packing).  jax-md runs in float64.
 
 1. Cost of one FIRE step on a jammed configuration (hgrain's packing at p = 1e-4, both codes
    given the same positions in the same order), N = 1024 and 4096, fixed box.
@@ -48,6 +48,9 @@ from packing.protocols import (FIRE_DEFAULTS, _spatial_order, fire_parameters,
 from packing.scene import box_for
 
 P_T = 1e-4
+#: the contact law of both codes here (jax-md with ε_ij = σ_ij): the one these timings were
+#: first measured with; the default "harmonic" is jax-md's soft_sphere with ε = 1
+LAW = "harmonic_scaled"
 FMAX_ABS = 1e-12          # target max|F| (absolute)
 HGRAIN_FTOL = 5e-9        # relative to <f> ≈ 1.2e-4 at p = 1e-4: max|F| ≈ 6e-13 < 1e-12
 PTOL = 1e-4
@@ -90,7 +93,7 @@ def _hgrain_eval(x, L, rad):
     F = np.zeros_like(x)
     out = np.zeros(K.N_OUT)
     s = np.ascontiguousarray((x / L) % 1.0)
-    K.evaluate(s, np.array(L, dtype=float), np.ascontiguousarray(rad), True, False, 2.0, 0.0,
+    K.evaluate(s, np.array(L, dtype=float), np.ascontiguousarray(rad), True, False, 2.0, True, 0.0,
                FIRE_DEFAULTS["skin"], F, out)
     return float(out[K.O_FMAX]), float(out[K.O_P]), float(out[K.O_U]), F
 
@@ -106,7 +109,7 @@ class _HgrainSteps:
         fire = FIRE_DEFAULTS
         # fixed box like jax-md's fire_descent; never converges or stalls: always `steps` steps
         self.ipar, self.fpar = fire_parameters(
-            periodic=True, scale_mode=0, law_exponent=2.0, gravity=0.0, pressure=P_T,
+            periodic=True, scale_mode=0, contact_law=LAW, gravity=0.0, pressure=P_T,
             ftol=1e-300, ptol=PTOL, max_steps=10 ** 12, stall=10 ** 12, fire=fire, chunk=steps,
             n_uphill_max=10 ** 12, unjam_energy=0.0, parallel=threads > 1)
         self.nl = np.empty((12 * n + 64, 4), dtype=np.int64)
@@ -208,7 +211,7 @@ def _physics_check(pk):
 def step_cost(sizes, reps, steps):
     rows = []
     for n in sizes:
-        pk = packing.jam(packing.Scene(n=n, pressure=P_T, seed=1))
+        pk = packing.jam(packing.Scene(n=n, contact_law=LAW, pressure=P_T, seed=1))
         rad = np.asarray(pk.radii)
         L = np.array(tuple(pk.box))
         s = np.asarray(pk.positions) / L
@@ -371,7 +374,8 @@ class _JaxBisection:
 
 
 def _hgrain_task(n, seed, protocol):
-    pk = packing.jam(packing.Scene(n=n, pressure=P_T, seed=seed, protocol=protocol),
+    pk = packing.jam(packing.Scene(n=n, contact_law=LAW, pressure=P_T, seed=seed,
+                                   protocol=protocol),
                      ftol=HGRAIN_FTOL, ptol=PTOL)
     fbar = _mean_contact_force(pk)
     stages = len(pk.bisection["history"]) if protocol == "bisection" and pk.bisection else None
@@ -423,7 +427,7 @@ def main(argv=None):
                  f"{jax.device_count()} device(s)",
                  kernels="hgrain: numba, 1 thread (default) and 2 threads (jam(threads=2)); "
                          "jax-md: XLA CPU (uses all cores)"))
-    packing.jam(packing.Scene(n=16, seed=0))  # compile numba outside the timings
+    packing.jam(packing.Scene(n=16, contact_law=LAW, seed=0))  # compile numba outside the timings
     t_all = time.perf_counter()
 
     rows, _ = step_cost([1024, 4096], reps, steps)
@@ -436,7 +440,7 @@ def main(argv=None):
           "build per run included)")
     print(table(rows, STEP_COLUMNS))
 
-    pk = packing.jam(packing.Scene(n=1024, pressure=P_T, seed=1))
+    pk = packing.jam(packing.Scene(n=1024, contact_law=LAW, pressure=P_T, seed=1))
     dF, dU, U, Fmax = _physics_check(pk)
     print(f"\nsame physics: on that N = 1024 packing |U_jax − U_hgrain|/U = {dU:.1e}, "
           f"max|F_jax − F_hgrain| = {dF:.1e} (max|F| = {Fmax:.1e})")

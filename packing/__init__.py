@@ -10,9 +10,11 @@ from packing.contacts import Contacts, find_contacts, psi6
 from packing.convergence import FloorWarning, JamStatus
 from packing.ensemble import EnsembleResult, ensemble
 from packing.io import iter_packings
+from packing.law import CONTACT_LAWS, BalanceStatus, LawBalance, LawWarning
 from packing.protocols import jam
 from packing.packing import Box, Packing
 from packing.scene import Scene
 
-__all__ = ["Box", "Contacts", "EnsembleResult", "FloorWarning", "InputError", "JamStatus",
-           "Packing", "Scene", "ensemble", "find_contacts", "iter_packings", "jam", "psi6"]
+__all__ = ["CONTACT_LAWS", "BalanceStatus", "Box", "Contacts", "EnsembleResult", "FloorWarning",
+           "InputError", "JamStatus", "LawBalance", "LawWarning", "Packing", "Scene", "ensemble",
+           "find_contacts", "iter_packings", "jam", "psi6"]

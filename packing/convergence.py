@@ -139,8 +139,8 @@ def predicted_mean_force(scene, pressure=None) -> float:
     """⟨f⟩ a packing of ``scene`` will have at pressure p, before any run (docs/physics.md
     Eq. 3.9).
 
-    From the virial pressure p = (1/2V) Σ_c f_c d_c (Eq. 1.3): with N_c ≈ 2N contacts (the
-    isostatic count, rattlers neglected) of mean length d_c ≈ ⟨D⟩ (the mean disk diameter,
+    From the virial pressure p = (1/2V) Σ_c f_c d_c (Eq. 1.3): with N_c ≈ 2N contacts
+    (the isostatic count, rattlers neglected) of mean length d_c ≈ ⟨D⟩ (the mean disk diameter,
     for contacts between disks drawn at random from the mixture), ⟨f⟩ ≈ p V / (N ⟨D⟩), V the
     box area near jamming (:func:`predicted_box`).  Bidisperse 1:1.4: ⟨f⟩ ≈ 1.15 p, against
     1.17 p measured (N = 1024, harmonic) and 1.10 … 1.17 p (N = 256, harmonic and Hertz); it

@@ -77,7 +77,7 @@ def law_force(overlap, sigma, law: str = DEFAULT_LAW) -> np.ndarray:
     ndarray, shape of ``overlap``
         f >= 0 (compressive positive), ε = 1: (1/σ)(δ/σ)^(α−1), or (δ/σ)^(α−1) scaled.
     """
-    alpha = LAW_EXPONENT[law]
+    alpha = LAW_EXPONENT[check_law(law)]
     x = np.clip(overlap / sigma, 0.0, None)
     f = x if alpha == 2.0 else x ** (alpha - 1.0)
     return f if SIGMA_SCALED[law] else f / sigma
@@ -86,7 +86,7 @@ def law_force(overlap, sigma, law: str = DEFAULT_LAW) -> np.ndarray:
 def law_energy(overlap, sigma, law: str = DEFAULT_LAW) -> np.ndarray:
     """Contact energy of each contact, U = (1/α)(δ/σ)^α (× σ for the scaled law), ε = 1;
     0 where δ <= 0.  Arguments as :func:`law_force`."""
-    alpha = LAW_EXPONENT[law]
+    alpha = LAW_EXPONENT[check_law(law)]
     x = np.clip(overlap / sigma, 0.0, None)
     u = x ** alpha / alpha
     return u * sigma if SIGMA_SCALED[law] else u

@@ -298,7 +298,7 @@ def test_unconverged_members_are_written_reported_and_retried_only_on_request(re
 
 
 def test_members_below_the_floor_count_as_failed_and_retry(tmp_path):
-    # N = 64 at p = 1e-12, below its predicted limit ~5e-12: jams meet their raised ftol but
+    # N = 64 at p = 1e-12, below its predicted limit ~2e-12: jams meet their raised ftol but
     # are not jammed packings (not rigid); the manifest must count them as failed, with the
     # enum, and --retry-failed must jam them again (deterministically failing the same way)
     import warnings

@@ -423,6 +423,8 @@ def test_command_line_warnings_are_one_line(tmp_path, capsys):
     assert err[0].startswith("hgrain pack: warning: p_t = 1e-12 is below the lowest pressure")
     assert err[-1].startswith("hgrain pack: warning: not converged (not_rigid)")
     assert all(line.startswith("hgrain pack: warning: ") for line in err)
-    rc = main(["pack", "--n", "32", "--pressure", "1e-14", "--out", str(tmp_path / "q.npz")])
+    # refused outright where the predicted floor is >= 1: N = 32, L = 6.65, <f> = 1.15 p
+    # (docs/physics.md Eq. 3.9) gives floor = 4 eps L / <f> = 5 at p = 1e-15 (0.5 at 1e-14)
+    rc = main(["pack", "--n", "32", "--pressure", "1e-15", "--out", str(tmp_path / "q.npz")])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and err[0].startswith("hgrain pack: error: pressure 1e-14")
+    assert rc == 2 and len(err) == 1 and err[0].startswith("hgrain pack: error: pressure 1e-15")

@@ -187,13 +187,14 @@ def test_parallel_forces_equal_serial_and_naive():
     got = []
     for par in (False, True):
         F, out = np.zeros_like(s), np.zeros(K.N_OUT)
-        K.all_forces(s, L, p.radii, pi, pj, px, py, gstart, ns, True, False, 2.0, 0.0, F,
-                     np.zeros_like(s), out, K.work_array(), par)
+        K.all_forces(s, L, p.radii, pi, pj, px, py, gstart, ns, True, False, 2.0, False, 0.0,
+                     F, np.zeros_like(s), out, K.work_array(), par)
         got.append((F, out))
     assert got[0][0].tobytes() == got[1][0].tobytes()
     assert got[0][1].tobytes() == got[1][1].tobytes()
     # independent route: scipy's periodic k-d tree finds the pairs, numpy sums the harmonic
-    # forces (the boxes are many diameters wide, so the minimum image is exact)
+    # forces f = δ/σ² of the default law (the boxes are many diameters wide, so the minimum
+    # image is exact)
     x = p.positions - np.floor(p.positions / L) * L
     tree = cKDTree(x, boxsize=L * (1 + 1e-15))
     ij = tree.query_pairs(2 * p.radii.max(), output_type="ndarray")
@@ -202,7 +203,7 @@ def test_parallel_forces_equal_serial_and_naive():
     dist = np.hypot(d[:, 0], d[:, 1])
     sig = p.radii[ij[:, 0]] + p.radii[ij[:, 1]]
     on = dist < sig
-    f = ((sig - dist) / sig)[on]
+    f = ((sig - dist) / sig ** 2)[on]
     fv = (f / dist[on])[:, None] * d[on]
     ref = np.zeros_like(x)
     np.add.at(ref, ij[on, 0], -fv)

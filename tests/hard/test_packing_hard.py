@@ -154,17 +154,19 @@ def check_below_floor(p):
 
 
 def test_n100_p1e_12_is_not_called_converged():
-    # the issue's case: before, converged=True with residual 2e-2 and excess -2.  The predicted
-    # floor here is ~2e-2 max|F|/<f>, a decade above 0.1 x the typical weakest contact force
+    # the issue's case: before, converged=True with residual 2e-2 and excess -2 (under the law
+    # now called harmonic_scaled; it still ends 2 contacts short there).  The predicted floor
+    # here is ~9e-3 max|F|/<f>, above 0.1 x the typical weakest contact force; under the default
+    # law this seed ends 5 contacts short with residual 0.31 f_min (measured): both said
     p = jam_quiet(packing.Scene(n=100, pressure=1e-12, seed=0))
     check_below_floor(p)
     assert not p.converged and p.jam_status is JamStatus.NOT_RIGID
-    assert p.excess == -2 and "2 contact(s) short" in p.status
-    assert "residual not resolved" in p.status  # and the residual is 0.67 f_min: both said
+    assert p.excess == -5 and "5 contact(s) short" in p.status
+    assert "residual not resolved" in p.status
 
 
 def test_n256_p1e_11_fast_equivalent_of_the_n1024_case():
-    # N = 256 at a decade below its predicted limit (~4e-11): the same failure as N = 1024 at
+    # N = 256 below its predicted limit (~1.7e-11): the same failure as N = 1024 at
     # p = 1e-10 in a second; over seeds 1-3 none converges (benchmarks/floor.py)
     for seed in (1, 2):
         check_below_floor(jam_quiet(packing.Scene(n=256, pressure=1e-11, seed=seed)))
@@ -179,7 +181,7 @@ def test_n1024_p1e_10_seed_2_is_not_called_converged():
 
 
 def test_walls_below_the_floor():
-    # walled N = 64 (predicted limit ~5e-12): at p = 1e-12 the backbone lacks contacts of the
+    # walled N = 64 (predicted limit ~2e-12): at p = 1e-12 the backbone lacks contacts of the
     # walled count 2N' + 1 for every seed tried (0-2); at 1e-11 some seeds are jammed, some
     # fail the residual bound; none may be called converged unless jammed
     for seed in (0, 1):
@@ -192,10 +194,12 @@ def test_walls_below_the_floor():
 
 
 def test_far_below_the_floor_is_refused_before_any_work():
-    # rounding alone would exceed the mean contact force: no run is started
+    # rounding alone would exceed the mean contact force: no run is started (N = 32: predicted
+    # floor 5 at p = 1e-15 with <f> = 1.15 p, docs/physics.md Eq. 3.9; lowest pressure
+    # p · floor / (0.1 · 2/32) = 8e-13)
     with pytest.raises(packing.InputError, match=r"lowest pressure giving converged packings "
-                                                 r"is predicted ~2e-12"):
-        packing.jam(packing.Scene(n=32, pressure=1e-14))
+                                                 r"is predicted ~8e-13"):
+        packing.jam(packing.Scene(n=32, pressure=1e-15))
 
 
 def test_gravity_pockets_hold_disks():
