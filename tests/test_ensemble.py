@@ -536,3 +536,32 @@ def test_200_packings_of_1024_disks_interrupted_and_resumed(tmp_path):
     """The issue's run: 200 x N=1024 at p=1e-4 (~3 s each, ~5 min on 2 cores), SIGINT after 20."""
     _interrupt_and_resume(tmp_path, Scene(n=1024, pressure=1e-4), count=200, after=20,
                           sig=signal.SIGINT)
+
+
+def test_a_folder_of_an_older_format_keeps_its_contact_law(tmp_path):
+    # a manifest of version 1 and member files of format 1 were written when "harmonic" named
+    # the law now called "harmonic_scaled": the folder is that ensemble, not the default law's
+    from tests.test_packing_law import as_format1
+
+    scaled = SCENE.replace(contact_law="harmonic_scaled")
+    out = tmp_path / "ens"
+    with cf.ThreadPoolExecutor(1) as pool:
+        packing.ensemble(scaled, [0, 1], out, executor=pool, progress=False)
+        man = json.loads((out / MANIFEST).read_text())
+        man["version"] = 1
+        man["scene"]["contact_law"] = "harmonic"
+        (out / MANIFEST).write_text(json.dumps(man))
+        for s in (0, 1):
+            path = out / member_filename(s)
+            as_format1(path, path)
+        kept = _bytes(out, [0, 1])
+        with pytest.raises(InputError, match=r"different ensemble \(scene: the folder has "
+                                             r"contact_law='harmonic_scaled', requested "
+                                             r"contact_law='harmonic'"):
+            packing.ensemble(SCENE, [0, 1, 2], out, executor=pool, progress=False)
+        r = packing.ensemble(scaled, [0, 1, 2], out, executor=pool, progress=False)
+    assert r.skipped == (0, 1) and r.made == (2,)
+    assert _bytes(out, [0, 1]) == kept  # the old members are left as they are
+    man = json.loads((out / MANIFEST).read_text())
+    assert man["version"] == 2 and man["scene"]["contact_law"] == "harmonic_scaled"
+    assert packing.Packing.load(out / member_filename(0)).contact_law == "harmonic_scaled"

@@ -182,7 +182,7 @@ def test_gravity_packing_is_balanced_with_its_weights():
 
 
 # -- files ---------------------------------------------------------------------------------
-def _as_format1(src, dst):
+def as_format1(src, dst):
     """Rewrite a packing file as hgrain wrote it in format 1: version 1, and the law names of
     then (the scaled law was called "harmonic"/"hertz")."""
     data = pio.read_npz(src)
@@ -200,7 +200,7 @@ def _as_format1(src, dst):
 def test_format1_files_load_with_their_own_law(law, tmp_path):
     p = packing.jam(packing.Scene(n=32, pressure=1e-3, seed=1, contact_law=law))
     p.save(tmp_path / "new.npz")
-    _as_format1(tmp_path / "new.npz", tmp_path / "old.npz")
+    as_format1(tmp_path / "new.npz", tmp_path / "old.npz")
     q = packing.Packing.load(tmp_path / "old.npz")
     assert q.contact_law == law and q.scene.contact_law == law
     assert q.converged and q.law_balance.status is BalanceStatus.BALANCED
