@@ -25,7 +25,7 @@ import pytest
 import entropy
 import packing
 from packing import InputError
-from packing.io import read_npz, write_npz
+from packing.io import VERSION, read_npz, write_npz
 from tests.hard.test_bad_input import bug, check_refused, run_cli_forked
 
 N_FLIPS = 300        # seeded single-bit flips per file
@@ -209,7 +209,7 @@ def _variants(base):
     pos = base["positions"]
     return {
         # (arrays, xfail reason or None)
-        "newer version": (arrays(version=np.array(2)), None),
+        "newer version": (arrays(version=np.array(VERSION + 1)), None),
         "version text": (arrays(version=np.array("one")), None),
         "version matrix": (arrays(version=np.ones((2, 2))), None),
         "version 1.7": (arrays(version=np.array(1.7)), None),
