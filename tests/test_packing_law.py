@@ -248,3 +248,18 @@ def test_predicted_mean_force_matches_measured_packings(scene):
     else:
         assert 1.0 <= got / want < 1.25, (got / p.pressure, want / p.pressure)
     assert math.isclose(want / p.pressure, 1.1535, rel_tol=2e-3)  # π·1.48/(4·0.84·1.2)
+
+
+def test_command_line_contact_law(tmp_path, capsys):
+    from hgrain.cli import main
+
+    out = tmp_path / "p.npz"
+    assert main(["pack", "--n", "16", "--pressure", "1e-3", "--seed", "1",
+                 "--contact-law", "hertz_scaled", "--out", str(out)]) == 0
+    p = packing.Packing.load(out)
+    assert p.contact_law == "hertz_scaled" and p.scene.contact_law == "hertz_scaled"
+    capsys.readouterr()
+    assert main(["pack", "--n", "16", "--contact-law", "hooke", "--out", str(tmp_path / "q.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "contact_law must be one of 'harmonic', 'hertz'" in err[0]
+    assert not (tmp_path / "q.npz").exists()
