@@ -30,7 +30,7 @@ import numpy as np
 
 from numba import prange
 
-from packing._numba import njit, twin
+from packing._numba import njit, twin, variant
 
 #: most slabs of the race-free pair grouping (group_pairs); most chunks of disks for the
 #: particle passes (n_chunks).  Both are independent of the thread count (packing/_numba.py).
@@ -247,9 +247,12 @@ def _pair_phase(s, L, rad, pi, pj, px, py, gstart, g0, ng, alpha, scaled, F, par
     sums into its row of ``part`` (U, W_xx, W_yy, W_xy, Σf, n_c)."""
     for q in prange(ng):
         g = g0 + q
-        if alpha == 2.0:
-            U, wxx, wyy, wxy, fsum, nc = _pairs_harmonic(s, L, rad, pi, pj, px, py, gstart[g],
-                                                         gstart[g + 1], scaled, F)
+        if alpha == 2.0 and scaled:
+            U, wxx, wyy, wxy, fsum, nc = _pairs_harmonic_scaled(s, L, rad, pi, pj, px, py,
+                                                                gstart[g], gstart[g + 1], F)
+        elif alpha == 2.0:
+            U, wxx, wyy, wxy, fsum, nc = _pairs_harmonic_default(s, L, rad, pi, pj, px, py,
+                                                                 gstart[g], gstart[g + 1], F)
         else:
             U, wxx, wyy, wxy, fsum, nc = _pairs_general(s, L, rad, pi, pj, px, py, gstart[g],
                                                         gstart[g + 1], alpha, scaled, F)
@@ -300,10 +303,16 @@ def pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, scaled, F, out,
         out[O_NC] += part[g, 5]
 
 
-@njit
-def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, scaled, F):
-    """Harmonic pair loop over rows k0 … k1 − 1: f = δ/σ², U = δ²/(2σ²), or f = δ/σ,
-    U = δ²/(2σ) when ``scaled``; one division per contact (q = f/d)."""
+#: which harmonic law a compiled copy of _pairs_harmonic computes (a compile-time constant of
+#: each copy, see packing._numba.variant; this module-level value is never used)
+_SCALED = False
+
+
+def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, F):
+    """Harmonic pair loop over rows k0 … k1 − 1: f = δ/σ², U = δ²/(2σ²) (default law), or
+    f = δ/σ, U = δ²/(2σ) (scaled); one division per contact (q = f/d).  Compiled twice, with
+    ``_SCALED`` a constant, so neither copy tests the law per contact; the scaled copy does the
+    operations of the loop before the default law existed."""
     U = 0.0
     wxx = 0.0
     wyy = 0.0
@@ -327,7 +336,7 @@ def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, scaled, F):
             dx = dx + (1e-300 if d2 == 0.0 else 0.0)
             delta = sig - d
             den = sig * d
-            if not scaled:  # loop-invariant: the scaled law's operations are unchanged
+            if not _SCALED:  # a constant: the branch is compiled away
                 den = den * sig
             q = delta / den
             f = q * d
@@ -344,6 +353,10 @@ def _pairs_harmonic(s, L, rad, pi, pj, px, py, k0, k1, scaled, F):
             fsum += f
             nc += 1
     return U, wxx, wyy, wxy, fsum, nc
+
+
+_pairs_harmonic_scaled = njit(variant(_pairs_harmonic, "_scaled", _SCALED=True))
+_pairs_harmonic_default = njit(variant(_pairs_harmonic, "_default", _SCALED=False))
 
 
 @njit

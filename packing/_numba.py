@@ -50,3 +50,19 @@ def twin(func):
     copy.__qualname__ = func.__qualname__ + "_parallel"
     copy.__doc__ = func.__doc__
     return njit(func), njit(copy, parallel=True)
+
+
+def variant(func, suffix, **constants):
+    """A copy of ``func`` (not yet compiled) that sees module-level names replaced by constants.
+
+    numba freezes global values at compile time, so a branch on such a constant is compiled
+    away: one source gives specialised kernels with no test inside their loops.  The copy has
+    its own name (``func.__name__ + suffix``), which keeps numba's on-disk cache entries apart.
+    """
+    env = dict(func.__globals__)
+    env.update(constants)
+    copy = types.FunctionType(func.__code__, env, func.__name__ + suffix, func.__defaults__,
+                              func.__closure__)
+    copy.__qualname__ = func.__qualname__ + suffix
+    copy.__doc__ = func.__doc__
+    return copy
