@@ -94,15 +94,17 @@ def law_energy(overlap, sigma, law: str = DEFAULT_LAW) -> np.ndarray:
 
 # -- is a geometry balanced under a law? ---------------------------------------------------
 #: a geometry counts as balanced under a law when max_i |F_i| / ⟨f⟩ <= this (or 10× its
-#: double-precision floor where that is higher).  Why 1e-3: a packing minimised under a law
-#: meets it with decades to spare (hgrain's default ftol is 1e-9; jax-md's FIRE is commonly run
-#: to 1e-12), while the same geometry read under the other convention is off balance by the
-#: spread of σ among each disk's contacts (the net force Σ_c f_c σ_c^(±1) n_c no longer
-#: cancels): 0.5 … 0.7 of ⟨f⟩ on the 50:50 1:1.4 mixture (measured, N = 256, harmonic and
-#: Hertz; tests/test_packing_law.py).  A
-#: mixture whose contact σ spread less than ~1e-3 cannot be told apart, and there the two
+#: double-precision floor where that is higher).  Why 1e-2: the same geometry read under the
+#: other convention is off balance by the spread of σ among each disk's contacts (the net force
+#: Σ_c f_c σ_c^(±1) n_c no longer cancels): 0.4 … 0.7 of ⟨f⟩ on the 50:50 1:1.4 mixture
+#: (measured, N = 32 … 256, harmonic and Hertz; tests/test_packing_law.py), 40× the tolerance.  A
+#: packing minimised under its law meets it with room to spare even after a trip through a text
+#: file: hgrain's default ftol is 1e-9, but positions written with 10 significant digits
+#: already leave 1.9e-3 (N = 256, p = 1e-6: overlaps ~1e-6 carry rounding ~1e-9;
+#: tests/test_forces.py's import round trip), and fewer digits or lower pressures leave more.
+#: A mixture whose contact σ spread by less than ~1 % cannot be told apart, and there the two
 #: conventions give forces proportional to within that spread anyway.
-BALANCE_TOL = 1e-3
+BALANCE_TOL = 1e-2
 
 
 class BalanceStatus(enum.Enum):

@@ -142,9 +142,9 @@ def test_triangular_crystal_under_pressure():
         np.testing.assert_allclose(f, want, rtol=1e-9, err_msg=method)
         np.testing.assert_allclose(sol.stress, p * np.eye(2), atol=1e-9 * p)
         assert sol.n_tensile == 0
-    # the contact-law forces themselves: f = δ/σ = 1e-3/1.001 on every bond, and their virial
-    # pressure is √3 f / a (same derivation)
-    f_law = 1e-3 / 1.001
+    # the contact-law forces themselves (default law, docs/physics.md Eq. 2.2): f = δ/σ² =
+    # 1e-3/1.001² on every bond, and their virial pressure is √3 f / a (same derivation)
+    f_law = 1e-3 / 1.001 ** 2
     np.testing.assert_allclose(net.force, f_law, rtol=1e-12)
     assert net.pressure == pytest.approx(math.sqrt(3) * f_law, rel=1e-12)
     # Imposed anisotropic stress (periodic: rows xx, yy, xy; null space 3N − (2N − 2 + 3)):

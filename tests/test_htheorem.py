@@ -89,7 +89,11 @@ def two_halves():
         Lx, Ly = box_for(np.where(np.arange(n) < n // 2, 1.0, 1.4), 0.80, 2.0)
         x = rng.random((n, 2)) * [Lx, Ly]
         d = np.where(x[:, 0] < Lx / 2, np.where(rng.random(n) < 0.5, 1.0, 1.4), 1.0)
-        out.append(packing.jam(packing.Scene(n=n, pressure=1e-4, seed=s, aspect=2.0),
+        # the scaled contact law, with which these ten were made when the test was written:
+        # under the default law FIRE stalls for seeds 2 and 10 at max|F|/<f> ≈ 2.4e-8 (a slow
+        # mode of the ordered half, 50x above the double-precision floor; open)
+        out.append(packing.jam(packing.Scene(n=n, pressure=1e-4, seed=s, aspect=2.0,
+                                             contact_law="harmonic_scaled"),
                                positions=x, box=(Lx, Ly), diameters=d))
     return out
 
