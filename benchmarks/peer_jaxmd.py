@@ -8,7 +8,8 @@ it this prints how to install it and exits 0.
 Same physics in both codes: 2D bidisperse 50:50 disks, diameters 1 and 1.4, periodic square box,
 harmonic contacts U = ½ σ (δ/σ)² with σ = r_i + r_j (hgrain's ``harmonic_scaled``, ``LAW``).
 jax-md's ``soft_sphere`` is U = (ε/α)(1 − d/σ)^α; with α = 2 and ε_ij = σ_ij per species pair it
-is the same function (the script checks energy and forces of both codes on one packing).  jax-md runs in float64.
+is the same function (the script checks energy and forces of both codes on one packing).
+jax-md runs in float64.
 
 1. Cost of one FIRE step on a jammed configuration (hgrain's packing at p = 1e-4, both codes
    given the same positions in the same order), N = 1024 and 4096, fixed box.

@@ -8,9 +8,10 @@ Contact law (docs/physics.md §2, Eq. 2.6): a pair with σ = r_i + r_j at distan
 by δ = σ − d > 0 and has U = σ^s (1/α) (δ/σ)^α, force magnitude
 f = −dU/dd = σ^(s−1) (δ/σ)^(α−1) (ε = 1), α = 2 (harmonic) or 5/2 (Hertz); s = 0 is the
 default law (O'Hern et al. 2003), s = 1 the scaled one (``packing.law``).  The kernels take α
-and the flag ``scaled`` (s = 1) as plain numbers; the scaled law's arithmetic is the one these loops had before the default law
-existed, operation for operation.  A disk–wall contact uses the same law with σ replaced by the
-disk *diameter* 2r and δ = r − (distance from the centre to the wall).
+and the flag ``scaled`` (s = 1) as plain numbers; the scaled law's arithmetic is the one these
+loops had before the default law existed, operation for operation (the harmonic loop is compiled
+once per law, ``_pairs_harmonic_scaled`` / ``_default``).  A disk–wall contact uses the same law
+with σ replaced by the disk *diameter* 2r and δ = r − (distance from the centre to the wall).
 
 Neighbour-list rows are (i, j, n_x, n_y): the pair of disk i with the image of disk j shifted by
 (n_x L_x, n_y L_y).  Explicit image shifts make tiny periodic boxes (a disk touching several

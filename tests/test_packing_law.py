@@ -260,7 +260,8 @@ def test_command_line_contact_law(tmp_path, capsys):
     p = packing.Packing.load(out)
     assert p.contact_law == "hertz_scaled" and p.scene.contact_law == "hertz_scaled"
     capsys.readouterr()
-    assert main(["pack", "--n", "16", "--contact-law", "hooke", "--out", str(tmp_path / "q.npz")]) == 2
+    assert main(["pack", "--n", "16", "--contact-law", "hooke",
+                 "--out", str(tmp_path / "q.npz")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "contact_law must be one of 'harmonic', 'hertz'" in err[0]
     assert not (tmp_path / "q.npz").exists()
