@@ -137,7 +137,7 @@ def predicted_box(scene):
 
 def predicted_mean_force(scene, pressure=None) -> float:
     """⟨f⟩ a packing of ``scene`` will have at pressure p, before any run (docs/physics.md
-    Eq. 3.9).
+    Eq. 3.8).
 
     From the virial pressure p = (1/2V) Σ_c f_c d_c (Eq. 1.3): with N_c ≈ 2N contacts
     (the isostatic count, rattlers neglected) of mean length d_c ≈ ⟨D⟩ (the mean disk diameter,

@@ -400,7 +400,7 @@ def test_floor_warning_comes_before_the_work():
                                                        r"the lowest pressure"):
             packing.jam(sc.replace(pressure=1e-9))
     # the prediction (floor ~ 4 eps L / <f> against 0.1 x 2/N, <f> = p L^2 / (N <D>) from the
-    # virial, docs/physics.md Eq. 3.9) by hand: L = sqrt(N <A> / 0.84), <D> = 1.2
+    # virial, docs/physics.md Eq. 3.8) by hand: L = sqrt(N <A> / 0.84), <D> = 1.2
     from packing.convergence import lowest_pressure
 
     L = math.sqrt(1024 * math.pi / 4 * (1 + 1.4 ** 2) / 2 / 0.84)
@@ -424,7 +424,7 @@ def test_command_line_warnings_are_one_line(tmp_path, capsys):
     assert err[-1].startswith("hgrain pack: warning: not converged (not_rigid)")
     assert all(line.startswith("hgrain pack: warning: ") for line in err)
     # refused outright where the predicted floor is >= 1: N = 32, L = 6.65, <f> = 1.15 p
-    # (docs/physics.md Eq. 3.9) gives floor = 4 eps L / <f> = 5 at p = 1e-15 (0.5 at 1e-14)
+    # (docs/physics.md Eq. 3.8) gives floor = 4 eps L / <f> = 5 at p = 1e-15 (0.5 at 1e-14)
     rc = main(["pack", "--n", "32", "--pressure", "1e-15", "--out", str(tmp_path / "q.npz")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and err[0].startswith("hgrain pack: error: pressure 1e-15")

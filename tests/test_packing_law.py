@@ -1,6 +1,6 @@
 """The contact law (packing.law, docs/physics.md §2): the default O'Hern convention, the scaled
 law kept bitwise, force balance under the law of imported packings, files of format 1, and the
-virial prediction of the mean contact force (docs/physics.md Eq. 3.9)."""
+virial prediction of the mean contact force (docs/physics.md Eq. 3.8)."""
 
 from __future__ import annotations
 
@@ -226,7 +226,7 @@ def test_format2_files_keep_the_default_law(tmp_path):
     assert r.contact_law == "harmonic_scaled" and r.law_balance.status is BalanceStatus.OTHER_LAW
 
 
-# -- the mean contact force from the virial (docs/physics.md Eq. 3.9) ----------------------
+# -- the mean contact force from the virial (docs/physics.md Eq. 3.8) ----------------------
 @pytest.mark.parametrize("scene", [
     packing.Scene(n=256, pressure=1e-4, seed=11),
     packing.Scene(n=256, pressure=1e-4, seed=12, contact_law="hertz"),

@@ -195,7 +195,7 @@ def test_walls_below_the_floor():
 
 def test_far_below_the_floor_is_refused_before_any_work():
     # rounding alone would exceed the mean contact force: no run is started (N = 32: predicted
-    # floor 5 at p = 1e-15 with <f> = 1.15 p, docs/physics.md Eq. 3.9; lowest pressure
+    # floor 5 at p = 1e-15 with <f> = 1.15 p, docs/physics.md Eq. 3.8; lowest pressure
     # p · floor / (0.1 · 2/32) = 8e-13)
     with pytest.raises(packing.InputError, match=r"lowest pressure giving converged packings "
                                                  r"is predicted ~8e-13"):
