@@ -30,6 +30,7 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _validate as v
+from packing.law import kernel_parameters
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
@@ -75,10 +76,15 @@ class _Run:
     rebuilds: int
 
 
-def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ftol, ptol,
+def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, ftol, ptol,
                     max_steps, stall, fire, chunk=CHUNK_STEPS, n_uphill_max=None,
                     unjam_energy=UNJAM_ENERGY, parallel=False):
-    """The (ipar, fpar) arrays of :func:`packing._kernels.fire_run` for these settings."""
+    """The (ipar, fpar) arrays of :func:`packing._kernels.fire_run` for these settings.
+
+    ``contact_law`` is a name of :data:`packing.law.CONTACT_LAWS`; the kernel gets its exponent
+    and σ-scaling flag as plain numbers (:func:`packing.law.kernel_parameters`).
+    """
+    alpha, scaled = kernel_parameters(contact_law)
     ipar = np.zeros(K.N_IPAR, dtype=np.int64)
     ipar[K.IP_PERIODIC] = 1 if periodic else 0
     ipar[K.IP_SCALE_MODE] = scale_mode
@@ -91,7 +97,8 @@ def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ft
     ipar[K.IP_PARALLEL] = 1 if parallel else 0
     fpar = np.zeros(K.N_FPAR)
     fpar[K.FP_PT] = pressure
-    fpar[K.FP_ALPHA_LAW] = law_exponent
+    fpar[K.FP_ALPHA_LAW] = alpha
+    fpar[K.FP_LAW_SCALED] = scaled
     fpar[K.FP_G] = gravity
     fpar[K.FP_FTOL] = ftol
     fpar[K.FP_PTOL] = ptol
@@ -121,7 +128,7 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     s = np.ascontiguousarray(s[order])
     rad = np.ascontiguousarray(rad[order])
     ipar, fpar = fire_parameters(periodic=periodic, scale_mode=scale_mode,
-                                 law_exponent=scene.law_exponent, gravity=scene.gravity,
+                                 contact_law=scene.contact_law, gravity=scene.gravity,
                                  pressure=pressure, ftol=ftol, ptol=ptol, max_steps=max_steps,
                                  stall=stall, fire=fire, parallel=parallel)
     dt0 = fire["dt0"]
@@ -223,9 +230,10 @@ def default_ftol(scene: Scene) -> float:
     """The default force tolerance: 1e-9, or the double-precision floor where that is higher.
 
     The floor is estimated before the run from the box the scene will have near jamming
-    (φ ≈ 0.84) and a mean contact force ≈ p_t/2 (periodic 2D packings near jamming), with
-    :func:`packing.convergence.predicted_floor`; the estimate is a few times above the floor
-    measured at N = 1024 (8e-9 at p = 1e-6, 1e-7 at p = 1e-7), so the default can always be met.
+    (φ ≈ 0.84) and the mean contact force the virial relation gives (≈ 1.15 p_t on the default
+    mixture), with :func:`packing.convergence.predicted_floor`; the estimate is about three
+    times the floor measured at N = 1024 (2.9e-8 against 8e-9 at p = 1e-6, 2.9e-7 against 1e-7
+    at p = 1e-7), so the default can be met.
     Meeting it does not by itself make a packing converged: see :func:`jam`, Returns.
     """
     return max(1e-9, predicted_floor(scene))
