@@ -292,11 +292,22 @@ def test_networkx_forces_balance_on_every_disk(which, request):
         fs.append(a["force"])
     mean_f = float(np.mean(fs))
     worst = np.hypot(total[:, 0], total[:, 1]).max() / mean_f
-    # p.residual is max|F_i| / ⟨f⟩ at the minimiser's end, ⟨f⟩ over the contacts with a force:
-    # periodic, the same quantity on the same positions (equal to rounding, 1e-6 leaves room
-    # for summation order); walls, its last piston move shifts it (measured 1.1 %): 5 %.  A
-    # flipped normal or a misplaced force would leave an imbalance ~1, not ~1e-9.
-    assert worst == pytest.approx(p.residual, rel=1e-6 if p.boundary == "periodic" else 0.05)
+    # p.residual is max|F_i| / ⟨f⟩ at the minimiser's end, ⟨f⟩ over the contacts with a force.
+    # Periodic: the same quantity on the same positions, except that the stored positions are
+    # the minimiser's box-scaled coordinates times L, rounded once: each centre moves by up to
+    # eps·L per coordinate, each contact force by up to k·2√2·eps·L (k = df/dδ <= 1/σ_min for
+    # either harmonic convention), a disk's net force by z_max times that.  At residuals ~1e-10
+    # this is ~10 % of the residual itself (measured 14 % under the default law), so the bound is
+    # computed, not a relative tolerance.  Walls: the last piston move shifts it (measured
+    # 1.1 %): 5 %.  A flipped normal or a misplaced force would leave an imbalance ~1.
+    if p.boundary == "periodic":
+        sig_min = 2.0 * float(p.radii.min())
+        z_max = int(np.bincount(np.concatenate([net.i, net.j[net.j >= 0]])).max())
+        bound = (z_max * 2.0 * np.sqrt(2.0) * np.finfo(float).eps * max(p.box.Lx, p.box.Ly)
+                 / sig_min / mean_f)
+        assert abs(worst - p.residual) <= bound, (worst, p.residual, bound)
+    else:
+        assert worst == pytest.approx(p.residual, rel=0.05)
     assert p.residual < 1e-8
     # and the virial of the edges is the packing's pressure, (1/2V) Σ f d (docs/physics.md §1)
     virial = sum(a["force"] * a["distance"] for *_, a in edge_data(g)) / (2 * p.box.area)
