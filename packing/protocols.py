@@ -73,6 +73,7 @@ class _Run:
     steps: int
     out: np.ndarray
     rebuilds: int
+    newton: tuple = ()  # NewtonResult of each polish tried (packing.newton)
 
 
 def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ftol, ptol,
@@ -238,7 +239,8 @@ def default_stall(scene: Scene) -> int:
 
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
-        positions=None, box=None, diameters=None, threads: int = 1, warn: bool = True):
+        positions=None, box=None, diameters=None, threads: int = 1, warn: bool = True,
+        newton: bool = False):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
 
     Parameters
@@ -329,6 +331,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     threads = check_threads(threads)
     if not isinstance(warn, bool):
         raise v.InputError(f"warn must be True or False, got {warn!r}")
+    if not isinstance(newton, bool):
+        raise v.InputError(f"newton must be True or False, got {newton!r}")
     for msg in floor_warnings(scene, ftol, ftol_given=ftol_given) if warn else ():
         warnings.warn(msg, FloorWarning, stacklevel=2)
     t0 = time.perf_counter()
@@ -376,7 +380,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         if scene.protocol in ("enthalpy", "grow"):
             mode = 2 if (scene.protocol == "enthalpy" and not periodic) else 1
             run, total_steps = _ladder(s, L, rad, scale_mode=mode, pressure=scene.pressure,
-                                       max_steps=max_steps, common=common)
+                                       max_steps=max_steps, common=common,
+                                       newton=_NewtonPlan() if newton else None)
             bisect_info = None
         else:
             run, total_steps, bisect_info = _bisection(s, L, rad, scene=scene, ptol=ptol,
@@ -427,7 +432,7 @@ _KERNEL_STATUS = {
 }
 
 
-def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common):
+def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None):
     """Enthalpy minimisations at p_t·10^k, k = K … 0, each started from the last.
 
     A random start relaxed directly at a very low p_t overshoots below jamming (the box and the
@@ -451,13 +456,62 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common):
         if not last:
             opts["ftol"] = max(common["ftol"], LADDER_FTOL)
             opts["ptol"] = max(common["ptol"], 1e-2)
-        run = _fire(s, L, rad, scale_mode=scale_mode, pressure=pk, max_steps=max_steps - total,
-                    **opts)
+        if newton is not None and (last or newton.stages == "all"):
+            run = _fire_polished(s, L, rad, scale_mode=scale_mode, pressure=pk,
+                                 max_steps=max_steps - total, opts=opts, newton=newton)
+        else:
+            run = _fire(s, L, rad, scale_mode=scale_mode, pressure=pk,
+                        max_steps=max_steps - total, **opts)
         total += run.steps
         s, L = run.s, run.L
         if run.status != K.CONVERGED:
             break
     return run, total
+
+
+#: Newton polishing (jam(newton=True)): FIRE stops at these looser tolerances, then
+#: packing.newton.polish_state takes the state to the stage's own ftol and ptol
+NEWTON_FTOL = 1e-4
+NEWTON_PTOL = 1e-2
+#: which ladder stages are polished: "last" or "all"
+NEWTON_STAGES = "last"
+
+
+@dataclasses.dataclass(frozen=True)
+class _NewtonPlan:
+    """Where and from which tolerances the Newton polisher runs (internal)."""
+
+    ftol: float = NEWTON_FTOL
+    ptol: float = NEWTON_PTOL
+    stages: str = NEWTON_STAGES
+    fixed_network: bool = True
+
+
+def _fire_polished(s, L, rad, *, scale_mode, pressure, max_steps, opts, newton):
+    """One ladder stage as FIRE to the plan's loose tolerances, then Newton to the stage's own
+    (:mod:`packing.newton`); where the polish fails, FIRE goes on from the state it had reached
+    (the Newton state is dropped), to the stage's tolerances."""
+    from packing.newton import polish_state
+
+    ftol, ptol = opts["ftol"], opts["ptol"]
+    loose = dict(opts, ftol=max(ftol, newton.ftol), ptol=max(ptol, newton.ptol))
+    if loose["ftol"] == ftol and loose["ptol"] == ptol:
+        return _fire(s, L, rad, scale_mode=scale_mode, pressure=pressure, max_steps=max_steps,
+                     **opts)
+    first = _fire(s, L, rad, scale_mode=scale_mode, pressure=pressure, max_steps=max_steps,
+                  **loose)
+    if first.status != K.CONVERGED:
+        return first
+    scene = opts["scene"]
+    res = polish_state(first.s, first.L, rad, periodic=opts["periodic"], scale_mode=scale_mode,
+                       pressure=pressure, ftol=ftol, ptol=ptol, alpha=scene.law_exponent,
+                       kexp=0.0, gravity=scene.gravity, fixed_network=newton.fixed_network)
+    if res.converged:
+        return dataclasses.replace(first, s=res.s, L=res.L, out=res.out, newton=(res,))
+    more = _fire(first.s, first.L, rad, scale_mode=scale_mode, pressure=pressure,
+                 max_steps=max_steps - first.steps, **opts)
+    return dataclasses.replace(more, steps=first.steps + more.steps,
+                               rebuilds=first.rebuilds + more.rebuilds, newton=(res,))
 
 
 def _bisection(s, L, rad, *, scene, ptol, max_steps, common):

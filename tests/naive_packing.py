@@ -96,3 +96,50 @@ def rattlers(positions, radii, box, boundary="periodic"):
         if (new == rat).all():
             return rat
         rat = new
+
+
+def enthalpy_gradient(positions, radii, box, boundary="periodic", alpha=2.0, kexp=0.0,
+                      pressure=0.0, gravity=0.0):
+    """∂ℋ/∂u_i (n, 2) and ∂ℋ/∂λ_a (2,) of ℋ = U + p V by brute force, for the general law
+    f = σ^(−k) (δ/σ)^(α−1) (u: real displacements at fixed box, λ_a: log box scales with the
+    disks moving affinely; walls at 0 stay, at L_a move).
+
+    ∂ℋ/∂u_i = −F_i, ∂ℋ/∂λ_a = −Σ_c f r_a²/d (pairs) − Σ f h (walls) + m g y (gravity) + p V.
+    """
+    x = np.asarray(positions, float)
+    r = np.asarray(radii, float)
+    L = np.asarray(box, float)
+    n = len(r)
+    G = np.zeros((n, 2))
+    Gb = np.full(2, pressure * L[0] * L[1])
+    images = [(0, 0)]
+    if boundary == "periodic":
+        k = int(np.ceil(2 * r.max() / L.min())) + 1
+        images = list(itertools.product(range(-k, k + 1), repeat=2))
+    for i in range(n):
+        for j in range(i, n):
+            for sx, sy in images:
+                if i == j and (sx, sy) <= (0, 0):
+                    continue
+                d = x[j] + np.array([sx, sy]) * L - x[i]
+                dist = np.hypot(*d)
+                sig = r[i] + r[j]
+                if dist < sig:
+                    f = sig ** (-kexp) * ((sig - dist) / sig) ** (alpha - 1)
+                    nvec = d / dist
+                    G[i] += f * nvec
+                    G[j] -= f * nvec
+                    Gb -= f * d * d / dist
+    if boundary == "walls":
+        for i in range(n):
+            sig = 2 * r[i]
+            for h, axis, sign in ((x[i, 0], 0, 1), (L[0] - x[i, 0], 0, -1),
+                                  (x[i, 1], 1, 1), (L[1] - x[i, 1], 1, -1)):
+                if h < r[i]:
+                    f = sig ** (-kexp) * ((r[i] - h) / sig) ** (alpha - 1)
+                    G[i, axis] -= sign * f
+                    Gb[axis] -= f * h
+        m = np.pi * r ** 2
+        G[:, 1] += m * gravity
+        Gb[1] += np.sum(m * gravity * x[:, 1])
+    return G, Gb
