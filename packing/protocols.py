@@ -471,7 +471,7 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None):
 
 #: Newton polishing (jam(newton=True)): FIRE stops at these looser tolerances, then
 #: packing.newton.polish_state takes the state to the stage's own ftol and ptol
-NEWTON_FTOL = 1e-4
+NEWTON_FTOL = 1e-5
 NEWTON_PTOL = 1e-2
 #: which ladder stages are polished: "last" or "all"
 NEWTON_STAGES = "last"

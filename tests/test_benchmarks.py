@@ -16,7 +16,7 @@ import types
 import pytest
 
 from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces, hcheck,
-                        isostatic, knn_bias, layers, paper_case, peer_jaxmd, recursion)
+                        isostatic, knn_bias, layers, newton, paper_case, peer_jaxmd, recursion)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -50,6 +50,10 @@ FIRE_F = [fire_row(1024, 1e-4, 1e-3, 16374, 0.84, 9.6e-4, 4.3e-7, 15),
 
 CASES = {
     "fire": lambda p: fire.figure(p, FIRE_N, FIRE_P, FIRE_F),
+    "newton": lambda p: newton.figure(
+        p, [["N=1024\np=1e-04\nseed 1", [25533, 8982], [25533, 6100], 1.2, 1.1],
+            ["N=4096\np=1e-06\nseed 1", [18435, 17846, 49491, 179138],
+             [18435, 17846, 49491, 176000], 1.02, 1.0]]),
     "isostatic": lambda p: isostatic.figure(
         p, [[1e-2, 3, 3, 0.868, 4e-4, 0.866, 0.87, 4.57, 0.85, 292.4, 283, 309, 0.3],
             [1e-3, 3, 3, 0.844, 3e-4, 0.843, 0.846, 4.17, 3.0, 86.4, 80, 91, 0.9],
@@ -230,6 +234,6 @@ def test_matplotlib_imported_lazily():
             "import benchmarks._report, benchmarks.fire, benchmarks.isostatic, "
             "benchmarks.forces, benchmarks.layers, benchmarks.hcheck, benchmarks.recursion, "
             "benchmarks.ensemble, benchmarks.peer_jaxmd, benchmarks.accuracy, benchmarks.floor, "
-            "benchmarks.criticality, benchmarks.knn_bias, benchmarks.paper_case\n"
+            "benchmarks.criticality, benchmarks.knn_bias, benchmarks.paper_case, benchmarks.newton\n"
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported at import time'\n")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)

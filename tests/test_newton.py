@@ -208,7 +208,7 @@ def _jam_with(monkeypatch, name, fake):
 
 
 def test_fallback_singular(monkeypatch):
-    p, seen = _jam_with(monkeypatch, "_solve", lambda spla, H, g: (None, "singular Hessian (x)"))
+    p, seen = _jam_with(monkeypatch, "_solve", lambda spla, H, g, nbox=0: (None, "singular Hessian (x)"))
     assert seen and seen[0].status is NW.NewtonStatus.SINGULAR
     assert p.converged  # FIRE took over
 
@@ -226,8 +226,8 @@ def test_fallback_singular_from_superlu(start_256):
 def test_fallback_no_decrease(monkeypatch):
     real = NW._solve
 
-    def uphill(spla, H, g):
-        step, why = real(spla, H, g)
+    def uphill(spla, H, g, nbox=0):
+        step, why = real(spla, H, g, nbox)
         return (None if step is None else -step), why
 
     p, seen = _jam_with(monkeypatch, "_solve", uphill)

@@ -436,6 +436,15 @@ LIB_CASES = [
     ("pool_layers bulk -1", lambda c: entropy.pool_layers([c["p"]], bulk=-1.0), r"bulk must be >= 0, got -1\.0", None),
     ("pool_layers spacing nan", lambda c: entropy.pool_layers([c["p"]], spacing=NAN), r"spacing must be finite", None),
     ("pool_layers n_groups 0", lambda c: entropy.pool_layers([c["p"]], n_groups=0), r"n_groups must be >= 1, got 0", None),
+    # -- packing.newton (the Newton polisher) and jam's option --------------------------------
+    ("jam newton str", lambda c: packing.jam(S8, newton="yes"), r"newton must be True or False, got 'yes'", None),
+    ("newton.system rad -1", lambda c: newton.system(np.full((4, 2), 0.5), (3, 3), [0.5, 0.5, -0.5, 0.5], periodic=True, scale_mode=1, pressure=1e-3, alpha=2.0), r"rad must be > 0, got -0\.5 at index 2", None),
+    ("newton.system scale_mode", lambda c: newton.system(np.full((4, 2), 0.5), (3, 3), np.full(4, 0.5), periodic=True, scale_mode=3, pressure=1e-3, alpha=2.0), r"scale_mode must be one of 0, 1, 2, got 3", None),
+    ("newton.system part", lambda c: newton.system(np.full((4, 2), 0.5), (3, 3), np.full(4, 0.5), periodic=True, scale_mode=1, pressure=1e-3, alpha=2.0, part="x"), r"part must be one of", None),
+    ("newton.polish_state ftol 2", lambda c: newton.polish_state(np.full((4, 2), 0.5), (3, 3), np.full(4, 0.5), periodic=True, scale_mode=1, pressure=1e-3, ftol=2.0, ptol=1e-4, alpha=2.0), r"ftol must be < 1, got 2\.0", None),
+    ("newton.polish_state box shape", lambda c: newton.polish_state(np.full((4, 2), 0.5), (3, 3, 3), np.full(4, 0.5), periodic=True, scale_mode=1, pressure=1e-3, ftol=1e-9, ptol=1e-4, alpha=2.0), r"L must have shape \(2\), got \(3,\)", None),
+    ("newton.polish_state gravity periodic", lambda c: newton.polish_state(np.full((4, 2), 0.5), (3, 3), np.full(4, 0.5), periodic=True, scale_mode=1, pressure=1e-3, ftol=1e-9, ptol=1e-4, alpha=2.0, gravity=1.0), r"gravity needs walls", None),
+    ("newton.polish_state max_iter 0", lambda c: newton.polish_state(np.full((4, 2), 0.5), (3, 3), np.full(4, 0.5), periodic=True, scale_mode=1, pressure=1e-3, ftol=1e-9, ptol=1e-4, alpha=2.0, max_iter=0), r"max_iter must be >= 1, got 0", None),
 ]
 
 
@@ -820,3 +829,7 @@ def test_cli_case_count():
     assert {a[0] for _, a, _, _ in CLI_CASES} >= {"pack", "forces", "stats", "layers", "htheorem",
                                                   "recursion", "ensemble", "demo", "bench",
                                                   "criticality"}
+
+
+# the Newton polisher's cases above call it through this name (resolved when a case runs)
+from packing import newton  # noqa: E402
