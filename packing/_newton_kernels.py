@@ -76,8 +76,9 @@ def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, g
     box_dof : (2,) int64, the degree of freedom of λ_x and λ_y (the same index for one common
         scale; −1 for a fixed box).
     dof : (n,) int64, index of u_ix (u_iy is dof + 1), or −1 for a disk held fixed.
-    gn : (n,) bool, pairs touching a disk with gn[i] get the Gauss–Newton form k_n n nᵀ (no
-        tension term) in their disk–disk blocks (rattlers; see :mod:`packing.newton`).
+    gn : (n,) bool, pairs touching a disk with gn[i] get the Gauss–Newton form k_s n nᵀ in
+        their disk–disk blocks, with the secant stiffness k_s = f/δ and no tension term
+        (rattlers; see :mod:`packing.newton`).
     rows, cols, vals : output triplets (capacity >= 36·count + 24·n + 8).
     grad : (ndof,) output, ∂ℋ/∂(u, λ) (zeroed here).
 
@@ -115,9 +116,12 @@ def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, g
         kyy = kn * ny * ny - t * (1.0 - ny * ny)
         kxy = kn * nx * ny + t * nx * ny
         if gn[i] or gn[j]:
-            bxx = kn * nx * nx
-            byy = kn * ny * ny
-            bxy = kn * nx * ny
+            # secant stiffness f/δ: the linear model's step then removes a lone overlap
+            # exactly (harmonic: f/δ = k_n; Hertz: Newton on k_n would only divide δ by 3)
+            ks = f / (sig - d)
+            bxx = ks * nx * nx
+            byy = ks * ny * ny
+            bxy = ks * nx * ny
         else:
             bxx = kxx
             byy = kyy

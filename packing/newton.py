@@ -9,23 +9,26 @@ at a loose tolerance and iterates
 
 over the disks' displacements u and the log box scales λ (one common scale in a periodic box or
 for ``grow``, the two pistons with walls, none at a fixed box), with the sparse Hessian of the
-current contacts (:mod:`packing._newton_kernels`) factorised by SuperLU (``scipy.sparse.linalg
-.splu``, COLAMD ordering: for a fixed matrix the same operations in the same order, so the
-result is bitwise reproducible).
+current contacts (:func:`system`, :mod:`packing._newton_kernels`).  The box scales couple to
+every disk; they are eliminated by the Schur complement, and only the sparse disk block is
+factorised by SuperLU (``scipy.sparse.linalg.splu``, COLAMD ordering: for a fixed matrix the
+same operations in the same order, so the result is bitwise reproducible).
 
 Zero modes.  In a periodic box the two uniform translations leave ℋ unchanged: the first
-non-rattler disk is held fixed (its rows removed), which fixes them without changing the minimum.
-Disks without contacts have zero rows and are held fixed (their force is exactly zero).  Rattlers
-with contacts (docs/physics.md §4) make the Hessian singular or indefinite (one or two contacts,
-the tension term −f/d across the normal); their pair blocks get the Gauss–Newton form k_n n nᵀ and
-their diagonal a small positive shift ``RATTLER_SHIFT``·⟨k_n⟩, which leaves the fixed point (zero
-force) unchanged and moves a rattler straight out of its overlaps.
+backbone disk is held fixed (its rows removed), which fixes them without changing the minimum.
+Rattlers (docs/physics.md §4; under gravity the weight-aware rule of the verdict) make the
+Hessian singular or indefinite (zero, one or two contacts; the tension term −f/d across the
+normal), so Newton runs on the backbone alone; then each rattler is carried with its cage and
+moved out of the overlaps it was left in by Gauss–Newton steps of the rattlers alone (their pair
+blocks k_s n nᵀ with the secant stiffness k_s = f/δ, their diagonal shifted by ``RATTLER_SHIFT``·⟨k_n⟩), which leave the fixed point,
+zero force, unchanged.
 
-A step is accepted only if it lowers the convergence measure r of the FIRE kernel
-(:func:`packing._kernels._ratio`, the same (3.5) as FIRE) and leaves the contact network as it
-was: no new overlapping pair, and no lost contact between two non-rattlers.  Otherwise the
-polisher stops with a :class:`NewtonStatus` saying why, and the caller (:func:`packing.jam`)
-goes on with FIRE from the state FIRE had reached, as if no polishing had been tried.
+A Newton step is accepted only if it lowers the convergence measure r of the FIRE kernel
+(:func:`packing._kernels._ratio`, the same (3.5) as FIRE) and leaves the backbone's contacts as
+they were: no new overlapping pair and no lost contact between two backbone disks.  The polished
+state must meet (3.5) over all disks with the same backbone.  Otherwise the polisher stops with
+a :class:`NewtonStatus` saying why, and :func:`packing.jam` goes on with FIRE from the state FIRE
+had reached.
 """
 
 from __future__ import annotations
@@ -324,7 +327,7 @@ def polish_state(s, L, rad, *, periodic, scale_mode, pressure, ftol, ptol, alpha
     out0, _, r0 = _evaluate(s, L, rad, **ev)
     nl0, keys0 = _contacts(s, L, rad, periodic)
     a, b, _, normal, _ = K.contact_list(s, L, rad, periodic, 0.0, nl0, nl0.shape[0])
-    rattler = K.rattler_mask(n, a, b, normal)[0]
+    rattler = _rattlers(n, a, b, normal, gravity)
     bb = np.flatnonzero(~rattler)
 
     def failed(status, msg, its=0, ratios=()):
@@ -360,7 +363,7 @@ def polish_state(s, L, rad, *, periodic, scale_mode, pressure, ftol, ptol, alpha
     if why is not None:
         return failed(NewtonStatus.CONTACTS, f"the polished state {why}", its, ratios)
     a, b, _, normal, _ = K.contact_list(s1, Lb, rad, periodic, 0.0, nl1, nl1.shape[0])
-    moved = np.flatnonzero(K.rattler_mask(n, a, b, normal)[0] != rattler)
+    moved = np.flatnonzero(_rattlers(n, a, b, normal, gravity) != rattler)
     if moved.size and fixed_network:
         return failed(NewtonStatus.CONTACTS,
                       f"the polished state has another backbone: disk {int(moved[0])} "
@@ -371,6 +374,17 @@ def polish_state(s, L, rad, *, periodic, scale_mode, pressure, ftol, ptol, alpha
                       f"rattler overlaps left)", its, ratios)
     return NewtonResult(s=s1, L=Lb, status=NewtonStatus.CONVERGED, message="converged",
                         iterations=its, ratios=(r0,) + ratios, out=out)
+
+
+def _rattlers(n, a, b, normal, gravity):
+    """Rattlers by the rule the verdict uses (docs/physics.md §3 (3.6c), §4): the zero-load
+    rule, or under gravity the rule with the weight as one more constraint (a disk resting on
+    two contacts carries its weight and belongs to the backbone)."""
+    if gravity > 0:
+        from packing.convergence import gravity_rattlers
+
+        return gravity_rattlers(n, a, b, normal)
+    return K.rattler_mask(n, a, b, normal)[0]
 
 
 def _cage_shift(s, L, rad, rat, bb, ds, periodic):

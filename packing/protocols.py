@@ -112,7 +112,7 @@ def fire_parameters(*, periodic, scale_mode, law_exponent, gravity, pressure, ft
 
 
 def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
-          fire, progress_cb=None, parallel=False):
+          fire, progress_cb=None, parallel=False, polish=None):
     n = s.shape[0]
     # Work in a spatially sorted order (cells of about one large diameter, rows within a
     # column of cells by y): neighbours sit close in memory, which makes the force loop
@@ -146,6 +146,12 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
             progress_cb(int(istate[K.IS_STEP]), float(out[K.O_RATIO]))
         if status != K.CHUNK_DONE:
             break
+        if polish is not None and polish.ready(out, L):  # Newton on a copy; FIRE's state kept
+            res = polish.run(s.copy(), L.copy(), rad)
+            if res.converged:
+                s, out, status = res.s, res.out.copy(), K.CONVERGED
+                L[:] = res.L
+                break
     if periodic:
         s -= np.floor(s)
         s[s >= 1.0] = 0.0
@@ -153,7 +159,8 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     unsorted[order] = s
     s = unsorted
     return _Run(s=s, L=L, status=int(status), steps=int(istate[K.IS_STEP]), out=out.copy(),
-                rebuilds=int(istate[K.IS_REBUILDS]))
+                rebuilds=int(istate[K.IS_REBUILDS]),
+                newton=() if polish is None else tuple(polish.tried))
 
 
 def _spatial_order(s, L, cell):
@@ -487,31 +494,62 @@ class _NewtonPlan:
     fixed_network: bool = True
 
 
-def _fire_polished(s, L, rad, *, scale_mode, pressure, max_steps, opts, newton):
-    """One ladder stage as FIRE to the plan's loose tolerances, then Newton to the stage's own
-    (:mod:`packing.newton`); where the polish fails, FIRE goes on from the state it had reached
-    (the Newton state is dropped), to the stage's tolerances."""
-    from packing.newton import polish_state
+class _Polisher:
+    """The Newton hook of one FIRE minimisation (internal; see :func:`_fire_polished`).
 
+    After each kernel chunk, :meth:`ready` says whether FIRE's state has reached the plan's loose
+    tolerances (and, after a failed try, a residual ``NEWTON_RETRY`` times lower than at that
+    try); :meth:`run` polishes a copy of the state.  FIRE's own state is never touched, so where
+    every try fails the minimisation is bitwise the one without the hook.
+    """
+
+    def __init__(self, *, plan, periodic, scale_mode, pressure, ftol, ptol, scene):
+        self.plan = plan
+        self.kw = dict(periodic=periodic, scale_mode=scale_mode, pressure=pressure, ftol=ftol,
+                       ptol=ptol, alpha=scene.law_exponent, kexp=0.0, gravity=scene.gravity,
+                       fixed_network=plan.fixed_network)
+        self.mode = scale_mode
+        self.periodic = periodic
+        self.gate = 1.0  # residual (relative to the plan's ftol) a try needs
+        self.tried = []
+
+    def ready(self, out, L):
+        if len(self.tried) >= NEWTON_TRIES:
+            return False
+        kw = self.kw
+        ftol = max(kw["ftol"], self.plan.ftol) * self.gate
+        ptol = max(kw["ptol"], self.plan.ptol)
+        return K._ratio(out, self.mode, self.periodic, kw["pressure"], ftol, ptol, 0.0, 1) <= 1.0
+
+    def run(self, s, L, rad):
+        from packing.newton import polish_state
+
+        res = polish_state(s, L, rad, **self.kw)
+        self.tried.append(res)
+        if not res.converged:
+            self.gate = min(self.gate, res.ratios[0] * self.kw["ftol"] / self.plan.ftol) \
+                / NEWTON_RETRY
+        return res
+
+
+#: a failed polish is tried again once FIRE's residual is this many times lower, at most
+#: NEWTON_TRIES tries per minimisation
+NEWTON_RETRY = 10.0
+NEWTON_TRIES = 3
+
+
+def _fire_polished(s, L, rad, *, scale_mode, pressure, max_steps, opts, newton):
+    """One ladder stage as FIRE to the stage's tolerances with the Newton hook (:class:`_Polisher`,
+    :mod:`packing.newton`): once FIRE is within the plan's loose tolerances, a converged polish
+    ends the stage; a failed one leaves FIRE running as if nothing had been tried."""
     ftol, ptol = opts["ftol"], opts["ptol"]
-    loose = dict(opts, ftol=max(ftol, newton.ftol), ptol=max(ptol, newton.ptol))
-    if loose["ftol"] == ftol and loose["ptol"] == ptol:
+    if max(ftol, newton.ftol) == ftol and max(ptol, newton.ptol) == ptol:
         return _fire(s, L, rad, scale_mode=scale_mode, pressure=pressure, max_steps=max_steps,
                      **opts)
-    first = _fire(s, L, rad, scale_mode=scale_mode, pressure=pressure, max_steps=max_steps,
-                  **loose)
-    if first.status != K.CONVERGED:
-        return first
-    scene = opts["scene"]
-    res = polish_state(first.s, first.L, rad, periodic=opts["periodic"], scale_mode=scale_mode,
-                       pressure=pressure, ftol=ftol, ptol=ptol, alpha=scene.law_exponent,
-                       kexp=0.0, gravity=scene.gravity, fixed_network=newton.fixed_network)
-    if res.converged:
-        return dataclasses.replace(first, s=res.s, L=res.L, out=res.out, newton=(res,))
-    more = _fire(first.s, first.L, rad, scale_mode=scale_mode, pressure=pressure,
-                 max_steps=max_steps - first.steps, **opts)
-    return dataclasses.replace(more, steps=first.steps + more.steps,
-                               rebuilds=first.rebuilds + more.rebuilds, newton=(res,))
+    hook = _Polisher(plan=newton, periodic=opts["periodic"], scale_mode=scale_mode,
+                     pressure=pressure, ftol=ftol, ptol=ptol, scene=opts["scene"])
+    return _fire(s, L, rad, scale_mode=scale_mode, pressure=pressure, max_steps=max_steps,
+                 polish=hook, **opts)
 
 
 def _bisection(s, L, rad, *, scene, ptol, max_steps, common):

@@ -203,8 +203,22 @@ def _jam_with(monkeypatch, name, fake):
         return r
 
     monkeypatch.setattr(NW, "polish_state", spy)
-    p = packing.jam(packing.Scene(n=128, pressure=1e-3, seed=7), newton=True)
+    p = packing.jam(FALLBACK_SCENE, newton=True)
+    # every try failed: FIRE ran on untouched, so the packing is bitwise the plain one
+    assert np.array_equal(p.positions, PLAIN[0].positions) and p.steps == PLAIN[0].steps
+    assert p.converged
     return p, seen
+
+
+FALLBACK_SCENE = packing.Scene(n=256, pressure=1e-4, seed=2)
+PLAIN = []
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _plain_jam():
+    PLAIN.append(packing.jam(FALLBACK_SCENE))
+    yield
+    PLAIN.clear()
 
 
 def test_fallback_singular(monkeypatch):
@@ -260,3 +274,33 @@ def test_network_change_detection():
     assert "closes" in NW._network_change(k0, np.sort(np.append(k0, 3 * n + 4)), rat, n)
     # the same pair touching through a second image is a new contact too
     assert "closes" in NW._network_change(k0, np.sort(np.append(k0, 1)), rat, n)
+
+
+@pytest.mark.parametrize("kw", [dict(contact_law="hertz"), dict(boundary="walls"),
+                                dict(boundary="walls", protocol="grow"),
+                                dict(boundary="walls", gravity=1e-6)],
+                         ids=["hertz", "walls", "walls-grow", "walls-gravity"])
+def test_jam_newton_other_scenes(kw, monkeypatch):
+    """Hertz, walls with two pistons, walls with one common scale, gravity: the polish converges
+    (it is not a fallback) and lands on FIRE's network and φ."""
+    seen = []
+    real = NW.polish_state
+
+    def spy(*a, **k):
+        r = real(*a, **k)
+        seen.append(r)
+        return r
+
+    monkeypatch.setattr(NW, "polish_state", spy)
+    sc = packing.Scene(n=512, pressure=1e-4, seed=3, **kw)
+    f = packing.jam(sc)
+    n = packing.jam(sc, newton=True)
+    assert f.converged and n.converged, (f.status, n.status)
+    assert seen and seen[-1].converged, seen[-1].message
+    assert n.n_contacts == f.n_contacts and n.excess == f.excess
+    # both stop within ftol on one network: φ agrees to ~residual / lowest stiffness
+    assert n.phi == pytest.approx(f.phi, rel=1e-6)
+    if n.wall_loads is not None and kw.get("protocol") != "grow":
+        # every piston on target (the gravity case: the top wall carries p_t)
+        assert abs(n.wall_loads[1] - 1e-4) <= n.ptol * 1e-4
+        assert abs(n.wall_loads[3] - 1e-4) <= n.ptol * 1e-4
