@@ -4,8 +4,8 @@
 
 For each case the same scene is jammed twice in one process, ``jam(scene)`` and
 ``jam(scene, newton=True)`` (docs/physics.md §3, "Newton polishing").  Printed per stage of the
-pressure ladder: FIRE steps and seconds; for the polished run also the Newton iterations, their
-seconds and how the polish ended (a failed polish hands back to FIRE).  Then the converged state
+pressure ladder: FIRE steps and seconds; for the polished run also how each Newton try ended,
+the iterations and their seconds (a failed try leaves FIRE running as without it).  Then the converged state
 side by side: status, residual, |p − p_t|/p_t, excess contacts, φ; and the ratios
 (plain / Newton) of steps and seconds within the run.  Seconds on a shared machine are only
 comparable within one run.  The figure (``--fig``) shows the steps per stage of both runs.
@@ -33,28 +33,34 @@ def _parse(case):
 def measure(scene, newton):
     """Jam ``scene`` and record each FIRE minimisation and each Newton polish on the way.
 
-    Returns (packing, stages) with stages a list of dicts: pressure, FIRE steps and seconds,
-    and for a polished stage the Newton status, iterations and seconds.  Records by wrapping
+    Returns (packing, stages) with stages a list of dicts: pressure, FIRE steps and seconds
+    (the polish included), and where polishing was tried the Newton statuses of the tries
+    (joined by "/"), their iterations and seconds summed.  Records by wrapping
     ``packing.protocols._fire`` and ``packing.newton.polish_state`` for the duration.
     """
     import packing
     from packing import newton as nw
     from packing import protocols
 
-    stages = []
+    stages, tries = [], []
     fire0, polish0 = protocols._fire, nw.polish_state
 
     def fire(s, L, rad, **kw):
         t0 = time.perf_counter()
         run = fire0(s, L, rad, **kw)
+        newton = None
+        if tries:  # the polishes tried inside this minimisation, in order
+            newton = ("/".join(r[0] for r in tries), sum(r[1] for r in tries),
+                      sum(r[2] for r in tries))
+        tries.clear()
         stages.append(dict(p=kw["pressure"], ftol=kw["ftol"], steps=run.steps,
-                           seconds=time.perf_counter() - t0, newton=None))
+                           seconds=time.perf_counter() - t0, newton=newton))
         return run
 
     def polish(*a, **kw):
         t0 = time.perf_counter()
         res = polish0(*a, **kw)
-        stages[-1]["newton"] = (res.status.value, res.iterations, time.perf_counter() - t0)
+        tries.append((res.status.value, res.iterations, time.perf_counter() - t0))
         return res
 
     protocols._fire, nw.polish_state = fire, polish
@@ -100,11 +106,11 @@ def main(argv=None):
         print(f"  {n},{pt:.0e},{seed}: steps {pf.steps} -> {pn.steps} "
               f"({pf.steps / max(pn.steps, 1):.2f}x), seconds ratio {pf.seconds / pn.seconds:.2f}",
               flush=True)
-    print("\n1. per FIRE minimisation (a polished stage is FIRE to the loose tolerance, then "
-          "Newton; after a failed polish a second FIRE row follows)")
+    print("\n1. per ladder stage: FIRE steps, seconds (polishing included) and the polishes "
+          "tried (a failed one leaves FIRE running untouched)")
     print(table(stage_rows, [("case", "{}"), ("run", "{}"), ("#", "{}"), ("p_k", "{:.0e}"),
-                             ("ftol", "{:.0e}"), ("FIRE steps", "{}"), ("FIRE s", "{:.2f}"),
-                             ("newton", "{}"), ("iter", "{}"), ("newton s", "{:.2f}")]))
+                             ("ftol", "{:.0e}"), ("FIRE steps", "{}"), ("seconds", "{:.2f}"),
+                             ("newton tries", "{}"), ("iter", "{}"), ("newton s", "{:.2f}")]))
     print("\n2. the converged state, and the ratios FIRE / Newton within this run")
     print(table(state_rows, [("case", "{}"), ("run", "{}"), ("status", "{}"), ("steps", "{}"),
                              ("seconds", "{:.2f}"), ("max|F|/<f>", "{:.1e}"),
@@ -141,9 +147,13 @@ def _draw(plt, rows):
     ax.set_xticks(range(len(rows)))
     ax.set_xticklabels([r[0] for r in rows], fontsize=7)
     ax.set_ylabel("FIRE steps (stacked by ladder stage, last on top)")
-    ax.bar([], [], color="C0", label="FIRE (jam default)")
-    ax.bar([], [], color="C1", label="FIRE + Newton polish (jam(newton=True))")
-    ax.legend(fontsize=8, loc="upper left")
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color="C0", label="FIRE (jam default)"),
+                       Patch(color="C1", label="FIRE + Newton polish (jam(newton=True))")],
+              fontsize=8, loc="upper left")
+    top = max(max(sum(r[1]), sum(r[2])) for r in rows) if rows else 1
+    ax.set_ylim(0, 1.3 * top)
     ax.set_title("steps per ladder stage, and the ratios FIRE / Newton within one run",
                  fontsize=9)
     fig.tight_layout()
