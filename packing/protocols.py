@@ -289,6 +289,14 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     warn : bool
         Issue the :class:`~packing.FloorWarning` below (default True; ``packing.ensemble`` warns
         once for all its members and jams them with False).
+    newton : bool
+        Polish the last stage of the pressure ladder (``enthalpy`` and ``grow``) with Newton
+        steps on the enthalpy once FIRE is within ftol 1e-5 / ptol 1e-2 (:mod:`packing.newton`,
+        docs/physics.md §3).  A try that fails (contacts change, no decrease, singular Hessian,
+        rattlers not placed) leaves FIRE running as without it, so the result is then bitwise
+        the plain one.  Default False: measured 1.01–1.13× fewer FIRE steps at N = 1024–4096,
+        p = 1e-4 and 1e-6, with the same excess and φ (BENCHMARKS.md), which does not pay for
+        the factorisations on a shared machine.  Deterministic like the rest.
 
     Returns
     -------
