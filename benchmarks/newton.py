@@ -81,8 +81,8 @@ def main(argv=None):
     from packing import protocols
 
     print(header("hgrain Newton polishing benchmark",
-                 polish=f"FIRE to ftol {protocols.NEWTON_FTOL:g}, ptol {protocols.NEWTON_PTOL:g}"
-                        f" on the {protocols.NEWTON_STAGES} stage(s), then Newton"))
+                 polish=f"last ladder stage: Newton tried once FIRE is within ftol "
+                        f"{protocols.NEWTON_FTOL:g}, ptol {protocols.NEWTON_PTOL:g}"))
     packing.jam(packing.Scene(n=64, seed=0), newton=True, warn=False)  # compile first
     stage_rows, state_rows, fig_rows = [], [], []
     for n, pt, seed in cases:

@@ -277,7 +277,7 @@ def _mean_stiffness(s, L, rad, nl, alpha, kexp):
 
 
 def polish_state(s, L, rad, *, periodic, scale_mode, pressure, ftol, ptol, alpha, kexp=0.0,
-                 gravity=0.0, max_iter=MAX_ITER, fixed_network=True):
+                 gravity=0.0, max_iter=MAX_ITER):
     """Newton iterations from a nearly converged state to the tolerances (3.5).
 
     Three parts.  (1) Newton on the backbone alone (the rattlers of the start taken out of the
@@ -339,8 +339,7 @@ def polish_state(s, L, rad, *, periodic, scale_mode, pressure, ftol, ptol, alpha
     # (1) the backbone
     sb, Lb, status, msg, its, ratios = _newton_loop(
         s[bb], L, rad[bb], periodic=periodic, mode=mode, pressure=pressure, ftol=ftol,
-        ptol=ptol, alpha=alpha, kexp=kexp, gravity=gravity, max_iter=max_iter,
-        fixed_network=fixed_network)
+        ptol=ptol, alpha=alpha, kexp=kexp, gravity=gravity, max_iter=max_iter)
     if status is not NewtonStatus.CONVERGED:
         return failed(status, msg, its, ratios)
     # (2) the rattlers: carried with their cages, then out of their overlaps
@@ -359,12 +358,12 @@ def polish_state(s, L, rad, *, periodic, scale_mode, pressure, ftol, ptol, alpha
     out, F, r = _evaluate(s1, Lb, rad, **ev)
     ratios = tuple(ratios) + (r,)
     nl1, keys1 = _contacts(s1, Lb, rad, periodic)
-    why = _network_change(keys0, keys1, rattler, n) if fixed_network else None
+    why = _network_change(keys0, keys1, rattler, n)
     if why is not None:
         return failed(NewtonStatus.CONTACTS, f"the polished state {why}", its, ratios)
     a, b, _, normal, _ = K.contact_list(s1, Lb, rad, periodic, 0.0, nl1, nl1.shape[0])
     moved = np.flatnonzero(_rattlers(n, a, b, normal, gravity) != rattler)
-    if moved.size and fixed_network:
+    if moved.size:
         return failed(NewtonStatus.CONTACTS,
                       f"the polished state has another backbone: disk {int(moved[0])} "
                       f"{'joined' if rattler[moved[0]] else 'left'} it", its, ratios)
@@ -449,7 +448,7 @@ def _relax_rattlers(s, L, rad, rattler, ev, alpha, kexp, gravity, pressure):
 
 
 def _newton_loop(s, L, rad, *, periodic, mode, pressure, ftol, ptol, alpha, kexp, gravity,
-                 max_iter, fixed_network=True):
+                 max_iter):
     """Newton with a backtracking line search on a system without rattlers (part (1) of
     :func:`polish_state`); returns (s, L, status, message, iterations, ratios)."""
     import scipy.sparse.linalg as spla
@@ -479,7 +478,7 @@ def _newton_loop(s, L, rad, *, periodic, mode, pressure, ftol, ptol, alpha, kexp
             s_t, L_t = _moved(s, L, t * u, t * lam, periodic)
             out_t, F_t, r_t = _evaluate(s_t, L_t, rad, **ev)
             keys_t = _contacts(s_t, L_t, rad, periodic)[1]
-            why = _network_change(keys0, keys_t, none, n) if fixed_network else None
+            why = _network_change(keys0, keys_t, none, n)
             if why is None and r_t < r:
                 break
             if why is not None and t == 1.0:
@@ -490,7 +489,6 @@ def _newton_loop(s, L, rad, *, periodic, mode, pressure, ftol, ptol, alpha, kexp
                 f"no step along the Newton direction lowered the residual measure "
                 f"(r = {r:.3g})"), it, ratios
         s, L, out, F, r = s_t, L_t, out_t, F_t, r_t
-        keys0 = keys_t
     return s, L, NewtonStatus.MAX_ITER, (
         f"{max_iter} Newton iterations without meeting the tolerances"), max_iter, ratios
 

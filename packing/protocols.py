@@ -471,7 +471,7 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None):
         if not last:
             opts["ftol"] = max(common["ftol"], LADDER_FTOL)
             opts["ptol"] = max(common["ptol"], 1e-2)
-        if newton is not None and (last or newton.stages == "all"):
+        if newton is not None and last:
             run = _fire_polished(s, L, rad, scale_mode=scale_mode, pressure=pk,
                                  max_steps=max_steps - total, opts=opts, newton=newton)
         else:
@@ -488,8 +488,6 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None):
 #: packing.newton.polish_state takes the state to the stage's own ftol and ptol
 NEWTON_FTOL = 1e-5
 NEWTON_PTOL = 1e-2
-#: which ladder stages are polished: "last" or "all"
-NEWTON_STAGES = "last"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -498,8 +496,6 @@ class _NewtonPlan:
 
     ftol: float = NEWTON_FTOL
     ptol: float = NEWTON_PTOL
-    stages: str = NEWTON_STAGES
-    fixed_network: bool = True
 
 
 class _Polisher:
@@ -514,8 +510,7 @@ class _Polisher:
     def __init__(self, *, plan, periodic, scale_mode, pressure, ftol, ptol, scene):
         self.plan = plan
         self.kw = dict(periodic=periodic, scale_mode=scale_mode, pressure=pressure, ftol=ftol,
-                       ptol=ptol, alpha=scene.law_exponent, kexp=0.0, gravity=scene.gravity,
-                       fixed_network=plan.fixed_network)
+                       ptol=ptol, alpha=scene.law_exponent, kexp=0.0, gravity=scene.gravity)
         self.mode = scale_mode
         self.periodic = periodic
         self.gate = 1.0  # residual (relative to the plan's ftol) a try needs

@@ -254,6 +254,10 @@ def test_fallback_contacts(monkeypatch):
                         lambda k0, kt, rat, n: "closes a new backbone contact (disks 1 and 2)")
     assert seen and seen[0].status is NW.NewtonStatus.CONTACTS
     assert p.converged
+    # retried only a decade of residual lower each time, at most NEWTON_TRIES times
+    assert 1 <= len(seen) <= P.NEWTON_TRIES
+    for a, b in zip(seen, seen[1:]):
+        assert b.ratios[0] <= a.ratios[0] / P.NEWTON_RETRY
 
 
 def test_fallback_rattlers(monkeypatch):
@@ -304,3 +308,16 @@ def test_jam_newton_other_scenes(kw, monkeypatch):
         # every piston on target (the gravity case: the top wall carries p_t)
         assert abs(n.wall_loads[1] - 1e-4) <= n.ptol * 1e-4
         assert abs(n.wall_loads[3] - 1e-4) <= n.ptol * 1e-4
+
+
+def test_jam_newton_threads_bitwise():
+    """The polish is serial; FIRE is bitwise the same with any thread count, so is the result."""
+    import warnings
+
+    sc = packing.Scene(n=256, pressure=1e-4, seed=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # serial fallback of threads, if any
+        a = packing.jam(sc, newton=True, threads=1)
+        b = packing.jam(sc, newton=True, threads=2)
+    assert a.converged
+    assert np.array_equal(a.positions, b.positions) and a.box == b.box and a.steps == b.steps
