@@ -458,7 +458,7 @@ def _newton_loop(s, L, rad, *, periodic, mode, pressure, ftol, ptol, alpha, kexp
               g=gravity)
     _, keys0 = _contacts(s, L, rad, periodic)
     none = np.zeros(n, dtype=bool)
-    out, F, r = _evaluate(s, L, rad, **ev)
+    r = _evaluate(s, L, rad, **ev)[2]
     ratios = []
     for it in range(max_iter + 1):
         ratios.append(r)
@@ -476,7 +476,7 @@ def _newton_loop(s, L, rad, *, periodic, mode, pressure, ftol, ptol, alpha, kexp
         t = 1.0
         for _h in range(MAX_HALVINGS + 1):
             s_t, L_t = _moved(s, L, t * u, t * lam, periodic)
-            out_t, F_t, r_t = _evaluate(s_t, L_t, rad, **ev)
+            r_t = _evaluate(s_t, L_t, rad, **ev)[2]
             keys_t = _contacts(s_t, L_t, rad, periodic)[1]
             why = _network_change(keys0, keys_t, none, n)
             if why is None and r_t < r:
@@ -488,7 +488,7 @@ def _newton_loop(s, L, rad, *, periodic, mode, pressure, ftol, ptol, alpha, kexp
             return s, L, NewtonStatus.NO_DECREASE, (
                 f"no step along the Newton direction lowered the residual measure "
                 f"(r = {r:.3g})"), it, ratios
-        s, L, out, F, r = s_t, L_t, out_t, F_t, r_t
+        s, L, r = s_t, L_t, r_t
     return s, L, NewtonStatus.MAX_ITER, (
         f"{max_iter} Newton iterations without meeting the tolerances"), max_iter, ratios
 
@@ -545,16 +545,6 @@ def _moved(s, L, u, lam, periodic):
     if periodic:
         s_t = _wrapped(s_t)
     return s_t, L * np.exp(lam)
-
-
-def _measure(out, F, which, mode, periodic, pt, ftol, ptol):
-    """The convergence measure r of (3.5) with max|F_i| taken over the disks ``which`` only
-    (all disks: the FIRE kernel's r; mode 0 drops the pressure part)."""
-    o = out.copy()
-    f2 = F[which, 0] ** 2 + F[which, 1] ** 2
-    o[K.O_FMAX] = math.sqrt(float(f2.max())) if f2.size else 0.0
-    r = float(K._ratio(o, mode, periodic, pt, ftol, ptol, 0.0, F.shape[0]))
-    return r if math.isfinite(o[K.O_FMAX]) else math.nan
 
 
 def _network_change(keys0, keys_t, rattler, n):
