@@ -30,7 +30,7 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _validate as v
-from packing.law import kernel_parameters
+from packing.law import SIGMA_SCALED, kernel_parameters
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
@@ -74,6 +74,7 @@ class _Run:
     steps: int
     out: np.ndarray
     rebuilds: int
+    newton: tuple = ()  # NewtonResult of each polish tried (packing.newton)
 
 
 def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, ftol, ptol,
@@ -118,7 +119,7 @@ def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, fto
 
 
 def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
-          fire, progress_cb=None, parallel=False):
+          fire, progress_cb=None, parallel=False, polish=None):
     n = s.shape[0]
     # Work in a spatially sorted order (cells of about one large diameter, rows within a
     # column of cells by y): neighbours sit close in memory, which makes the force loop
@@ -152,6 +153,12 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
             progress_cb(int(istate[K.IS_STEP]), float(out[K.O_RATIO]))
         if status != K.CHUNK_DONE:
             break
+        if polish is not None and polish.ready(out, L):  # Newton on a copy; FIRE's state kept
+            res = polish.run(s.copy(), L.copy(), rad)
+            if res.converged:
+                s, out, status = res.s, res.out.copy(), K.CONVERGED
+                L[:] = res.L
+                break
     if periodic:
         s -= np.floor(s)
         s[s >= 1.0] = 0.0
@@ -159,7 +166,8 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     unsorted[order] = s
     s = unsorted
     return _Run(s=s, L=L, status=int(status), steps=int(istate[K.IS_STEP]), out=out.copy(),
-                rebuilds=int(istate[K.IS_REBUILDS]))
+                rebuilds=int(istate[K.IS_REBUILDS]),
+                newton=() if polish is None else tuple(polish.tried))
 
 
 def _spatial_order(s, L, cell):
@@ -246,7 +254,8 @@ def default_stall(scene: Scene) -> int:
 
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
-        positions=None, box=None, diameters=None, threads: int = 1, warn: bool = True):
+        positions=None, box=None, diameters=None, threads: int = 1, warn: bool = True,
+        newton: bool = False):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
 
     Parameters
@@ -288,6 +297,14 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     warn : bool
         Issue the :class:`~packing.FloorWarning` below (default True; ``packing.ensemble`` warns
         once for all its members and jams them with False).
+    newton : bool
+        Polish the last stage of the pressure ladder (``enthalpy`` and ``grow``) with Newton
+        steps on the enthalpy once FIRE is within ftol 1e-5 / ptol 1e-2 (:mod:`packing.newton`,
+        docs/physics.md §3).  A try that fails (contacts change, no decrease, singular Hessian,
+        rattlers not placed) leaves FIRE running as without it, so the result is then bitwise
+        the plain one.  Default False: measured 1.01–1.13× fewer FIRE steps at N = 1024–4096,
+        p = 1e-4 and 1e-6, with the same excess and φ (BENCHMARKS.md), which does not pay for
+        the factorisations on a shared machine.  Deterministic like the rest.
 
     Returns
     -------
@@ -337,6 +354,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     threads = check_threads(threads)
     if not isinstance(warn, bool):
         raise v.InputError(f"warn must be True or False, got {warn!r}")
+    if not isinstance(newton, bool):
+        raise v.InputError(f"newton must be True or False, got {newton!r}")
     for msg in floor_warnings(scene, ftol, ftol_given=ftol_given) if warn else ():
         warnings.warn(msg, FloorWarning, stacklevel=2)
     t0 = time.perf_counter()
@@ -384,7 +403,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         if scene.protocol in ("enthalpy", "grow"):
             mode = 2 if (scene.protocol == "enthalpy" and not periodic) else 1
             run, total_steps = _ladder(s, L, rad, scale_mode=mode, pressure=scene.pressure,
-                                       max_steps=max_steps, common=common)
+                                       max_steps=max_steps, common=common,
+                                       newton=_NewtonPlan() if newton else None)
             bisect_info = None
         else:
             run, total_steps, bisect_info = _bisection(s, L, rad, scene=scene, ptol=ptol,
@@ -435,7 +455,7 @@ _KERNEL_STATUS = {
 }
 
 
-def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common):
+def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None):
     """Enthalpy minimisations at p_t·10^k, k = K … 0, each started from the last.
 
     A random start relaxed directly at a very low p_t overshoots below jamming (the box and the
@@ -459,13 +479,91 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common):
         if not last:
             opts["ftol"] = max(common["ftol"], LADDER_FTOL)
             opts["ptol"] = max(common["ptol"], 1e-2)
-        run = _fire(s, L, rad, scale_mode=scale_mode, pressure=pk, max_steps=max_steps - total,
-                    **opts)
+        if newton is not None and last:
+            run = _fire_polished(s, L, rad, scale_mode=scale_mode, pressure=pk,
+                                 max_steps=max_steps - total, opts=opts, newton=newton)
+        else:
+            run = _fire(s, L, rad, scale_mode=scale_mode, pressure=pk,
+                        max_steps=max_steps - total, **opts)
         total += run.steps
         s, L = run.s, run.L
         if run.status != K.CONVERGED:
             break
     return run, total
+
+
+#: Newton polishing (jam(newton=True)): FIRE stops at these looser tolerances, then
+#: packing.newton.polish_state takes the state to the stage's own ftol and ptol
+NEWTON_FTOL = 1e-5
+NEWTON_PTOL = 1e-2
+
+
+@dataclasses.dataclass(frozen=True)
+class _NewtonPlan:
+    """Where and from which tolerances the Newton polisher runs (internal)."""
+
+    ftol: float = NEWTON_FTOL
+    ptol: float = NEWTON_PTOL
+
+
+class _Polisher:
+    """The Newton hook of one FIRE minimisation (internal; see :func:`_fire_polished`).
+
+    After each kernel chunk, :meth:`ready` says whether FIRE's state has reached the plan's loose
+    tolerances (and, after a failed try, a residual ``NEWTON_RETRY`` times lower than at that
+    try); :meth:`run` polishes a copy of the state.  FIRE's own state is never touched, so where
+    every try fails the minimisation is bitwise the one without the hook.
+    """
+
+    def __init__(self, *, plan, periodic, scale_mode, pressure, ftol, ptol, scene):
+        self.plan = plan
+        self.kw = dict(periodic=periodic, scale_mode=scale_mode, pressure=pressure, ftol=ftol,
+                       ptol=ptol, alpha=scene.law_exponent,
+                       # f = σ^(−k)(δ/σ)^(α−1): k = 1 default law, 0 the scaled one
+                       kexp=0.0 if SIGMA_SCALED[scene.contact_law] else 1.0,
+                       gravity=scene.gravity)
+        self.mode = scale_mode
+        self.periodic = periodic
+        self.gate = 1.0  # residual (relative to the plan's ftol) a try needs
+        self.tried = []
+
+    def ready(self, out, L):
+        if len(self.tried) >= NEWTON_TRIES:
+            return False
+        kw = self.kw
+        ftol = max(kw["ftol"], self.plan.ftol) * self.gate
+        ptol = max(kw["ptol"], self.plan.ptol)
+        return K._ratio(out, self.mode, self.periodic, kw["pressure"], ftol, ptol, 0.0, 1) <= 1.0
+
+    def run(self, s, L, rad):
+        from packing.newton import polish_state
+
+        res = polish_state(s, L, rad, **self.kw)
+        self.tried.append(res)
+        if not res.converged:
+            self.gate = min(self.gate, res.ratios[0] * self.kw["ftol"] / self.plan.ftol) \
+                / NEWTON_RETRY
+        return res
+
+
+#: a failed polish is tried again once FIRE's residual is this many times lower, at most
+#: NEWTON_TRIES tries per minimisation
+NEWTON_RETRY = 10.0
+NEWTON_TRIES = 3
+
+
+def _fire_polished(s, L, rad, *, scale_mode, pressure, max_steps, opts, newton):
+    """One ladder stage as FIRE to the stage's tolerances with the Newton hook (:class:`_Polisher`,
+    :mod:`packing.newton`): once FIRE is within the plan's loose tolerances, a converged polish
+    ends the stage; a failed one leaves FIRE running as if nothing had been tried."""
+    ftol, ptol = opts["ftol"], opts["ptol"]
+    if max(ftol, newton.ftol) == ftol and max(ptol, newton.ptol) == ptol:
+        return _fire(s, L, rad, scale_mode=scale_mode, pressure=pressure, max_steps=max_steps,
+                     **opts)
+    hook = _Polisher(plan=newton, periodic=opts["periodic"], scale_mode=scale_mode,
+                     pressure=pressure, ftol=ftol, ptol=ptol, scene=opts["scene"])
+    return _fire(s, L, rad, scale_mode=scale_mode, pressure=pressure, max_steps=max_steps,
+                 polish=hook, **opts)
 
 
 def _bisection(s, L, rad, *, scene, ptol, max_steps, common):
