@@ -5,7 +5,8 @@
 For each case the same scene is jammed twice in one process, ``jam(scene)`` and
 ``jam(scene, newton=True)`` (docs/physics.md §3, "Newton polishing").  Printed per stage of the
 pressure ladder: FIRE steps and seconds; for the polished run also how each Newton try ended,
-the iterations and their seconds (a failed try leaves FIRE running as without it).  Then the converged state
+the iterations and their seconds (a failed try leaves FIRE running as without it).  Then the
+converged state
 side by side: status, residual, |p − p_t|/p_t, excess contacts, φ; and the ratios
 (plain / Newton) of steps and seconds within the run.  Seconds on a shared machine are only
 comparable within one run.  The figure (``--fig``) shows the steps per stage of both runs.

@@ -70,7 +70,8 @@ def array(name, value, *, shape, dtype=np.float64, finite=True, positive=False):
             arr = np.array(value, dtype=dtype, copy=True)
     except (TypeError, ValueError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"{name} must be a numeric array, got {type(value).__name__}: {msg}") from None
+        raise InputError(f"{name} must be a numeric array, got {type(value).__name__}: "
+                         f"{msg}") from None
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
         raise InputError(f"{name} must have shape {want}, got {arr.shape}")

@@ -36,7 +36,8 @@ Design decisions
   at most one per seed to jam).  hgrain's numba kernels are serial, so a worker needs one thread;
   ``NUMBA_NUM_THREADS=1`` is set for the workers all the same, and ``OMP_NUM_THREADS``,
   ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` are set to cores // workers (at least 1)
-  where the caller has not set them, so the machine is not oversubscribed.  On a dask.distributed cluster pass
+  where the caller has not set them, so the machine is not oversubscribed.  On a
+  dask.distributed cluster pass
   ``client.get_executor()``; dask's nanny already sets the BLAS and OpenMP variables to 1 (its
   ``distributed.nanny.pre-spawn-environ``; add ``NUMBA_NUM_THREADS: 1`` there, or to the workers'
   environment), and workers started with ``--nthreads 1`` (one process per core) match the local
@@ -432,7 +433,8 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     -----
     The manifest (``manifest.json``, JSON) holds ``scene`` (without its seed), ``tolerances``,
     ``seeds`` (all seeds requested so far), ``members`` (per seed: file, state ``made`` or
-    ``failed``, status, jam_status, steps, residual, pressure, jam seconds, worker, hgrain version, time) and
+    ``failed``, status, jam_status, steps, residual, pressure, jam seconds, worker, hgrain
+    version, time) and
     ``errors`` (per seed, the last exception), and ``runs`` (per call: start, end, seconds,
     executor, workers, counts, whether interrupted, versions, max_steps, stall_steps).  It is
     rewritten atomically after each completed packing.

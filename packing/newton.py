@@ -20,8 +20,8 @@ Rattlers (docs/physics.md §4; under gravity the weight-aware rule of the verdic
 Hessian singular or indefinite (zero, one or two contacts; the tension term −f/d across the
 normal), so Newton runs on the backbone alone; then each rattler is carried with its cage and
 moved out of the overlaps it was left in by Gauss–Newton steps of the rattlers alone (their pair
-blocks k_s n nᵀ with the secant stiffness k_s = f/δ, their diagonal shifted by ``RATTLER_SHIFT``·⟨k_n⟩), which leave the fixed point,
-zero force, unchanged.
+blocks k_s n nᵀ with the secant stiffness k_s = f/δ, their diagonal shifted by
+``RATTLER_SHIFT``·⟨k_n⟩), which leave the fixed point, zero force, unchanged.
 
 A Newton step is accepted only if it lowers the convergence measure r of the FIRE kernel
 (:func:`packing._kernels._ratio`, the same (3.5) as FIRE) and leaves the backbone's contacts as

@@ -38,10 +38,10 @@ from packing.scene import Scene, box_for
 
 #: FIRE 2.0 parameters (Guénolé et al., Comput. Mater. Sci. 175, 109584, 2020; time unit
 #: sqrt(m/ε) with m = 1 and ε = 1).  Deviations from their Table 1, measured on jammed bidisperse
-#: disks here (``python -m benchmarks.fire --sweep``): α_start = 0.1 (Bitzek et al. 2006's value; 0.25 took about
-#: 1.9× the FIRE steps summed over six N = 512 … 4096 jams at p = 1e-4 … 1e-6), dt0 = 0.05 with
-#: dt_max = 10·dt0 (dt0 = 0.1 made runs stall, 0.02 doubled the steps); the box-scale mass is
-#: box_mass·V, so the box mode's frequency does not depend on N.
+#: disks here (``python -m benchmarks.fire --sweep``): α_start = 0.1 (Bitzek et al. 2006's
+#: value; 0.25 took about 1.9× the FIRE steps summed over six N = 512 … 4096 jams at
+#: p = 1e-4 … 1e-6), dt0 = 0.05 with dt_max = 10·dt0 (dt0 = 0.1 made runs stall, 0.02 doubled
+#: the steps); the box-scale mass is box_mass·V, so the box mode's frequency does not depend on N.
 FIRE_DEFAULTS = dict(
     dt0=0.05, dt_max_factor=10.0, dt_min_factor=0.02, n_delay=20, f_inc=1.1, f_dec=0.5,
     alpha_start=0.1, f_alpha=0.99, n_uphill_max=2000, dmax=0.1, skin=0.3, box_mass=1.0,
@@ -291,7 +291,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         benchmarks/fire.py); below N ≈ 2048 the per-step synchronisation costs more than it
         saves.  The default stays 1 because the threads wait for each other every step: on
         cores that other work also uses, a 2-thread force evaluation was measured 4–15×
-        *slower* than a serial one (N = 4096, two other busy processes on 2 cores).  Ensembles run one serial packing per core instead.  Needs numba's ``omp``
+        *slower* than a serial one (N = 4096, two other busy processes on 2 cores).  Ensembles
+        run one serial packing per core instead.  Needs numba's ``omp``
         or ``tbb`` threading layer; with ``workqueue`` (or in a child forked from a process that
         already used GNU OpenMP, which is not fork-safe) it warns and runs serially.
     warn : bool
@@ -425,9 +426,11 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     floor = double_precision_floor(run.L, out[K.O_FBAR])
     if jam_status is JamStatus.STAGNATED and residual < 100 * floor:
         jam_status = JamStatus.FLOOR
-        status = (f"stagnated at the double-precision floor (max|F|/<f> = {residual:.2e}; "
-                  f"floor ~{floor:.1e} for this box and pressure; raise ftol to about the "
-                  f"floor, or the pressure)")
+        # the floor is an estimate good to a factor of a few (docs/physics.md §3): anything
+        # within 100x of it counts, and the message says how far above it the run stopped
+        status = (f"stagnated at the double-precision floor (max|F|/<f> = {residual:.2e}, "
+                  f"{residual / floor:.2g}x the floor estimate ~{floor:.1e} for this box and "
+                  f"pressure; raise ftol to about the residual reached, or the pressure)")
     x = run.s * run.L
     walls = None
     if not periodic:

@@ -85,18 +85,21 @@ class Scene:
         if self.dispersity == "polydisperse" and self.spread > 10:
             raise v.InputError(f"spread must be <= 10 (diameters 1 … 21), got {self.spread!r}")
         if self.dispersity == "bidisperse" and not (0.1 <= self.ratio <= 10):
-            raise v.InputError(f"ratio must be in [0.1, 10] for a bidisperse mixture, got {self.ratio!r}")
+            raise v.InputError("ratio must be in [0.1, 10] for a bidisperse mixture, got "
+                               f"{self.ratio!r}")
         v.choice("boundary", self.boundary, BOUNDARIES)
         v.real("aspect", self.aspect, positive=True)
         if not (0.01 <= self.aspect <= 100):
             raise v.InputError(f"aspect must be in [0.01, 100], got {self.aspect!r}")
         v.real("pressure", self.pressure, positive=True)
         if self.pressure > 1.0:
-            raise v.InputError(f"pressure must be <= 1 (overlaps comparable to diameters beyond), got {self.pressure!r}")
+            raise v.InputError("pressure must be <= 1 (overlaps comparable to diameters "
+                               f"beyond), got {self.pressure!r}")
         check_law(self.contact_law)
         v.real("gravity", self.gravity, nonnegative=True)
         if self.gravity > 0 and self.boundary != "walls":
-            raise v.InputError(f"gravity needs boundary='walls', got gravity={self.gravity!r} with boundary={self.boundary!r}")
+            raise v.InputError(f"gravity needs boundary='walls', got gravity={self.gravity!r} "
+                               f"with boundary={self.boundary!r}")
         v.choice("protocol", self.protocol, PROTOCOLS)
         v.real("phi_init", self.phi_init, positive=True, maximum=2.0)
         v.integer("seed", self.seed, minimum=0, maximum=2**63 - 1)
@@ -137,7 +140,8 @@ class Scene:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise v.InputError(f"scene record has unknown fields {unknown}; allowed: {sorted(known)}")
+            raise v.InputError(f"scene record has unknown fields {unknown}; "
+                               f"allowed: {sorted(known)}")
         return cls(**data)
 
     def replace(self, **changes) -> "Scene":

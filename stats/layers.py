@@ -469,5 +469,5 @@ def layers(network, forces, *, axis="x", n=100, positions=None, bulk=None) -> La
 
 
 # H per layer pooled over an ensemble: its own module (imported last, it builds on the above)
-from stats.pooled import (LayerEntropy, _network_and_forces,  # noqa: F401
+from stats.pooled import (LayerEntropy, _network_and_forces,  # noqa: F401, E402
                           default_gap_min, layer_entropy)

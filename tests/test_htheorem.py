@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import packing
+from entropy import check_htheorem, compare_pf, solve_recursion
 from entropy.htheorem import constancy_test, spaced_layers
+from entropy.layertheory import LayerSample, layer_theory
+from entropy.wallprofile import fold_lines, lines_of, wall_profile
 from packing import InputError
+from packing.scene import box_for
 
 
 def test_weighted_slope_matches_numpy_polyfit():
@@ -66,9 +71,6 @@ def test_bad_input(args, words):
 
 # -- on packings ------------------------------------------------------------------------------
 
-import packing
-from entropy import check_htheorem, compare_pf, solve_recursion
-from packing.scene import box_for
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +149,6 @@ def test_too_few_packings_are_refused(periodic_ensemble):
 
 # -- the wall profile: its verdict can come out either way --------------------------------------
 
-from entropy.wallprofile import fold_lines, lines_of, wall_profile
 
 
 def _walled_lines(n=53, step=1.4, err=0.07, excess=None, seed=0):
@@ -185,7 +186,8 @@ def test_a_built_wall_layer_is_found_where_the_all_layer_chi2_dilutes_it():
     # at the wall at 0.25 / sqrt(0.05^2 + 0.014^2) = 4.8 sigma; chi^2 on 3 dof) rejects in
     # about 96 % of the data sets (193 of these 200); the chi^2 over all 53 lines (two excess
     # terms of 12 among 52 dof) in about a third (72 of 200).
-    excess = lambda d: np.where(d < 1.0, 0.25, 0.0)
+    def excess(d):
+        return np.where(d < 1.0, 0.25, 0.0)
     found = diluted = 0
     for seed in range(200):
         rank, d, h, e = _walled_lines(excess=excess, seed=seed)
@@ -258,7 +260,6 @@ def test_a_periodic_ensemble_folded_about_its_edges_shows_no_wall(periodic_ensem
 
 # -- layer by layer against the own-fabric theory: its verdict can come out either way ----------
 
-from entropy.layertheory import LayerSample, layer_theory
 
 
 def _draws(step, rng, reweight=None):
@@ -346,7 +347,8 @@ def test_the_split_half_calibration_keeps_both_verdicts(theory_pool):
     # of the theory (they share their angle sets with the theory, as a layer does), F(4, 4)
     # p = 0.97; the reweighted states keep failing (p ~ 1e-3), now with z of 5 to 11
     _, step = theory_pool
-    reweight = lambda f: np.exp(-10.0 * f.var(axis=1) / f.mean(axis=1) ** 2)
+    def reweight(f):
+        return np.exp(-10.0 * f.var(axis=1) / f.mean(axis=1) ** 2)
     for rw, passes in ((None, True), (reweight, False)):
         F, T = _draws(step, np.random.default_rng(0), reweight=rw)
         lt = layer_theory(_layers(F, T, n=300, m=4), calibrate=True, **THEORY)
@@ -404,7 +406,8 @@ def test_hotelling_near_wall_test_both_ways():
                             replicates=_grouped_lines(seed=s)[4]).wall_effect
                for s in range(300))
     assert flat <= 9, flat
-    excess = lambda d: np.where(d < 1.0, 0.25, 0.0)
+    def excess(d):
+        return np.where(d < 1.0, 0.25, 0.0)
     found = 0
     for s in range(200):
         *a, rep = _grouped_lines(excess=excess, seed=s)

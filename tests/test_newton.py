@@ -164,7 +164,8 @@ def test_polish_converges_quadratically_on_the_same_network(start_256):
     # the same backbone contacts as at the start (checked inside too: here from the outside)
     c0 = packing.Packing.from_arrays(s * L, rad, tuple(L)).contacts
     c1 = packing.Packing.from_arrays(res.s * res.L, rad, tuple(res.L)).contacts
-    key = lambda c: sorted(zip(np.minimum(c.a, c.b)[c.backbone], np.maximum(c.a, c.b)[c.backbone]))
+    def key(c):
+        return sorted(zip(np.minimum(c.a, c.b)[c.backbone], np.maximum(c.a, c.b)[c.backbone]))
     assert key(c0) == key(c1)
     # independently: the naive forces at the result meet the tolerance
     G, Gb = naive.enthalpy_gradient(res.s * res.L, rad, res.L, pressure=1e-3, kexp=1.0)
@@ -229,7 +230,8 @@ def _plain_jam():
 
 
 def test_fallback_singular(monkeypatch):
-    p, seen = _jam_with(monkeypatch, "_solve", lambda spla, H, g, nbox=0: (None, "singular Hessian (x)"))
+    p, seen = _jam_with(monkeypatch, "_solve",
+                        lambda spla, H, g, nbox=0: (None, "singular Hessian (x)"))
     assert seen and seen[0].status is NW.NewtonStatus.SINGULAR
     assert p.converged  # FIRE took over
 

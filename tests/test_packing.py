@@ -240,7 +240,8 @@ def test_from_arrays_rejects_bad_arrays():
         packing.Packing.from_arrays(x[:, :1], [0.5] * 5, (2, 2))
     bad = x.copy()
     bad[2, 1] = np.nan
-    with pytest.raises(packing.InputError, match=r"positions must be finite, got nan at index \(2, 1\)"):
+    with pytest.raises(packing.InputError,
+                       match=r"positions must be finite, got nan at index \(2, 1\)"):
         packing.Packing.from_arrays(bad, [0.5] * 5, (2, 2))
     with pytest.raises(packing.InputError, match="radii must have shape"):
         packing.Packing.from_arrays(x, [0.5] * 4, (2, 2))

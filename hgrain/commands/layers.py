@@ -13,7 +13,8 @@ def register(subparsers):
         description="Solve the contact forces of a packing file and compute, for lines across "
                     "the box, the load W_j that the grains cut by the line pass to the grains "
                     "wholly on its +axis side. Force balance makes W_j the same for every line "
-                    "(sigma_xx L_y periodic; the wall load with walls). Under gravity, along y, W_j "
+                    "(sigma_xx L_y periodic; the wall load with walls). Under gravity, along y, "
+                    "W_j "
                     "grows by the weight of the disks above the line: the expected profile and "
                     "the deviation from it are reported.")
     p.add_argument("file", metavar="FILE", help="packing file (.npz)")

@@ -10,12 +10,14 @@ from hgrain.commands._common import emit_json, log, save_figure
 def add_scene_arguments(p) -> None:
     """The Scene options shared by ``pack``, ``ensemble`` and ``demo``."""
     p.add_argument("--n", type=int, default=1024, help="number of disks (default 1024)")
-    p.add_argument("--pressure", type=float, default=1e-4, help="target pressure p_t (default 1e-4)")
+    p.add_argument("--pressure", type=float, default=1e-4,
+                   help="target pressure p_t (default 1e-4)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--boundary", default="periodic", help="periodic (default) or walls")
     p.add_argument("--dispersity", default="bidisperse",
                    help="bidisperse (default, 50:50, ratio 1.4), monodisperse or polydisperse")
-    p.add_argument("--ratio", type=float, default=1.4, help="bidisperse diameter ratio (default 1.4)")
+    p.add_argument("--ratio", type=float, default=1.4,
+                   help="bidisperse diameter ratio (default 1.4)")
     p.add_argument("--spread", type=float, default=0.2,
                    help="polydisperse half-width: diameters uniform on [1, 1+2*spread]")
     p.add_argument("--aspect", type=float, default=1.0, help="Lx/Ly (default 1)")
@@ -108,7 +110,8 @@ def run(args) -> int:
     if args.json:
         emit_json(s)
     else:
-        verdict = "converged" if p.converged else f"NOT converged ({p.jam_status.value}): {p.status}"
+        verdict = ("converged" if p.converged
+                   else f"NOT converged ({p.jam_status.value}): {p.status}")
         print(f"{verdict}: N={p.n} "
               f"phi={p.phi:.5f} p={p.pressure:.4e} steps={p.steps} residual={p.residual:.2e} "
               f"N_c={p.n_contacts} N'={p.n_backbone} rattlers={p.n_rattlers} "

@@ -48,7 +48,8 @@ def original(tmp_path_factory):
 
 
 def same_packing(a, b) -> bool:
-    return (a.positions.tobytes() == b.positions.tobytes() and a.radii.tobytes() == b.radii.tobytes()
+    return (a.positions.tobytes() == b.positions.tobytes()
+            and a.radii.tobytes() == b.radii.tobytes()
             and tuple(a.box) == tuple(b.box) and a.boundary == b.boundary
             and json.dumps(a.meta(), sort_keys=True) == json.dumps(b.meta(), sort_keys=True))
 
@@ -383,7 +384,8 @@ RECURSION_BUG = ("entropy.RecursionResult.load has no validation at all: it call
 
 @pytest.mark.parametrize("kind, raw_exc", [
     ("missing", "FileNotFoundError"), ("empty", "EOFError/ValueError"),
-    ("folder", "IsADirectoryError"), ("truncated", "BadZipFile"), ("flipped", "BadZipFile/zlib.error"),
+    ("folder", "IsADirectoryError"), ("truncated", "BadZipFile"),
+    ("flipped", "BadZipFile/zlib.error"),
     ("member missing", "KeyError"), ("packing file", "KeyError"),
     ("wrong dtype", "ValueError on str->float"), ("newer version", "loads silently"),
 ])
@@ -440,14 +442,16 @@ CLI_READERS = {
 #: every file through forces; a spread of them through the other readers
 CLI_MATRIX = ([("forces", c) for c in CLI_FILE_CASES]
               + [(r, c) for r in ("layers", "stats", "htheorem", "recursion")
-                 for c in ("truncated half", "deflate block type", "empty", "folder", "newer version")])
+                 for c in ("truncated half", "deflate block type", "empty", "folder",
+                           "newer version")])
 
 
 def _cli_file(kind, original, base, d):
     _, good, raw = original
     path = d / f"{kind.replace(' ', '_')}.npz"
     if kind.startswith("truncated"):
-        off = {"truncated 10": 10, "truncated half": len(raw) // 2, "truncated -10": len(raw) - 10}[kind]
+        off = {"truncated 10": 10, "truncated half": len(raw) // 2,
+               "truncated -10": len(raw) - 10}[kind]
         path.write_bytes(raw[:off])
     elif kind in ("deflate block type", "deflate middle", "compression method", "central CRC"):
         path.write_bytes(structural_corruptions(raw)[kind])

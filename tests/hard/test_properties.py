@@ -138,7 +138,8 @@ def test_permutation_invariance(cases, which, seed):
     s1 = forces.solve_forces(nq, pressure=pressure)
     assert s1.status == s0.status and s1.null_dim == s0.null_dim
     A = _keyed(net, s0.forces)
-    B = {tuple(sorted((int(perm[a]), int(perm[b])))): x for (a, b), x in _keyed(nq, s1.forces).items()}
+    B = {tuple(sorted((int(perm[a]), int(perm[b])))): x
+         for (a, b), x in _keyed(nq, s1.forces).items()}
     tol = ELASTIC_RTOL if s0.method == "nearest_law" else GEOMETRIC_RTOL
     assert _max_rel_diff(A, B, s0.mean_force) <= tol
     # statistics do not know the labels
