@@ -125,3 +125,33 @@ def _anderson(hx, hg, hz):
         return None
     xn = np.maximum(xn, 0.0)
     return xn * (X[-1].sum() / xn.sum())
+
+
+
+def _drift(cm, var):
+    """Drift statistic of a chain of plain full-size iterates on the coarse bins, Eq. (9.10)
+    of docs/physics.md §9.
+
+    Parameters
+    ----------
+    cm : (W + 1, nc) array
+        coarse masses of successive iterates (each the plain output of the step before),
+        oldest first; W even.
+    var : (W + 1, nc) array
+        the one-step Monte Carlo variances of those masses.
+
+    Returns
+    -------
+    float
+        D = sum_k (c_{n,k} - c_{n-W,k})^2 / (W s_k^2), s_k^2 the mean of the two variances
+        (bins with s_k = 0 are left out).  Near the fixed point the noise of the iterates is
+        autocorrelated (AR(1) with the contraction factors of the map), but for every factor in
+        (-1, 1) its W-step change has at most W times the one-step variance (W even), so D is at
+        most a chi^2 variable with nc degrees of freedom there; a coherent drift grows D like W.
+    """
+    cm = np.asarray(cm, dtype=float)
+    w = cm.shape[0] - 1
+    s2 = 0.5 * (np.asarray(var[-1]) + np.asarray(var[0]))
+    ok = s2 > 0
+    z = np.where(ok, (cm[-1] - cm[0]) / np.sqrt(np.where(ok, s2, 1.0)), 0.0)
+    return float(z @ z) / w

@@ -83,6 +83,7 @@ from entropy._pmodel import (
     ANDERSON_M,
     RELIABLE,
     _anderson,
+    _drift,
     _init_p,
     _model_from_hist,
     _rescale,
@@ -99,6 +100,7 @@ PATIENCE = 2                # ... on this many consecutive full-size iterations
 RAMP_MIN = 250_000          # smallest sample count of the warm-up iterations
 RAMP_FACTOR = 4
 CHI2_QUANTILE = 0.99        # converged: the coarse chi^2 of the residual below this quantile
+DRIFT_WINDOW = 4            # ... and the change over this many plain full-size steps (even)
 
 INITS = ("exponential", "flat", "peak")
 FABRIC_WEIGHTS = ("sampled", "matched")
@@ -324,7 +326,10 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
 
     n_now = samples if (not ramp or samples <= RAMP_MIN) else max(RAMP_MIN, samples // 64)
     hist_d, hist_floor, hist_ess, hist_n, hist_mean, hist_f2 = [], [], [], [], [], []
-    hist_acc, hist_chi2 = [], []
+    hist_acc, hist_chi2, hist_drift = [], [], []
+    chain_cm, chain_var = [], []              # coarse masses of the current plain full-size chain
+    chain_ok = False                          # the input x is the plain output of a full step
+    f2_chain = []
     status, streak = RecursionStatus.MAX_ITER, 0
     last = None
     collapsed_at = []
@@ -367,6 +372,26 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
             hist_f2.append(summ["f2"] / summ["mean"] ** 2)
             if summ["ess"] < ESS_MIN:
                 collapsed_at.append((it, summ["ess"]))
+            full = n_now >= samples
+            # drift over the last DRIFT_WINDOW plain full-size steps (Eq. (9.10)): the iterate
+            # against the one W steps earlier on the coarse bins, which sees a slowly
+            # contracting mode that the single-step residual cannot
+            cm = np.bincount(coarse_of, weights=p * h, minlength=nc)
+            cm[-1] += over
+            if not full:
+                chain_cm, chain_var, f2_chain = [], [], []
+            else:
+                if not chain_ok:
+                    chain_cm, chain_var, f2_chain = [], [], []
+                chain_cm.append(cm)
+                chain_var.append(summ["var_coarse"])
+                f2_chain.append(hist_f2[-1])
+                del chain_cm[:-(DRIFT_WINDOW + 1)], chain_var[:-(DRIFT_WINDOW + 1)]
+                del f2_chain[:-(DRIFT_WINDOW + 1)]
+            drift = math.nan
+            if len(chain_cm) > DRIFT_WINDOW:
+                drift = _drift(chain_cm, chain_var)
+            hist_drift.append(drift / nc)
             hval, herr = _entropy(fab, matched, s, log_ref, beta, summ)
             last = dict(p=p, err=err, over=over, summ=summ, g=g, f=fs, w=ws, h=hval, herr=herr,
                         nocone=s[K.ST_NOCONE] / s[K.ST_NSETS],
@@ -374,9 +399,8 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(d=f"{d:.2e}", floor=f"{fl:.2e}", ess=f"{summ['ess']:.3g}")
-            full = n_now >= samples
             if (full and d <= max(tol, FLOOR_FACTOR * fl) and chi2 <= chi2_crit
-                    and summ["ess"] >= ESS_MIN):
+                    and summ["ess"] >= ESS_MIN and drift <= chi2_crit):
                 streak += 1
                 if streak >= PATIENCE:
                     status = RecursionStatus.CONVERGED
@@ -405,6 +429,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
             if new_model is None and used:
                 x_new, used = p, False
                 new_model = _model_from_hist(x_new, err, centres)
+            chain_ok = full and not used and new_model is not None
             if new_model is not None:
                 model = new_model
             else:
@@ -431,6 +456,13 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
                     f"iteration(s) (lowest {worst[1]:.3g} at iteration {worst[0]})")
     if status is RecursionStatus.MAX_ITER:
         warn.append(f"not converged after {max_iter} iterations")
+        if hist_drift and hist_drift[-1] * nc > chi2_crit:
+            msg = (f"the iterate still drifts: its change over the last {DRIFT_WINDOW} "
+                   f"full-size steps has chi^2/bin {hist_drift[-1]:.3g} on the coarse bins "
+                   f"(limit {chi2_crit / nc:.3g}): a slowly contracting mode, and "
+                   f"<f^2>/<f>^2 moved by {f2_chain[-1] - f2_chain[0]:+.2g} over those steps; "
+                   "raise max_iter")
+            warn.append(msg)
     if last is None:  # the very first step had no weight at all
         p0 = x
         nanv = math.nan
@@ -450,7 +482,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
         recursion_status=status, iterations=len(hist_d),
         distance=np.array(hist_d), floor=np.array(hist_floor), ess=np.array(hist_ess),
         samples=np.array(hist_n, dtype=np.int64), mean_history=np.array(hist_mean),
-        f2_history=np.array(hist_f2), chi2=np.array(hist_chi2),
+        f2_history=np.array(hist_f2), chi2=np.array(hist_chi2), drift=np.array(hist_drift),
         accelerated=np.array(hist_acc, dtype=bool),
         ess_collapsed=bool(collapsed_at), h=float(last["h"]), h_err=float(last["herr"]),
         g=last["g"], forces=last["f"], weights=last["w"], fabric=fab.label,

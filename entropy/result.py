@@ -91,17 +91,18 @@ class RecursionStatus(enum.Enum):
     Only ``CONVERGED`` is a converged result (``RecursionResult.converged``).
     """
 
-    #: the distance reached max(tol, 1.5 floor) with chi^2 below its quantile, on ``PATIENCE``
-    #: consecutive iterations at the full sample size
+    #: the distance reached max(tol, 1.5 floor) with chi^2 and the drift statistic below
+    #: their quantiles, on ``PATIENCE`` consecutive iterations at the full sample size
     CONVERGED = "converged"
-    #: ``max_iter`` iterations ran first
+    #: ``max_iter`` iterations ran first (a warning says so if the iterate was still drifting)
     MAX_ITER = "max_iter"
     #: every sample of an iteration had weight 0 (stopped with the previous iterate)
     ESS_ZERO = "ess_zero"
 
 
 RESULT_FORMAT = "hgrain-recursion"
-RESULT_VERSION = 2   # 2: fabric moments added (a version-1 file reads them as nan)
+RESULT_VERSION = 3   # 2: fabric moments added (a version-1 file reads them as nan); 3: drift
+#                      (older files read it as nan)
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,6 +130,11 @@ class RecursionResult:
     ess : (iterations,) effective sample size; samples : (iterations,) samples per iteration;
     mean_history : (iterations,) the step means; f2_history : (iterations,) <f^2>/<f>^2;
     chi2 : (iterations,) chi^2 per coarse bin of the residual (about 1 at the fixed point).
+    drift : (iterations,) drift statistic per coarse bin (Eq. (9.10) of docs/physics.md §9):
+        the change of the iterate's coarse masses over the last ``DRIFT_WINDOW`` (4) plain
+        full-size steps, in units of sqrt(4) one-step errors; at most about 1 at the fixed point
+        whatever the contraction of the iteration, larger while a slow mode still drifts; nan
+        where no such chain of steps precedes (warm-up, Anderson steps).
     accelerated : (iterations,) whether the next input was an Anderson combination.
     ess_collapsed : some iteration had ess < ESS_MIN (see warnings).
     h, h_err : H of Eq. (Hdef) at the solution (labelled-first-contact convention; nats; nan
@@ -173,6 +179,7 @@ class RecursionResult:
     mean_history: np.ndarray
     f2_history: np.ndarray
     chi2: np.ndarray
+    drift: np.ndarray
     accelerated: np.ndarray
     ess_collapsed: bool
     h: float
@@ -227,6 +234,7 @@ class RecursionResult:
             "converged": self.converged, "status": self.status, "iterations": self.iterations,
             "final_distance": float(self.distance[-1]) if self.iterations else None,
             "final_floor": float(self.floor[-1]) if self.iterations else None,
+            "final_drift": float(self.drift[-1]) if self.iterations else None,
             "ess": float(self.ess[-1]) if self.iterations else None,
             "samples": int(self.samples[-1]) if self.iterations else None,
             "mean": self.mean, "mean_err": self.mean_err, "f2_ratio": self.f2_ratio,
@@ -283,6 +291,9 @@ class RecursionResult:
                     continue  # derived from ``status``
                 if fld.name.startswith("fabric_s") and fld.name not in z and int(ver) < 2:
                     kw[fld.name] = np.full(len(FABRIC_MOMENTS), np.nan)
+                    continue
+                if fld.name == "drift" and fld.name not in z and int(ver) < 3:
+                    kw[fld.name] = np.full(np.asarray(z["chi2"]).shape, np.nan)
                     continue
                 if fld.name not in z:
                     raise V.InputError(f"{path!r} is missing the array {fld.name!r}")

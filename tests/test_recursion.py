@@ -250,6 +250,86 @@ def test_fixed_point_independent_of_initial_p():
         assert np.mean(z[band] ** 2) < 2.0
 
 
+def _ar1_chains(rng, lam, s, n, window):
+    """n stationary AR(1) chains x_k = lam x_{k-1} + s xi_k (per coarse bin), window + 1 long."""
+    x = rng.normal(size=(n, s.size)) * s / np.sqrt(1.0 - lam ** 2)
+    out = [x]
+    for _ in range(window):
+        x = lam * x + rng.normal(size=(n, s.size)) * s
+        out.append(x)
+    return np.stack(out, axis=1)          # (n, window + 1, nc)
+
+
+def test_drift_statistic_false_alarm_rate_with_autocorrelated_noise():
+    """Eq. (9.10) at a fixed point.  Linearised there, the iterates are AR(1) chains
+    x_k = lambda x_{k-1} + xi_k per mode, lambda the map's contraction factor, so their noise is
+    autocorrelated; the W-step change has variance 2 s^2 (1 + lambda^2 + ... + lambda^(W-2)),
+    at most W s^2 for W even.  The drift statistic divides by W s^2, so its false-alarm rate at
+    the 99 % quantile is at most 1 % for every lambda in (-1, 1), and close to 1 % as
+    lambda -> 1 (a random walk); dividing by 2 s^2, as if successive iterates were independent,
+    over-rejects.  20 000 chains: binomial sd of a 1 % rate 0.0007."""
+    from scipy.stats import chi2 as chi2_dist
+
+    rng = np.random.default_rng(12)
+    nc, w, n = 17, R.DRIFT_WINDOW, 20_000
+    crit = chi2_dist.ppf(R.CHI2_QUANTILE, nc)
+    s = rng.uniform(0.5, 2.0, nc) * 1e-3              # one-step errors of the coarse masses
+    var = np.broadcast_to(s ** 2, (w + 1, nc))
+    assert w % 2 == 0
+    for lam, lo in ((0.99, 0.007), (0.9, 0.0), (0.0, 0.0), (-0.9, 0.0)):
+        cm = _ar1_chains(rng, np.full(nc, lam), s, n, w)
+        d = np.array([R._drift(c, var) for c in cm])
+        rate = np.mean(d > crit)
+        assert lo <= rate <= 0.0125, (lam, rate)      # <= 1 % + 3.5 sd
+        if lam == 0.9:
+            # the independent-noise normalisation: Var = 2 s^2 (1 + 0.81) taken as 2 s^2
+            assert np.mean(d * w / 2 > crit) > 0.2
+    # a planted slow mode, contraction 0.9, 40 one-step errors from the fixed point along a
+    # smooth direction: each step moves it by only 4 errors (the single-step chi^2 passes),
+    # but its change over W = 4 steps is 14 errors, far above the W-step noise
+    v = np.linspace(-1.0, 1.0, nc)
+    v /= np.linalg.norm(v)
+    cm = _ar1_chains(rng, np.full(nc, 0.5), s, n, w)
+    cm = cm + 40.0 * (0.9 ** np.arange(w + 1))[None, :, None] * (v * s)[None, None, :]
+    d = np.array([R._drift(c, var) for c in cm])
+    one_step = (((cm[:, -1] - cm[:, -2]) / s) ** 2).sum(axis=1) / 2.0
+    assert np.mean(one_step > crit) < 0.02 and np.mean(d > crit) > 0.95
+
+
+def test_slow_drift_is_not_declared_converged():
+    """The plain iteration (no acceleration) from the narrow peak contracts slowly: after about
+    20 steps its single-step residual sits at the noise floor while <f^2>/<f>^2 is still far
+    below the fixed point.  The old rule (distance and coarse chi^2, two iterations in a row)
+    would stop there; the drift statistic does not let it, and where the run stops it is much
+    closer to the fixed point of an independent run (the exponential start, accelerated)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    crit = chi2_dist.ppf(R.CHI2_QUANTILE, 17) / 17
+    kw = dict(samples=300_000, ramp=False, max_iter=60)
+    r = solve_recursion(init="peak", seed=3, accelerate=False, **kw)
+    ref = solve_recursion(init="exponential", seed=4, **kw)
+    assert r.converged and ref.converged and not r.accelerated.any()
+    old = (r.distance <= R.FLOOR_FACTOR * r.floor) & (r.chi2 <= crit)
+    k_old = next(k for k in range(1, r.iterations) if old[k - 1] and old[k])
+    assert k_old < r.iterations - 1                    # the new rule went on ...
+    assert r.drift[k_old] > crit                       # ... because the iterate still drifted
+    gap_old = abs(ref.f2_ratio - r.f2_history[k_old])
+    gap_new = abs(ref.f2_ratio - r.f2_ratio)
+    # f2 of one converged iterate scatters by ~0.001 at 3e5 samples (between seeds and
+    # iterations); the early stop was several times that short, the new one much closer
+    assert gap_old > 0.005 and gap_new < 0.5 * gap_old, (gap_old, gap_new)
+
+
+def test_drift_at_max_iter_is_reported():
+    """Stopped by max_iter while a slow mode still drifts: MAX_ITER, with a warning that says
+    so (not only "not converged")."""
+    r = solve_recursion(samples=300_000, init="peak", seed=3, accelerate=False, ramp=False,
+                        max_iter=24)
+    assert r.recursion_status is RecursionStatus.MAX_ITER and not r.converged
+    assert np.isnan(r.drift[:R.DRIFT_WINDOW]).all() and np.isfinite(r.drift[-1])
+    assert any("still drifts" in w for w in r.warnings), r.warnings
+
+
 def test_ess_collapse_is_reported():
     res = solve_recursion(samples=3000, init="peak", seed=1, max_iter=3, ramp=False)
     assert res.ess_collapsed and any("effective sample size" in w for w in res.warnings)
