@@ -36,6 +36,12 @@ the scale, and held fixed it makes <f> drift from one iteration to the next.  So
 rescaled to <f> = 1 (forces are in units of <f> throughout) and beta defaults to 0; beta_x !=
 beta_y (in units of 1/<f>) expresses an anisotropic stress.
 
+Convergence (docs/physics.md §9).  At the full sample size: the L1 distance of a step at the
+Monte Carlo floor, the coarse chi^2 of the residual and the drift over the last DRIFT_WINDOW plain
+steps (Eq. (9.10): the iterate against the one W steps earlier on the coarse bins, in units of
+sqrt(W) one-step errors, a bound on the autocorrelated noise of a slowly contracting iteration)
+below their 99 % quantiles, and ESS >= 100, on PATIENCE consecutive iterations.
+
 Fabric weight (docs/physics.md §9).  The per-set partition function is
 Z(theta) = int_{a,b >= 0} Psi Upsilon e^{-beta.w} |det dw/d(a,b)| da db.  With
 ``fabric_weight="sampled"`` the sampled fabric *is* G of Eq. (conneqn) (the paper's flat-measure
@@ -253,9 +259,13 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
         twice the noise floor).
     tol : float
         absolute L1 distance accepted as converged; the effective threshold is
-        max(tol, 1.5 x noise floor), so tol = 0 means "stop at the Monte Carlo floor".
+        max(tol, 1.5 x noise floor), so tol = 0 means "stop at the Monte Carlo floor".  A run
+        also needs the drift over the last ``DRIFT_WINDOW`` (4) plain full-size steps below
+        its 99 % quantile (docs/physics.md §9, Eq. (9.10)), which a slowly contracting mode
+        fails although each single step is at the floor: at least 6 full-size iterations.
     max_iter : int
-        maximum number of steps.
+        maximum number of steps (a run that stops here while still drifting says so in a
+        warning).
     init : "exponential" | "flat" | "peak" | (bins,) array_like
         initial P(f): e^{-f}, uniform on [0, 2], a Gaussian at 1 of width 0.1, or a density on
         the bins (rescaled to <f> = 1).

@@ -234,7 +234,8 @@ class RecursionResult:
             "converged": self.converged, "status": self.status, "iterations": self.iterations,
             "final_distance": float(self.distance[-1]) if self.iterations else None,
             "final_floor": float(self.floor[-1]) if self.iterations else None,
-            "final_drift": float(self.drift[-1]) if self.iterations else None,
+            "final_drift": (float(self.drift[-1]) if self.iterations
+                            and np.isfinite(self.drift[-1]) else None),
             "ess": float(self.ess[-1]) if self.iterations else None,
             "samples": int(self.samples[-1]) if self.iterations else None,
             "mean": self.mean, "mean_err": self.mean_err, "f2_ratio": self.f2_ratio,

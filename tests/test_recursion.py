@@ -500,7 +500,19 @@ def test_save_load_roundtrip(tmp_path):
     q = RecursionResult.load(path)
     assert np.array_equal(q.p, r.p) and q.warnings == r.warnings and q.beta == r.beta
     assert q.converged == r.converged and q.iterations == r.iterations
+    assert np.array_equal(q.drift, r.drift, equal_nan=True) and q.drift.shape == (r.iterations,)
     assert [p.name for p in tmp_path.iterdir()] == ["rec.npz"]  # no temporary left behind
+    # a version-2 file (before the drift statistic) reads its drift as nan
+    from packing.io import write_npz
+
+    with np.load(path) as z:
+        old = {k: z[k] for k in z.files if k != "drift"}
+    old["version"] = np.array(2, dtype=np.int64)
+    write_npz(tmp_path / "v2.npz", old)
+    q2 = RecursionResult.load(tmp_path / "v2.npz")
+    assert q2.drift.shape == (r.iterations,) and np.isnan(q2.drift).all()
+    assert np.array_equal(q2.p, r.p) and q2.recursion_status is r.recursion_status
+    (tmp_path / "v2.npz").unlink()
     # the status enum: two iterations cannot meet PATIENCE = 2 at full size after a ramp, so the
     # run stops at max_iter; the file stores the text and the enum comes back from it
     assert r.recursion_status is RecursionStatus.MAX_ITER and r.status == "max_iter"
