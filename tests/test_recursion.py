@@ -566,3 +566,26 @@ def test_fixed_point_independent_of_initial_p_large():
         vals = np.array([r.p_at(x) for r in runs])
         errs = np.array([np.interp(x, r.f, r.p_err) for r in runs])
         assert np.ptp(vals) < 4 * np.sqrt(2) * errs.max() + 0.01 * vals.mean(), (x, vals)
+
+
+@pytest.mark.slow
+def test_drift_false_alarm_rate_at_the_fixed_point(monkeypatch):
+    """The real iteration at its fixed point (exponential start, stopping disabled, iterations
+    25-59 at 1e6 samples, four seeds): the drift statistic is at most chi^2 with 17 dof, so its
+    mean per bin is <= 1 (measured 0.71 over eight seeds) and it exceeds the 99 % quantile in
+    <= 1 % of the windows (measured 1 of 280).  Windows overlap (three of four steps), so the
+    140 here are ~35 independent tests: allow 3 % (a rate of 1 % gives more than 4 in 140 with
+    probability ~0.05 even for overlapping windows; independent-noise scaling gives ~14 %)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    monkeypatch.setattr(R, "PATIENCE", 10 ** 6)
+    crit = chi2_dist.ppf(R.CHI2_QUANTILE, 17) / 17
+    d = []
+    for seed in (101, 102, 103, 104):
+        r = solve_recursion(samples=1_000_000, init="exponential", seed=seed, max_iter=60)
+        assert not r.accelerated[25:].any()
+        d.append(r.drift[25:])
+    d = np.concatenate(d)
+    assert np.isfinite(d).all() and d.size == 140
+    assert d.mean() < 1.0, d.mean()
+    assert np.mean(d > crit) <= 0.03, np.sort(d)[-5:]
