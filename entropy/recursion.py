@@ -262,7 +262,8 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
         max(tol, 1.5 x noise floor), so tol = 0 means "stop at the Monte Carlo floor".  A run
         also needs the drift over the last ``DRIFT_WINDOW`` (4) plain full-size steps below
         its 99 % quantile (docs/physics.md §9, Eq. (9.10)), which a slowly contracting mode
-        fails although each single step is at the floor: at least 6 full-size iterations.
+        fails although each single step is at the floor (with tol > 0 a change per step
+        within tol, L1 on the coarse bins, is accepted too): at least 6 full-size iterations.
     max_iter : int
         maximum number of steps (a run that stops here while still drifting says so in a
         warning).
@@ -398,9 +399,12 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
                 f2_chain.append(hist_f2[-1])
                 del chain_cm[:-(DRIFT_WINDOW + 1)], chain_var[:-(DRIFT_WINDOW + 1)]
                 del f2_chain[:-(DRIFT_WINDOW + 1)]
-            drift = math.nan
+            drift, drift_ok = math.nan, False
             if len(chain_cm) > DRIFT_WINDOW:
                 drift = _drift(chain_cm, chain_var)
+                # below the quantile, or (tol > 0) a change per step within the absolute tol
+                per_step = float(np.abs(chain_cm[-1] - chain_cm[0]).sum()) / DRIFT_WINDOW
+                drift_ok = drift <= chi2_crit or per_step <= tol
             hist_drift.append(drift / nc)
             hval, herr = _entropy(fab, matched, s, log_ref, beta, summ)
             last = dict(p=p, err=err, over=over, summ=summ, g=g, f=fs, w=ws, h=hval, herr=herr,
@@ -410,7 +414,7 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
                 bar.update(1)
                 bar.set_postfix(d=f"{d:.2e}", floor=f"{fl:.2e}", ess=f"{summ['ess']:.3g}")
             if (full and d <= max(tol, FLOOR_FACTOR * fl) and chi2 <= chi2_crit
-                    and summ["ess"] >= ESS_MIN and drift <= chi2_crit):
+                    and summ["ess"] >= ESS_MIN and drift_ok):
                 streak += 1
                 if streak >= PATIENCE:
                     status = RecursionStatus.CONVERGED

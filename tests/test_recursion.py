@@ -318,6 +318,10 @@ def test_slow_drift_is_not_declared_converged():
     # f2 of one converged iterate scatters by ~0.001 at 3e5 samples (between seeds and
     # iterations); the early stop was several times that short, the new one much closer
     assert gap_old > 0.005 and gap_new < 0.5 * gap_old, (gap_old, gap_new)
+    # an absolute tol that the user accepts: the drift within it per step passes, so the run
+    # stops at the first chain of W + 1 plain steps that also meets the single-step tests
+    loose = solve_recursion(init="peak", seed=3, accelerate=False, tol=1.0, **kw)
+    assert loose.converged and loose.iterations < r.iterations and loose.drift[-1] > crit
 
 
 def test_drift_at_max_iter_is_reported():
