@@ -250,6 +250,90 @@ def test_fixed_point_independent_of_initial_p():
         assert np.mean(z[band] ** 2) < 2.0
 
 
+def _ar1_chains(rng, lam, s, n, window):
+    """n stationary AR(1) chains x_k = lam x_{k-1} + s xi_k (per coarse bin), window + 1 long."""
+    x = rng.normal(size=(n, s.size)) * s / np.sqrt(1.0 - lam ** 2)
+    out = [x]
+    for _ in range(window):
+        x = lam * x + rng.normal(size=(n, s.size)) * s
+        out.append(x)
+    return np.stack(out, axis=1)          # (n, window + 1, nc)
+
+
+def test_drift_statistic_false_alarm_rate_with_autocorrelated_noise():
+    """Eq. (9.10) at a fixed point.  Linearised there, the iterates are AR(1) chains
+    x_k = lambda x_{k-1} + xi_k per mode, lambda the map's contraction factor, so their noise is
+    autocorrelated; the W-step change has variance 2 s^2 (1 + lambda^2 + ... + lambda^(W-2)),
+    at most W s^2 for W even.  The drift statistic divides by W s^2, so its false-alarm rate at
+    the 99 % quantile is at most 1 % for every lambda in (-1, 1), and close to 1 % as
+    lambda -> 1 (a random walk); dividing by 2 s^2, as if successive iterates were independent,
+    over-rejects.  20 000 chains: binomial sd of a 1 % rate 0.0007."""
+    from scipy.stats import chi2 as chi2_dist
+
+    rng = np.random.default_rng(12)
+    nc, w, n = 17, R.DRIFT_WINDOW, 20_000
+    crit = chi2_dist.ppf(R.CHI2_QUANTILE, nc)
+    s = rng.uniform(0.5, 2.0, nc) * 1e-3              # one-step errors of the coarse masses
+    var = np.broadcast_to(s ** 2, (w + 1, nc))
+    assert w % 2 == 0
+    for lam, lo in ((0.99, 0.007), (0.9, 0.0), (0.0, 0.0), (-0.9, 0.0)):
+        cm = _ar1_chains(rng, np.full(nc, lam), s, n, w)
+        d = np.array([R._drift(c, var) for c in cm])
+        rate = np.mean(d > crit)
+        assert lo <= rate <= 0.0125, (lam, rate)      # <= 1 % + 3.5 sd
+        if lam == 0.9:
+            # the independent-noise normalisation: Var = 2 s^2 (1 + 0.81) taken as 2 s^2
+            assert np.mean(d * w / 2 > crit) > 0.2
+    # a planted slow mode, contraction 0.9, 40 one-step errors from the fixed point along a
+    # smooth direction: each step moves it by only 4 errors (the single-step chi^2 passes),
+    # but its change over W = 4 steps is 14 errors, far above the W-step noise
+    v = np.linspace(-1.0, 1.0, nc)
+    v /= np.linalg.norm(v)
+    cm = _ar1_chains(rng, np.full(nc, 0.5), s, n, w)
+    cm = cm + 40.0 * (0.9 ** np.arange(w + 1))[None, :, None] * (v * s)[None, None, :]
+    d = np.array([R._drift(c, var) for c in cm])
+    one_step = (((cm[:, -1] - cm[:, -2]) / s) ** 2).sum(axis=1) / 2.0
+    assert np.mean(one_step > crit) < 0.02 and np.mean(d > crit) > 0.95
+
+
+def test_slow_drift_is_not_declared_converged():
+    """The plain iteration (no acceleration) from the narrow peak contracts slowly: after about
+    20 steps its single-step residual sits at the noise floor while <f^2>/<f>^2 is still far
+    below the fixed point.  The old rule (distance and coarse chi^2, two iterations in a row)
+    would stop there; the drift statistic does not let it, and where the run stops it is much
+    closer to the fixed point of an independent run (the exponential start, accelerated)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    crit = chi2_dist.ppf(R.CHI2_QUANTILE, 17) / 17
+    kw = dict(samples=300_000, ramp=False, max_iter=60)
+    r = solve_recursion(init="peak", seed=3, accelerate=False, **kw)
+    ref = solve_recursion(init="exponential", seed=4, **kw)
+    assert r.converged and ref.converged and not r.accelerated.any()
+    old = (r.distance <= R.FLOOR_FACTOR * r.floor) & (r.chi2 <= crit)
+    k_old = next(k for k in range(1, r.iterations) if old[k - 1] and old[k])
+    assert k_old < r.iterations - 1                    # the new rule went on ...
+    assert r.drift[k_old] > crit                       # ... because the iterate still drifted
+    gap_old = abs(ref.f2_ratio - r.f2_history[k_old])
+    gap_new = abs(ref.f2_ratio - r.f2_ratio)
+    # f2 of one converged iterate scatters by ~0.001 at 3e5 samples (between seeds and
+    # iterations); the early stop was several times that short, the new one much closer
+    assert gap_old > 0.005 and gap_new < 0.5 * gap_old, (gap_old, gap_new)
+    # an absolute tol that the user accepts: the drift within it per step passes, so the run
+    # stops at the first chain of W + 1 plain steps that also meets the single-step tests
+    loose = solve_recursion(init="peak", seed=3, accelerate=False, tol=1.0, **kw)
+    assert loose.converged and loose.iterations < r.iterations and loose.drift[-1] > crit
+
+
+def test_drift_at_max_iter_is_reported():
+    """Stopped by max_iter while a slow mode still drifts: MAX_ITER, with a warning that says
+    so (not only "not converged")."""
+    r = solve_recursion(samples=300_000, init="peak", seed=3, accelerate=False, ramp=False,
+                        max_iter=24)
+    assert r.recursion_status is RecursionStatus.MAX_ITER and not r.converged
+    assert np.isnan(r.drift[:R.DRIFT_WINDOW]).all() and np.isfinite(r.drift[-1])
+    assert any("still drifts" in w for w in r.warnings), r.warnings
+
+
 def test_ess_collapse_is_reported():
     res = solve_recursion(samples=3000, init="peak", seed=1, max_iter=3, ramp=False)
     assert res.ess_collapsed and any("effective sample size" in w for w in res.warnings)
@@ -420,7 +504,19 @@ def test_save_load_roundtrip(tmp_path):
     q = RecursionResult.load(path)
     assert np.array_equal(q.p, r.p) and q.warnings == r.warnings and q.beta == r.beta
     assert q.converged == r.converged and q.iterations == r.iterations
+    assert np.array_equal(q.drift, r.drift, equal_nan=True) and q.drift.shape == (r.iterations,)
     assert [p.name for p in tmp_path.iterdir()] == ["rec.npz"]  # no temporary left behind
+    # a version-2 file (before the drift statistic) reads its drift as nan
+    from packing.io import write_npz
+
+    with np.load(path) as z:
+        old = {k: z[k] for k in z.files if k != "drift"}
+    old["version"] = np.array(2, dtype=np.int64)
+    write_npz(tmp_path / "v2.npz", old)
+    q2 = RecursionResult.load(tmp_path / "v2.npz")
+    assert q2.drift.shape == (r.iterations,) and np.isnan(q2.drift).all()
+    assert np.array_equal(q2.p, r.p) and q2.recursion_status is r.recursion_status
+    (tmp_path / "v2.npz").unlink()
     # the status enum: two iterations cannot meet PATIENCE = 2 at full size after a ramp, so the
     # run stops at max_iter; the file stores the text and the enum comes back from it
     assert r.recursion_status is RecursionStatus.MAX_ITER and r.status == "max_iter"
@@ -474,3 +570,26 @@ def test_fixed_point_independent_of_initial_p_large():
         vals = np.array([r.p_at(x) for r in runs])
         errs = np.array([np.interp(x, r.f, r.p_err) for r in runs])
         assert np.ptp(vals) < 4 * np.sqrt(2) * errs.max() + 0.01 * vals.mean(), (x, vals)
+
+
+@pytest.mark.slow
+def test_drift_false_alarm_rate_at_the_fixed_point(monkeypatch):
+    """The real iteration at its fixed point (exponential start, stopping disabled, iterations
+    25-59 at 1e6 samples, four seeds): the drift statistic is at most chi^2 with 17 dof, so its
+    mean per bin is <= 1 (measured 0.71 over eight seeds) and it exceeds the 99 % quantile in
+    <= 1 % of the windows (measured 1 of 280).  Windows overlap (three of four steps), so the
+    140 here are ~35 independent tests: allow 3 % (a rate of 1 % gives more than 4 in 140 with
+    probability ~0.05 even for overlapping windows; independent-noise scaling gives ~14 %)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    monkeypatch.setattr(R, "PATIENCE", 10 ** 6)
+    crit = chi2_dist.ppf(R.CHI2_QUANTILE, 17) / 17
+    d = []
+    for seed in (101, 102, 103, 104):
+        r = solve_recursion(samples=1_000_000, init="exponential", seed=seed, max_iter=60)
+        assert not r.accelerated[25:].any()
+        d.append(r.drift[25:])
+    d = np.concatenate(d)
+    assert np.isfinite(d).all() and d.size == 140
+    assert d.mean() < 1.0, d.mean()
+    assert np.mean(d > crit) <= 0.03, np.sort(d)[-5:]
