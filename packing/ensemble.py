@@ -41,7 +41,7 @@ Design decisions
   ``client.get_executor()``; dask's nanny already sets the BLAS and OpenMP variables to 1 (its
   ``distributed.nanny.pre-spawn-environ``; add ``NUMBA_NUM_THREADS: 1`` there, or to the workers'
   environment), and workers started with ``--nthreads 1`` (one process per core) match the local
-  layout.  The workers need hgrain installed: a task is ``packing.ensemble._jam_member``.
+  layout.  The workers need hgrain installed: a task is ``packing.executors._jam_member``.
 * **Bitwise reproducible.**  A file depends only on the scene, the seed and the tolerances, never
   on the executor, the number of workers, the order of completion or an interruption.
 
@@ -54,12 +54,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import dataclasses
-import datetime
 import json
-import math
 import os
-import platform
-import socket
 import time
 import warnings
 from concurrent.futures.process import BrokenProcessPool
@@ -70,22 +66,16 @@ from packing._atomic import atomic_path
 from packing.io import _json_safe, format1_scene  # noqa: F401
 from packing.io import iter_packings  # noqa: F401  (iter_packings: its old home)
 from packing.scene import Scene
+from packing.manifest import (MANIFEST, MANIFEST_FORMAT, MANIFEST_VERSION,  # noqa: F401
+                              FILE_PREFIX, member_filename, _versions, _now, _scene_record,
+                              _read_manifest, _check_member, _remove_stale_temporaries,
+                              _member_record)
+from packing.executors import (_QUEUE_PER_WORKER, _jam_member, _warm_up,  # noqa: F401
+                               _usable_cores, local_executor, worker_environment,
+                               _stop_local_pool)
 
-MANIFEST = "manifest.json"
-MANIFEST_FORMAT = "hgrain-ensemble"
-#: 2: scene records name the contact laws of packing.law; a version-1 manifest's scene is read
-#: with packing.io.format1_scene (its ``harmonic`` was today's ``harmonic_scaled``)
-MANIFEST_VERSION = 2
-FILE_PREFIX = "packing-"
-#: how many tasks a local pool holds per worker (queued + running): enough to keep every worker
-#: busy, few enough that an interrupt cancels the rest at once
-_QUEUE_PER_WORKER = 2
 _JAM_DEFAULTS = dict(ptol=1e-4, max_steps=5_000_000, stall_steps=None)
 
-
-def member_filename(seed: int) -> str:
-    """File name of the packing of ``seed`` inside an ensemble folder (``packing-000042.npz``)."""
-    return f"{FILE_PREFIX}{int(seed):06d}.npz"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,67 +159,11 @@ class EnsembleResult:
         )
 
 
-# -- worker side (top level, picklable) -------------------------------------------------------
-def _jam_member(scene: Scene, options: dict):
-    """Jam one scene in a worker.  Returns ``(packing, None, where)`` or ``(None, error, where)``.
-
-    Exceptions are turned into a message here so that one that cannot be pickled (or a traceback
-    the caller cannot import) still reaches the caller as text.
-    """
-    from packing.protocols import jam
-
-    where = f"{socket.gethostname()}:{os.getpid()}"
-    try:  # warn=False: the caller warned once, before the work
-        return jam(scene, progress=False, warn=False, **options), None, where
-    except Exception as exc:  # reported per seed by the caller; the others go on
-        msg = str(exc).splitlines()[0] if str(exc) else ""
-        return None, f"{type(exc).__name__}: {msg}".rstrip(": "), where
 
 
-def _warm_up():
-    """A no-op task (benchmarks use it to start the workers before timing)."""
-    import packing.protocols  # noqa: F401  (imports numba and the kernels' module)
-
-    return os.getpid()
 
 
-# -- helpers --------------------------------------------------------------------------------
-def _usable_cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
 
-
-def _versions() -> dict:
-    import numba
-    import numpy
-
-    from packing import io
-
-    try:
-        from importlib.metadata import version
-
-        hgrain = version("hgrain")
-    except Exception:  # not installed (running from a source tree)
-        hgrain = "unknown"
-    return dict(hgrain=hgrain, packing_file_format=io.VERSION, python=platform.python_version(),
-                numpy=numpy.__version__, numba=numba.__version__)
-
-
-def _now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-
-
-def _scene_record(scene: Scene) -> dict:
-    rec = json.loads(scene.to_json())
-    rec.pop("seed")
-    return rec
-
-
-def _finite(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 def _check_seeds(seeds) -> list[int]:
@@ -251,126 +185,15 @@ def _check_seeds(seeds) -> list[int]:
     return out
 
 
-def _different(what, have, want, out_dir) -> v.InputError:
-    return v.InputError(
-        f"{out_dir!r} holds a different ensemble ({what}: the folder has {have}, requested "
-        f"{want}); nothing was overwritten: choose another output folder")
 
 
-def _scene_difference(have: dict, want: dict) -> str:
-    keys = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
-    return ", ".join(f"{k}={have.get(k)!r}" for k in keys), \
-        ", ".join(f"{k}={want.get(k)!r}" for k in keys)
 
 
-def _read_manifest(path: str, out_dir: str, scene_rec: dict, ftol: float, ptol: float):
-    try:
-        with open(path) as fh:
-            man = json.load(fh)
-    except (OSError, ValueError) as exc:
-        raise v.InputError(f"ensemble manifest {path!r} is not readable JSON ({exc}); remove it "
-                           f"to rebuild it from the packing files") from None
-    if not isinstance(man, dict) or man.get("format") != MANIFEST_FORMAT:
-        raise v.InputError(f"{path!r} is not an hgrain ensemble manifest (no '{MANIFEST_FORMAT}' "
-                           f"format tag); nothing was overwritten: choose another output folder")
-    if int(man.get("version", 0)) > MANIFEST_VERSION:
-        raise v.InputError(f"{path!r} was written by a newer hgrain (manifest version "
-                           f"{man.get('version')}): upgrade hgrain")
-    if int(man.get("version", 0)) < 2 and isinstance(man.get("scene"), dict):
-        man["scene"] = format1_scene(man["scene"])  # written before packing.law's names
-    man["version"] = MANIFEST_VERSION
-    if man.get("scene") != scene_rec:
-        have, want = _scene_difference(man.get("scene") or {}, scene_rec)
-        raise _different("scene", have, want, out_dir)
-    tol = man.get("tolerances") or {}
-    if tol.get("ftol") != ftol or tol.get("ptol") != ptol:
-        raise _different("tolerances", f"ftol={tol.get('ftol')!r}, ptol={tol.get('ptol')!r}",
-                         f"ftol={ftol!r}, ptol={ptol!r}", out_dir)
-    man.setdefault("members", {})
-    man.setdefault("runs", [])
-    man.setdefault("seeds", [])
-    return man
 
 
-def _check_member(path: str, scene: Scene, ftol: float, ptol: float, out_dir: str):
-    """Load an existing member file and check it belongs to this ensemble; return the Packing."""
-    from packing.packing import Packing
-
-    try:
-        p = Packing.load(path)
-    except v.InputError as exc:
-        raise v.InputError(f"{exc}; it is not a packing of this ensemble and was not "
-                           f"overwritten: remove it or choose another output folder") from None
-    if p.scene != scene:
-        have = {} if p.scene is None else json.loads(p.scene.to_json())
-        a, b = _scene_difference(have, json.loads(scene.to_json()))
-        raise _different(f"scene of {os.path.basename(path)}", a, b, out_dir)
-    if p.ftol != ftol or p.ptol != ptol:
-        raise _different(f"tolerances of {os.path.basename(path)}",
-                         f"ftol={p.ftol!r}, ptol={p.ptol!r}", f"ftol={ftol!r}, ptol={ptol!r}",
-                         out_dir)
-    return p
 
 
-def _remove_stale_temporaries(out_dir: str, seeds) -> None:
-    """Remove temporary files of our own names left by a process killed outright."""
-    names = [member_filename(s) for s in seeds] + [MANIFEST]
-    prefixes = tuple(".tmp-" + n + "-" for n in names)
-    for entry in os.scandir(out_dir):
-        if entry.is_file() and entry.name.startswith(prefixes):
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(entry.path)
 
-
-@contextlib.contextmanager
-def _worker_environment(threads: int):
-    """Set the thread variables the spawned workers inherit; restore them afterwards."""
-    wanted = {"NUMBA_NUM_THREADS": "1"}
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        if name not in os.environ:
-            wanted[name] = str(threads)
-    saved = {k: os.environ.get(k) for k in wanted}
-    os.environ.update(wanted)
-    try:
-        yield
-    finally:
-        for k, old in saved.items():
-            if old is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = old
-
-
-def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
-    """The default executor: ``workers`` spawned processes (default: the usable cores).
-
-    Create it inside :func:`worker_environment` (as :func:`ensemble` does) for the thread settings
-    described in the module docstring to reach the workers.
-    """
-    import multiprocessing
-
-    if workers is None:
-        workers = _usable_cores()
-    v.integer("workers", workers, minimum=1)
-    return cf.ProcessPoolExecutor(max_workers=workers,
-                                  mp_context=multiprocessing.get_context("spawn"))
-
-
-def worker_environment(workers: int):
-    """Context manager: the environment under which :func:`local_executor` workers start."""
-    return _worker_environment(max(1, _usable_cores() // max(1, workers)))
-
-
-def _stop_local_pool(pool: cf.ProcessPoolExecutor) -> None:
-    """Cancel what is queued and end the running workers at once (after an interrupt)."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
-        with contextlib.suppress(Exception):
-            proc.terminate()
-    for proc in procs:
-        with contextlib.suppress(Exception):
-            proc.join(5)
 
 
 # -- the ensemble ---------------------------------------------------------------------------
@@ -600,14 +423,6 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
         skipped=tuple(skipped), failed=tuple(failed), seconds=time.perf_counter() - t0,
         workers=n_workers, executor=run["executor"])
 
-
-def _member_record(p, name, *, seconds, where, versions) -> dict:
-    return dict(file=name, state="made" if p.converged else "failed",
-                converged=bool(p.converged), status=p.status, jam_status=p.jam_status.value,
-                steps=int(p.steps),
-                residual=_finite(p.residual), pressure=_finite(p.pressure), seconds=seconds,
-                worker=where, hgrain=None if versions is None else versions["hgrain"],
-                finished=_now() if seconds is not None else None)
 
 
 def _collect(fut, seed, out_dir, man, made, failed, versions) -> None:
