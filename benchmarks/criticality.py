@@ -233,7 +233,7 @@ def figure(path, curves, scaling_rows, cut_rows, main):
 
 
 def _draw(plt, curves, scaling_rows, cut_rows, main):
-    from stats.criticality import GAMMA, THETA_E, THETA_L
+    from stats.jamming_criticality import GAMMA, THETA_E, THETA_L
     from stats.plot import fit_curve
 
     fig, axes = plt.subplots(1, 4, figsize=(18, 4.3))

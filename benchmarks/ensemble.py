@@ -29,7 +29,7 @@ from benchmarks._report import add_figure_option, header, tidy_log, write_figure
 def _start(workers):
     """A started pool of ``workers`` processes, each with the kernels loaded; and the seconds."""
     import packing
-    from packing.ensemble import _jam_member, local_executor, worker_environment
+    from packing.executors import _jam_member, local_executor, worker_environment
 
     t0 = time.perf_counter()
     with worker_environment(workers):

@@ -8,7 +8,7 @@
 from packing._validate import InputError
 from packing.contacts import Contacts, find_contacts, psi6
 from packing.convergence import FloorWarning, JamStatus
-from packing.ensemble import EnsembleResult, ensemble
+from packing.ensembles import EnsembleResult, ensemble
 from packing.io import iter_packings
 from packing.law import CONTACT_LAWS, BalanceStatus, LawBalance, LawWarning
 from packing.protocols import jam

@@ -3,7 +3,7 @@
 The task (:func:`_jam_member`, top level so that it pickles) jams one seed in a worker and
 returns the packing or the error as text; :func:`local_executor` is the default pool of spawned
 processes, started inside :func:`worker_environment` so that the workers use one numba thread
-and share the BLAS/OpenMP threads (module docstring of :mod:`packing.ensemble`).
+and share the BLAS/OpenMP threads (module docstring of :mod:`packing.ensembles`).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 See docs/physics.md §6 and §8.  Everything here takes
 plain arrays (one row per Z = 4 grain, or flat arrays of forces / angles); the contact-network
 level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds on it in
-:mod:`stats.network_stats` and :mod:`stats.layers` (drawing: :mod:`stats.plot`).
+:mod:`stats.network_stats` and :mod:`stats.layer_loads` (drawing: :mod:`stats.plot`).
 
 >>> import numpy as np, stats
 >>> th = np.array([[0.0, np.pi / 2, np.pi, 3 * np.pi / 2]])
@@ -13,7 +13,7 @@ array([[1., 1., 1., 1.]])
 """
 
 from packing._validate import InputError
-from stats.criticality import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, Gaps,
+from stats.jamming_criticality import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, Gaps,
                                PackingSample, bucklers, contact_gaps, criticality,
                                packing_sample)
 from stats.distribution import ForceDistribution, force_distribution
@@ -32,7 +32,7 @@ from stats.kl import KLEntropy, kl_entropy, log_unit_ball_volume
 from stats.upsilon import LogDensity1D, Upsilon, log_density_1d, mean_log_upsilon
 from stats.upsilon import z4_hemisphere_samples
 from stats.hsample import SampleH, sample_h
-from stats.layers import LayerEntropy, Layers, cut_load, default_gap_min, layer_entropy, layers
+from stats.layer_loads import LayerEntropy, Layers, cut_load, default_gap_min, layer_entropy, layers
 from stats.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
 from stats.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
 from stats.network_stats import (ContactEnds, ContactPopulation, NetworkGrains, P4Theta,
@@ -60,7 +60,7 @@ __all__ = [
     "contact_populations", "cut_load", "default_gap_min", "force_angle_correlation",
     "grain_states_from_network", "layer_entropy", "layers", "network_fabric", "network_grains",
     "p4theta", "z_distribution",
-    # jamming criticality (stats.criticality, stats.powerlaw, stats.scaling)
+    # jamming criticality (stats.jamming_criticality, stats.powerlaw, stats.scaling)
     "Bucklers", "Criticality", "EnsembleState", "GAMMA", "Gaps", "PackingSample",
     "PowerLawFit", "PressureScaling", "THETA_E", "THETA_L", "WindowFit", "bucklers",
     "contact_gaps", "criticality", "ensemble_state", "packing_sample", "power_law_fit",

@@ -1,10 +1,10 @@
 """H_j per layer position pooled over an ensemble of packings, with jackknife error bars
 (paper Sec. III, Eqs. pmAMC and Hdef; docs/physics.md §7-§8).
 
-:func:`layer_entropy` cuts every packing with the same lines (:func:`stats.layers.layers`),
+:func:`layer_entropy` cuts every packing with the same lines (:func:`stats.layer_loads.layers`),
 pools each line's Z = 4 bulk grains over the packings and estimates H_j of the pool by
 :func:`stats.sample_h`; :class:`LayerEntropy` holds the result.  Formerly part of
-:mod:`stats.layers`, which still exports these names.
+:mod:`stats.layer_loads`, which still exports these names.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from stats import _validate as V
 from stats import grains as G
 from stats import network_stats as NS
-from stats.layers import AXES, _axis, layers
+from stats.layer_loads import AXES, _axis, layers
 
 
 @dataclass(frozen=True)

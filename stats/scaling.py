@@ -21,7 +21,7 @@ import numpy as np
 
 from packing.law import LAW_EXPONENT
 from stats import _validate as V
-from stats.criticality import Criticality, PackingSample, _packings
+from stats.jamming_criticality import Criticality, PackingSample, _packings
 
 #: exponent α of U ∝ δ^α of each contact law (packing.law.LAW_EXPONENT)
 LAW_ALPHA = LAW_EXPONENT
@@ -96,8 +96,8 @@ def ensemble_state(packings) -> EnsembleState:
     Parameters
     ----------
     packings : path, iterable of paths, of ``packing.Packing``, of
-        :class:`stats.criticality.PackingSample`, or a :class:`stats.criticality.Criticality`
-        (its samples)
+        :class:`stats.jamming_criticality.PackingSample`, or a
+        :class:`stats.jamming_criticality.Criticality` (its samples)
 
     Returns
     -------

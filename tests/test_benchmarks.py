@@ -375,6 +375,35 @@ def test_importing_every_installed_module_loads_no_benchmark():
     assert res.returncode == 0, res.stderr[-3000:]
 
 
+def test_every_module_imports_as_a_module_and_no_function_shadows_one():
+    """``importlib.import_module`` of every module of the installed packages gives a module, and
+    no package has a function under the name of one of its own submodules (``stats.layers`` and
+    ``packing.ensemble`` once were both: the package's function hid the module of that name, so
+    ``import stats.layers; stats.layers.X`` failed)."""
+    code = ("import importlib, inspect, pkgutil, sys, types\n"
+            "bad, n = [], 0\n"
+            "for top in sys.argv[1:]:\n"
+            "    pkgs = [importlib.import_module(top)]\n"
+            "    for m in pkgutil.walk_packages(pkgs[0].__path__, top + '.'):\n"
+            "        if m.name.endswith('.__main__'):  # that one runs the command line\n"
+            "            continue\n"
+            "        mod = importlib.import_module(m.name); n += 1\n"
+            "        if not isinstance(mod, types.ModuleType):\n"
+            "            bad.append(f'{m.name} imports as {type(mod).__name__}')\n"
+            "        if m.ispkg:\n"
+            "            pkgs.append(mod)\n"
+            "    for pkg in pkgs:\n"
+            "        for m in pkgutil.iter_modules(pkg.__path__):\n"
+            "            obj = getattr(pkg, m.name, None)\n"
+            "            if inspect.isfunction(obj) or inspect.isbuiltin(obj):\n"
+            "                bad.append(f'{pkg.__name__}.{m.name} is a function and a module')\n"
+            "assert n > 30, n\n"
+            "assert not bad, bad\n")
+    res = subprocess.run([sys.executable, "-c", code, *installed_packages()], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+
+
 def test_hgrain_has_no_bench_command():
     """Benchmarks are run as python -m benchmarks.NAME; the command line does not offer them."""
     from hgrain.cli import COMMANDS, build_parser

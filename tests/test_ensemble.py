@@ -23,7 +23,7 @@ import pytest
 
 import packing
 from packing import InputError, Scene
-from packing.ensemble import MANIFEST, local_executor, member_filename
+from packing.ensembles import MANIFEST, local_executor, member_filename
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENE = Scene(n=64, pressure=1e-3)
@@ -381,7 +381,7 @@ def test_a_dead_worker_fails_its_seeds_and_the_pool_is_restarted(reference, tmp_
     import multiprocessing
 
     ref, _ = reference
-    mod = sys.modules["packing.ensemble"]
+    mod = sys.modules["packing.ensembles"]
     KillerPool.victim = 1
     monkeypatch.setattr(mod, "local_executor", lambda w: KillerPool(
         max_workers=w, mp_context=multiprocessing.get_context("spawn")))

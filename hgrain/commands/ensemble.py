@@ -1,7 +1,7 @@
 """``hgrain ensemble``: jam many packings of one scene (seeds first … first+count−1) into a folder.
 
 One file per packing, written atomically; resumable (run the same command again and only the
-missing seeds are jammed); a manifest records what was made and how.  See :mod:`packing.ensemble`.
+missing seeds are jammed); a manifest records what was made and how.  See :mod:`packing.ensembles`.
 """
 
 from __future__ import annotations
