@@ -62,7 +62,7 @@ def run(items, a):
     import stats
 
     t0 = time.perf_counter()
-    devs = [stats.layers(net, f, axis="x", n=a.layers).max_rel_dev for net, f in items]
+    devs = [stats.layers(net, f, axis="x", n_layers=a.layers).max_rel_dev for net, f in items]
     t_layers = time.perf_counter() - t0
     out = {}
     for mode in (("shared", "refit") if a.compare else ("shared",)):

@@ -427,7 +427,7 @@ def _load_change(pairs, axis, n_layers):
 
     rel = []
     for net, f in pairs:
-        ly = stats.layers(net, f, axis=axis, n=n_layers)
+        ly = stats.layers(net, f, axis=axis, n_layers=n_layers)
         rel.append((ly.loads[0] - ly.loads[-1]) / ly.loads[-1])
     rel = np.asarray(rel)
     err = float(rel.std(ddof=1) / math.sqrt(rel.size)) if rel.size > 1 else math.nan

@@ -16,6 +16,7 @@ import numpy as np
 from forces import _validate as v
 from packing.contacts import WALL_NAMES, find_contacts
 from packing._validate import frozen as _frozen
+from packing.packing import Box
 from packing.law import CONTACT_LAWS, LAW_EXPONENT, law_force  # noqa: F401  (the law's one home)
 
 
@@ -32,8 +33,10 @@ class ContactNetwork:
         Disk centres (small diameter = 1).
     radii : ndarray, shape (n,)
         Disk radii.
-    box : tuple of float
-        (L_x, L_y).
+    box : packing.Box
+        The box, L_x = ``box.Lx`` = ``box[0]``, L_y = ``box.Ly`` = ``box[1]``; unpacks as
+        ``Lx, Ly = net.box`` (the same type as ``Packing.box``; a tuple (L_x, L_y) given to
+        the constructor is turned into one).
     boundary : {"periodic", "walls"}
     contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
         :mod:`packing.law`.
@@ -76,11 +79,18 @@ class ContactNetwork:
         Indices of the non-rattler disks, increasing.
     backbone_contacts : ndarray of int64, shape (N_c,)
         Indices of the backbone contacts, increasing.
+
+    Notes
+    -----
+    The same contacts as :class:`packing.Contacts`, under other names: ``i``, ``j``,
+    ``in_backbone`` here are ``a``, ``b``, ``backbone`` there.  ``a`` and ``b`` are read-only
+    aliases of ``i`` and ``j`` here; ``backbone`` is *not* an alias: here it holds the indices of
+    the non-rattler disks, there the mask of the backbone contacts (``in_backbone`` here).
     """
 
     positions: np.ndarray
     radii: np.ndarray
-    box: tuple
+    box: Box
     boundary: str
     contact_law: str
     gap_tol: float
@@ -99,6 +109,21 @@ class ContactNetwork:
     in_backbone: np.ndarray
     backbone: np.ndarray
     backbone_contacts: np.ndarray
+
+    def __post_init__(self):
+        if not isinstance(self.box, Box):
+            Lx, Ly = self.box
+            object.__setattr__(self, "box", Box(float(Lx), float(Ly)))
+
+    @property
+    def a(self) -> np.ndarray:
+        """Alias of ``i`` (the name :class:`packing.Contacts` uses)."""
+        return self.i
+
+    @property
+    def b(self) -> np.ndarray:
+        """Alias of ``j`` (the name :class:`packing.Contacts` uses)."""
+        return self.j
 
     # -- counts ----------------------------------------------------------------------------
     @property
@@ -307,7 +332,7 @@ def contact_network(packing, *, gap_tol=0.0, gravity=None) -> ContactNetwork:
     backbone = np.flatnonzero(~c.rattler).astype(np.int64)
     bc = np.flatnonzero(c.backbone).astype(np.int64)
     return ContactNetwork(
-        positions=_frozen(np.asarray(p.positions, dtype=float)), radii=_frozen(r), box=box,
+        positions=_frozen(np.asarray(p.positions, dtype=float)), radii=_frozen(r), box=Box(*box),
         boundary=p.boundary, contact_law=p.contact_law, gap_tol=gap_tol, gravity=gravity,
         i=_frozen(a), j=_frozen(b), shift=_frozen(np.asarray(c.shift, dtype=np.int64)),
         normal=_frozen(normal), branch=_frozen(branch), distance=_frozen(distance),

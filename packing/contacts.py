@@ -42,6 +42,12 @@ class Contacts:
         Contacts of each disk with non-rattlers and walls (0 for rattlers).
     backbone : ndarray of bool, shape (m,)
         Contacts between non-rattlers (or a non-rattler and a wall).
+
+    Notes
+    -----
+    :class:`forces.ContactNetwork` holds the same contacts under other names: ``a``, ``b``,
+    ``backbone`` here are ``i``, ``j``, ``in_backbone`` there, and ``i``, ``j``, ``in_backbone``
+    are read-only aliases here.  There, ``backbone`` means the indices of the non-rattler disks.
     """
 
     a: np.ndarray
@@ -57,6 +63,22 @@ class Contacts:
     gap_tol: float
     #: gravity g along −y the rattler rule used (0: the zero-load rule)
     gravity: float = 0.0
+
+    @property
+    def i(self) -> np.ndarray:
+        """Alias of ``a`` (the name :class:`forces.ContactNetwork` uses)."""
+        return self.a
+
+    @property
+    def j(self) -> np.ndarray:
+        """Alias of ``b`` (the name :class:`forces.ContactNetwork` uses)."""
+        return self.b
+
+    @property
+    def in_backbone(self) -> np.ndarray:
+        """Alias of ``backbone``, the mask of backbone contacts (the name
+        :class:`forces.ContactNetwork` uses)."""
+        return self.backbone
 
     @property
     def rattler_rule(self) -> str:

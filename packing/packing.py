@@ -33,6 +33,13 @@ class Box:
     def __iter__(self):  # (Lx, Ly), so that ``Lx, Ly = packing.box`` works
         return iter((self.Lx, self.Ly))
 
+    def __len__(self):  # with __getitem__: the box reads as the sequence (Lx, Ly)
+        return 2
+
+    def __getitem__(self, k):
+        """``box[0]`` is L_x, ``box[1]`` is L_y (also negative indices and slices)."""
+        return (self.Lx, self.Ly)[k]
+
     def __array__(self, dtype=None, copy=None):
         return np.array([self.Lx, self.Ly], dtype=dtype)
 

@@ -55,6 +55,7 @@ so every Z = 4 grain of the layer finds its own forces in its hemisphere samples
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,10 +74,10 @@ def _axis(axis):
     return AXES.index(V.choice("axis", axis, AXES))
 
 
-def _line_positions(net, ax, n, positions):
+def _line_positions(net, ax, n, positions, name="n"):
     L = float(net.box[ax])
     if positions is None:
-        n = V.integer("n", n, minimum=1)
+        n = V.integer(name, n, minimum=1)
         return (np.arange(n) + 0.5) * (L / n)
     x = V.array("positions", positions, shape=(None,))
     if x.size == 0:
@@ -345,7 +346,12 @@ def cut_load(network, forces, positions, *, axis="x", edge="centre") -> np.ndarr
     return out
 
 
-def layers(network, forces, *, axis="x", n=100, positions=None, bulk=None) -> Layers:
+#: marks an argument not given (the deprecated ``n`` of :func:`layers`)
+_UNSET = object()
+
+
+def layers(network, forces, *, axis="x", n_layers=100, positions=None, bulk=None,
+           n=_UNSET) -> Layers:
     """Layers of a network: grains S_j, the load W_j and the hemisphere samples (module
     docstring; docs/physics.md §7).
 
@@ -356,25 +362,36 @@ def layers(network, forces, *, axis="x", n=100, positions=None, bulk=None) -> La
         Contact forces (force units).
     axis : {"x", "y"}
         Translation axis.
-    n : int
-        Number of evenly spaced lines, x_j = (j + ½) L/n (ignored with ``positions``).
-    positions : array_like, shape (n,), optional
+    n_layers : int
+        Number of evenly spaced lines, x_j = (j + ½) L/n_layers (ignored with ``positions``);
+        the name :func:`stats.layer_entropy` uses.
+    positions : array_like, shape (n_lines,), optional
         Line positions (length units): periodic ones are wrapped into [0, L); with walls they
         must lie strictly between the walls.
     bulk : float, optional
         Bulk distance (small diameters) for ``end_bulk`` and ``layer_bulk``; the load always
         uses every grain.
+    n : int, optional
+        Deprecated alias of ``n_layers`` (a DeprecationWarning; not both).
 
     Returns
     -------
     Layers
     """
+    name = "n_layers"
+    if n is not _UNSET:
+        warnings.warn("stats.layers(n=...) is deprecated: use n_layers=... (the name of "
+                      "stats.layer_entropy)", DeprecationWarning, stacklevel=2)
+        if n_layers != 100:
+            raise V.InputError(f"give n_layers or its deprecated alias n, not both, got "
+                               f"n_layers={n_layers!r} and n={n!r}")
+        n_layers, name = n, "n"
     net = NS.network_arg(network)
     f = NS.forces_arg(net, forces)
     ax = _axis(axis)
     bulk = NS.bulk_arg(bulk)
     _check_box(net, ax)
-    X = _line_positions(net, ax, n, positions)
+    X = _line_positions(net, ax, n_layers, positions, name)
     L = float(net.box[ax])
     W_perp = float(net.box[1 - ax])
     periodic = net.periodic

@@ -795,3 +795,26 @@ def test_cli_bad_files(soft, tmp_path, capsys):
         assert out == ""
     rc, out, err = _cli(["forces", str(nanfile), "--json"], capsys)
     assert rc == 2 and "finite" in err and out == ""
+
+
+def test_network_and_contacts_share_box_type_and_names(walls_128):
+    """One name for one thing: ``ContactNetwork.box`` is the packing's ``Box`` (it indexes and
+    unpacks as (L_x, L_y)); ``i``/``j``/``in_backbone`` and ``a``/``b``/``backbone`` name the
+    same contacts in both classes (the aliases are the very arrays, read-only)."""
+    net = forces.contact_network(walls_128)
+    c = walls_128.contacts
+    assert isinstance(net.box, packing.Box) and net.box == walls_128.box
+    Lx, Ly = net.box
+    assert (net.box[0], net.box[1], net.box[-1]) == (Lx, Ly, Ly) == (walls_128.box.Lx,
+                                                                      walls_128.box.Ly, Ly)
+    assert len(net.box) == 2 and net.volume == Lx * Ly
+    # a tuple given to the constructor becomes a Box with the same numbers
+    other = dataclasses.replace(net, box=(Lx, Ly))
+    assert isinstance(other.box, packing.Box) and other.box == net.box
+    assert net.a is net.i and net.b is net.j
+    assert c.i is c.a and c.j is c.b and c.in_backbone is c.backbone
+    assert np.array_equal(net.i, c.a) and np.array_equal(net.in_backbone, c.backbone)
+    # ``backbone`` is no alias: disk indices on the network, a contact mask on Contacts
+    assert np.array_equal(net.backbone, np.flatnonzero(~c.rattler))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.i = c.b

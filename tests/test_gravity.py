@@ -222,7 +222,7 @@ def test_stack_layer_loads_by_hand():
 def test_layer_load_identity_to_machine_precision(gravity_box):
     net = forces.contact_network(gravity_box)
     sol = forces.solve_forces(net)
-    ly = stats.layers(net, sol, axis="y", n=60)
+    ly = stats.layers(net, sol, axis="y", n_layers=60)
     top = sol.wall_loads[3] * net.box[0]
     assert ly.expected == pytest.approx(top, rel=1e-14)
     bb = net.backbone
@@ -242,7 +242,7 @@ def test_layer_load_identity_to_machine_precision(gravity_box):
     np.testing.assert_allclose(ly.cut_expected, hand_c, rtol=1e-14)
     assert np.max(np.abs(ly.cut_loads - hand_c) / hand_c) < 1e-13
     # across gravity the load is conserved: the right-wall load
-    lx = stats.layers(net, sol, axis="x", n=40)
+    lx = stats.layers(net, sol, axis="x", n_layers=40)
     assert lx.max_rel_dev < 1e-13
     assert lx.expected == pytest.approx(sol.wall_loads[1] * net.box[1], rel=1e-13)
 
@@ -252,7 +252,7 @@ def test_layer_identity_fails_without_the_weight(gravity_box):
     # identity above is not passing for a trivial reason
     net = forces.contact_network(gravity_box)
     sol = forces.solve_forces(net)
-    ly = stats.layers(net, sol, axis="y", n=20)
+    ly = stats.layers(net, sol, axis="y", n_layers=20)
     assert np.max(np.abs(ly.loads - ly.expected)) / ly.expected > 0.1
 
 

@@ -87,7 +87,7 @@ def reference_load(net, f, X, axis=0, rule="left_edge"):
 def test_load_conserved_periodic_solved(solved_256, axis):
     net, sol = solved_256
     assert sol.residual < 1e-12
-    ly = stats.layers(net, sol, axis=axis, n=97)
+    ly = stats.layers(net, sol, axis=axis, n_layers=97)
     ax = "xy".index(axis)
     sigmaL = sol.stress[ax, ax] * net.box[1 - ax]
     assert ly.expected == pytest.approx(sigmaL, rel=1e-14)
@@ -99,7 +99,7 @@ def test_load_conserved_periodic_solved(solved_256, axis):
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_load_conserved_walls_equals_wall_load(solved_walls, axis):
     net, sol = solved_walls
-    ly = stats.layers(net, sol, axis=axis, n=41)
+    ly = stats.layers(net, sol, axis=axis, n_layers=41)
     ax = "xy".index(axis)
     wall = sol.wall_loads[1 if ax == 0 else 3] * net.box[1 - ax]   # load per length × length
     assert ly.expected == pytest.approx(wall, rel=1e-12)
@@ -127,7 +127,7 @@ def test_reference_implementation_contact_law_forces(solved_256, axis):
 def test_contact_law_forces_agree_to_the_residual(solved_256):
     net, _ = solved_256
     for axis in "xy":
-        ly = stats.layers(net, net.force, axis=axis, n=64)
+        ly = stats.layers(net, net.force, axis=axis, n_layers=64)
         # exact bound: |W_j − W_k| <= Σ |net axial force| <= imbalance; and the mean over lines
         # differs from σL by at most Σ r_i |F_i| / L <= max r · imbalance / L
         bound = ly.imbalance * (1.0 + float(net.radii.max()) / ly.length)
@@ -159,7 +159,7 @@ def test_property_load_independent_of_line_position(solved_256, frac, axis):
 
 def test_layer_samples_and_grains(solved_256):
     net, sol = solved_256
-    ly = stats.layers(net, sol, n=10)
+    ly = stats.layers(net, sol, n_layers=10)
     for j in range(ly.n):
         g = ly.layer_grains(j)
         d = np.abs((net.positions[g, 0] - ly.x[j] + 0.5 * ly.length) % ly.length
@@ -177,8 +177,19 @@ def test_bad_input(solved_walls, solved_256):
         stats.layers(net, sol, positions=[-1.0])
     with pytest.raises(InputError, match="axis"):
         stats.layers(net, sol, axis="z")
-    with pytest.raises(InputError, match="n must be"):
-        stats.layers(net, sol, n=0)
+    with pytest.raises(InputError, match="n_layers must be"):
+        stats.layers(net, sol, n_layers=0)
+
+
+def test_n_is_a_deprecated_alias_of_n_layers(solved_256):
+    """``layers(n=)`` (the old name) warns and cuts the same lines as ``n_layers=``, the name
+    :func:`stats.layer_entropy` uses."""
+    net, sol = solved_256
+    with pytest.warns(DeprecationWarning, match="n_layers"):
+        old = stats.layers(net, sol, n=7)
+    new = stats.layers(net, sol, n_layers=7)
+    assert old.n == new.n == 7
+    assert np.array_equal(old.x, new.x) and np.array_equal(old.loads, new.loads)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -150,8 +150,8 @@ def test_permutation_invariance(cases, which, seed):
     g0, g1 = stats.network_grains(net, s0), stats.network_grains(nq, s1)
     assert g0.n == g1.n
     np.testing.assert_array_equal(np.sort(perm[g1.grains]), np.sort(g0.grains))
-    l0 = stats.layers(net, s0, n=10)
-    l1 = stats.layers(nq, s1, n=10)
+    l0 = stats.layers(net, s0, n_layers=10)
+    l1 = stats.layers(nq, s1, n_layers=10)
     np.testing.assert_allclose(l1.loads, l0.loads, rtol=100 * tol)
     np.testing.assert_array_equal(np.diff(l1.grain_offsets), np.diff(l0.grain_offsets))
 
