@@ -28,6 +28,7 @@ or the contact-law forces).  A singular matrix — a floppy mode — is an error
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import time
 
@@ -46,6 +47,17 @@ TENSILE_TOL = 1e-9
 LAW_FLOOR = 1e-12
 
 
+class ForceStatus(enum.Enum):
+    """What kind of system a force solve had (``ForceSolution.force_status``;
+    ``ForceSolution.status`` is its text, the enum's value).  A hypostatic backbone is not a
+    status: it raises :class:`~forces.NotRigidError` (docs/physics.md §5)."""
+
+    #: N_c = M: the equilibrium matrix is square, the forces follow from geometry alone
+    ISOSTATIC = "isostatic"
+    #: N_c > M: a null space of self-stresses of dimension N_c − M; ``method`` picks one solution
+    HYPERSTATIC = "hyperstatic"
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class ForceSolution:
     """Contact forces of a backbone and the diagnostics of their solve.
@@ -56,7 +68,10 @@ class ForceSolution:
         Force magnitude of every contact of the network (index c as in the network); 0 on
         contacts of rattlers, which carry no force in a balanced rigid backbone.
     status : {"isostatic", "hyperstatic"}
-        ("hypostatic" networks raise :class:`~forces.NotRigidError` instead.)
+        The text of ``force_status`` ("hypostatic" networks raise
+        :class:`~forces.NotRigidError` instead).
+    force_status : ForceStatus
+        The same as data: compare this, not the text.
     method : {"splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law"}
         How ``forces`` were obtained: LU of the square equilibrium matrix; the minimum-norm
         solution (semi-normal equations on the balance rows, scale rows bordered off); the
@@ -121,6 +136,7 @@ class ForceSolution:
 
     forces: np.ndarray
     status: str
+    force_status: ForceStatus
     method: str
     null_dim: int
     n_equations: int
@@ -376,7 +392,8 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
             f"{m_rows - nc} constraint{'s' if m_rows - nc > 1 else ''} missing, not rigid",
             n_contacts=nc, n_equations=m_rows, missing=m_rows - nc)
     square = nc == m_rows
-    status = "isostatic" if square else "hyperstatic"
+    force_status = ForceStatus.ISOSTATIC if square else ForceStatus.HYPERSTATIC
+    status = force_status.value
     null_dim = nc - m_rows
     if method == "splu" and not square:
         raise v.InputError(f"method 'splu' needs a square (isostatic) system, but the backbone "
@@ -489,9 +506,9 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     if wall_loads is not None:
         wall_loads.setflags(write=False)
     return ForceSolution(
-        forces=full, status=status, method=method, null_dim=null_dim, n_equations=m_rows,
-        n_unknowns=nc, residual=residual, residual_rms=residual_rms, row_residual=res,
-        scale_residual=scale_residual, condition=cond, n_tensile=n_tensile,
+        forces=full, status=status, force_status=force_status, method=method, null_dim=null_dim,
+        n_equations=m_rows, n_unknowns=nc, residual=residual, residual_rms=residual_rms,
+        row_residual=res, scale_residual=scale_residual, condition=cond, n_tensile=n_tensile,
         min_force=float(f.min()) if nc else math.nan, stress=sigma, pressure=float(p_target),
         mean_force=fbar, rel_diff_contact_law=rel, wall_loads=wall_loads, converged=converged,
         iterations=iterations, tol=used_tol, gravity=gravity, total_weight=total_weight,

@@ -140,6 +140,7 @@ def test_triangular_crystal_under_pressure():
     for method in ("min_norm", "lsmr", "nearest_law", "contact_law"):
         sol = forces.solve_forces(net, method=method, pressure=p)
         assert sol.status == "hyperstatic" and sol.null_dim == N + 1
+        assert sol.force_status is forces.ForceStatus.HYPERSTATIC
         f = sol.backbone_forces
         np.testing.assert_allclose(f, want, rtol=1e-9, err_msg=method)
         np.testing.assert_allclose(sol.stress, p * np.eye(2), atol=1e-9 * p)
@@ -355,6 +356,9 @@ def check_packing_solution(pk, net, sol, *, residual=1e-10):
     # count: isostatic, or hyperstatic by exactly the excess the packing reports
     assert sol.null_dim == pk.excess == net.excess
     assert sol.status == ("isostatic" if pk.excess == 0 else "hyperstatic")
+    # the status as data: the enum beside the text, decided by the same count N_c − M
+    want = forces.ForceStatus.ISOSTATIC if pk.excess == 0 else forces.ForceStatus.HYPERSTATIC
+    assert sol.force_status is want and sol.status == want.value
     # balance residual in units of the mean force; LU is backward stable, so the residual is
     # ~ε·‖A‖‖f‖/⟨f⟩ ~ 1e-15 whatever the condition; 1e-10 is the requirement
     assert sol.residual < residual
