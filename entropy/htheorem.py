@@ -311,7 +311,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         Passed to :func:`stats.layer_entropy` (coords, gap_min, k, n_groups, …).
     """
     import stats
-    from entropy.layertheory import _pairs, layer_theory, pool_layers
+    from entropy.layertheory import _pairs, layer_theory, pool_layers  # lazy: it imports us back
     from entropy.wallprofile import lines_of, wall_profile
 
     if not 0 < alpha < 1:

@@ -447,7 +447,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
     -------
     LayerTheory
     """
-    from entropy.htheorem import constancy_test
+    from entropy.htheorem import constancy_test  # lazy: entropy.htheorem imports this module
     from entropy.recursion import solve_recursion
 
     if isinstance(samples, (str, bytes)) or not hasattr(samples, "__iter__"):

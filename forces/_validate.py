@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from packing._validate import InputError, array, choice, integer, real
+from packing.packing import Packing
 
 __all__ = ["InputError", "NotRigidError", "array", "choice", "integer", "real", "packing_arg",
-           "network_arg", "gap_tol", "method", "pressure", "stress", "forces_for", "tolerance",
+           "gap_tol", "method", "pressure", "stress", "tolerance",
            "law_arrays", "METHODS"]
 
 #: solve_forces methods (see forces.solve.solve_forces)
@@ -45,8 +46,6 @@ class NotRigidError(InputError):
 def packing_arg(p):
     """The ``packing`` argument of :func:`forces.contact_network`: a packing.Packing with finite
     positions and positive radii."""
-    from packing.packing import Packing
-
     if not isinstance(p, Packing):
         raise InputError(f"packing must be a packing.Packing (use Packing.from_arrays for "
                          f"arrays), got {type(p).__name__}")
@@ -56,15 +55,6 @@ def packing_arg(p):
     if n < 2:
         raise InputError(f"packing must hold at least 2 disks, got {n}")
     return p
-
-
-def network_arg(net):
-    from forces.network import ContactNetwork
-
-    if not isinstance(net, ContactNetwork):
-        raise InputError(f"network must be a forces.ContactNetwork (from forces.contact_network), "
-                         f"got {type(net).__name__}")
-    return net
 
 
 def gap_tol(value):
@@ -121,28 +111,6 @@ def tolerance(name, value):
     if value >= 1:
         raise InputError(f"{name} must be < 1, got {value!r}")
     return value
-
-
-def forces_for(net, forces):
-    """Forces as an (m,) array over all contacts of ``net`` (accepts a ForceSolution, an (m,)
-    array, or an (N_c,) array over the backbone contacts)."""
-    from forces.solve import ForceSolution
-
-    m = net.i.shape[0]
-    if isinstance(forces, ForceSolution):
-        if forces.network is not net and forces.forces.shape[0] != m:
-            raise InputError(f"forces is the solution of another network ({forces.forces.shape[0]} "
-                             f"contacts, this one has {m})")
-        return np.asarray(forces.forces)
-    f = array("forces", forces, shape=(None,))
-    if f.shape[0] == m:
-        return f
-    if f.shape[0] == net.n_contacts:
-        full = np.zeros(m)
-        full[net.backbone_contacts] = f
-        return full
-    raise InputError(f"forces must have length {m} (all contacts) or {net.n_contacts} "
-                     f"(backbone contacts), got {f.shape[0]}")
 
 
 def law_arrays(overlap, sigma):

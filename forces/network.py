@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from forces import _validate as v
+from forces.solution import ForceSolution
 from packing.contacts import WALL_NAMES, find_contacts
 from packing._validate import frozen as _frozen
 from packing.packing import Box
@@ -189,7 +190,7 @@ class ContactNetwork:
         Compressive stress is positive; p = tr σ / 2 = (1/2V) Σ_c f_c |r_c| (docs/physics.md §5).
         ``forces`` (m,) defaults to the contact-law forces.
         """
-        f = self.force if forces is None else v.forces_for(self, forces)
+        f = self.force if forces is None else forces_for(self, forces)
         c = self.backbone_contacts
         fc = f[c]
         return np.einsum("c,ca,cb->ab", fc, self.normal[c], self.branch[c]) / self.volume
@@ -342,3 +343,31 @@ def contact_network(packing, *, gap_tol=0.0, gravity=None) -> ContactNetwork:
         in_backbone=_frozen(np.asarray(c.backbone, dtype=bool)), backbone=_frozen(backbone),
         backbone_contacts=_frozen(bc),
     )
+
+
+def network_arg(net):
+    """The ``network`` argument of the force functions: a :class:`ContactNetwork`."""
+    if not isinstance(net, ContactNetwork):
+        raise v.InputError(f"network must be a forces.ContactNetwork (from "
+                           f"forces.contact_network), got {type(net).__name__}")
+    return net
+
+
+def forces_for(net, forces):
+    """Forces as an (m,) array over all contacts of ``net`` (accepts a ForceSolution, an (m,)
+    array, or an (N_c,) array over the backbone contacts)."""
+    m = net.i.shape[0]
+    if isinstance(forces, ForceSolution):
+        if forces.network is not net and forces.forces.shape[0] != m:
+            raise v.InputError(f"forces is the solution of another network "
+                               f"({forces.forces.shape[0]} contacts, this one has {m})")
+        return np.asarray(forces.forces)
+    f = v.array("forces", forces, shape=(None,))
+    if f.shape[0] == m:
+        return f
+    if f.shape[0] == net.n_contacts:
+        full = np.zeros(m)
+        full[net.backbone_contacts] = f
+        return full
+    raise v.InputError(f"forces must have length {m} (all contacts) or {net.n_contacts} "
+                       f"(backbone contacts), got {f.shape[0]}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from forces import _validate as v
+from forces.network import forces_for, network_arg
 
 
 def draw_force_chains(network, forces=None, ax=None, *, max_width=4.0, title=None):
@@ -34,8 +34,8 @@ def draw_force_chains(network, forces=None, ax=None, *, max_width=4.0, title=Non
     import matplotlib.pyplot as plt
     from matplotlib.collections import EllipseCollection, LineCollection
 
-    net = v.network_arg(network)
-    f = net.force if forces is None else v.forces_for(net, forces)
+    net = network_arg(network)
+    f = net.force if forces is None else forces_for(net, forces)
     Lx, Ly = net.box
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 6 * Ly / Lx))

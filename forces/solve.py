@@ -27,8 +27,6 @@ or the contact-law forces).  A singular matrix — a floppy mode — is an error
 
 from __future__ import annotations
 
-import dataclasses
-import enum
 import math
 import time
 
@@ -38,7 +36,8 @@ import scipy.sparse.linalg as spla
 
 from forces import _validate as v
 from forces._bordered import COND_MAX, _Bordered, _floppy, _onenormest
-from forces.network import ContactNetwork
+from forces.network import ContactNetwork, forces_for, network_arg  # noqa: F401
+from forces.solution import ForceSolution, ForceStatus  # noqa: F401  (also here: their old home)
 
 #: forces below −TENSILE_TOL·⟨|f|⟩ count as tensile (rounding noise of a zero force is smaller)
 TENSILE_TOL = 1e-9
@@ -46,144 +45,6 @@ TENSILE_TOL = 1e-9
 #: overlaps that rounding leaves at touching contacts of O(10)-sized coordinates are ~1e-15
 LAW_FLOOR = 1e-12
 
-
-class ForceStatus(enum.Enum):
-    """What kind of system a force solve had (``ForceSolution.force_status``;
-    ``ForceSolution.status`` is its text, the enum's value).  A hypostatic backbone is not a
-    status: it raises :class:`~forces.NotRigidError` (docs/physics.md §5)."""
-
-    #: N_c = M: the equilibrium matrix is square, the forces follow from geometry alone
-    ISOSTATIC = "isostatic"
-    #: N_c > M: a null space of self-stresses of dimension N_c − M; ``method`` picks one solution
-    HYPERSTATIC = "hyperstatic"
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class ForceSolution:
-    """Contact forces of a backbone and the diagnostics of their solve.
-
-    Attributes
-    ----------
-    forces : ndarray, shape (m,)
-        Force magnitude of every contact of the network (index c as in the network); 0 on
-        contacts of rattlers, which carry no force in a balanced rigid backbone.
-    status : {"isostatic", "hyperstatic"}
-        The text of ``force_status`` ("hypostatic" networks raise
-        :class:`~forces.NotRigidError` instead).
-    force_status : ForceStatus
-        The same as data: compare this, not the text.
-    method : {"splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law"}
-        How ``forces`` were obtained: LU of the square equilibrium matrix; the minimum-norm
-        solution (semi-normal equations on the balance rows, scale rows bordered off); the
-        balanced solution nearest the contact-law forces (same factors); minimum-norm by the
-        iterative solver; or the contact-law forces scaled to the target pressure.
-    null_dim : int
-        Dimension of the space of self-stresses, N_c − M (0 when isostatic).
-    n_equations, n_unknowns : int
-        M rows and N_c columns of the equilibrium matrix.
-    residual : float
-        max over all 2N′ balance rows (the dropped disk included) of |Σ_c f_c n_c − w_k| (w the
-        weight's reaction under gravity, else 0), divided by the mean backbone force ⟨|f|⟩.
-    residual_rms : float
-        Root mean square of the same, divided by ⟨|f|⟩.
-    row_residual : ndarray, shape (2N′,)
-        The balance residual (net force, weight included) of every backbone disk (x, y rows of
-        disk ``network.backbone[k]`` at 2k, 2k+1), in force units.
-    scale_residual : float
-        |S f − target| / |target| of the scale row(s) (max over rows; relative to the largest
-        target entry).
-    condition : float
-        Estimate of the 1-norm condition number κ₁(A) = ‖A‖₁ ‖A⁺‖₁ of the (row-scaled)
-        equilibrium matrix, A⁺ its inverse (square) or pseudo-inverse (full row rank).  ‖A⁺‖₁
-        comes from the Higham–Tisseur block estimator (``scipy.sparse.linalg.onenormest``) on a
-        LinearOperator that applies A⁺ and A⁺ᵀ through the SuperLU factors, so it costs a few
-        extra solves and no inverse.  For ``lsmr``/``lsqr`` it is the solver's own estimate of
-        the 2-norm (Frobenius-based) condition number instead.
-    n_tensile : int
-        Backbone forces below −TENSILE_TOL·⟨|f|⟩ (negative: a contact that would have to pull).
-    min_force : float
-        The smallest backbone force.
-    stress : ndarray, shape (2, 2)
-        Virial stress σ = (1/V) Σ_c f_c n_c ⊗ r_c of the solution (compression positive).
-    pressure : float
-        Target pressure tr(σ_target)/2 the scale row(s) imposed.
-    mean_force : float
-        ⟨|f|⟩ over the backbone contacts.
-    rel_diff_contact_law : float
-        max_c |f_c − f_c^law| / ⟨f^law⟩ over the backbone, f^law the network's contact-law
-        forces scaled to the same pressure (NaN when they are all zero, e.g. touching hard disks).
-        Under gravity f^law is not scaled: the weights fix the units.
-    wall_loads : ndarray, shape (4,) or None
-        Load per length on the left, right, bottom, top walls (walls only).
-    converged : bool
-        False only when an iterative solve stopped before its tolerance (see ``message``).
-    iterations : int
-        Iterations of lsmr/lsqr (refinement steps for the direct solves).
-    tol : float
-        Tolerance of the iterative solve (atol = btol; NaN for the direct ones).
-    gravity : float
-        g along −y of the network (0: force-free backbone).
-    total_weight : float
-        Σ m_k g over the backbone disks (force units): what the bottom wall carries beyond the
-        top wall's load, at balance.
-    message : str
-        One line saying what was solved and how (null space, choice made, stop reason).
-    seconds : float
-        Wall time of the solve (matrix, factorisation, condition estimate, residuals).
-    network : ContactNetwork
-        The network solved.
-    """
-
-    forces: np.ndarray
-    status: str
-    force_status: ForceStatus
-    method: str
-    null_dim: int
-    n_equations: int
-    n_unknowns: int
-    residual: float
-    residual_rms: float
-    row_residual: np.ndarray
-    scale_residual: float
-    condition: float
-    n_tensile: int
-    min_force: float
-    stress: np.ndarray
-    pressure: float
-    mean_force: float
-    rel_diff_contact_law: float
-    wall_loads: np.ndarray | None
-    converged: bool
-    iterations: int
-    tol: float
-    gravity: float
-    total_weight: float
-    message: str
-    seconds: float
-    network: ContactNetwork = dataclasses.field(repr=False)
-
-    @property
-    def backbone_forces(self) -> np.ndarray:
-        """(N_c,) forces on the backbone contacts, in ``network.backbone_contacts`` order."""
-        return self.forces[self.network.backbone_contacts]
-
-    def summary(self) -> dict:
-        """Plain-dict summary (the ``hgrain forces --json`` fields)."""
-        net = self.network
-        return dict(
-            n=net.n, boundary=net.boundary, n_backbone=net.n_backbone,
-            n_rattlers=net.n_rattlers, n_contacts=net.n_contacts,
-            isostatic_count=net.isostatic_count, excess=net.excess, status=self.status,
-            method=self.method, null_dim=self.null_dim, n_equations=self.n_equations,
-            residual=self.residual, residual_rms=self.residual_rms,
-            scale_residual=self.scale_residual, condition=self.condition,
-            n_tensile=self.n_tensile, min_force=self.min_force,
-            sigma=self.stress.tolist(), pressure=self.pressure, mean_force=self.mean_force,
-            rel_diff_contact_law=self.rel_diff_contact_law,
-            wall_loads=None if self.wall_loads is None else self.wall_loads.tolist(),
-            gravity=self.gravity, total_weight=self.total_weight, converged=self.converged,
-            iterations=self.iterations, message=self.message, seconds=self.seconds,
-        )
 
 
 # -- matrices ------------------------------------------------------------------------------
@@ -197,7 +58,7 @@ def equilibrium_matrix(network) -> sp.csr_matrix:
     −f_c n_c.  A disk touching its own periodic image gets both and its column is zero.
     ``B @ f_backbone`` is the net force on every backbone disk.
     """
-    net = v.network_arg(network)
+    net = network_arg(network)
     nb = net.n_backbone
     bc = net.backbone_contacts
     row_of = -np.ones(net.n, dtype=np.int64)
@@ -224,7 +85,7 @@ def body_load(network) -> np.ndarray:
     push it up by its weight; docs/physics.md §5.1, Eq. 5.6), every other row 0.  All zero
     without gravity.
     """
-    net = v.network_arg(network)
+    net = network_arg(network)
     w = np.zeros(2 * net.n_backbone)
     if net.gravity > 0:
         w[1::2] = net.weights[net.backbone]
@@ -344,7 +205,7 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         to.
     """
     t0 = time.perf_counter()
-    net = v.network_arg(network)
+    net = network_arg(network)
     method = v.method(method)
     pressure = v.pressure(pressure)
     stress = v.stress(stress)
@@ -533,8 +394,8 @@ def cartesian_loads(network, forces):
         In the order of ``network.backbone`` (force units).  With force balance, w_x is the load
         the disk carries through itself in x.
     """
-    net = v.network_arg(network)
-    f = v.forces_for(net, forces)
+    net = network_arg(network)
+    f = forces_for(net, forces)
     row_of = -np.ones(net.n, dtype=np.int64)
     row_of[net.backbone] = np.arange(net.n_backbone)
     bc = net.backbone_contacts

@@ -22,8 +22,11 @@ import numpy as np
 
 from packing import _validate as v
 from packing._atomic import atomic_path
+from packing._validate import frozen as _frozen
 from packing.convergence import JamStatus, mean_contact_force, verdict
 from packing.law import CONTACT_LAWS, DEFAULT_LAW, FORMAT1_NAMES
+from packing.packing import Box, Packing
+from packing.scene import Scene
 
 FORMAT = "hgrain-packing"
 #: 2: the contact-law names of packing.law (``harmonic``/``hertz`` are U = (ε/α)(δ/σ)^α).
@@ -96,10 +99,6 @@ def save_packing(p, path) -> None:
 
 
 def load_packing(path):
-    from packing._validate import frozen as _frozen
-    from packing.packing import Box, Packing
-    from packing.scene import Scene
-
     path = os.fspath(path)
     data = read_npz(path, "packing file")
     if "format" not in data or str(data["format"]) != FORMAT:
@@ -336,8 +335,6 @@ def iter_packings(paths, *, converged_only: bool = False) -> Iterator:
 
 
 def _stream(files, converged_only):
-    from packing.packing import Packing
-
     for path in files:
         p = Packing.load(path)
         if converged_only and not p.converged:

@@ -317,26 +317,26 @@ class Packing:
     # -- files ---------------------------------------------------------------------------
     def save(self, path) -> None:
         """Write the master copy as .npz (no pickle, versioned, atomic)."""
-        from packing import io
+        from packing import io  # lazy: packing.io builds on this module (it makes Packings)
 
         io.save_packing(self, path)
 
     @classmethod
     def load(cls, path) -> "Packing":
         """Read a file written by :meth:`save` (checked: format, version, shapes, values)."""
-        from packing import io
+        from packing import io  # lazy: packing.io builds on this module (it makes Packings)
 
         return io.load_packing(path)
 
     def to_gsd(self, path) -> None:
         """Export to GSD (HOOMD's format; OVITO reads it).  Needs the ``gsd`` extra."""
-        from packing import io
+        from packing import io  # lazy: packing.io builds on this module (it makes Packings)
 
         io.write_gsd(self, path)
 
     def to_extxyz(self, path) -> None:
         """Export to extended XYZ (OVITO, ASE)."""
-        from packing import io
+        from packing import io  # lazy: packing.io builds on this module (it makes Packings)
 
         io.write_extxyz(self, path)
 

@@ -32,7 +32,8 @@ from stats.kl import KLEntropy, kl_entropy, log_unit_ball_volume
 from stats.upsilon import LogDensity1D, Upsilon, log_density_1d, mean_log_upsilon
 from stats.upsilon import z4_hemisphere_samples
 from stats.hsample import SampleH, sample_h
-from stats.layer_loads import LayerEntropy, Layers, cut_load, default_gap_min, layer_entropy, layers
+from stats.layer_loads import Layers, cut_load, layers
+from stats.pooled import LayerEntropy, default_gap_min, layer_entropy
 from stats.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
 from stats.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
 from stats.network_stats import (ContactEnds, ContactPopulation, NetworkGrains, P4Theta,

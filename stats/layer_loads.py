@@ -483,8 +483,3 @@ def layers(network, forces, *, axis="x", n_layers=100, positions=None, bulk=None
                   imbalance, grain_offsets, grains, img, boundary_offsets, e_contact[outside],
                   fx[outside], end_offsets, e_grain, e_contact, e_force, e_theta, forward,
                   inb[e_grain], bulk, layer_bulk, net.boundary, exp_loads, cut_exp, gravity)
-
-
-# H per layer pooled over an ensemble: its own module (imported last, it builds on the above)
-from stats.pooled import (LayerEntropy, _network_and_forces,  # noqa: F401, E402
-                          default_gap_min, layer_entropy)

@@ -49,8 +49,8 @@ def network_arg(network):
 
 def forces_arg(network, forces):
     """(m,) float64 forces over all contacts of ``network`` (0 off the backbone)."""
-    from forces import _validate as FV
-    from forces.solve import ForceSolution
+    from forces.network import forces_for
+    from forces.solution import ForceSolution
 
     if forces is None:
         raise V.InputError("forces must be given: a forces.ForceSolution or an array of contact "
@@ -60,7 +60,7 @@ def forces_arg(network, forces):
             raise V.InputError(f"forces is the solution of another network "
                                f"({forces.forces.shape[0]} contacts, this one has "
                                f"{network.i.shape[0]})")
-    f = np.array(FV.forces_for(network, forces), dtype=np.float64)
+    f = np.array(forces_for(network, forces), dtype=np.float64)
     f[~np.asarray(network.in_backbone)] = 0.0
     return f
 

@@ -4,7 +4,8 @@
 :func:`layer_entropy` cuts every packing with the same lines (:func:`stats.layer_loads.layers`),
 pools each line's Z = 4 bulk grains over the packings and estimates H_j of the pool by
 :func:`stats.sample_h`; :class:`LayerEntropy` holds the result.  Formerly part of
-:mod:`stats.layer_loads`, which still exports these names.
+:mod:`stats.layers` (now :mod:`stats.layer_loads`); the names are the package's
+(``stats.layer_entropy``, ``stats.LayerEntropy``).
 """
 
 from __future__ import annotations

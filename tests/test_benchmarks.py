@@ -354,6 +354,64 @@ def test_installed_packages_never_import_benchmarks_and_go_one_way():
     assert bad == []
 
 
+def _package_import_edges(pkg):
+    """(module, imported module, lazy, documented) for the imports between modules of ``pkg``:
+    ``lazy`` when inside a function, ``documented`` when the line says why (``# lazy: ...``).
+    Imports under ``if TYPE_CHECKING:`` are for annotations only and are left out."""
+    import ast
+
+    files = {}
+    for folder, _, names in os.walk(os.path.join(ROOT, pkg)):
+        for f in names:
+            if f.endswith(".py"):
+                mod = os.path.relpath(os.path.join(folder, f), ROOT)[:-3].replace(os.sep, ".")
+                files[mod[:-len(".__init__")] if mod.endswith(".__init__") else mod] = \
+                    os.path.join(folder, f)
+    edges = []
+    for mod, path in files.items():
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+        lines = text.splitlines()
+        tree = ast.parse(text, filename=path)
+        skip = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If)
+                and "TYPE_CHECKING" in ast.unparse(node.test) for n in ast.walk(node)}
+        lazy = {id(n) for node in ast.walk(tree)
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+                for n in ast.walk(node)}
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                targets = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            else:
+                continue
+            documented = "# lazy:" in " ".join(lines[node.lineno - 1:node.end_lineno])
+            for t in targets:
+                if t in files and t not in (mod, pkg):
+                    edges.append((mod, t, id(node) in lazy, documented))
+    return files, edges
+
+
+def test_imports_inside_each_package_go_one_way():
+    """Within a package the module-level imports form no cycle (forces/_validate once imported
+    forces.network and forces.solve back, packing.io and packing.packing each other), and an
+    import inside a function that closes a cycle says why on its line (``# lazy: ...``)."""
+    import networkx as nx
+
+    bad = []
+    for pkg in LAYERS:
+        files, edges = _package_import_edges(pkg)
+        assert len(files) > 3
+        top = nx.DiGraph([(a, b) for a, b, lazy, _ in edges if not lazy])
+        bad += [f"module-level cycle {c}" for c in nx.simple_cycles(top)]
+        undocumented = nx.DiGraph([(a, b) for a, b, lazy, doc in edges if not (lazy and doc)])
+        bad += [f"cycle {c} through an undocumented lazy import"
+                for c in nx.simple_cycles(undocumented)]
+    assert bad == []
+
+
 def test_importing_every_installed_module_loads_no_benchmark():
     """The same at run time: import every module of the installed packages and build the
     command line's parser (which imports every subcommand); benchmarks stays unloaded."""
