@@ -9,9 +9,9 @@
 
 from forces._validate import InputError, NotRigidError
 from forces.network import ContactNetwork, contact_law_force, contact_network
-from forces.solve import (ForceSolution, ForceStatus, body_load, cartesian_loads,
-                          equilibrium_matrix, solve_forces)
+from forces.solve import (CartesianLoads, ForceSolution, ForceStatus, body_load,
+                          cartesian_loads, equilibrium_matrix, solve_forces)
 
-__all__ = ["ContactNetwork", "ForceSolution", "ForceStatus", "InputError", "NotRigidError",
-           "cartesian_loads", "body_load", "contact_law_force", "contact_network",
+__all__ = ["CartesianLoads", "ContactNetwork", "ForceSolution", "ForceStatus", "InputError",
+           "NotRigidError", "cartesian_loads", "body_load", "contact_law_force", "contact_network",
            "equilibrium_matrix", "solve_forces"]

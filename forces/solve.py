@@ -27,6 +27,7 @@ or the contact-law forces).  A singular matrix — a floppy mode — is an error
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -377,7 +378,31 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         seconds=time.perf_counter() - t0, network=net)
 
 
-def cartesian_loads(network, forces):
+@dataclasses.dataclass(frozen=True, eq=False)
+class CartesianLoads:
+    """Cartesian loads of the backbone disks (:func:`cartesian_loads`); unpacks and indexes
+    like the tuple ``(wx, wy)`` it replaces (``wx, wy = forces.cartesian_loads(...)``).
+
+    Attributes
+    ----------
+    wx, wy : ndarray, shape (N′,)
+        w_x and w_y of each backbone disk, in ``network.backbone`` order (force units).
+    """
+
+    wx: np.ndarray
+    wy: np.ndarray
+
+    def __iter__(self):
+        return iter((self.wx, self.wy))
+
+    def __len__(self):
+        return 2
+
+    def __getitem__(self, k):
+        return (self.wx, self.wy)[k]
+
+
+def cartesian_loads(network, forces) -> CartesianLoads:
     """Cartesian loads of every backbone disk (docs/physics.md §6):
     w_x = ½ Σ_c f_c |cos θ_c|, w_y = ½ Σ_c f_c |sin θ_c| over the disk's backbone
     contacts (walls included), θ_c the direction of its contact normal.
@@ -390,9 +415,10 @@ def cartesian_loads(network, forces):
 
     Returns
     -------
-    (w_x, w_y) : two ndarrays, shape (N′,)
-        In the order of ``network.backbone`` (force units).  With force balance, w_x is the load
-        the disk carries through itself in x.
+    CartesianLoads
+        ``wx``, ``wy`` (it unpacks as ``w_x, w_y = ...``): ndarrays, shape (N′,), in the order
+        of ``network.backbone`` (force units).  With force balance, w_x is the load the disk
+        carries through itself in x.
     """
     net = network_arg(network)
     f = forces_for(net, forces)
@@ -412,4 +438,4 @@ def cartesian_loads(network, forces):
     b = row_of[jb[pair]]
     np.add.at(wx, b, cx[pair])
     np.add.at(wy, b, cy[pair])
-    return wx, wy
+    return CartesianLoads(wx=wx, wy=wy)

@@ -6,7 +6,7 @@
 """
 
 from packing._validate import InputError
-from packing.contacts import Contacts, find_contacts, psi6
+from packing.contacts import Contacts, Psi6, find_contacts, psi6
 from packing.convergence import FloorWarning, JamStatus
 from packing.ensembles import EnsembleResult, ensemble
 from packing.io import iter_packings
@@ -16,5 +16,5 @@ from packing.packing import Box, Packing
 from packing.scene import Scene
 
 __all__ = ["CONTACT_LAWS", "BalanceStatus", "Box", "Contacts", "EnsembleResult", "FloorWarning",
-           "InputError", "JamStatus", "LawBalance", "LawWarning", "Packing", "Scene", "ensemble",
-           "find_contacts", "iter_packings", "jam", "psi6"]
+           "InputError", "JamStatus", "LawBalance", "LawWarning", "Packing", "Psi6", "Scene",
+           "ensemble", "find_contacts", "iter_packings", "jam", "psi6"]

@@ -184,12 +184,38 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
                     gravity=float(gravity))
 
 
-def psi6(positions, radii, box, boundary="periodic", *, contacts: Contacts | None = None):
+@dataclasses.dataclass(frozen=True)
+class Psi6:
+    """Bond-orientational order (:func:`psi6`); unpacks and indexes like the tuple
+    ``(global_order, local_order)`` it replaces (``glob, loc = packing.psi6(...)``).
+
+    Attributes
+    ----------
+    global_order : float
+        |⟨ψ6_i⟩|, the modulus of the mean over disks.
+    local_order : float
+        ⟨|ψ6_i|⟩, the mean of the moduli.
+    """
+
+    global_order: float
+    local_order: float
+
+    def __iter__(self):
+        return iter((self.global_order, self.local_order))
+
+    def __len__(self):
+        return 2
+
+    def __getitem__(self, k):
+        return (self.global_order, self.local_order)[k]
+
+
+def psi6(positions, radii, box, boundary="periodic", *, contacts: Contacts | None = None) -> Psi6:
     """Bond-orientational order of the contact network.
 
     ψ6_i = (1/z_i) Σ_c exp(6iθ_c) over disk i's contacts with other disks (rattlers excluded).
-    Returns (|⟨ψ6⟩| global, ⟨|ψ6_i|⟩ local): both near 1 for a triangular crystal, near
-    0 / ~0.3–0.5 for an amorphous packing.
+    Returns :class:`Psi6` (|⟨ψ6⟩| global, ⟨|ψ6_i|⟩ local; unpacks as that pair): both near 1
+    for a triangular crystal, near 0 / ~0.3–0.5 for an amorphous packing.
     """
     c = contacts if contacts is not None else find_contacts(positions, radii, box, boundary)
     n = len(c.rattler)
@@ -204,6 +230,6 @@ def psi6(positions, radii, box, boundary="periodic", *, contacts: Contacts | Non
     np.add.at(cnt, c.b[sel], 1)
     ok = cnt > 0
     if not np.any(ok):
-        return 0.0, 0.0
+        return Psi6(global_order=0.0, local_order=0.0)
     local = acc[ok] / cnt[ok]
-    return float(abs(local.mean())), float(np.abs(local).mean())
+    return Psi6(global_order=float(abs(local.mean())), local_order=float(np.abs(local).mean()))

@@ -98,18 +98,49 @@ def save_packing(p, path) -> None:
     write_npz(path, arrays)
 
 
-def load_packing(path):
-    path = os.fspath(path)
-    data = read_npz(path, "packing file")
-    if "format" not in data or str(data["format"]) != FORMAT:
-        raise v.InputError(f"{path!r} is not an hgrain packing file (no '{FORMAT}' format tag)")
+def check_format(data, path, fmt: str, newest: int, what: str) -> int:
+    """The format version of a file read by :func:`read_npz`, checked; the one format check of
+    hgrain's versioned files (packings here, recursion results in :mod:`entropy.result`).
+
+    Parameters
+    ----------
+    data : dict of ndarray
+        The arrays of the file (:func:`read_npz`).
+    path : str or path
+        The file, named in the messages.
+    fmt : str
+        The format tag the file must carry in its ``format`` array (``"hgrain-packing"``).
+    newest : int
+        The newest version this hgrain reads.
+    what : str
+        What the file is, for the messages (``"packing file"``).
+
+    Returns
+    -------
+    int
+        The version, 1 … ``newest``.
+
+    Raises
+    ------
+    InputError
+        No or another format tag; no integer version >= 1; a version above ``newest``.
+    """
+    if "format" not in data or str(data["format"]) != fmt:
+        raise v.InputError(f"{path!r} is not an hgrain {what} (no '{fmt}' format tag)")
     ver = data.get("version")
     if ver is None or ver.shape != () or ver.dtype.kind not in "iu" or int(ver) < 1:
         raise v.InputError(f"{path!r} has no valid format version (an integer >= 1)")
     version = int(ver)
-    if version > VERSION:
+    if version > newest:
         raise v.InputError(f"{path!r} was written by a newer hgrain (format version {version}; "
-                           f"this one reads <= {VERSION}): upgrade hgrain")
+                           f"this one reads <= {newest}): upgrade hgrain")
+    return version
+
+
+def load_packing(path):
+    path = os.fspath(path)
+    data = read_npz(path, "packing file")
+    version = check_format(data, path, FORMAT, VERSION, "packing file")
     for key in ("positions", "radii", "box", "meta"):
         if key not in data:
             raise v.InputError(f"{path!r} is missing the array {key!r}")

@@ -719,6 +719,10 @@ def test_cartesian_loads_carry_the_load(soft):
     # the backbone-ordered array form gives the same loads
     wx2, _ = forces.cartesian_loads(net, sol.backbone_forces)
     np.testing.assert_array_equal(wx, wx2)
+    # a frozen result that still unpacks and indexes like the (wx, wy) tuple it was
+    loads = forces.cartesian_loads(net, sol)
+    assert isinstance(loads, forces.CartesianLoads) and len(loads) == 2
+    assert np.array_equal(loads.wx, wx) and np.array_equal(loads[1], wy) and loads[0] is loads.wx
 
 
 # -- bad input -----------------------------------------------------------------------------

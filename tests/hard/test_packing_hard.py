@@ -120,6 +120,11 @@ def test_triangular_crystal_is_hyperstatic_by_n_plus_one():
     assert p.n_rattlers == 0 and p.n_contacts == 3 * p.n
     assert p.excess == p.n + 1
     np.testing.assert_allclose(p.psi6(), (1.0, 1.0), atol=1e-12)
+    # a frozen result that unpacks and indexes like the (global, local) tuple it was
+    ps = p.psi6()
+    glob, loc = ps
+    assert isinstance(ps, packing.Psi6) and (glob, loc) == (ps.global_order, ps.local_order)
+    assert ps[1] == loc and len(ps) == 2
 
 
 def test_step_cap_is_reported():
