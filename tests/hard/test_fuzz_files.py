@@ -190,9 +190,6 @@ def test_structural_corruption(original, tmp_path, name):
 # Packing.load: members with wrong values, dtypes or shapes
 # ------------------------------------------------------------------------------------------------
 
-SCENE_NO_PATH = ("load_packing re-raises the InputError of Scene.from_json / Scene() for the "
-                 "file's scene record without naming the file ('{}'): prefix the path")
-
 
 def _variants(base):
     meta = json.loads(str(base["meta"]))
@@ -290,12 +287,6 @@ def test_member_int_positions_are_a_lossless_cast(original, base_arrays, tmp_pat
     np.testing.assert_array_equal(q.positions, arrays["positions"])
 
 
-NPY_BUG = ("packing.io.read_npz on a plain .npy file (np.save output renamed .npz): np.load "
-           "returns an ndarray, and 'with np.load(...) as data' raises TypeError: 'numpy.ndarray' "
-           "object does not support the context manager protocol; check the returned type (the "
-           "CLI prints a traceback: TypeError is not caught by hgrain.cli.main)")
-
-
 @pytest.mark.parametrize("kind", ["empty", "folder", "missing", "text", "zip without npy",
                                   "pickled member",
                                   pytest.param("npy not npz")])
@@ -350,9 +341,9 @@ def test_iter_packings_every_truncation_and_flip(original, tmp_path):
             pass
         except Exception as exc:  # noqa: BLE001
             bad.setdefault(type(exc).__name__, []).append(k)
-    # the raw zlib / NotImplementedError escapes are the read_npz bug (xfailed above); anything
-    # else is new
-    assert set(bad) <= {"error", "NotImplementedError"}, bad
+    # nothing but InputError escapes: read_npz maps zlib.error and NotImplementedError (the two
+    # raw escapes this list once admitted) to InputError naming the file
+    assert bad == {}, bad
 
 
 # ------------------------------------------------------------------------------------------------
@@ -376,12 +367,6 @@ def test_recursion_result_round_trip(recursion_file):
     assert q.summary() == res.summary()
 
 
-RECURSION_BUG = ("entropy.RecursionResult.load has no validation at all: it calls np.load "
-                 "directly, so a bad file raises the raw exception ({}) instead of InputError; "
-                 "it has no format tag or version either (a file of a newer format, or a packing "
-                 "file, is not recognised as such)")
-
-
 @pytest.mark.parametrize("kind, raw_exc", [
     ("missing", "FileNotFoundError"), ("empty", "EOFError/ValueError"),
     ("folder", "IsADirectoryError"), ("truncated", "BadZipFile"),
@@ -390,7 +375,8 @@ RECURSION_BUG = ("entropy.RecursionResult.load has no validation at all: it call
     ("wrong dtype", "ValueError on str->float"), ("newer version", "loads silently"),
 ])
 def test_recursion_result_bad_files(recursion_file, original, tmp_path, kind, raw_exc):
-    """Each kind of bad file must give InputError (``raw_exc``: what escapes today)."""
+    """Each kind of bad file must give InputError (``raw_exc``: what escaped before
+    RecursionResult.load validated its files)."""
     res, path, raw = recursion_file
     bad = tmp_path / "bad.npz"
     if kind == "empty":
@@ -417,9 +403,6 @@ def test_recursion_result_bad_files(recursion_file, original, tmp_path, kind, ra
         shutil.copy(original[1], bad)
     with pytest.raises(InputError):
         entropy.RecursionResult.load(bad)
-
-
-# the cases above are all one bug: mark them (strict) without repeating the table
 
 
 # ------------------------------------------------------------------------------------------------
