@@ -311,7 +311,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         Passed to :func:`stats.layer_entropy` (coords, gap_min, k, n_groups, …).
     """
     import stats
-    from entropy.layertheory import _pairs, layer_theory, pool_layers
+    from entropy.layertheory import _pairs, layer_theory, pool_layers  # lazy: it imports us back
     from entropy.wallprofile import lines_of, wall_profile
 
     if not 0 < alpha < 1:
@@ -427,7 +427,7 @@ def _load_change(pairs, axis, n_layers):
 
     rel = []
     for net, f in pairs:
-        ly = stats.layers(net, f, axis=axis, n=n_layers)
+        ly = stats.layers(net, f, axis=axis, n_layers=n_layers)
         rel.append((ly.loads[0] - ly.loads[-1]) / ly.loads[-1])
     rel = np.asarray(rel)
     err = float(rel.std(ddof=1) / math.sqrt(rel.size)) if rel.size > 1 else math.nan

@@ -14,8 +14,10 @@ import math
 import numpy as np
 
 from forces import _validate as v
+from forces.solution import ForceSolution
 from packing.contacts import WALL_NAMES, find_contacts
 from packing._validate import frozen as _frozen
+from packing.packing import Box
 from packing.law import CONTACT_LAWS, LAW_EXPONENT, law_force  # noqa: F401  (the law's one home)
 
 
@@ -32,8 +34,10 @@ class ContactNetwork:
         Disk centres (small diameter = 1).
     radii : ndarray, shape (n,)
         Disk radii.
-    box : tuple of float
-        (L_x, L_y).
+    box : packing.Box
+        The box, L_x = ``box.Lx`` = ``box[0]``, L_y = ``box.Ly`` = ``box[1]``; unpacks as
+        ``Lx, Ly = net.box`` (the same type as ``Packing.box``; a tuple (L_x, L_y) given to
+        the constructor is turned into one).
     boundary : {"periodic", "walls"}
     contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
         :mod:`packing.law`.
@@ -76,11 +80,18 @@ class ContactNetwork:
         Indices of the non-rattler disks, increasing.
     backbone_contacts : ndarray of int64, shape (N_c,)
         Indices of the backbone contacts, increasing.
+
+    Notes
+    -----
+    The same contacts as :class:`packing.Contacts`, under other names: ``i``, ``j``,
+    ``in_backbone`` here are ``a``, ``b``, ``backbone`` there.  ``a`` and ``b`` are read-only
+    aliases of ``i`` and ``j`` here; ``backbone`` is *not* an alias: here it holds the indices of
+    the non-rattler disks, there the mask of the backbone contacts (``in_backbone`` here).
     """
 
     positions: np.ndarray
     radii: np.ndarray
-    box: tuple
+    box: Box
     boundary: str
     contact_law: str
     gap_tol: float
@@ -99,6 +110,21 @@ class ContactNetwork:
     in_backbone: np.ndarray
     backbone: np.ndarray
     backbone_contacts: np.ndarray
+
+    def __post_init__(self):
+        if not isinstance(self.box, Box):
+            Lx, Ly = self.box
+            object.__setattr__(self, "box", Box(float(Lx), float(Ly)))
+
+    @property
+    def a(self) -> np.ndarray:
+        """Alias of ``i`` (the name :class:`packing.Contacts` uses)."""
+        return self.i
+
+    @property
+    def b(self) -> np.ndarray:
+        """Alias of ``j`` (the name :class:`packing.Contacts` uses)."""
+        return self.j
 
     # -- counts ----------------------------------------------------------------------------
     @property
@@ -164,7 +190,7 @@ class ContactNetwork:
         Compressive stress is positive; p = tr σ / 2 = (1/2V) Σ_c f_c |r_c| (docs/physics.md §5).
         ``forces`` (m,) defaults to the contact-law forces.
         """
-        f = self.force if forces is None else v.forces_for(self, forces)
+        f = self.force if forces is None else forces_for(self, forces)
         c = self.backbone_contacts
         fc = f[c]
         return np.einsum("c,ca,cb->ab", fc, self.normal[c], self.branch[c]) / self.volume
@@ -307,7 +333,7 @@ def contact_network(packing, *, gap_tol=0.0, gravity=None) -> ContactNetwork:
     backbone = np.flatnonzero(~c.rattler).astype(np.int64)
     bc = np.flatnonzero(c.backbone).astype(np.int64)
     return ContactNetwork(
-        positions=_frozen(np.asarray(p.positions, dtype=float)), radii=_frozen(r), box=box,
+        positions=_frozen(np.asarray(p.positions, dtype=float)), radii=_frozen(r), box=Box(*box),
         boundary=p.boundary, contact_law=p.contact_law, gap_tol=gap_tol, gravity=gravity,
         i=_frozen(a), j=_frozen(b), shift=_frozen(np.asarray(c.shift, dtype=np.int64)),
         normal=_frozen(normal), branch=_frozen(branch), distance=_frozen(distance),
@@ -317,3 +343,31 @@ def contact_network(packing, *, gap_tol=0.0, gravity=None) -> ContactNetwork:
         in_backbone=_frozen(np.asarray(c.backbone, dtype=bool)), backbone=_frozen(backbone),
         backbone_contacts=_frozen(bc),
     )
+
+
+def network_arg(net):
+    """The ``network`` argument of the force functions: a :class:`ContactNetwork`."""
+    if not isinstance(net, ContactNetwork):
+        raise v.InputError(f"network must be a forces.ContactNetwork (from "
+                           f"forces.contact_network), got {type(net).__name__}")
+    return net
+
+
+def forces_for(net, forces):
+    """Forces as an (m,) array over all contacts of ``net`` (accepts a ForceSolution, an (m,)
+    array, or an (N_c,) array over the backbone contacts)."""
+    m = net.i.shape[0]
+    if isinstance(forces, ForceSolution):
+        if forces.network is not net and forces.forces.shape[0] != m:
+            raise v.InputError(f"forces is the solution of another network "
+                               f"({forces.forces.shape[0]} contacts, this one has {m})")
+        return np.asarray(forces.forces)
+    f = v.array("forces", forces, shape=(None,))
+    if f.shape[0] == m:
+        return f
+    if f.shape[0] == net.n_contacts:
+        full = np.zeros(m)
+        full[net.backbone_contacts] = f
+        return full
+    raise v.InputError(f"forces must have length {m} (all contacts) or {net.n_contacts} "
+                       f"(backbone contacts), got {f.shape[0]}")

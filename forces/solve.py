@@ -37,7 +37,8 @@ import scipy.sparse.linalg as spla
 
 from forces import _validate as v
 from forces._bordered import COND_MAX, _Bordered, _floppy, _onenormest
-from forces.network import ContactNetwork
+from forces.network import ContactNetwork, forces_for, network_arg  # noqa: F401
+from forces.solution import ForceSolution, ForceStatus  # noqa: F401  (also here: their old home)
 
 #: forces below −TENSILE_TOL·⟨|f|⟩ count as tensile (rounding noise of a zero force is smaller)
 TENSILE_TOL = 1e-9
@@ -45,129 +46,6 @@ TENSILE_TOL = 1e-9
 #: overlaps that rounding leaves at touching contacts of O(10)-sized coordinates are ~1e-15
 LAW_FLOOR = 1e-12
 
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class ForceSolution:
-    """Contact forces of a backbone and the diagnostics of their solve.
-
-    Attributes
-    ----------
-    forces : ndarray, shape (m,)
-        Force magnitude of every contact of the network (index c as in the network); 0 on
-        contacts of rattlers, which carry no force in a balanced rigid backbone.
-    status : {"isostatic", "hyperstatic"}
-        ("hypostatic" networks raise :class:`~forces.NotRigidError` instead.)
-    method : {"splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law"}
-        How ``forces`` were obtained: LU of the square equilibrium matrix; the minimum-norm
-        solution (semi-normal equations on the balance rows, scale rows bordered off); the
-        balanced solution nearest the contact-law forces (same factors); minimum-norm by the
-        iterative solver; or the contact-law forces scaled to the target pressure.
-    null_dim : int
-        Dimension of the space of self-stresses, N_c − M (0 when isostatic).
-    n_equations, n_unknowns : int
-        M rows and N_c columns of the equilibrium matrix.
-    residual : float
-        max over all 2N′ balance rows (the dropped disk included) of |Σ_c f_c n_c − w_k| (w the
-        weight's reaction under gravity, else 0), divided by the mean backbone force ⟨|f|⟩.
-    residual_rms : float
-        Root mean square of the same, divided by ⟨|f|⟩.
-    row_residual : ndarray, shape (2N′,)
-        The balance residual (net force, weight included) of every backbone disk (x, y rows of
-        disk ``network.backbone[k]`` at 2k, 2k+1), in force units.
-    scale_residual : float
-        |S f − target| / |target| of the scale row(s) (max over rows; relative to the largest
-        target entry).
-    condition : float
-        Estimate of the 1-norm condition number κ₁(A) = ‖A‖₁ ‖A⁺‖₁ of the (row-scaled)
-        equilibrium matrix, A⁺ its inverse (square) or pseudo-inverse (full row rank).  ‖A⁺‖₁
-        comes from the Higham–Tisseur block estimator (``scipy.sparse.linalg.onenormest``) on a
-        LinearOperator that applies A⁺ and A⁺ᵀ through the SuperLU factors, so it costs a few
-        extra solves and no inverse.  For ``lsmr``/``lsqr`` it is the solver's own estimate of
-        the 2-norm (Frobenius-based) condition number instead.
-    n_tensile : int
-        Backbone forces below −TENSILE_TOL·⟨|f|⟩ (negative: a contact that would have to pull).
-    min_force : float
-        The smallest backbone force.
-    stress : ndarray, shape (2, 2)
-        Virial stress σ = (1/V) Σ_c f_c n_c ⊗ r_c of the solution (compression positive).
-    pressure : float
-        Target pressure tr(σ_target)/2 the scale row(s) imposed.
-    mean_force : float
-        ⟨|f|⟩ over the backbone contacts.
-    rel_diff_contact_law : float
-        max_c |f_c − f_c^law| / ⟨f^law⟩ over the backbone, f^law the network's contact-law
-        forces scaled to the same pressure (NaN when they are all zero, e.g. touching hard disks).
-        Under gravity f^law is not scaled: the weights fix the units.
-    wall_loads : ndarray, shape (4,) or None
-        Load per length on the left, right, bottom, top walls (walls only).
-    converged : bool
-        False only when an iterative solve stopped before its tolerance (see ``message``).
-    iterations : int
-        Iterations of lsmr/lsqr (refinement steps for the direct solves).
-    tol : float
-        Tolerance of the iterative solve (atol = btol; NaN for the direct ones).
-    gravity : float
-        g along −y of the network (0: force-free backbone).
-    total_weight : float
-        Σ m_k g over the backbone disks (force units): what the bottom wall carries beyond the
-        top wall's load, at balance.
-    message : str
-        One line saying what was solved and how (null space, choice made, stop reason).
-    seconds : float
-        Wall time of the solve (matrix, factorisation, condition estimate, residuals).
-    network : ContactNetwork
-        The network solved.
-    """
-
-    forces: np.ndarray
-    status: str
-    method: str
-    null_dim: int
-    n_equations: int
-    n_unknowns: int
-    residual: float
-    residual_rms: float
-    row_residual: np.ndarray
-    scale_residual: float
-    condition: float
-    n_tensile: int
-    min_force: float
-    stress: np.ndarray
-    pressure: float
-    mean_force: float
-    rel_diff_contact_law: float
-    wall_loads: np.ndarray | None
-    converged: bool
-    iterations: int
-    tol: float
-    gravity: float
-    total_weight: float
-    message: str
-    seconds: float
-    network: ContactNetwork = dataclasses.field(repr=False)
-
-    @property
-    def backbone_forces(self) -> np.ndarray:
-        """(N_c,) forces on the backbone contacts, in ``network.backbone_contacts`` order."""
-        return self.forces[self.network.backbone_contacts]
-
-    def summary(self) -> dict:
-        """Plain-dict summary (the ``hgrain forces --json`` fields)."""
-        net = self.network
-        return dict(
-            n=net.n, boundary=net.boundary, n_backbone=net.n_backbone,
-            n_rattlers=net.n_rattlers, n_contacts=net.n_contacts,
-            isostatic_count=net.isostatic_count, excess=net.excess, status=self.status,
-            method=self.method, null_dim=self.null_dim, n_equations=self.n_equations,
-            residual=self.residual, residual_rms=self.residual_rms,
-            scale_residual=self.scale_residual, condition=self.condition,
-            n_tensile=self.n_tensile, min_force=self.min_force,
-            sigma=self.stress.tolist(), pressure=self.pressure, mean_force=self.mean_force,
-            rel_diff_contact_law=self.rel_diff_contact_law,
-            wall_loads=None if self.wall_loads is None else self.wall_loads.tolist(),
-            gravity=self.gravity, total_weight=self.total_weight, converged=self.converged,
-            iterations=self.iterations, message=self.message, seconds=self.seconds,
-        )
 
 
 # -- matrices ------------------------------------------------------------------------------
@@ -181,7 +59,7 @@ def equilibrium_matrix(network) -> sp.csr_matrix:
     −f_c n_c.  A disk touching its own periodic image gets both and its column is zero.
     ``B @ f_backbone`` is the net force on every backbone disk.
     """
-    net = v.network_arg(network)
+    net = network_arg(network)
     nb = net.n_backbone
     bc = net.backbone_contacts
     row_of = -np.ones(net.n, dtype=np.int64)
@@ -208,7 +86,7 @@ def body_load(network) -> np.ndarray:
     push it up by its weight; docs/physics.md §5.1, Eq. 5.6), every other row 0.  All zero
     without gravity.
     """
-    net = v.network_arg(network)
+    net = network_arg(network)
     w = np.zeros(2 * net.n_backbone)
     if net.gravity > 0:
         w[1::2] = net.weights[net.backbone]
@@ -328,7 +206,7 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         to.
     """
     t0 = time.perf_counter()
-    net = v.network_arg(network)
+    net = network_arg(network)
     method = v.method(method)
     pressure = v.pressure(pressure)
     stress = v.stress(stress)
@@ -376,7 +254,8 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
             f"{m_rows - nc} constraint{'s' if m_rows - nc > 1 else ''} missing, not rigid",
             n_contacts=nc, n_equations=m_rows, missing=m_rows - nc)
     square = nc == m_rows
-    status = "isostatic" if square else "hyperstatic"
+    force_status = ForceStatus.ISOSTATIC if square else ForceStatus.HYPERSTATIC
+    status = force_status.value
     null_dim = nc - m_rows
     if method == "splu" and not square:
         raise v.InputError(f"method 'splu' needs a square (isostatic) system, but the backbone "
@@ -489,9 +368,9 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     if wall_loads is not None:
         wall_loads.setflags(write=False)
     return ForceSolution(
-        forces=full, status=status, method=method, null_dim=null_dim, n_equations=m_rows,
-        n_unknowns=nc, residual=residual, residual_rms=residual_rms, row_residual=res,
-        scale_residual=scale_residual, condition=cond, n_tensile=n_tensile,
+        forces=full, status=status, force_status=force_status, method=method, null_dim=null_dim,
+        n_equations=m_rows, n_unknowns=nc, residual=residual, residual_rms=residual_rms,
+        row_residual=res, scale_residual=scale_residual, condition=cond, n_tensile=n_tensile,
         min_force=float(f.min()) if nc else math.nan, stress=sigma, pressure=float(p_target),
         mean_force=fbar, rel_diff_contact_law=rel, wall_loads=wall_loads, converged=converged,
         iterations=iterations, tol=used_tol, gravity=gravity, total_weight=total_weight,
@@ -499,7 +378,31 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         seconds=time.perf_counter() - t0, network=net)
 
 
-def cartesian_loads(network, forces):
+@dataclasses.dataclass(frozen=True, eq=False)
+class CartesianLoads:
+    """Cartesian loads of the backbone disks (:func:`cartesian_loads`); unpacks and indexes
+    like the tuple ``(wx, wy)`` it replaces (``wx, wy = forces.cartesian_loads(...)``).
+
+    Attributes
+    ----------
+    wx, wy : ndarray, shape (N′,)
+        w_x and w_y of each backbone disk, in ``network.backbone`` order (force units).
+    """
+
+    wx: np.ndarray
+    wy: np.ndarray
+
+    def __iter__(self):
+        return iter((self.wx, self.wy))
+
+    def __len__(self):
+        return 2
+
+    def __getitem__(self, k):
+        return (self.wx, self.wy)[k]
+
+
+def cartesian_loads(network, forces) -> CartesianLoads:
     """Cartesian loads of every backbone disk (docs/physics.md §6):
     w_x = ½ Σ_c f_c |cos θ_c|, w_y = ½ Σ_c f_c |sin θ_c| over the disk's backbone
     contacts (walls included), θ_c the direction of its contact normal.
@@ -512,12 +415,13 @@ def cartesian_loads(network, forces):
 
     Returns
     -------
-    (w_x, w_y) : two ndarrays, shape (N′,)
-        In the order of ``network.backbone`` (force units).  With force balance, w_x is the load
-        the disk carries through itself in x.
+    CartesianLoads
+        ``wx``, ``wy`` (it unpacks as ``w_x, w_y = ...``): ndarrays, shape (N′,), in the order
+        of ``network.backbone`` (force units).  With force balance, w_x is the load the disk
+        carries through itself in x.
     """
-    net = v.network_arg(network)
-    f = v.forces_for(net, forces)
+    net = network_arg(network)
+    f = forces_for(net, forces)
     row_of = -np.ones(net.n, dtype=np.int64)
     row_of[net.backbone] = np.arange(net.n_backbone)
     bc = net.backbone_contacts
@@ -534,4 +438,4 @@ def cartesian_loads(network, forces):
     b = row_of[jb[pair]]
     np.add.at(wx, b, cx[pair])
     np.add.at(wy, b, cy[pair])
-    return wx, wy
+    return CartesianLoads(wx=wx, wy=wy)

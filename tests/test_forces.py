@@ -140,6 +140,7 @@ def test_triangular_crystal_under_pressure():
     for method in ("min_norm", "lsmr", "nearest_law", "contact_law"):
         sol = forces.solve_forces(net, method=method, pressure=p)
         assert sol.status == "hyperstatic" and sol.null_dim == N + 1
+        assert sol.force_status is forces.ForceStatus.HYPERSTATIC
         f = sol.backbone_forces
         np.testing.assert_allclose(f, want, rtol=1e-9, err_msg=method)
         np.testing.assert_allclose(sol.stress, p * np.eye(2), atol=1e-9 * p)
@@ -355,6 +356,9 @@ def check_packing_solution(pk, net, sol, *, residual=1e-10):
     # count: isostatic, or hyperstatic by exactly the excess the packing reports
     assert sol.null_dim == pk.excess == net.excess
     assert sol.status == ("isostatic" if pk.excess == 0 else "hyperstatic")
+    # the status as data: the enum beside the text, decided by the same count N_c − M
+    want = forces.ForceStatus.ISOSTATIC if pk.excess == 0 else forces.ForceStatus.HYPERSTATIC
+    assert sol.force_status is want and sol.status == want.value
     # balance residual in units of the mean force; LU is backward stable, so the residual is
     # ~ε·‖A‖‖f‖/⟨f⟩ ~ 1e-15 whatever the condition; 1e-10 is the issue's requirement
     assert sol.residual < residual
@@ -715,6 +719,10 @@ def test_cartesian_loads_carry_the_load(soft):
     # the backbone-ordered array form gives the same loads
     wx2, _ = forces.cartesian_loads(net, sol.backbone_forces)
     np.testing.assert_array_equal(wx, wx2)
+    # a frozen result that still unpacks and indexes like the (wx, wy) tuple it was
+    loads = forces.cartesian_loads(net, sol)
+    assert isinstance(loads, forces.CartesianLoads) and len(loads) == 2
+    assert np.array_equal(loads.wx, wx) and np.array_equal(loads[1], wy) and loads[0] is loads.wx
 
 
 # -- bad input -----------------------------------------------------------------------------
@@ -795,3 +803,26 @@ def test_cli_bad_files(soft, tmp_path, capsys):
         assert out == ""
     rc, out, err = _cli(["forces", str(nanfile), "--json"], capsys)
     assert rc == 2 and "finite" in err and out == ""
+
+
+def test_network_and_contacts_share_box_type_and_names(walls_128):
+    """One name for one thing: ``ContactNetwork.box`` is the packing's ``Box`` (it indexes and
+    unpacks as (L_x, L_y)); ``i``/``j``/``in_backbone`` and ``a``/``b``/``backbone`` name the
+    same contacts in both classes (the aliases are the very arrays, read-only)."""
+    net = forces.contact_network(walls_128)
+    c = walls_128.contacts
+    assert isinstance(net.box, packing.Box) and net.box == walls_128.box
+    Lx, Ly = net.box
+    assert (net.box[0], net.box[1], net.box[-1]) == (Lx, Ly, Ly) == (walls_128.box.Lx,
+                                                                      walls_128.box.Ly, Ly)
+    assert len(net.box) == 2 and net.volume == Lx * Ly
+    # a tuple given to the constructor becomes a Box with the same numbers
+    other = dataclasses.replace(net, box=(Lx, Ly))
+    assert isinstance(other.box, packing.Box) and other.box == net.box
+    assert net.a is net.i and net.b is net.j
+    assert c.i is c.a and c.j is c.b and c.in_backbone is c.backbone
+    assert np.array_equal(net.i, c.a) and np.array_equal(net.in_backbone, c.backbone)
+    # ``backbone`` is no alias: disk indices on the network, a contact mask on Contacts
+    assert np.array_equal(net.backbone, np.flatnonzero(~c.rattler))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.i = c.b
