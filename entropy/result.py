@@ -273,18 +273,10 @@ class RecursionResult:
     @classmethod
     def load(cls, path) -> RecursionResult:
         """Read a file written by :meth:`save`; a bad file raises one-line InputError."""
-        from packing.io import read_npz
+        from packing.io import check_format, read_npz
 
         z = read_npz(path, "recursion result")
-        if "format" not in z or str(z["format"]) != RESULT_FORMAT:
-            raise V.InputError(f"{path!r} is not an hgrain recursion result (no "
-                               f"'{RESULT_FORMAT}' format tag)")
-        ver = z.get("version")
-        if ver is None or ver.shape != () or ver.dtype.kind not in "iu" or int(ver) < 1:
-            raise V.InputError(f"{path!r} has no valid format version (an integer >= 1)")
-        if int(ver) > RESULT_VERSION:
-            raise V.InputError(f"{path!r} was written by a newer hgrain (format version "
-                               f"{int(ver)}; this one reads <= {RESULT_VERSION}): upgrade hgrain")
+        ver = check_format(z, path, RESULT_FORMAT, RESULT_VERSION, "recursion result")
         kw = {}
         try:
             for fld in dataclasses.fields(cls):
