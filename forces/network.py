@@ -15,7 +15,7 @@ import numpy as np
 
 from forces import _validate as v
 from forces.solution import ForceSolution
-from packing.contacts import WALL_NAMES, find_contacts
+from packing.contacts import WALL_NAMES, find_contacts, isostatic_count
 from packing._validate import frozen as _frozen
 from packing.packing import Box
 from packing.law import CONTACT_LAWS, LAW_EXPONENT, law_force  # noqa: F401  (the law's one home)
@@ -174,9 +174,7 @@ class ContactNetwork:
     def isostatic_count(self) -> int:
         """Contacts of an isostatic backbone: 2(N′ − 1) + 1 periodic, 2N′ + 1 with walls
         (docs/physics.md §4; the same count as ``Packing.excess``)."""
-        if self.n_backbone == 0:
-            return 0
-        return 2 * (self.n_backbone - 1) + 1 if self.periodic else 2 * self.n_backbone + 1
+        return isostatic_count(self.n_backbone, self.periodic)
 
     @property
     def excess(self) -> int:

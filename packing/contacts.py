@@ -107,16 +107,25 @@ class Contacts:
         constrained, one scale is fixed by the pressure; Goodrich, Liu, Nagel 2012).  Rigid
         container of fixed shape: 2N′ + 1 (walls take the net force; one scale).
         """
-        if self.n_backbone == 0:
-            return 0
-        if self.periodic:
-            return 2 * (self.n_backbone - 1) + 1
-        return 2 * self.n_backbone + 1
+        return isostatic_count(self.n_backbone, self.periodic)
 
     @property
     def excess(self) -> int:
         """N_c minus the isostatic count (0 for an isostatic backbone)."""
         return self.n_contacts - self.isostatic_count
+
+
+def isostatic_count(n_backbone: int, periodic: bool) -> int:
+    """Contacts an isostatic backbone of ``n_backbone`` disks has (docs/physics.md §4; the one
+    home of the count, used by :class:`Contacts` and ``forces.ContactNetwork``).
+
+    Periodic box of fixed shape: 2(N′ − 1) + 1 (two global translations are not constrained,
+    one scale is fixed by the pressure; Goodrich, Liu, Nagel 2012).  Rigid container of fixed
+    shape: 2N′ + 1 (walls take the net force; one scale).  0 for an empty backbone.
+    """
+    if n_backbone == 0:
+        return 0
+    return 2 * (n_backbone - 1) + 1 if periodic else 2 * n_backbone + 1
 
 
 def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
