@@ -339,7 +339,8 @@ def test_isostatic_nearest_law_is_the_unique_solution():
     # reference exists; on a square system nearest_law must return the unique solution, which
     # the hand formulas give for the grown radii to O(1e-6) of the geometry (rounding aside)
     pos, rad, box, hand = naive.pocket_stack(g=G, p=P)
-    pk = Packing.from_arrays(pos, rad * (1 + 1e-6), box, boundary="walls")
+    pk = Packing.from_arrays(pos, rad * (1 + 1e-6), box, boundary="walls",
+                         warn=False)  # hand-built stack: balance is solved, not minimised
     net = forces.contact_network(pk, gravity=G)
     assert net.n_contacts == 7 and net.excess == 0 and net.mean_force > 0
     lu = forces.solve_forces(net, pressure=P)

@@ -159,7 +159,8 @@ def test_gsd_positions_stay_inside_the_hoomd_box(boundary, tmp_path):
     keeps it on the box side (walls)."""
     L = (7.3, 6.1)
     x = np.array([[L[0] - 1e-9, L[1] - 1e-12], [1e-12, L[1] - 1e-9], [2.0, 2.0], [4.5, 3.5]])
-    p = packing.Packing.from_arrays(x, [0.5, 0.5, 0.7, 0.7], L, boundary=boundary)
+    p = packing.Packing.from_arrays(x, [0.5, 0.5, 0.7, 0.7], L, boundary=boundary,
+                                    warn=False)  # a hand-placed geometry, not minimised
     pos = read_gsd(p, tmp_path / "edge.gsd").particles.position[:, :2]
     half = np.float32(L) / 2
     assert np.all(pos >= -half) and np.all(pos < half)
