@@ -40,8 +40,8 @@ def measure(a):
     net = forces.contact_network(pk)
     sol = forces.solve_forces(net)
     t_solve = time.perf_counter() - t0
-    ly = stats.layers(net, sol, axis="y", n_layers=a.layers)
-    lx = stats.layers(net, sol, axis="x", n_layers=a.layers)
+    ly = stats.layer_loads(net, sol, axis="y", n_layers=a.layers)
+    lx = stats.layer_loads(net, sol, axis="x", n_layers=a.layers)
     Lx, Ly = net.box
     wl = sol.wall_loads
     counts = [["zero-load rule (4.1)", zero.n_rattlers, zero.n_backbone, zero.n_contacts,

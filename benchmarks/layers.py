@@ -1,5 +1,5 @@
-"""Benchmark of ``stats.layers`` and ``stats.layer_entropy``: layer loads and H per layer for an
-ensemble of periodic packings, with the estimator's error at that size.
+"""Benchmark of ``stats.layer_loads`` and ``stats.layer_entropy``: layer loads and H per layer
+for an ensemble of periodic packings, with the estimator's error at that size.
 
     python -m benchmarks.layers                          # goal: 100 packings, N = 4096, 200 layers
     python -m benchmarks.layers --packings 12            # jam 12, reach 100 by translated copies
@@ -62,7 +62,7 @@ def run(items, a):
     import stats
 
     t0 = time.perf_counter()
-    devs = [stats.layers(net, f, axis="x", n_layers=a.layers).max_rel_dev for net, f in items]
+    devs = [stats.layer_loads(net, f, axis="x", n_layers=a.layers).max_rel_dev for net, f in items]
     t_layers = time.perf_counter() - t0
     out = {}
     for mode in (("shared", "refit") if a.compare else ("shared",)):

@@ -422,12 +422,12 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
 
 def _load_change(pairs, axis, n_layers):
     """Mean and standard error over packings of (W_first − W_last)/W_last along the axis, the
-    lines (j + ½) L/n_layers (first: lowest y or x; W from :func:`stats.layers`)."""
+    lines (j + ½) L/n_layers (first: lowest y or x; W from :func:`stats.layer_loads`)."""
     import stats
 
     rel = []
     for net, f in pairs:
-        ly = stats.layers(net, f, axis=axis, n_layers=n_layers)
+        ly = stats.layer_loads(net, f, axis=axis, n_layers=n_layers)
         rel.append((ly.loads[0] - ly.loads[-1]) / ly.loads[-1])
     rel = np.asarray(rel)
     err = float(rel.std(ddof=1) / math.sqrt(rel.size)) if rel.size > 1 else math.nan

@@ -169,7 +169,7 @@ def pool_layers(items, *, axis="x", n_layers=None, bulk=None, gap_min=None, n_gr
                              f"normalise")
         f = f / scale
         L = float(net.box[ax])
-        ly = stats.layers(net, f, axis=axis, positions=frac * L, bulk=bulk)
+        ly = stats.layer_loads(net, f, axis=axis, positions=frac * L, bulk=bulk)
         ng = stats.network_grains(net, f, bulk=bulk)
         if not ng.n:
             continue

@@ -3,7 +3,7 @@
 See docs/physics.md §6 and §8.  Everything here takes
 plain arrays (one row per Z = 4 grain, or flat arrays of forces / angles); the contact-network
 level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds on it in
-:mod:`stats.network_stats` and :mod:`stats.layer_loads` (drawing: :mod:`stats.plot`).
+:mod:`stats.network_stats` and :mod:`stats.layers` (drawing: :mod:`stats.plot`).
 
 >>> import numpy as np, stats
 >>> th = np.array([[0.0, np.pi / 2, np.pi, 3 * np.pi / 2]])
@@ -32,7 +32,7 @@ from stats.kl import KLEntropy, kl_entropy, log_unit_ball_volume
 from stats.upsilon import LogDensity1D, Upsilon, log_density_1d, mean_log_upsilon
 from stats.upsilon import z4_hemisphere_samples
 from stats.hsample import SampleH, sample_h
-from stats.layer_loads import Layers, cut_load, layers
+from stats.layers import Layers, cut_load, layer_loads
 from stats.pooled import LayerEntropy, default_gap_min, layer_entropy
 from stats.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
 from stats.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
@@ -59,7 +59,7 @@ __all__ = [
     "LayerEntropy", "Layers",
     "NetworkGrains", "P4Theta", "ZDistribution", "bulk_mask", "contact_angles", "contact_ends",
     "contact_populations", "cut_load", "default_gap_min", "force_angle_correlation",
-    "grain_states_from_network", "layer_entropy", "layers", "network_fabric", "network_grains",
+    "grain_states_from_network", "layer_entropy", "layer_loads", "network_fabric", "network_grains",
     "p4theta", "z_distribution",
     # jamming criticality (stats.jamming_criticality, stats.powerlaw, stats.scaling)
     "Bucklers", "Criticality", "EnsembleState", "GAMMA", "Gaps", "PackingSample",

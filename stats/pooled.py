@@ -1,10 +1,10 @@
 """H_j per layer position pooled over an ensemble of packings, with jackknife error bars
 (paper Sec. III, Eqs. pmAMC and Hdef; docs/physics.md §7-§8).
 
-:func:`layer_entropy` cuts every packing with the same lines (:func:`stats.layer_loads.layers`),
+:func:`layer_entropy` cuts every packing with the same lines (:func:`stats.layers.layer_loads`),
 pools each line's Z = 4 bulk grains over the packings and estimates H_j of the pool by
 :func:`stats.sample_h`; :class:`LayerEntropy` holds the result.  Formerly part of
-:mod:`stats.layers` (now :mod:`stats.layer_loads`); the names are the package's
+:mod:`stats.layers`; the names are the package's
 (``stats.layer_entropy``, ``stats.LayerEntropy``).
 """
 
@@ -18,7 +18,7 @@ import numpy as np
 from stats import _validate as V
 from stats import grains as G
 from stats import network_stats as NS
-from stats.layer_loads import AXES, _axis, layers
+from stats.layers import AXES, _axis, layer_loads
 
 
 @dataclass(frozen=True)
@@ -339,7 +339,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         if gap_min is None:
             gap_min = default_gap_min(net.radii)
         L = float(net.box[ax])
-        ly = layers(net, f, axis=AXES[ax], positions=frac * L, bulk=bulk)
+        ly = layer_loads(net, f, axis=AXES[ax], positions=frac * L, bulk=bulk)
         if x_first is None:
             x_first = ly.x.copy()
             layer_bulk = ly.layer_bulk.copy()

@@ -437,7 +437,8 @@ def test_every_module_imports_as_a_module_and_no_function_shadows_one():
     """``importlib.import_module`` of every module of the installed packages gives a module, and
     no package has a function under the name of one of its own submodules (``stats.layers`` and
     ``packing.ensemble`` once were both: the package's function hid the module of that name, so
-    ``import stats.layers; stats.layers.X`` failed)."""
+    ``import stats.layers; stats.layers.X`` failed; the functions are now ``stats.layer_loads``
+    and ``packing.ensemble``, the modules ``stats.layers`` and ``packing.ensembles``)."""
     code = ("import importlib, inspect, pkgutil, sys, types\n"
             "bad, n = [], 0\n"
             "for top in sys.argv[1:]:\n"

@@ -209,20 +209,20 @@ def test_stack_layer_loads_by_hand():
     M = math.pi * rad[2] ** 2 * G
     # y = 0.3: cuts the bottom disks; the top disk is wholly above: W = T (0) + M g
     # y = 0.95: cuts all three (the top disk's bottom edge is at r + h − R ≈ 0.87): W = T = 0
-    ly = stats.layers(net, sol, axis="y", positions=[0.3, 0.95, 1.2])
+    ly = stats.layer_loads(net, sol, axis="y", positions=[0.3, 0.95, 1.2])
     np.testing.assert_allclose(ly.expected_loads, [M, 0.0, 0.0], rtol=0, atol=1e-18)
     np.testing.assert_allclose(ly.loads, [M, 0.0, 0.0], rtol=0, atol=16 * EPS * M)
     # across gravity: the side-wall load, at every line
     # (not x = 1: that line passes exactly through the touching point of the bottom disks and
     # cuts no grain, a measure-zero case of the strict |x_i − x_j| < r_i)
-    lx = stats.layers(net, sol, axis="x", positions=[0.3, 0.9, 1.7])
+    lx = stats.layer_loads(net, sol, axis="x", positions=[0.3, 0.9, 1.7])
     np.testing.assert_allclose(lx.loads, hand["side"], rtol=1e-13)
 
 
 def test_layer_load_identity_to_machine_precision(gravity_box):
     net = forces.contact_network(gravity_box)
     sol = forces.solve_forces(net)
-    ly = stats.layers(net, sol, axis="y", n_layers=60)
+    ly = stats.layer_loads(net, sol, axis="y", n_layers=60)
     top = sol.wall_loads[3] * net.box[0]
     assert ly.expected == pytest.approx(top, rel=1e-14)
     bb = net.backbone
@@ -242,7 +242,7 @@ def test_layer_load_identity_to_machine_precision(gravity_box):
     np.testing.assert_allclose(ly.cut_expected, hand_c, rtol=1e-14)
     assert np.max(np.abs(ly.cut_loads - hand_c) / hand_c) < 1e-13
     # across gravity the load is conserved: the right-wall load
-    lx = stats.layers(net, sol, axis="x", n_layers=40)
+    lx = stats.layer_loads(net, sol, axis="x", n_layers=40)
     assert lx.max_rel_dev < 1e-13
     assert lx.expected == pytest.approx(sol.wall_loads[1] * net.box[1], rel=1e-13)
 
@@ -252,7 +252,7 @@ def test_layer_identity_fails_without_the_weight(gravity_box):
     # identity above is not passing for a trivial reason
     net = forces.contact_network(gravity_box)
     sol = forces.solve_forces(net)
-    ly = stats.layers(net, sol, axis="y", n_layers=20)
+    ly = stats.layer_loads(net, sol, axis="y", n_layers=20)
     assert np.max(np.abs(ly.loads - ly.expected)) / ly.expected > 0.1
 
 

@@ -1,4 +1,5 @@
-"""Tests of stats.layers: the conserved layer load W_j, its independent routes, and H per layer.
+"""Tests of stats.layer_loads: the conserved layer load W_j, its independent routes, and H per
+layer.
 
 Tolerance arguments.  W_j is a sum of O(100) terms f_c n_x of size O(⟨f⟩) that all have the same
 sign pattern up to a few cancellations, so rounding alone leaves |ΔW|/W of a few 1e-16 per term
@@ -87,7 +88,7 @@ def reference_load(net, f, X, axis=0, rule="left_edge"):
 def test_load_conserved_periodic_solved(solved_256, axis):
     net, sol = solved_256
     assert sol.residual < 1e-12
-    ly = stats.layers(net, sol, axis=axis, n_layers=97)
+    ly = stats.layer_loads(net, sol, axis=axis, n_layers=97)
     ax = "xy".index(axis)
     sigmaL = sol.stress[ax, ax] * net.box[1 - ax]
     assert ly.expected == pytest.approx(sigmaL, rel=1e-14)
@@ -99,7 +100,7 @@ def test_load_conserved_periodic_solved(solved_256, axis):
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_load_conserved_walls_equals_wall_load(solved_walls, axis):
     net, sol = solved_walls
-    ly = stats.layers(net, sol, axis=axis, n_layers=41)
+    ly = stats.layer_loads(net, sol, axis=axis, n_layers=41)
     ax = "xy".index(axis)
     wall = sol.wall_loads[1 if ax == 0 else 3] * net.box[1 - ax]   # load per length × length
     assert ly.expected == pytest.approx(wall, rel=1e-12)
@@ -116,7 +117,7 @@ def test_reference_implementation_contact_law_forces(solved_256, axis):
     net, _ = solved_256
     f = np.asarray(net.force)
     X = np.array([0.37, 3.1, 7.77, 11.0]) * net.box["xy".index(axis)] / 12.0
-    ly = stats.layers(net, f, axis=axis, positions=X)
+    ly = stats.layer_loads(net, f, axis=axis, positions=X)
     ref = np.array([reference_load(net, f, x, "xy".index(axis)) for x in X])
     np.testing.assert_allclose(ly.loads, ref, rtol=1e-13)
     # the left-edge crossing formula is the same definition, also off balance
@@ -127,7 +128,7 @@ def test_reference_implementation_contact_law_forces(solved_256, axis):
 def test_contact_law_forces_agree_to_the_residual(solved_256):
     net, _ = solved_256
     for axis in "xy":
-        ly = stats.layers(net, net.force, axis=axis, n_layers=64)
+        ly = stats.layer_loads(net, net.force, axis=axis, n_layers=64)
         # exact bound: |W_j − W_k| <= Σ |net axial force| <= imbalance; and the mean over lines
         # differs from σL by at most Σ r_i |F_i| / L <= max r · imbalance / L
         bound = ly.imbalance * (1.0 + float(net.radii.max()) / ly.length)
@@ -153,13 +154,13 @@ def test_wrong_definition_is_not_conserved(solved_256):
 def test_property_load_independent_of_line_position(solved_256, frac, axis):
     net, sol = solved_256
     L = net.box["xy".index(axis)]
-    ly = stats.layers(net, sol, axis=axis, positions=[frac * L, (frac * L + 0.123) % L])
+    ly = stats.layer_loads(net, sol, axis=axis, positions=[frac * L, (frac * L + 0.123) % L])
     assert ly.max_rel_dev < 1e-10
 
 
 def test_layer_samples_and_grains(solved_256):
     net, sol = solved_256
-    ly = stats.layers(net, sol, n_layers=10)
+    ly = stats.layer_loads(net, sol, n_layers=10)
     for j in range(ly.n):
         g = ly.layer_grains(j)
         d = np.abs((net.positions[g, 0] - ly.x[j] + 0.5 * ly.length) % ly.length
@@ -174,11 +175,11 @@ def test_layer_samples_and_grains(solved_256):
 def test_bad_input(solved_walls, solved_256):
     net, sol = solved_walls
     with pytest.raises(InputError, match="positions"):
-        stats.layers(net, sol, positions=[-1.0])
+        stats.layer_loads(net, sol, positions=[-1.0])
     with pytest.raises(InputError, match="axis"):
-        stats.layers(net, sol, axis="z")
+        stats.layer_loads(net, sol, axis="z")
     with pytest.raises(InputError, match="n_layers must be"):
-        stats.layers(net, sol, n_layers=0)
+        stats.layer_loads(net, sol, n_layers=0)
 
 
 def test_n_is_a_deprecated_alias_of_n_layers(solved_256):
@@ -186,8 +187,8 @@ def test_n_is_a_deprecated_alias_of_n_layers(solved_256):
     :func:`stats.layer_entropy` uses."""
     net, sol = solved_256
     with pytest.warns(DeprecationWarning, match="n_layers"):
-        old = stats.layers(net, sol, n=7)
-    new = stats.layers(net, sol, n_layers=7)
+        old = stats.layer_loads(net, sol, n=7)
+    new = stats.layer_loads(net, sol, n_layers=7)
     assert old.n == new.n == 7
     assert np.array_equal(old.x, new.x) and np.array_equal(old.loads, new.loads)
 
@@ -281,7 +282,7 @@ def _pooled_layer(ensemble, seed):
     f4, t4, g4, fw, fwg, rv, rvg = [], [], [], [], [], [], []
     for i, (net, sol) in enumerate(ensemble):
         f = sol.forces / sol.backbone_forces.mean()
-        ly = stats.layers(net, f, positions=[0.5 * net.box[0]])
+        ly = stats.layer_loads(net, f, positions=[0.5 * net.box[0]])
         ng = stats.network_grains(net, f)
         sel = np.isin(ng.grains, ly.layer_grains(0))
         f4.append(ng.states.forces[sel])
@@ -363,3 +364,14 @@ def test_z4_replicates_and_pooled_layers(ensemble_400):
     with pytest.raises(InputError, match="upsilon_population"):
         stats.layer_entropy(ensemble_400, upsilon_population="z3", **kw)
 
+
+
+def test_import_stats_layers_gives_the_module():
+    """``import stats.layers`` is the module of the layer loads, not a function (the function is
+    ``stats.layer_loads``; docs/README.md, one name for one thing)."""
+    import importlib
+    import types
+
+    mod = importlib.import_module("stats.layers")
+    assert isinstance(mod, types.ModuleType)
+    assert mod.layer_loads is stats.layer_loads and mod.Layers is stats.Layers

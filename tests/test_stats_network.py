@@ -177,7 +177,7 @@ def test_plots_draw(solved_256, tmp_path):
             plot.fabric_rose(stats.angle_histogram(stats.contact_angles(net)),
                              fabric=stats.network_fabric(net)),
             plot.gap_distribution(stats.p4theta(net)),
-            plot.layer_loads(stats.layers(net, sol, n_layers=20)),
+            plot.layer_loads(stats.layer_loads(net, sol, n_layers=20)),
             plot.correlation(stats.force_angle_correlation(net, sol))]
     for k, ax in enumerate(axes):
         ax.figure.savefig(tmp_path / f"p{k}.png")

@@ -92,7 +92,7 @@ def run(args) -> int:
                          for s in sols])
     dists = [stats.force_distribution(allf, normalize="mean", bins=40, range=(0, 6)),
              stats.force_distribution(z4, normalize="mean", bins=40, range=(0, 6))]
-    ly = stats.layers(sols[0].network, sols[0], axis="x", n_layers=100)
+    ly = stats.layer_loads(sols[0].network, sols[0], axis="x", n_layers=100)
     summary["stats"] = dict(f2_ratio_all=dists[0].ratio, f2_ratio_z4=dists[1].ratio,
                             layer_load_max_rel_dev=ly.max_rel_dev)
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))

@@ -41,7 +41,7 @@ def run(args) -> int:
     pk = Packing.load(args.file)
     net = forces.contact_network(pk)
     fr = forces.solve_forces(net) if args.forces == "solved" else net.force
-    ly = stats.layers(net, fr, axis=args.axis, n_layers=args.layers, bulk=args.bulk)
+    ly = stats.layer_loads(net, fr, axis=args.axis, n_layers=args.layers, bulk=args.bulk)
     out = ly.summary()
     out.update(file=args.file, forces=args.forces, seconds=time.perf_counter() - t0)
     if args.forces == "solved":

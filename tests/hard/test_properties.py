@@ -5,7 +5,8 @@
 * permutation invariance: relabelling the disks permutes contacts and forces and leaves every
   statistic unchanged;
 * force balance: after ``forces.solve_forces`` every backbone disk has Σ_c f_c n_c = 0;
-* the layer load W_j does not depend on where the line is (``stats.layers``, ``stats.cut_load``);
+* the layer load W_j does not depend on where the line is (``stats.layer_loads``,
+  ``stats.cut_load``);
 * H per layer is invariant under a uniform scaling of every force.
 
 Tolerance arguments (measured on the session packings, 256 disks, box L ≈ 16–19):
@@ -115,8 +116,8 @@ def test_translation_invariance(cases, which, method, sx, sy):
     # ~100 forces of size <f>, so the same tolerance times 100 on |W| ~ 10 <f> is ample
     L = np.array(tuple(p.box))
     X = (np.arange(8) + 0.5) * L[0] / 8
-    l0 = stats.layers(net, s0, positions=X)
-    l1 = stats.layers(nq, s1, positions=X + sx)
+    l0 = stats.layer_loads(net, s0, positions=X)
+    l1 = stats.layer_loads(nq, s1, positions=X + sx)
     np.testing.assert_allclose(l1.loads, l0.loads, rtol=100 * tol)
     np.testing.assert_allclose(l1.expected, l0.expected, rtol=100 * tol)
 
@@ -150,8 +151,8 @@ def test_permutation_invariance(cases, which, seed):
     g0, g1 = stats.network_grains(net, s0), stats.network_grains(nq, s1)
     assert g0.n == g1.n
     np.testing.assert_array_equal(np.sort(perm[g1.grains]), np.sort(g0.grains))
-    l0 = stats.layers(net, s0, n_layers=10)
-    l1 = stats.layers(nq, s1, n_layers=10)
+    l0 = stats.layer_loads(net, s0, n_layers=10)
+    l1 = stats.layer_loads(nq, s1, n_layers=10)
     np.testing.assert_allclose(l1.loads, l0.loads, rtol=100 * tol)
     np.testing.assert_array_equal(np.diff(l1.grain_offsets), np.diff(l0.grain_offsets))
 
@@ -211,7 +212,7 @@ def test_layer_load_independent_of_line_position(request, which, axis, fracs):
     sol = forces.solve_forces(net)
     L = float(net.box[0 if axis == "x" else 1])
     X = np.asarray(fracs) * L
-    ly = stats.layers(net, sol, axis=axis, positions=X)
+    ly = stats.layer_loads(net, sol, axis=axis, positions=X)
     # W_j sums O(100) terms of size <f> ~ W/10; rounding gives ~1e-15 relative and the balance
     # residual 1e-13 <f> per disk summed over <= 256 disks ~3e-11 <f> ~ 3e-12 W (see
     # tests/test_layers.py): 1e-10 relative; a definition error shows at ~1e-2
@@ -225,7 +226,7 @@ def test_layer_load_independent_of_line_position(request, which, axis, fracs):
     if net.periodic:
         # periodic: the same line seen through any image
         k = np.arange(X.size) % 3 - 1
-        ly2 = stats.layers(net, sol, axis=axis, positions=X + k * L)
+        ly2 = stats.layer_loads(net, sol, axis=axis, positions=X + k * L)
         np.testing.assert_allclose(ly2.loads, ly.loads, rtol=0, atol=1e-10 * scale)
 
 

@@ -350,7 +350,7 @@ def cut_load(network, forces, positions, *, axis="x", edge="centre") -> np.ndarr
 _UNSET = object()
 
 
-def layers(network, forces, *, axis="x", n_layers=100, positions=None, bulk=None,
+def layer_loads(network, forces, *, axis="x", n_layers=100, positions=None, bulk=None,
            n=_UNSET) -> Layers:
     """Layers of a network: grains S_j, the load W_j and the hemisphere samples (module
     docstring; docs/physics.md §7).
@@ -380,7 +380,7 @@ def layers(network, forces, *, axis="x", n_layers=100, positions=None, bulk=None
     """
     name = "n_layers"
     if n is not _UNSET:
-        warnings.warn("stats.layers(n=...) is deprecated: use n_layers=... (the name of "
+        warnings.warn("stats.layer_loads(n=...) is deprecated: use n_layers=... (the name of "
                       "stats.layer_entropy)", DeprecationWarning, stacklevel=2)
         if n_layers != 100:
             raise V.InputError(f"give n_layers or its deprecated alias n, not both, got "
