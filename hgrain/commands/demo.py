@@ -28,6 +28,11 @@ def register(sub) -> None:
                    help="target pressure (default 1e-6: near isostatic, as the theory assumes)")
     p.add_argument("--samples", type=int, default=2_000_000,
                    help="recursion samples per iteration (default 2e6)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes that jam the packings (default: the usable cores)")
+    p.add_argument("--contact-law", default="harmonic",
+                   help="harmonic (default, O'Hern et al. 2003 / jax-md), hertz, harmonic_scaled "
+                        "or hertz_scaled (docs/physics.md section 2)")
     p.set_defaults(func=run)
 
 
@@ -45,18 +50,25 @@ def run(args) -> int:
     from packing._validate import InputError
     from stats import plot as splot
 
-    if args.count < 2:
-        raise InputError(f"--count must be >= 2 (the H check needs error bars), got {args.count}")
+    from entropy.htheorem import MIN_PACKINGS
+
+    if args.count < MIN_PACKINGS:
+        # refused before any work: the H check's jackknife needs this many packings
+        raise InputError(f"--count must be >= {MIN_PACKINGS} (the H check needs jackknife error "
+                         f"bars over packings), got {args.count}")
     if args.samples < 100_000:
         raise InputError(f"--samples must be >= 100000, got {args.samples}")
-    scene = packing.Scene(n=args.n, pressure=args.pressure)
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    scene = packing.Scene(n=args.n, pressure=args.pressure, contact_law=args.contact_law)
     out = args.out
     os.makedirs(out, exist_ok=True)
     t0 = time.perf_counter()
     summary = {}
 
     log(f"[1/5] jamming {args.count} packings of N={scene.n} at p={scene.pressure:g}")
-    ens = packing.ensemble(scene, range(1, args.count + 1), os.path.join(out, "packings"))
+    ens = packing.ensemble(scene, range(1, args.count + 1), os.path.join(out, "packings"),
+                           workers=args.workers)
     if not ens.ok:
         log(f"      {len(ens.failed)} packings failed: " +
             "; ".join(f"seed {f.seed}: {f.reason}" for f in ens.failed))

@@ -754,9 +754,12 @@ CLI_CASES = [
     ("ensemble out parent", ["ensemble", "--count", "1", "--n", "8", "--out", "{o}/no-such/ens"], [], None),
     # demo (each refused before the report folder is made)
     ("demo count 1", ["demo", "--count", "1", "--out", "{o}/demo"], ["{o}/demo"], None),
+    ("demo count 4", ["demo", "--count", "4", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo samples 10", ["demo", "--samples", "10", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo n 1", ["demo", "--n", "1", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo pressure 2", ["demo", "--pressure", "2", "--out", "{o}/demo"], ["{o}/demo"], None),
+    ("demo workers 0", ["demo", "--workers", "0", "--out", "{o}/demo"], ["{o}/demo"], None),
+    ("demo contact law", ["demo", "--contact-law", "linear", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo out file", ["demo", "--n", "16", "--count", "2", "--out", "{d}/file.txt"], [], None),
     # top level
     ("unknown command", ["no-such-command"], [], None),
