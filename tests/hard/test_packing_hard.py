@@ -179,8 +179,11 @@ def test_n256_p1e_11_fast_equivalent_of_the_n1024_case():
 
 @pytest.mark.slow
 def test_n1024_p1e_10_seed_2_is_not_called_converged():
-    # the case: before, converged=True with residual 6.1e-4 and excess -5 (~1 min)
-    p = jam_quiet(packing.Scene(n=1024, pressure=1e-10, seed=2))
+    # the case: before, converged=True with residual 6.1e-4 and excess -5 (~1 min).  It
+    # was made under the law now called harmonic_scaled; under the default law the same seed
+    # and p_t make another geometry, which jams rigid and passes the verdict honestly (checked
+    # by check_below_floor), so the regression case keeps its own law
+    p = jam_quiet(packing.Scene(n=1024, pressure=1e-10, seed=2, contact_law="harmonic_scaled"))
     check_below_floor(p)
     assert not p.converged, p.status
 
