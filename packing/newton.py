@@ -154,18 +154,21 @@ def _wrapped(s):
     return w
 
 
-def _contacts(s, L, rad, periodic):
-    """Neighbour rows of the overlapping pairs (skin 0) at a wrapped state, and their keys."""
-    n = s.shape[0]
-    cap = 8 * n + 64
+def _neighbor_rows(s, L, rad, periodic, skin, cap):
+    """The kernel's neighbour rows within ``skin`` at a wrapped state, shape (count, 4); the
+    buffer grows to the size the kernel asks for (it returns −needed when ``cap`` is short)."""
     while True:
         nl = np.empty((cap, 4), dtype=np.int64)
-        count = K.build_neighbors(s, L, rad, periodic, 0.0, nl)
+        count = K.build_neighbors(s, L, rad, periodic, skin, nl)
         if count >= 0:
-            break
+            return nl[:count].copy()
         cap = -count + 64
-    nl = nl[:count].copy()
-    return nl, NK.contact_keys(s, L, rad, nl, count)
+
+
+def _contacts(s, L, rad, periodic):
+    """Neighbour rows of the overlapping pairs (skin 0) at a wrapped state, and their keys."""
+    nl = _neighbor_rows(s, L, rad, periodic, 0.0, 8 * s.shape[0] + 64)
+    return nl, NK.contact_keys(s, L, rad, nl, nl.shape[0])
 
 
 def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravity=0.0,
@@ -396,14 +399,7 @@ def _cage_shift(s, L, rad, rat, bb, ds, periodic):
     """Mean reduced displacement ``ds`` of the backbone disks near each rattler (centres
     closer than σ + 0.3, the FIRE neighbour skin); 0 for a rattler with none."""
     n = s.shape[0]
-    cap = 16 * n + 64
-    while True:
-        nl = np.empty((cap, 4), dtype=np.int64)
-        count = K.build_neighbors(s, L, rad, periodic, 0.3, nl)
-        if count >= 0:
-            break
-        cap = -count + 64
-    nl = nl[:count]
+    nl = _neighbor_rows(s, L, rad, periodic, 0.3, 16 * n + 64)
     pos = np.full(n, -1, dtype=np.int64)
     pos[bb] = np.arange(bb.size)
     acc = np.zeros((n, 2))

@@ -30,7 +30,7 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _validate as v
-from packing.law import SIGMA_SCALED, kernel_parameters
+from packing.law import kernel_parameters
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
@@ -522,8 +522,8 @@ class _Polisher:
         self.plan = plan
         self.kw = dict(periodic=periodic, scale_mode=scale_mode, pressure=pressure, ftol=ftol,
                        ptol=ptol, alpha=scene.law_exponent,
-                       # f = σ^(−k)(δ/σ)^(α−1): k = 1 default law, 0 the scaled one
-                       kexp=0.0 if SIGMA_SCALED[scene.contact_law] else 1.0,
+                       # f = σ^(−k)(δ/σ)^(α−1): k = 1 − s, s the law's σ power (Eq. 2.6)
+                       kexp=1.0 - kernel_parameters(scene.contact_law)[1],
                        gravity=scene.gravity)
         self.mode = scale_mode
         self.periodic = periodic

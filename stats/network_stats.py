@@ -39,12 +39,10 @@ POPULATIONS = ("backbone", "z4", "bulk", "z4_bulk")
 # ------------------------------------------------------------------------------------------------
 
 def network_arg(network):
-    from forces.network import ContactNetwork
+    """The ``network`` argument: a forces.ContactNetwork (the check of forces, one home)."""
+    from forces.network import network_arg as _network_arg
 
-    if not isinstance(network, ContactNetwork):
-        raise V.InputError(f"network must be a forces.ContactNetwork (forces.contact_network), "
-                           f"got {type(network).__name__}")
-    return network
+    return _network_arg(network)
 
 
 def forces_arg(network, forces):

@@ -7,6 +7,35 @@ import itertools
 import numpy as np
 
 
+def _overlapping_pairs(x, r, L, boundary):
+    """(i, j, d, dist, σ) of every overlapping pair and periodic image, all pairs, i <= j (a
+    disk with its own image too); d is the vector from i to the image of j."""
+    images = [(0, 0)]
+    if boundary == "periodic":
+        k = int(np.ceil(2 * r.max() / L.min())) + 1
+        images = list(itertools.product(range(-k, k + 1), repeat=2))
+    for i in range(len(r)):
+        for j in range(i, len(r)):
+            for sx, sy in images:
+                if i == j and (sx, sy) <= (0, 0):
+                    continue
+                d = x[j] + np.array([sx, sy]) * L - x[i]
+                dist = np.hypot(*d)
+                sig = r[i] + r[j]
+                if dist < sig:
+                    yield i, j, d, dist, sig
+
+
+def _wall_overlaps(x, r, L):
+    """(i, h, axis, sign) of every disk–wall overlap of a walled box [0, L_x] × [0, L_y]: h the
+    distance to the wall, sign the direction of the wall's push along ``axis``."""
+    for i in range(len(r)):
+        for h, axis, sign in ((x[i, 0], 0, 1), (L[0] - x[i, 0], 0, -1),
+                              (x[i, 1], 1, 1), (L[1] - x[i, 1], 1, -1)):
+            if h < r[i]:
+                yield i, h, axis, sign
+
+
 def energy_forces(positions, radii, box, boundary="periodic", alpha=2.0, gravity=0.0,
                   scaled=False):
     """U, forces (n, 2), virial (2, 2) by brute force over all pairs and images.
@@ -22,36 +51,21 @@ def energy_forces(positions, radii, box, boundary="periodic", alpha=2.0, gravity
     U = 0.0
     F = np.zeros((n, 2))
     W = np.zeros((2, 2))
-    images = [(0, 0)]
-    if boundary == "periodic":
-        k = int(np.ceil(2 * r.max() / L.min())) + 1
-        images = list(itertools.product(range(-k, k + 1), repeat=2))
-    for i in range(n):
-        for j in range(i, n):
-            for sx, sy in images:
-                if i == j and (sx, sy) <= (0, 0):
-                    continue
-                d = x[j] + np.array([sx, sy]) * L - x[i]
-                dist = np.hypot(*d)
-                sig = r[i] + r[j]
-                if dist < sig:
-                    q = (sig - dist) / sig
-                    f = sig ** (k_s - 1) * q ** (alpha - 1)
-                    U += sig ** k_s * q ** alpha / alpha
-                    nvec = d / dist
-                    F[i] -= f * nvec
-                    F[j] += f * nvec
-                    W += f * np.outer(d, d) / dist
+    for i, j, d, dist, sig in _overlapping_pairs(x, r, L, boundary):
+        q = (sig - dist) / sig
+        f = sig ** (k_s - 1) * q ** (alpha - 1)
+        U += sig ** k_s * q ** alpha / alpha
+        nvec = d / dist
+        F[i] -= f * nvec
+        F[j] += f * nvec
+        W += f * np.outer(d, d) / dist
     if boundary == "walls":
-        for i in range(n):
-            for h, axis, sign in ((x[i, 0], 0, 1), (L[0] - x[i, 0], 0, -1),
-                                  (x[i, 1], 1, 1), (L[1] - x[i, 1], 1, -1)):
-                if h < r[i]:
-                    q = (r[i] - h) / (2 * r[i])
-                    f = (2 * r[i]) ** (k_s - 1) * q ** (alpha - 1)
-                    U += (2 * r[i]) ** k_s * q ** alpha / alpha
-                    F[i, axis] += sign * f
-                    W[axis, axis] += f * h
+        for i, h, axis, sign in _wall_overlaps(x, r, L):
+            q = (r[i] - h) / (2 * r[i])
+            f = (2 * r[i]) ** (k_s - 1) * q ** (alpha - 1)
+            U += (2 * r[i]) ** k_s * q ** alpha / alpha
+            F[i, axis] += sign * f
+            W[axis, axis] += f * h
         m = np.pi * r ** 2
         U += np.sum(m * gravity * x[:, 1])
         F[:, 1] -= m * gravity
@@ -173,33 +187,18 @@ def enthalpy_gradient(positions, radii, box, boundary="periodic", alpha=2.0, kex
     n = len(r)
     G = np.zeros((n, 2))
     Gb = np.full(2, pressure * L[0] * L[1])
-    images = [(0, 0)]
-    if boundary == "periodic":
-        k = int(np.ceil(2 * r.max() / L.min())) + 1
-        images = list(itertools.product(range(-k, k + 1), repeat=2))
-    for i in range(n):
-        for j in range(i, n):
-            for sx, sy in images:
-                if i == j and (sx, sy) <= (0, 0):
-                    continue
-                d = x[j] + np.array([sx, sy]) * L - x[i]
-                dist = np.hypot(*d)
-                sig = r[i] + r[j]
-                if dist < sig:
-                    f = sig ** (-kexp) * ((sig - dist) / sig) ** (alpha - 1)
-                    nvec = d / dist
-                    G[i] += f * nvec
-                    G[j] -= f * nvec
-                    Gb -= f * d * d / dist
+    for i, j, d, dist, sig in _overlapping_pairs(x, r, L, boundary):
+        f = sig ** (-kexp) * ((sig - dist) / sig) ** (alpha - 1)
+        nvec = d / dist
+        G[i] += f * nvec
+        G[j] -= f * nvec
+        Gb -= f * d * d / dist
     if boundary == "walls":
-        for i in range(n):
+        for i, h, axis, sign in _wall_overlaps(x, r, L):
             sig = 2 * r[i]
-            for h, axis, sign in ((x[i, 0], 0, 1), (L[0] - x[i, 0], 0, -1),
-                                  (x[i, 1], 1, 1), (L[1] - x[i, 1], 1, -1)):
-                if h < r[i]:
-                    f = sig ** (-kexp) * ((r[i] - h) / sig) ** (alpha - 1)
-                    G[i, axis] -= sign * f
-                    Gb[axis] -= f * h
+            f = sig ** (-kexp) * ((r[i] - h) / sig) ** (alpha - 1)
+            G[i, axis] -= sign * f
+            Gb[axis] -= f * h
         m = np.pi * r ** 2
         G[:, 1] += m * gravity
         Gb[1] += np.sum(m * gravity * x[:, 1])

@@ -198,8 +198,8 @@ def test_jam_newton_lands_in_the_same_state_as_fire():
 
 
 # ------------------------------------------------------------------------ fallbacks -------
-def _jam_with(monkeypatch, name, fake):
-    monkeypatch.setattr(NW, name, fake)
+def _spy_polishes(monkeypatch):
+    """Record every NewtonResult that jam's polisher returns (the list fills as jam runs)."""
     seen = []
     real = NW.polish_state
 
@@ -209,6 +209,12 @@ def _jam_with(monkeypatch, name, fake):
         return r
 
     monkeypatch.setattr(NW, "polish_state", spy)
+    return seen
+
+
+def _jam_with(monkeypatch, name, fake):
+    monkeypatch.setattr(NW, name, fake)
+    seen = _spy_polishes(monkeypatch)
     p = packing.jam(FALLBACK_SCENE, newton=True)
     # every try failed: FIRE ran on untouched, so the packing is bitwise the plain one
     assert np.array_equal(p.positions, PLAIN[0].positions) and p.steps == PLAIN[0].steps
@@ -298,15 +304,7 @@ def test_network_change_detection():
 def test_jam_newton_other_scenes(kw, seed, monkeypatch):
     """Hertz, walls with two pistons, walls with one common scale, gravity: the polish converges
     (it is not a fallback) and lands on FIRE's network and φ."""
-    seen = []
-    real = NW.polish_state
-
-    def spy(*a, **k):
-        r = real(*a, **k)
-        seen.append(r)
-        return r
-
-    monkeypatch.setattr(NW, "polish_state", spy)
+    seen = _spy_polishes(monkeypatch)
     sc = packing.Scene(n=512, pressure=1e-4, seed=seed, **kw)
     f = packing.jam(sc)
     n = packing.jam(sc, newton=True)
