@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import stats as sps
 
 import packing
 from entropy import check_htheorem, compare_pf, solve_recursion
@@ -452,3 +453,39 @@ def test_cli_prints_the_wall_profile_and_the_theory_comparison(walled_dir, capsy
     assert "--theory" in out                         # points to the test with content
     assert main(["htheorem", str(walled_dir), "--slab", "0"]) == 2
     assert "--slab must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_max_z_tail_is_student_t_when_only_the_jackknife_is_noisy():
+    # with the whole variance from the jackknife (share 1) z_j is exactly Student's t on G − 1
+    # dof; Imhof's integral reproduces scipy's t to quadrature precision (1e-9 relative)
+    from entropy.layertheory import _p_abs_z
+
+    for c in (0.5, 2.0, 4.55, 6.0):
+        for a in (2.0, 5.0, 19.0):
+            np.testing.assert_allclose(_p_abs_z(c, 1.0, a, 19.0), 2 * sps.t.sf(c, a),
+                                       rtol=1e-9)
+
+
+def test_max_z_rule_keeps_its_level_with_few_replicate_groups():
+    """Null model of the layer-by-layer test: 53 layers, both sides with no true difference,
+    σ(H_j) from 6 groups and σ(H_theory,j) from 20 replicates.  At a 1 % level the normal's tail
+    (what the rule used before) raises ~20 % false alarms; max_z_test must stay at its level:
+    at most 1 % + 3 binomial standard errors (0.9 % on 1000 trials), measured 0.75 %."""
+    from entropy.layertheory import max_z_test
+
+    rng = np.random.default_rng(7)
+    m, g, r, trials, alpha = 53, 6, 20, 1000, 0.01
+    new = old = 0
+    for _ in range(trials):
+        groups = rng.normal(0.0, 1.0, (m, g))
+        he = groups.std(1, ddof=1) / np.sqrt(g)            # the mean's jackknife error
+        reps = rng.normal(0.0, 0.5 * np.sqrt(r / g), (m, r))
+        hte = reps.std(1, ddof=1) / np.sqrt(r)
+        z = (groups.mean(1) - reps.mean(1)) / np.sqrt(he ** 2 + hte ** 2)
+        zmax, p, share = max_z_test(z, he, hte, np.full(m, g), np.full(m, r))
+        assert 0.7 < share < 0.9                          # true share 0.8
+        new += p < alpha
+        old += -np.expm1(m * np.log1p(-2 * sps.norm.sf(zmax))) < alpha
+    se = np.sqrt(alpha * (1 - alpha) / trials)
+    assert new / trials <= alpha + 3 * se, new / trials
+    assert old / trials > 0.1, old / trials               # the failure the rule fixes
