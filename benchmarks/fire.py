@@ -5,6 +5,10 @@
 1. time and FIRE steps vs N (256 … 65536) at p = 1e-4 (default ftol);
 2. N = 1024 vs target pressure 1e-2 … 1e-7: steps, time, residual, pressure error, excess;
 3. N = 1024 at p = 1e-4 vs ftol: time beside the residual, pressure error and excess reached.
+
+``--stages`` instead: steps and seconds of every stage of the pressure ladder
+(``Packing.stages``) for N = 1024 … ``--max-n`` at p = 1e-4 and 1e-6 (``--max-n-low`` caps N at
+1e-6), beside the contacts and residual each stage ends with.
 Every time is printed beside the accuracy it bought.  The figure (``--fig``, drawn after the
 tables) shows 1 as steps, seconds and µs per step against N, and 2 and 3 as seconds against the
 residual, pressure error and excess contacts reached.
@@ -43,10 +47,16 @@ def main(argv=None):
                     help="thread counts for table 1 (each N is jammed once per count; the "
                          "packings are bitwise the same, only the time differs)")
     ap.add_argument("--only-n", action="store_true", help="table 1 only")
+    ap.add_argument("--stages", action="store_true",
+                    help="only the per-stage table of the pressure ladder")
+    ap.add_argument("--max-n-low", type=int, default=16384,
+                    help="largest N of the per-stage table at p = 1e-6")
     add_figure_option(ap, "fire")
     args = ap.parse_args(argv)
     if args.sweep:
         return sweep()
+    if args.stages:
+        return stages(args)
     print(header("hgrain FIRE benchmark",
                  kernels=f"numba; table 1 with threads {args.threads}, tables 2-3 serial"))
     packing.jam(packing.Scene(n=16, seed=0))  # compile outside the timings
@@ -180,6 +190,41 @@ def _draw(plt, rows_n, rows_p, rows_ftol):
     fig.suptitle("FIRE: cost against N, and what accuracy costs")
     fig.tight_layout()
     return fig
+
+
+STAGE_COLUMNS = [("N", "{}"), ("p_t", "{:.0e}"), ("threads", "{}"), ("stage", "{}"),
+                 ("p_k", "{:.0e}"), ("steps", "{}"), ("seconds", "{:.2f}"),
+                 ("us/step", "{:.1f}"), ("contacts", "{}"), ("max|F|/<f>", "{:.1e}"),
+                 ("status", "{}")]
+
+
+def stages(args):
+    """Steps and seconds per ladder stage (Packing.stages), with each stage's end state."""
+    threads = max(args.threads)
+    print(header("hgrain FIRE benchmark: steps and seconds per stage of the pressure ladder",
+                 kernels=f"numba, {threads} thread(s)"))
+    packing.jam(packing.Scene(n=16, seed=0), threads=threads)  # compile outside the timings
+    rows = []
+    totals = []
+    for pt, nmax in ((1e-4, args.max_n), (1e-6, min(args.max_n, args.max_n_low))):
+        for n in (1024, 4096, 16384, 65536):
+            if n > nmax or n < args.min_n:
+                continue
+            for seed in range(1, args.seeds + 1):
+                p = packing.jam(packing.Scene(n=n, pressure=pt, seed=seed), threads=threads)
+                for k, st in enumerate(p.stages):
+                    rows.append([n, pt, threads, k + 1, st.pressure, st.steps, st.seconds,
+                                 1e6 * st.seconds / max(st.steps, 1), st.contacts,
+                                 st.residual, st.status[:12]])
+                totals.append([n, pt, p.status[:24], p.steps, p.seconds, p.excess, p.phi])
+                print(f"  N={n}, p={pt:.0e}, seed {seed}: {p.steps} steps, {p.seconds:.1f} s",
+                      flush=True)
+    print("\nper stage (the last stage is held to the jam's ftol and ptol, the others to "
+          "LADDER_FTOL and 1e-2)")
+    print(table(rows, STAGE_COLUMNS))
+    print("\nwhole jams")
+    print(table(totals, [("N", "{}"), ("p_t", "{:.0e}"), ("status", "{}"), ("steps", "{}"),
+                         ("seconds", "{:.1f}"), ("excess", "{}"), ("phi", "{:.5f}")]))
 
 
 def sweep():

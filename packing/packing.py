@@ -48,6 +48,36 @@ class Box:
         return self.Lx * self.Ly
 
 
+@dataclasses.dataclass(frozen=True)
+class JamStage:
+    """One FIRE minimisation of a jam (a stage of the pressure ladder, or one step of the
+    bisection), as :attr:`Packing.stages` lists them.
+
+    Attributes
+    ----------
+    pressure : float
+        The stage's target pressure p_k (units of the Scene's pressure).
+    steps : int
+        FIRE steps it took.
+    seconds : float
+        Its wall time.
+    contacts : int
+        Overlapping pairs at its end (rattlers' included).
+    residual : float
+        max_i |F_i| / ⟨f⟩ at its end (stages before the last of a ladder stop at the looser
+        ``packing.protocols.LADDER_FTOL``).
+    status : str
+        How the minimisation stopped (``converged``, ``unjammed``, ``stagnated``, …).
+    """
+
+    pressure: float
+    steps: int
+    seconds: float
+    contacts: int
+    residual: float
+    status: str
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Packing:
     """A packing of disks in a periodic box or a walled rectangle.
@@ -92,6 +122,10 @@ class Packing:
     jam_status : JamStatus
         How the jam ended, as an enum (``status`` says it in words).  Derived from ``converged``
         and ``status`` when not given (packings made elsewhere: ``IMPORTED``).
+    stages : tuple of JamStage
+        Each FIRE minimisation of the jam in order (the pressure ladder's stages, or the
+        bisection's steps): where the steps and the seconds went.  Not stored in files (their
+        wall times would make the same seed's files differ); () for loaded packings.
     """
 
     positions: np.ndarray
@@ -112,6 +146,7 @@ class Packing:
     wall_loads: np.ndarray | None = None
     bisection: dict | None = dataclasses.field(default=None, repr=False)
     jam_status: JamStatus | None = None
+    stages: tuple = dataclasses.field(default=(), repr=False)
 
     def __post_init__(self):
         js = self.jam_status
@@ -312,6 +347,7 @@ class Packing:
             z_backbone=self.z_backbone, box=[self.box.Lx, self.box.Ly],
             wall_loads=None if self.wall_loads is None else [float(w) for w in self.wall_loads],
             seconds=self.seconds,
+            stages=[dataclasses.asdict(s) for s in self.stages],
         )
 
     # -- files ---------------------------------------------------------------------------

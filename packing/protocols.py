@@ -77,6 +77,39 @@ class _Run:
     newton: tuple = ()  # NewtonResult of each polish tried (packing.newton)
 
 
+def fire_units(fire, diameter, contact_law) -> dict:
+    """FIRE's settings in the units of the smallest diameter ℓ (docs/physics.md §3).
+
+    :data:`FIRE_DEFAULTS` are for ℓ = 1.  The lengths (``dmax``, ``skin``) scale with ℓ, and the
+    time step with the period of the stiffest contacts: the contact stiffness is ∝ 1/σ² under
+    the default laws (ε/σ² at unit relative overlap, unit disk mass), so Δt ∝ ℓ, and ∝ 1/σ under
+    the scaled ones, so Δt ∝ √ℓ; the unjamming energy per disk scales with the energy unit (1,
+    or ℓ under the scaled laws).  With it the minimisation is the same in any length unit: a
+    packing jammed with diameters 4d at p_t/16 (default laws; p_t/4 scaled) is the packing of d
+    at p_t scaled by 4, bit for bit, in the same number of steps, by every protocol
+    (``tests/test_packing``; the ladder starts at :func:`ladder_start`).
+    Without it, diameters of 0.1 made every step unstable (3 million steps, then a stall) and
+    diameters of 10 rebuilt the neighbour list at a skin of 0.03 diameters.
+    """
+    _, scaled = kernel_parameters(contact_law)
+    ell = float(diameter)
+    out = dict(fire)
+    out["dt0"] = fire["dt0"] * (math.sqrt(ell) if scaled else ell)
+    out["dmax"] = fire["dmax"] * ell
+    out["skin"] = fire["skin"] * ell
+    out["unjam_energy"] = UNJAM_ENERGY * (ell if scaled else 1.0)  # the energy unit
+    return out
+
+
+def ladder_start(diameter, contact_law) -> float:
+    """The pressure ladder's first stage, ``LADDER_START`` ε/ℓ² (default laws) or ε/ℓ (scaled
+    laws) for the smallest diameter ℓ: the same dimensionless pressure in any length unit
+    (:func:`fire_units`)."""
+    _, scaled = kernel_parameters(contact_law)
+    ell = float(diameter)
+    return LADDER_START / (ell if scaled else ell * ell)
+
+
 def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, ftol, ptol,
                     max_steps, stall, fire, chunk=CHUNK_STEPS, n_uphill_max=None,
                     unjam_energy=UNJAM_ENERGY, parallel=False):
@@ -119,7 +152,10 @@ def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, fto
 
 
 def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,
-          fire, progress_cb=None, parallel=False, polish=None):
+          fire, progress_cb=None, parallel=False, polish=None, stages=None):
+    """One FIRE minimisation from (s, L); appends its :class:`packing.packing.JamStage` to
+    ``stages`` when given."""
+    t0 = time.perf_counter()
     n = s.shape[0]
     # Work in a spatially sorted order (cells of about one large diameter, rows within a
     # column of cells by y): neighbours sit close in memory, which makes the force loop
@@ -131,7 +167,8 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     ipar, fpar = fire_parameters(periodic=periodic, scale_mode=scale_mode,
                                  contact_law=scene.contact_law, gravity=scene.gravity,
                                  pressure=pressure, ftol=ftol, ptol=ptol, max_steps=max_steps,
-                                 stall=stall, fire=fire, parallel=parallel)
+                                 stall=stall, fire=fire, parallel=parallel,
+                                 unjam_energy=fire.get("unjam_energy", UNJAM_ENERGY))
     dt0 = fire["dt0"]
     istate = np.zeros(K.N_ISTATE, dtype=np.int64)
     fstate = np.array([dt0, fire["alpha_start"], np.inf, np.inf])
@@ -165,6 +202,15 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
     unsorted = np.empty_like(s)
     unsorted[order] = s
     s = unsorted
+    if stages is not None:
+        from packing.packing import JamStage  # lazy: packing.packing's jam() imports this module
+
+        fbar = float(out[K.O_FBAR])
+        stages.append(JamStage(
+            pressure=float(pressure), steps=int(istate[K.IS_STEP]),
+            seconds=time.perf_counter() - t0, contacts=int(out[K.O_NC]),
+            residual=float(out[K.O_FMAX]) / fbar if fbar > 0 else math.inf,
+            status=STATUS_TEXT.get(int(status), f"status {int(status)}")))
     return _Run(s=s, L=L, status=int(status), steps=int(istate[K.IS_STEP]), out=out.copy(),
                 rebuilds=int(istate[K.IS_REBUILDS]),
                 newton=() if polish is None else tuple(polish.tried))
@@ -376,7 +422,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         x = v.array("positions", positions, shape=(scene.n, 2))
         s = x / L
     periodic = scene.boundary == "periodic"
-    fire = dict(FIRE_DEFAULTS)
+    fire = fire_units(FIRE_DEFAULTS, float(diam.min()), scene.contact_law)
 
     bar = None
     if progress:
@@ -395,8 +441,9 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
             bar.set_postfix_str(f"r={ratio:.2e}", refresh=True)
 
     parallel = threads > 1 and parallel_available()
+    stages = []
     common = dict(periodic=periodic, scene=scene, ftol=ftol, ptol=ptol, stall=stall_steps,
-                  fire=fire, progress_cb=cb, parallel=parallel)
+                  fire=fire, progress_cb=cb, parallel=parallel, stages=stages)
     saved_threads = numba.get_num_threads()
     if parallel:
         numba.set_num_threads(threads)
@@ -405,7 +452,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
             mode = 2 if (scene.protocol == "enthalpy" and not periodic) else 1
             run, total_steps = _ladder(s, L, rad, scale_mode=mode, pressure=scene.pressure,
                                        max_steps=max_steps, common=common,
-                                       newton=_NewtonPlan() if newton else None)
+                                       newton=_NewtonPlan() if newton else None,
+                                       start=ladder_start(float(diam.min()), scene.contact_law))
             bisect_info = None
         else:
             run, total_steps, bisect_info = _bisection(s, L, rad, scene=scene, ptol=ptol,
@@ -440,7 +488,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         positions=x, radii=rad, box=(float(run.L[0]), float(run.L[1])),
         scene=scene, pressure=float(out[K.O_P]), energy=float(out[K.O_U]), residual=residual,
         jam_status=jam_status, status=status, steps=total_steps, seconds=0.0,
-        ftol=ftol, ptol=ptol, wall_loads=walls, bisection=bisect_info,
+        ftol=ftol, ptol=ptol, wall_loads=walls, bisection=bisect_info, stages=tuple(stages),
     )
     if jam_status is JamStatus.CONVERGED:  # tolerances met: is it a jammed packing?
         jam_status, status = verdict(p, float(out[K.O_FBAR]))
@@ -458,18 +506,20 @@ _KERNEL_STATUS = {
 }
 
 
-def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None):
+def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None,
+            start=LADDER_START):
     """Enthalpy minimisations at p_t·10^k, k = K … 0, each started from the last.
 
     A random start relaxed directly at a very low p_t overshoots below jamming (the box and the
     disks carry momentum when the packing unjams) and then recompresses under a force ∝ p_t,
-    which takes ~1/√p_t steps.  Coming down a decade at a time from ``LADDER_START`` keeps every
+    which takes ~1/√p_t steps.  Coming down a decade at a time from ``start`` (``LADDER_START``
+    in the units of the smallest diameter, :func:`ladder_start`) keeps every
     stage jammed; intermediate stages stop at the looser ``LADDER_FTOL``.  Only the last stage is
     held to the caller's ftol and ptol.
     """
     stages = []
     p = pressure
-    while p < LADDER_START * (1 - 1e-12):
+    while p < start * (1 - 1e-12):
         stages.append(p)
         p *= 10.0
     stages.append(p)

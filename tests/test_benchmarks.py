@@ -193,7 +193,11 @@ def _fake_jam(scene, ftol=1e-9, **_):
         n=scene.n, scene=scene, ftol=ftol, status="converged", converged=True, steps=steps,
         seconds=2e-8 * steps * scene.n, residual=0.9 * ftol, pressure=scene.pressure * (1 + 1e-12),
         excess=excess, phi=0.842 + 1e-4 * (scene.seed or 0), n_rattlers=scene.n // 20,
-        z_backbone=4.0 + 2 * excess / scene.n)
+        z_backbone=4.0 + 2 * excess / scene.n,
+        stages=tuple(types.SimpleNamespace(pressure=pk, steps=steps // 2, seconds=1e-8 * steps,
+                                           contacts=2 * scene.n, residual=0.9 * ftol,
+                                           status="converged")
+                     for pk in (1e-3, scene.pressure)))
 
 
 @pytest.fixture
@@ -230,6 +234,16 @@ def test_fire_main_no_fig(fake_jam, tmp_path, capsys, monkeypatch):
     fire.main(["--quick", "--seeds", "1", "--no-fig"])
     assert "figure:" not in capsys.readouterr().out
     assert os.listdir(tmp_path) == []
+
+
+def test_fire_stages_prints_every_stage_of_every_jam(fake_jam, capsys):
+    fire.main(["--stages", "--max-n", "4096", "--seeds", "1"])
+    out = capsys.readouterr().out
+    per_stage = out[out.index("per stage"):out.index("whole jams")]
+    rows = [ln.split() for ln in per_stage.splitlines() if ln[:4].strip().isdigit()]
+    # N = 1024 and 4096 at p = 1e-4 and 1e-6, two stages each in the stand-in
+    assert [(r[0], r[1], r[3]) for r in rows] == [
+        (n, p, k) for p in ("1e-04", "1e-06") for n in ("1024", "4096") for k in ("1", "2")]
 
 
 def test_isostatic_main_draws_table_1(fake_jam, tmp_path, capsys):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -410,3 +411,39 @@ def test_command_line_warnings_are_one_line(tmp_path, capsys):
     rc = main(["pack", "--n", "32", "--pressure", "1e-15", "--out", str(tmp_path / "q.npz")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and err[0].startswith("hgrain pack: error: pressure 1e-15")
+
+
+@pytest.mark.parametrize("law,factor", [("harmonic", 16.0), ("harmonic_scaled", 4.0),
+                                        ("hertz", 16.0)])
+@pytest.mark.parametrize("boundary,protocol", [("periodic", "enthalpy"), ("walls", "enthalpy"),
+                                               ("periodic", "bisection"), ("walls", "grow")])
+def test_jam_is_the_same_in_any_length_unit(law, factor, boundary, protocol):
+    """Diameters 4d at p_t/16 (default laws: pressure unit ε/ℓ²) or p_t/4 (scaled laws: ε/ℓ) is
+    the same physical system as d at p_t; multiplying by powers of two is exact, so the packing
+    must be the same scaled by 4 bit for bit, in the same steps (packing.protocols.fire_units,
+    ladder_start).  Before the units were scaled, diameters of 0.1 took 3 million unstable
+    steps."""
+    sc = packing.Scene(n=64, pressure=1e-3, seed=3, contact_law=law, boundary=boundary,
+                       protocol=protocol)
+    d = sc.diameters(np.random.default_rng(3))
+    a = packing.jam(sc, diameters=d, ftol=1e-9, stall_steps=50_000)
+    b = packing.jam(dataclasses.replace(sc, pressure=1e-3 / factor), diameters=4.0 * d,
+                    ftol=1e-9, stall_steps=50_000)
+    assert a.converged and b.converged
+    assert a.steps == b.steps
+    assert np.array_equal(4.0 * np.asarray(a.positions), np.asarray(b.positions))
+    assert np.array_equal(4.0 * np.asarray(a.box), np.asarray(b.box))
+
+
+def test_stages_account_for_every_step_of_the_ladder():
+    p = packing.jam(packing.Scene(n=64, pressure=1e-6, seed=2))
+    assert [s.pressure for s in p.stages] == pytest.approx([1e-3, 1e-4, 1e-5, 1e-6], rel=1e-12)
+    assert sum(s.steps for s in p.stages) == p.steps
+    assert all(s.status == "converged" for s in p.stages)
+    # stages before the last stop at the ladder's looser tolerance; the last one at the jam's
+    assert all(s.residual <= packing.protocols.LADDER_FTOL for s in p.stages[:-1])
+    assert p.stages[-1].residual == pytest.approx(p.residual, rel=1e-12)
+    assert p.summary()["stages"][-1]["steps"] == p.stages[-1].steps
+    b = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=2, protocol="bisection"))
+    assert len(b.stages) == len(b.bisection["history"])
+    assert sum(s.steps for s in b.stages) == b.steps
