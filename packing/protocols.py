@@ -101,13 +101,41 @@ def fire_units(fire, diameter, contact_law) -> dict:
     return out
 
 
-def ladder_start(diameter, contact_law) -> float:
-    """The pressure ladder's first stage, ``LADDER_START`` ε/ℓ² (default laws) or ε/ℓ (scaled
-    laws) for the smallest diameter ℓ: the same dimensionless pressure in any length unit
-    (:func:`fire_units`)."""
+def pressure_unit(diameter, contact_law) -> float:
+    """The pressure unit of the smallest diameter ℓ: ε/ℓ² under the default laws (U is an energy
+    ε at any σ), ε/ℓ under the scaled ones (U ∝ σ)."""
     _, scaled = kernel_parameters(contact_law)
     ell = float(diameter)
-    return LADDER_START / (ell if scaled else ell * ell)
+    return 1.0 / (ell if scaled else ell * ell)
+
+
+def force_unit(diameter, contact_law) -> float:
+    """The factor that puts a contact force in the units of the smallest diameter ℓ: ℓ under
+    the default laws (their forces scale as ε/ℓ), 1 under the scaled ones (as ε)."""
+    _, scaled = kernel_parameters(contact_law)
+    return 1.0 if scaled else float(diameter)
+
+
+def ladder_start(diameter, contact_law) -> float:
+    """The pressure ladder's first stage, ``LADDER_START`` in :func:`pressure_unit`: the same
+    dimensionless pressure in any length unit (:func:`fire_units`)."""
+    return LADDER_START * pressure_unit(diameter, contact_law)
+
+
+def unit_scene(scene, diameter) -> Scene:
+    """``scene`` with its pressure in the units of the smallest diameter ``diameter`` (the
+    scene itself when that is 1): what the floor's predictions (:func:`default_ftol`,
+    :func:`packing.convergence.floor_warnings`) need, since they assume a smallest diameter 1.
+    """
+    if float(diameter) == 1.0:
+        return scene
+    p = scene.pressure / pressure_unit(diameter, scene.contact_law)
+    if not p <= 1.0:
+        raise v.InputError(
+            f"pressure {scene.pressure!r} with a smallest diameter of {float(diameter):.6g} is "
+            f"{p:.3g} in units of that diameter's pressure ({scene.contact_law} law); it must be "
+            f"<= 1 (overlaps comparable to diameters beyond)")
+    return dataclasses.replace(scene, pressure=p)
 
 
 def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, ftol, ptol,
@@ -391,10 +419,16 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     scene = Scene() if scene is None else scene
     if not isinstance(scene, Scene):
         raise v.InputError(f"scene must be a packing.Scene, got {type(scene).__name__}")
-    check_resolvable(scene)
+    rng = np.random.default_rng(scene.seed)
+    diam = scene.diameters(rng)
+    if diameters is not None:
+        diam = v.array("diameters", diameters, shape=(scene.n,), positive=True)
+    ell = float(diam.min())
+    units = unit_scene(scene, ell)  # the floor's predictions are made in units of ell
+    check_resolvable(units)
     ftol_given = ftol is not None
     if ftol is None:
-        ftol = default_ftol(scene)
+        ftol = default_ftol(units)
     if stall_steps is None:
         stall_steps = default_stall(scene)
     _check_tolerances(ftol, ptol, max_steps, stall_steps)
@@ -403,13 +437,9 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         raise v.InputError(f"warn must be True or False, got {warn!r}")
     if not isinstance(newton, bool):
         raise v.InputError(f"newton must be True or False, got {newton!r}")
-    for msg in floor_warnings(scene, ftol, ftol_given=ftol_given) if warn else ():
+    for msg in floor_warnings(units, ftol, ftol_given=ftol_given) if warn else ():
         warnings.warn(msg, FloorWarning, stacklevel=2)
     t0 = time.perf_counter()
-    rng = np.random.default_rng(scene.seed)
-    diam = scene.diameters(rng)
-    if diameters is not None:
-        diam = v.array("diameters", diameters, shape=(scene.n,), positive=True)
     rad = 0.5 * diam
     if positions is None:
         Lx, Ly = box_for(diam, scene.phi_init, scene.aspect)
@@ -422,7 +452,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         x = v.array("positions", positions, shape=(scene.n, 2))
         s = x / L
     periodic = scene.boundary == "periodic"
-    fire = fire_units(FIRE_DEFAULTS, float(diam.min()), scene.contact_law)
+    fire = fire_units(FIRE_DEFAULTS, ell, scene.contact_law)
 
     bar = None
     if progress:
@@ -453,7 +483,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
             run, total_steps = _ladder(s, L, rad, scale_mode=mode, pressure=scene.pressure,
                                        max_steps=max_steps, common=common,
                                        newton=_NewtonPlan() if newton else None,
-                                       start=ladder_start(float(diam.min()), scene.contact_law))
+                                       start=ladder_start(ell, scene.contact_law))
             bisect_info = None
         else:
             run, total_steps, bisect_info = _bisection(s, L, rad, scene=scene, ptol=ptol,
@@ -471,7 +501,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     if scene.protocol == "bisection" and bisect_info is not None and not bisect_info["ok"]:
         status = bisect_info["why"]
         jam_status = status_from_text(status, False)
-    floor = double_precision_floor(run.L, out[K.O_FBAR])
+    floor = double_precision_floor(run.L / ell, out[K.O_FBAR] * force_unit(ell, scene.contact_law))
     if jam_status is JamStatus.STAGNATED and residual < 100 * floor:
         jam_status = JamStatus.FLOOR
         # the floor is an estimate good to a factor of a few (docs/physics.md §3): anything

@@ -447,3 +447,17 @@ def test_stages_account_for_every_step_of_the_ladder():
     b = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=2, protocol="bisection"))
     assert len(b.stages) == len(b.bisection["history"])
     assert sum(s.steps for s in b.stages) == b.steps
+
+
+def test_default_ftol_and_floor_follow_the_length_unit():
+    """The floor prediction assumes a smallest diameter 1; with diameters d/8 at 64 p_t (the same
+    system in another unit) the default ftol, raised to the floor at p_t = 1e-7, must be the
+    same, and so the packing (scaled by 1/8, bit for bit).  Before, the default stayed at 1e-9
+    there, below the floor, and the jam stagnated."""
+    sc = packing.Scene(n=64, pressure=1e-7, seed=2)
+    d = sc.diameters(np.random.default_rng(2))
+    a = packing.jam(sc, diameters=d)
+    b = packing.jam(dataclasses.replace(sc, pressure=64e-7), diameters=d / 8.0)
+    assert a.ftol > 1e-9 and b.ftol == a.ftol
+    assert a.converged and b.converged and a.steps == b.steps
+    assert np.array_equal(np.asarray(a.positions) / 8.0, np.asarray(b.positions))

@@ -99,6 +99,7 @@ LIB_CASES = [
      r"box must be > 0, got -3\.0", None),
     ("jam diameters -1", lambda c: packing.jam(S8, diameters=-np.ones(8)), r"diameters must be > 0", None),
     ("jam diameters shape", lambda c: packing.jam(S8, diameters=np.ones(7)), r"diameters must have shape", None),
+    ("jam diameters too large for p", lambda c: packing.jam(packing.Scene(n=8, pressure=1e-2), diameters=np.full(8, 1000.0)), r"pressure 0.01 with a smallest diameter of 1000 is 1e\+04 in units", None),
     # -- Packing / contacts -------------------------------------------------------------------
     ("from_arrays nan", lambda c: packing.Packing.from_arrays([[NAN, 0], [1, 1]], [0.5, 0.5], (3, 3)),
      r"positions must be finite, got nan", None),
