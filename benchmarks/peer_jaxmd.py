@@ -6,10 +6,11 @@ jax-md (https://github.com/jax-md/jax-md) is optional and never a dependency of 
 it this prints how to install it and exits 0.
 
 Same physics in both codes: 2D bidisperse 50:50 disks, diameters 1 and 1.4, periodic square box,
-harmonic contacts U = ½ σ (δ/σ)² with σ = r_i + r_j (hgrain's ``harmonic_scaled``, ``LAW``).
-jax-md's ``soft_sphere`` is U = (ε/α)(1 − d/σ)^α; with α = 2 and ε_ij = σ_ij per species pair it
-is the same function (the script checks energy and forces of both codes on one packing).
-jax-md runs in float64.
+harmonic contacts.  jax-md's ``soft_sphere`` is U = (ε/α)(1 − d/σ)^α.  ``--law harmonic`` (the
+default): hgrain's default law U = ½ (δ/σ)², jax-md's stock ``soft_sphere`` with ε = 1.
+``--law harmonic_scaled``: U = ½ σ (δ/σ)², jax-md with ε_ij = σ_ij per species pair (the law the
+first timings were measured with).  The script checks energy and forces of both codes on one
+packing.  jax-md runs in float64.
 
 1. Cost of one FIRE step on a jammed configuration (hgrain's packing at p = 1e-4, both codes
    given the same positions in the same order), N = 1024 and 4096, fixed box.
@@ -49,9 +50,9 @@ from packing.protocols import (FIRE_DEFAULTS, _spatial_order, fire_parameters,
 from packing.scene import box_for
 
 P_T = 1e-4
-#: the contact law of both codes here (jax-md with ε_ij = σ_ij): the one these timings were
-#: first measured with; the default "harmonic" is jax-md's soft_sphere with ε = 1
-LAW = "harmonic_scaled"
+#: the contact law of both codes (``--law``): "harmonic" is jax-md's soft_sphere with ε = 1,
+#: "harmonic_scaled" with ε_ij = σ_ij (see the module docstring)
+LAW = "harmonic"
 FMAX_ABS = 1e-12          # target max|F| (absolute)
 HGRAIN_FTOL = 5e-9        # relative to <f> ≈ 1.2e-4 at p = 1e-4: max|F| ≈ 6e-13 < 1e-12
 PTOL = 1e-4
@@ -73,6 +74,11 @@ def _versions():
         except PackageNotFoundError:
             out.append(f"{name} ?")
     return ", ".join(out)
+
+
+def _epsilon(sig):
+    """jax-md's ε_ij for ``LAW``: 1 (the default law) or σ_ij (the scaled one)."""
+    return sig if LAW == "harmonic_scaled" else 1.0
 
 
 def _species(rad):
@@ -149,8 +155,8 @@ def _jax_system(L, rad):
     disp, shift = space.periodic(box)
     sig = jnp.asarray(SIGMA)
     neighbor_fn, energy_fn = energy.soft_sphere_neighbor_list(
-        disp, box, species=jnp.asarray(_species(rad)), sigma=sig, epsilon=sig, alpha=2.0,
-        dr_threshold=SKIN, format=partition.OrderedSparse)
+        disp, box, species=jnp.asarray(_species(rad)), sigma=sig, epsilon=_epsilon(sig),
+        alpha=2.0, dr_threshold=SKIN, format=partition.OrderedSparse)
     return shift, neighbor_fn, energy_fn
 
 
@@ -270,8 +276,9 @@ class _JaxBisection:
         disp, shift = self.space.periodic_general(side, fractional_coordinates=True)
         sig = jnp.asarray(SIGMA)
         neighbor_fn, energy_fn = self.energy.soft_sphere_neighbor_list(
-            disp, side, species=jnp.asarray(species), sigma=sig, epsilon=sig, alpha=2.0,
-            dr_threshold=SKIN, format=self.partition.OrderedSparse, fractional_coordinates=True)
+            disp, side, species=jnp.asarray(species), sigma=sig, epsilon=_epsilon(sig),
+            alpha=2.0, dr_threshold=SKIN, format=self.partition.OrderedSparse,
+            fractional_coordinates=True)
         init_fn, apply_fn = self.minimize.fire_descent(energy_fn, shift)
         max_steps = self.max_stage_steps
 
@@ -405,8 +412,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
                     help="fewer repeats and one seed (about 2 minutes)")
+    ap.add_argument("--law", choices=("harmonic", "harmonic_scaled"), default="harmonic",
+                    help="contact law of both codes (default: hgrain's default, jax-md's stock "
+                         "soft_sphere with epsilon = 1)")
     add_figure_option(ap, "peer_jaxmd")
     args = ap.parse_args(argv)
+    global LAW
+    LAW = args.law
     try:
         import jax
         import jax_md
@@ -423,7 +435,8 @@ def main(argv=None):
     seeds = [1] if quick else [1, 2, 3]
     time_cap = 120.0 if quick else 240.0
 
-    print(header("hgrain vs jax-md peer benchmark (2D bidisperse harmonic disks, periodic)",
+    print(header(f"hgrain vs jax-md peer benchmark (2D bidisperse harmonic disks, periodic, "
+                 f"law {LAW})",
                  peer=_versions() + f"; jax backend {jax.default_backend()}, float64, "
                  f"{jax.device_count()} device(s)",
                  kernels="hgrain: numba, 1 thread (default) and 2 threads (jam(threads=2)); "
