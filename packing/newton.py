@@ -193,8 +193,8 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
         the scaled one; any real k for the matrix alone.
     gravity : float
     rattler : ndarray of bool, shape (n,), optional
-        The rattlers; default those of the current contacts (:func:`packing._kernels
-        .rattler_mask`).
+        The rattlers; default those of the current contacts by the verdict's rule (the
+        zero-load rule, or with gravity the weight rule of :mod:`packing.rattlers`).
     part : {"all", "backbone", "rattlers"}
         Which disks move: every disk with a contact (the rattlers' pairs in the Gauss–Newton
         form, their diagonal shifted); the non-rattlers and the box, rattlers held fixed (the
@@ -224,7 +224,7 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
     count = nl.shape[0]
     a, b, _, normal, _ = K.contact_list(s, L, rad, periodic, 0.0, nl, count)
     if rattler is None:
-        rattler = K.rattler_mask(n, a, b, normal)[0]
+        rattler = _rattlers(n, a, b, normal, gravity)
     touched = np.zeros(n, dtype=bool)
     touched[a] = True
     touched[b[b >= 0]] = True

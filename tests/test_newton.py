@@ -331,3 +331,25 @@ def test_jam_newton_threads_bitwise():
         b = packing.jam(sc, newton=True, threads=2)
     assert a.converged
     assert np.array_equal(a.positions, b.positions) and a.box == b.box and a.steps == b.steps
+
+
+def test_system_takes_the_weight_rule_for_its_default_rattlers_under_gravity():
+    # a walled packing under gravity: the weight holds disks the zero-load rule calls rattlers
+    # (2 against 9 here); system(rattler=None) must use the rule the verdict uses
+    from packing.convergence import gravity_rattlers
+
+    p = packing.jam(packing.Scene(n=128, boundary="walls", gravity=1e-5, pressure=1e-4, seed=1))
+    assert p.converged
+    L = np.array(p.box)
+    s = np.asarray(p.positions) / L
+    rad = np.asarray(p.radii)
+    nl, _ = NW._contacts(s, L, rad, False)
+    a, b, _, normal, _ = K.contact_list(s, L, rad, False, 0.0, nl, nl.shape[0])
+    weight = gravity_rattlers(128, a, b, normal)
+    zero_load = K.rattler_mask(128, a, b, normal)[0]
+    assert weight.sum() < zero_load.sum()
+    kw = dict(periodic=False, scale_mode=2, pressure=1e-4, alpha=2.0, kexp=1.0, gravity=1e-5,
+              part="backbone")
+    dof = NW.system(s, L, rad, **kw)[2]
+    np.testing.assert_array_equal(dof, NW.system(s, L, rad, rattler=weight, **kw)[2])
+    assert not np.array_equal(dof, NW.system(s, L, rad, rattler=zero_load, **kw)[2])
