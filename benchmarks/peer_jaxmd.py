@@ -45,6 +45,7 @@ import numpy as np
 import packing
 from benchmarks._report import add_figure_option, header, table, tidy_log, write_figure
 from packing import _kernels as K
+from packing.law import kernel_parameters, law_force
 from packing.protocols import (FIRE_DEFAULTS, _spatial_order, fire_parameters,
                                parallel_available)
 from packing.scene import box_for
@@ -86,11 +87,12 @@ def _species(rad):
 
 
 def _mean_contact_force(pk) -> float:
-    """⟨f⟩ over overlapping pairs, f = δ/σ (harmonic), from ``pk.contacts``."""
+    """⟨f⟩ over overlapping pairs under ``LAW`` (δ/σ² default, δ/σ scaled), from
+    ``pk.contacts``."""
     c = pk.contacts
     disk = c.b >= 0
     sig = pk.radii[c.a[disk]] + pk.radii[c.b[disk]]
-    f = c.overlap[disk] / sig
+    f = law_force(c.overlap[disk], sig, LAW)
     f = f[f > 0]
     return float(f.mean()) if f.size else math.nan
 
@@ -100,8 +102,9 @@ def _hgrain_eval(x, L, rad):
     F = np.zeros_like(x)
     out = np.zeros(K.N_OUT)
     s = np.ascontiguousarray((x / L) % 1.0)
-    K.evaluate(s, np.array(L, dtype=float), np.ascontiguousarray(rad), True, False, 2.0, True, 0.0,
-               FIRE_DEFAULTS["skin"], F, out)
+    scaled = bool(kernel_parameters(LAW)[1])
+    K.evaluate(s, np.array(L, dtype=float), np.ascontiguousarray(rad), True, False, 2.0, scaled,
+               0.0, FIRE_DEFAULTS["skin"], F, out)
     return float(out[K.O_FMAX]), float(out[K.O_P]), float(out[K.O_U]), F
 
 
@@ -489,7 +492,7 @@ def main(argv=None):
         print(f"time ratio jax-md bisection / hgrain {protocol} (medians over seeds): "
               f"{tj:.2f} s / {th:.2f} s = {tj / th:.1f}x")
     print(f"\nnotes: hgrain jam ftol = {HGRAIN_FTOL:g} (relative to <f>); its max|F| = "
-          "residual x <f>, <f> from packing.contacts overlaps (f = delta/sigma). jax-md max|F| "
+          f"residual x <f>, <f> from packing.contacts overlaps under the law {LAW}. jax-md max|F| "
           "from its own forces at the end; 'max|F| hgrain-eval' re-evaluates every final state "
           "with hgrain's force kernel. jax-md: fire_descent defaults (dt_start 0.1, dt_max 0.4, "
           f"original FIRE), convergence checked every {CHUNK} steps (counted steps include up to "
