@@ -18,8 +18,9 @@ j (or slab of adjacent layers):
 4. D_j = H_j − H_theory,j with σ_j² = σ(H_j)² + σ(H_theory,j)², and the verdict: χ² = Σ (D_j/σ_j)²
    on m degrees of freedom (m layers) and the largest |D_j/σ_j| with its Šidák-corrected
    p-value 1 − (1 − p₁)^m, p₁ from the tail of z_j with σ_j itself estimated on few replicate
-   groups (:func:`max_z_test`; the normal's tail would raise false alarms from 1 % to 20 %
-   with six groups and 53 layers).  Both at ``alpha`` or above: consistent with the theorem.
+   groups (:func:`stats._familywise.max_z_test`; the normal's tail would raise false alarms
+   from 1 % to 20 % with six groups and 53 layers).  Both at ``alpha`` or above: consistent
+   with the theorem.
 
 Alongside, ``offset`` (the weighted mean of D_j) and a constancy test of D_j (slope and χ² about
 that mean): a layer-independent offset is what an estimator difference between the two sides, or
@@ -34,10 +35,10 @@ periodic ones, 18 on 67 layers of a composition gradient) -- the plain test is c
 (disjoint sets of packings) each get their own solution and difference D_A, D_B at their own
 size, and var(D_j) is estimated as (D_A − D_B)²/4 (sampling variances scale as 1/n).  The ratio
 c of that to σ_j², averaged over the m layers, scales every σ_j; the χ² test then compares
-(χ²/m)/c with F(m, m), and the largest |z|/√c by :func:`max_z_test` with each variance's dof a
-replaced by 1/(1/a + 1/m) (c is itself estimated from m one-dof terms).  Measured (N = 4096,
-lines along x): c = 0.50 ± 0.10 on 20 walled packings, 0.44 ± 0.09 on 6 periodic ones,
-0.27 ± 0.05 on 16 walled packings with a composition gradient.
+(χ²/m)/c with F(m, m), and the largest |z|/√c by :func:`stats._familywise.max_z_test` with
+each variance's dof a replaced by 1/(1/a + 1/m) (c is itself estimated from m one-dof terms).
+Measured (N = 4096, lines along x): c = 0.50 ± 0.10 on 20 walled packings, 0.44 ± 0.09 on 6
+periodic ones, 0.27 ± 0.05 on 16 walled packings with a composition gradient.
 
 What it can and cannot show.  Both sides carry the layer's own fabric, so the entropy of the
 angle sets themselves cancels in D_j: what is tested is the loads given the angles -- that
@@ -60,6 +61,7 @@ import numpy as np
 from scipy import stats as sps
 
 from packing._validate import InputError, array, integer, real
+from stats._familywise import max_z_test
 
 ALPHA = 0.01
 
@@ -225,7 +227,8 @@ class LayerTheory:
         Σ z², m, P(χ²_m ≥ chi2).
     max_abs_z, max_z_pvalue : float
         The largest |z| and the Šidák-corrected p-value of the smallest per-layer p-value, each
-        from the tail of z_j with its error estimated on few groups (:func:`max_z_test`).
+        from the tail of z_j with its error estimated on few groups
+        (:func:`stats._familywise.max_z_test`).
     consistent : bool
         Both p-values >= ``alpha``.
     offset, offset_err : float
@@ -241,7 +244,7 @@ class LayerTheory:
         Recursion samples, replicates, slab width, estimator settings.
     jackknife_share : float
         Share of Σ σ_j² from the packings' jackknife (the rest from the theory's replicates), with
-        which the tails of z_j are taken (:func:`max_z_test`).
+        which the tails of z_j are taken (:func:`stats._familywise.max_z_test`).
     n_groups : ndarray of int64, shape (m,)
         Replicate groups of each layer's jackknife (G_j).
     n_theory : ndarray of int64, shape (m,)
@@ -306,84 +309,6 @@ class LayerTheory:
             n_theory=None if self.n_theory is None else self.n_theory.tolist(),
             jackknife_share=self.jackknife_share,
             n_groups=None if self.n_groups is None else self.n_groups.tolist())
-
-
-def _p_abs_z(c, share, a, b):
-    """P(|z| > c) for z = N(0, 1) / sqrt(w X_a/a + (1 − w) X_b/b), X_a ~ χ²_a and X_b ~ χ²_b
-    independent, w = ``share`` (docs/physics.md Eq. 10.4).
-
-    P(|z| > c) = P(Q > 0) with Q = χ²_1 − c² w X_a/a − c² (1 − w) X_b/b, a linear form of
-    independent χ² variables, whose tail is Imhof's (1961) integral
-    P(Q > 0) = 1/2 + (1/π) ∫₀^∞ sin θ(u) / (u ρ(u)) du, θ(u) = ½ Σ h_r arctan(λ_r u),
-    ρ(u) = Π (1 + λ_r² u²)^(h_r/4), over the weights λ_r of dof h_r.  With w = 1 it is Student's
-    t on a degrees of freedom (to 1e-13 at c = 2 … 4.55).
-    """
-    from scipy import integrate
-
-    terms = [(1.0, 1.0), (-c * c * share / a, a), (-c * c * (1.0 - share) / b, b)]
-    terms = [(lam, h) for lam, h in terms if lam != 0.0 and math.isfinite(h)]
-    if len(terms) == 1:                                   # no estimated variance: normal
-        return float(2.0 * sps.norm.sf(c))
-
-    def f(u):
-        th = 0.5 * sum(h * math.atan(lam * u) for lam, h in terms)
-        lr = sum(0.25 * h * math.log1p((lam * u) ** 2) for lam, h in terms)
-        return 0.0 if lr > 700.0 else math.sin(th) / (u * math.exp(lr))
-
-    val = integrate.quad(f, 0.0, math.inf, limit=400, epsabs=1e-14, epsrel=1e-10)[0]
-    return float(min(1.0, max(0.0, 0.5 + val / math.pi)))
-
-
-def max_z_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):
-    """The largest |z_j| and its family-wise p-value over the m layers (docs/physics.md
-    Eq. 10.4).
-
-    σ_j² = σ(H_j)² + σ(H_theory,j)² is itself estimated: a delete-one-group jackknife over G_j
-    groups (G_j − 1 degrees of freedom) plus the error of a mean of R_j replicate draws
-    (R_j − 1).  With few groups, z_j = D_j/σ_j has much heavier tails than the normal, and the
-    largest of m of them is then "significant" far more often than the level says (measured
-    with 6 groups and 53 layers: 20 % false alarms at a 1 % level under the normal).  Each
-    layer's two-sided p-value is therefore the tail of z_j with both variance estimates noisy
-    (:func:`_p_abs_z`), with the jackknife's share w of σ_j² pooled over the layers
-    (w = Σ σ(H_j)² / Σ σ_j²: one layer's own share is too noisy, and a layer whose jackknife
-    happens to come out small would get both a large |z| and too light a tail).  With the
-    split-half calibration the dofs a become 1/(1/a + 1/m) (a variance ratio estimated on m
-    one-dof terms scales every σ_j).  The smallest p-value is Šidák-corrected,
-    1 − (1 − p_min)^m.  Measured on that null model (2000 trials of 53 layers, 1 % level):
-    1.3 %, 0.75 % and 0.55 % false alarms with 3, 6 and 20 groups (``tests/test_htheorem``).
-
-    Parameters
-    ----------
-    z, h_err, theory_err : array_like, shape (m,)
-        z_j, σ(H_j) and σ(H_theory,j).
-    groups, replicates : array_like of int, shape (m,)
-        G_j (>= 2) and R_j (a single replicate adds no noisy term).
-    calibrated_on : int, optional
-        m of the calibration, or None without it.
-
-    Returns
-    -------
-    (float, float, float)
-        max |z_j|, the corrected p-value and the pooled share w.
-    """
-    za = np.abs(np.asarray(z, dtype=float))
-    he2 = np.asarray(h_err, dtype=float) ** 2
-    ht2 = np.asarray(theory_err, dtype=float) ** 2
-    share = float(he2.sum() / (he2 + ht2).sum())
-    g = np.asarray(groups, dtype=float)
-    r = np.asarray(replicates, dtype=float)
-    m = za.size
-    pmin = 1.0
-    for gj, rj in sorted(set(zip(g.tolist(), r.tolist()))):  # the tail falls with |z|: one
-        c = float(np.max(za[(g == gj) & (r == rj)]))         # integral per (G, R)
-        a = gj - 1.0
-        b = rj - 1.0 if rj > 1 else math.inf
-        if calibrated_on is not None:
-            a = 1.0 / (1.0 / a + 1.0 / calibrated_on)
-            b = 1.0 / (1.0 / b + 1.0 / calibrated_on)
-        pmin = min(pmin, _p_abs_z(c, share, a, b))
-    pmax = float(-np.expm1(m * np.log1p(-pmin))) if pmin < 1 else 1.0
-    return float(np.max(za)), pmax, share
 
 
 def measured_h(sample, *, axis="x", coords="cone", gap_min=0.0, seed=0):

@@ -31,6 +31,9 @@ import numpy as np
 from packing import _kernels as K
 from packing import _validate as v
 from packing.law import kernel_parameters
+from packing.polishing import (NEWTON_FTOL, NEWTON_PTOL, NEWTON_RETRY, NEWTON_TRIES,  # noqa: F401
+                               _NewtonPlan, _Polisher)
+from packing.units import force_unit, pressure_unit, unit_scene
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
@@ -101,41 +104,10 @@ def fire_units(fire, diameter, contact_law) -> dict:
     return out
 
 
-def pressure_unit(diameter, contact_law) -> float:
-    """The pressure unit of the smallest diameter ℓ: ε/ℓ² under the default laws (U is an energy
-    ε at any σ), ε/ℓ under the scaled ones (U ∝ σ)."""
-    _, scaled = kernel_parameters(contact_law)
-    ell = float(diameter)
-    return 1.0 / (ell if scaled else ell * ell)
-
-
-def force_unit(diameter, contact_law) -> float:
-    """The factor that puts a contact force in the units of the smallest diameter ℓ: ℓ under
-    the default laws (their forces scale as ε/ℓ), 1 under the scaled ones (as ε)."""
-    _, scaled = kernel_parameters(contact_law)
-    return 1.0 if scaled else float(diameter)
-
-
 def ladder_start(diameter, contact_law) -> float:
     """The pressure ladder's first stage, ``LADDER_START`` in :func:`pressure_unit`: the same
     dimensionless pressure in any length unit (:func:`fire_units`)."""
     return LADDER_START * pressure_unit(diameter, contact_law)
-
-
-def unit_scene(scene, diameter) -> Scene:
-    """``scene`` with its pressure in the units of the smallest diameter ``diameter`` (the
-    scene itself when that is 1): what the floor's predictions (:func:`default_ftol`,
-    :func:`packing.convergence.floor_warnings`) need, since they assume a smallest diameter 1.
-    """
-    if float(diameter) == 1.0:
-        return scene
-    p = scene.pressure / pressure_unit(diameter, scene.contact_law)
-    if not p <= 1.0:
-        raise v.InputError(
-            f"pressure {scene.pressure!r} with a smallest diameter of {float(diameter):.6g} is "
-            f"{p:.3g} in units of that diameter's pressure ({scene.contact_law} law); it must be "
-            f"<= 1 (overlaps comparable to diameters beyond)")
-    return dataclasses.replace(scene, pressure=p)
 
 
 def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, ftol, ptol,
@@ -573,66 +545,6 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None,
         if run.status != K.CONVERGED:
             break
     return run, total
-
-
-#: Newton polishing (jam(newton=True)): FIRE stops at these looser tolerances, then
-#: packing.newton.polish_state takes the state to the stage's own ftol and ptol
-NEWTON_FTOL = 1e-5
-NEWTON_PTOL = 1e-2
-
-
-@dataclasses.dataclass(frozen=True)
-class _NewtonPlan:
-    """Where and from which tolerances the Newton polisher runs (internal)."""
-
-    ftol: float = NEWTON_FTOL
-    ptol: float = NEWTON_PTOL
-
-
-class _Polisher:
-    """The Newton hook of one FIRE minimisation (internal; see :func:`_fire_polished`).
-
-    After each kernel chunk, :meth:`ready` says whether FIRE's state has reached the plan's loose
-    tolerances (and, after a failed try, a residual ``NEWTON_RETRY`` times lower than at that
-    try); :meth:`run` polishes a copy of the state.  FIRE's own state is never touched, so where
-    every try fails the minimisation is bitwise the one without the hook.
-    """
-
-    def __init__(self, *, plan, periodic, scale_mode, pressure, ftol, ptol, scene):
-        self.plan = plan
-        self.kw = dict(periodic=periodic, scale_mode=scale_mode, pressure=pressure, ftol=ftol,
-                       ptol=ptol, alpha=scene.law_exponent,
-                       # f = σ^(−k)(δ/σ)^(α−1): k = 1 − s, s the law's σ power (Eq. 2.6)
-                       kexp=1.0 - kernel_parameters(scene.contact_law)[1],
-                       gravity=scene.gravity)
-        self.mode = scale_mode
-        self.periodic = periodic
-        self.gate = 1.0  # residual (relative to the plan's ftol) a try needs
-        self.tried = []
-
-    def ready(self, out, L):
-        if len(self.tried) >= NEWTON_TRIES:
-            return False
-        kw = self.kw
-        ftol = max(kw["ftol"], self.plan.ftol) * self.gate
-        ptol = max(kw["ptol"], self.plan.ptol)
-        return K._ratio(out, self.mode, self.periodic, kw["pressure"], ftol, ptol, 0.0, 1) <= 1.0
-
-    def run(self, s, L, rad):
-        from packing.newton import polish_state
-
-        res = polish_state(s, L, rad, **self.kw)
-        self.tried.append(res)
-        if not res.converged:
-            self.gate = min(self.gate, res.ratios[0] * self.kw["ftol"] / self.plan.ftol) \
-                / NEWTON_RETRY
-        return res
-
-
-#: a failed polish is tried again once FIRE's residual is this many times lower, at most
-#: NEWTON_TRIES tries per minimisation
-NEWTON_RETRY = 10.0
-NEWTON_TRIES = 3
 
 
 def _fire_polished(s, L, rad, *, scale_mode, pressure, max_steps, opts, newton):

@@ -458,7 +458,7 @@ def test_cli_prints_the_wall_profile_and_the_theory_comparison(walled_dir, capsy
 def test_max_z_tail_is_student_t_when_only_the_jackknife_is_noisy():
     # with the whole variance from the jackknife (share 1) z_j is exactly Student's t on G − 1
     # dof; Imhof's integral reproduces scipy's t to quadrature precision (1e-9 relative)
-    from entropy.layertheory import _p_abs_z
+    from stats._familywise import _p_abs_z
 
     for c in (0.5, 2.0, 4.55, 6.0):
         for a in (2.0, 5.0, 19.0):
@@ -471,7 +471,7 @@ def test_max_z_rule_keeps_its_level_with_few_replicate_groups():
     σ(H_j) from 6 groups and σ(H_theory,j) from 20 replicates.  At a 1 % level the normal's tail
     (what the rule used before) raises ~20 % false alarms; max_z_test must stay at its level:
     at most 1 % + 3 binomial standard errors (0.9 % on 1000 trials), measured 0.75 %."""
-    from entropy.layertheory import max_z_test
+    from stats._familywise import max_z_test
 
     rng = np.random.default_rng(7)
     m, g, r, trials, alpha = 53, 6, 20, 1000, 0.01

@@ -1,0 +1,89 @@
+"""Family-wise tests of many z-scores whose errors were themselves estimated (docs/physics.md
+§10, Eq. 10.4): the largest |z| of m layers when each σ is a jackknife over few groups plus the
+error of a mean of replicates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats as sps
+
+
+def _p_abs_z(c, share, a, b):
+    """P(|z| > c) for z = N(0, 1) / sqrt(w X_a/a + (1 − w) X_b/b), X_a ~ χ²_a and X_b ~ χ²_b
+    independent, w = ``share`` (docs/physics.md Eq. 10.4).
+
+    P(|z| > c) = P(Q > 0) with Q = χ²_1 − c² w X_a/a − c² (1 − w) X_b/b, a linear form of
+    independent χ² variables, whose tail is Imhof's (1961) integral
+    P(Q > 0) = 1/2 + (1/π) ∫₀^∞ sin θ(u) / (u ρ(u)) du, θ(u) = ½ Σ h_r arctan(λ_r u),
+    ρ(u) = Π (1 + λ_r² u²)^(h_r/4), over the weights λ_r of dof h_r.  With w = 1 it is Student's
+    t on a degrees of freedom (to 1e-13 at c = 2 … 4.55).
+    """
+    from scipy import integrate
+
+    terms = [(1.0, 1.0), (-c * c * share / a, a), (-c * c * (1.0 - share) / b, b)]
+    terms = [(lam, h) for lam, h in terms if lam != 0.0 and math.isfinite(h)]
+    if len(terms) == 1:                                   # no estimated variance: normal
+        return float(2.0 * sps.norm.sf(c))
+
+    def f(u):
+        th = 0.5 * sum(h * math.atan(lam * u) for lam, h in terms)
+        lr = sum(0.25 * h * math.log1p((lam * u) ** 2) for lam, h in terms)
+        return 0.0 if lr > 700.0 else math.sin(th) / (u * math.exp(lr))
+
+    val = integrate.quad(f, 0.0, math.inf, limit=400, epsabs=1e-14, epsrel=1e-10)[0]
+    return float(min(1.0, max(0.0, 0.5 + val / math.pi)))
+
+
+def max_z_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):
+    """The largest |z_j| and its family-wise p-value over the m layers (docs/physics.md
+    Eq. 10.4).
+
+    σ_j² = σ(H_j)² + σ(H_theory,j)² is itself estimated: a delete-one-group jackknife over G_j
+    groups (G_j − 1 degrees of freedom) plus the error of a mean of R_j replicate draws
+    (R_j − 1).  With few groups, z_j = D_j/σ_j has much heavier tails than the normal, and the
+    largest of m of them is then "significant" far more often than the level says (measured
+    with 6 groups and 53 layers: 20 % false alarms at a 1 % level under the normal).  Each
+    layer's two-sided p-value is therefore the tail of z_j with both variance estimates noisy
+    (:func:`_p_abs_z`), with the jackknife's share w of σ_j² pooled over the layers
+    (w = Σ σ(H_j)² / Σ σ_j²: one layer's own share is too noisy, and a layer whose jackknife
+    happens to come out small would get both a large |z| and too light a tail).  With the
+    split-half calibration the dofs a become 1/(1/a + 1/m) (a variance ratio estimated on m
+    one-dof terms scales every σ_j).  The smallest p-value is Šidák-corrected,
+    1 − (1 − p_min)^m.  Measured on that null model (2000 trials of 53 layers, 1 % level):
+    1.3 %, 0.75 % and 0.55 % false alarms with 3, 6 and 20 groups (``tests/test_htheorem``).
+
+    Parameters
+    ----------
+    z, h_err, theory_err : array_like, shape (m,)
+        z_j, σ(H_j) and σ(H_theory,j).
+    groups, replicates : array_like of int, shape (m,)
+        G_j (>= 2) and R_j (a single replicate adds no noisy term).
+    calibrated_on : int, optional
+        m of the calibration, or None without it.
+
+    Returns
+    -------
+    (float, float, float)
+        max |z_j|, the corrected p-value and the pooled share w.
+    """
+    za = np.abs(np.asarray(z, dtype=float))
+    he2 = np.asarray(h_err, dtype=float) ** 2
+    ht2 = np.asarray(theory_err, dtype=float) ** 2
+    share = float(he2.sum() / (he2 + ht2).sum())
+    g = np.asarray(groups, dtype=float)
+    r = np.asarray(replicates, dtype=float)
+    m = za.size
+    pmin = 1.0
+    for gj, rj in sorted(set(zip(g.tolist(), r.tolist()))):  # the tail falls with |z|: one
+        c = float(np.max(za[(g == gj) & (r == rj)]))         # integral per (G, R)
+        a = gj - 1.0
+        b = rj - 1.0 if rj > 1 else math.inf
+        if calibrated_on is not None:
+            a = 1.0 / (1.0 / a + 1.0 / calibrated_on)
+            b = 1.0 / (1.0 / b + 1.0 / calibrated_on)
+        pmin = min(pmin, _p_abs_z(c, share, a, b))
+    pmax = float(-np.expm1(m * np.log1p(-pmin))) if pmin < 1 else 1.0
+    return float(np.max(za)), pmax, share
