@@ -357,11 +357,13 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     -------
     Packing
         With ``converged``, ``jam_status`` (:class:`~packing.JamStatus`), ``status`` (the
-        message), ``steps``, ``residual`` (max|F|/⟨f⟩) and ``seconds``.  ``converged`` means a
-        jammed packing (:mod:`packing.convergence`): ftol and ptol met, and then also
-        max|F| <= 0.1 × the weakest backbone contact force (``JamStatus.RESIDUAL`` otherwise)
-        and a rigid backbone, excess >= 0 (``JamStatus.NOT_RIGID`` otherwise; under gravity
-        with a rattler rule that lets the weight hold a disk).  Meeting a raised default ftol
+        message), ``steps``, ``residual`` (max|F|/⟨f⟩), ``seconds`` and ``stages`` (each FIRE
+        minimisation's steps, seconds and end state, :class:`~packing.JamStage`).
+        ``converged`` means a jammed packing (:mod:`packing.convergence`): ftol and ptol met,
+        and then also max|F| <= 0.1 × the weakest backbone contact force
+        (``JamStatus.RESIDUAL`` otherwise) and a rigid backbone, excess >= 0
+        (``JamStatus.NOT_RIGID`` otherwise; under gravity with a rattler rule that lets the
+        weight hold a disk).  Meeting a raised default ftol
         near the floor is therefore not enough.
 
     Raises
