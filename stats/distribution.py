@@ -113,7 +113,7 @@ def force_distribution(forces, *, normalize="mean", bins=50, log=False, range=No
         elif log:
             pos = x[x > 0]
             lo, hi = float(pos.min()), float(pos.max())
-            if hi <= lo:
+            if hi <= lo * 1.0000001:  # equal, or too close to split: ulps apart gave 0-width bins
                 hi = lo * 1.0000001 + 1e-300
         else:
             lo, hi = 0.0, float(x.max())

@@ -199,3 +199,11 @@ def test_angle_histogram():
     assert np.all(np.abs(h.density - 1 / TWO_PI) < 5 * h.density_err)
     h = angle_histogram([-1e-18, TWO_PI], bins=4)               # both are angle 0
     np.testing.assert_array_equal(h.counts, [2, 0, 0, 0])
+
+
+def test_log_bins_of_forces_a_few_ulps_apart_keep_every_count():
+    # found by hypothesis: two forces one ulp apart spanned a log range too narrow to split, and
+    # the bins collapsed to zero width (an InputError); the range is widened as for equal forces
+    d = force_distribution([1e6, 999999.9999999999], bins=2, log=True)
+    assert d.counts.sum() == 2 and d.n_outside == 0
+    assert np.all(np.diff(d.edges) > 0) and np.all(np.isfinite(d.density))
