@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
 
 import forces
 import packing
+
+# The default run is deterministic: hypothesis draws the same examples every time (a test fails on
+# every machine or on none).  HYPOTHESIS_PROFILE=explore draws new ones each run, to look for
+# cases nobody has tried (it found the collapsing log bins of stats.force_distribution).
+settings.register_profile("default", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
 @pytest.fixture(scope="session")
