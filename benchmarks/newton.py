@@ -79,11 +79,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cases = [_parse(c) for c in args.cases]
     import packing
-    from packing import protocols
+    from packing import polishing
 
     print(header("hgrain Newton polishing benchmark",
                  polish=f"last ladder stage: Newton tried once FIRE is within ftol "
-                        f"{protocols.NEWTON_FTOL:g}, ptol {protocols.NEWTON_PTOL:g}"))
+                        f"{polishing.NEWTON_FTOL:g}, ptol {polishing.NEWTON_PTOL:g}"))
     packing.jam(packing.Scene(n=64, seed=0), newton=True, warn=False)  # compile first
     stage_rows, state_rows, fig_rows = [], [], []
     for n, pt, seed in cases:

@@ -262,20 +262,15 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     executor, workers, counts, whether interrupted, versions, max_steps, stall_steps).  It is
     rewritten atomically after each completed packing.
     """
-    from packing.convergence import FloorWarning, check_resolvable, floor_warnings
-    from packing.protocols import _check_tolerances, default_ftol, default_stall
+    from packing.convergence import FloorWarning, floor_warnings
+    from packing.protocols import resolved_tolerances
 
     t0 = time.perf_counter()
     if not isinstance(scene, Scene):
         raise v.InputError(f"scene must be a packing.Scene, got {type(scene).__name__}")
     seeds = _check_seeds(seeds)
-    check_resolvable(scene)
-    ftol_given = ftol is not None
-    if ftol is None:
-        ftol = default_ftol(scene)
-    if stall_steps is None:
-        stall_steps = default_stall(scene)
-    _check_tolerances(ftol, ptol, max_steps, stall_steps)
+    ftol, ftol_given, stall_steps = resolved_tolerances(scene, ftol, ptol, max_steps,
+                                                        stall_steps)
     ftol, ptol = float(ftol), float(ptol)
     if executor is not None and not isinstance(executor, cf.Executor):
         raise v.InputError(f"executor must be a concurrent.futures.Executor, got "

@@ -31,8 +31,7 @@ import numpy as np
 from packing import _kernels as K
 from packing import _validate as v
 from packing.law import kernel_parameters
-from packing.polishing import (NEWTON_FTOL, NEWTON_PTOL, NEWTON_RETRY, NEWTON_TRIES,  # noqa: F401
-                               _NewtonPlan, _Polisher)
+from packing.polishing import _NewtonPlan, _Polisher
 from packing.units import force_unit, pressure_unit, unit_scene
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
@@ -280,6 +279,20 @@ def _check_tolerances(ftol, ptol, max_steps, stall):
     v.integer("stall_steps", stall, minimum=100)
 
 
+def resolved_tolerances(scene, ftol, ptol, max_steps, stall_steps):
+    """What :func:`jam` and :func:`packing.ensemble` both settle before any work: refuse an
+    unresolvable p_t (:func:`packing.convergence.check_resolvable`), fill in the default ftol
+    and stall window, check the tolerances.  Returns (ftol, ftol_given, stall_steps)."""
+    check_resolvable(scene)
+    ftol_given = ftol is not None
+    if ftol is None:
+        ftol = default_ftol(scene)
+    if stall_steps is None:
+        stall_steps = default_stall(scene)
+    _check_tolerances(ftol, ptol, max_steps, stall_steps)
+    return ftol, ftol_given, stall_steps
+
+
 def default_ftol(scene: Scene) -> float:
     """The default force tolerance: 1e-9, or the double-precision floor where that is higher.
 
@@ -397,15 +410,12 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     diam = scene.diameters(rng)
     if diameters is not None:
         diam = v.array("diameters", diameters, shape=(scene.n,), positive=True)
-    ell = float(diam.min())
+    # the Scene's mixtures are drawn with their smallest possible diameter as the unit (1), so
+    # only explicit diameters bring another unit; ensemble() relies on this (it has no diameters)
+    ell = 1.0 if diameters is None else float(diam.min())
     units = unit_scene(scene, ell)  # the floor's predictions are made in units of ell
-    check_resolvable(units)
-    ftol_given = ftol is not None
-    if ftol is None:
-        ftol = default_ftol(units)
-    if stall_steps is None:
-        stall_steps = default_stall(scene)
-    _check_tolerances(ftol, ptol, max_steps, stall_steps)
+    ftol, ftol_given, stall_steps = resolved_tolerances(units, ftol, ptol, max_steps,
+                                                        stall_steps)
     threads = check_threads(threads)
     if not isinstance(warn, bool):
         raise v.InputError(f"warn must be True or False, got {warn!r}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import integrate
 from scipy import stats as sps
 
 
@@ -21,8 +22,6 @@ def _p_abs_z(c, share, a, b):
     ρ(u) = Π (1 + λ_r² u²)^(h_r/4), over the weights λ_r of dof h_r.  With w = 1 it is Student's
     t on a degrees of freedom (to 1e-13 at c = 2 … 4.55).
     """
-    from scipy import integrate
-
     terms = [(1.0, 1.0), (-c * c * share / a, a), (-c * c * (1.0 - share) / b, b)]
     terms = [(lam, h) for lam, h in terms if lam != 0.0 and math.isfinite(h)]
     if len(terms) == 1:                                   # no estimated variance: normal

@@ -14,7 +14,7 @@ import pytest
 import packing
 from packing import _kernels as K
 from packing import newton as NW
-from packing import protocols as P
+from packing import polishing
 from tests import naive_packing as naive
 
 
@@ -143,7 +143,7 @@ def _fire_state(scene, ftol):
 
 @pytest.fixture(scope="module")
 def start_256():
-    # FIRE to ftol 1e-5, where jam(newton=True) first tries (protocols.NEWTON_FTOL); from 1e-4
+    # FIRE to ftol 1e-5, where jam(newton=True) first tries (polishing.NEWTON_FTOL); from 1e-4
     # the default law's step closes a near contact on this seed (contacts changed: refused)
     return _fire_state(packing.Scene(n=256, pressure=1e-3, seed=4), 1e-5)
 
@@ -270,9 +270,9 @@ def test_fallback_contacts(monkeypatch):
     assert seen and seen[0].status is NW.NewtonStatus.CONTACTS
     assert p.converged
     # retried only a decade of residual lower each time, at most NEWTON_TRIES times
-    assert 1 <= len(seen) <= P.NEWTON_TRIES
+    assert 1 <= len(seen) <= polishing.NEWTON_TRIES
     for a, b in zip(seen, seen[1:]):
-        assert b.ratios[0] <= a.ratios[0] / P.NEWTON_RETRY
+        assert b.ratios[0] <= a.ratios[0] / polishing.NEWTON_RETRY
 
 
 def test_fallback_rattlers(monkeypatch):
