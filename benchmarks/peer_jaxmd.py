@@ -1,6 +1,6 @@
 """Peer comparison against jax-md: the cost of a FIRE step, and of a jammed packing.
 
-``python -m benchmarks.peer_jaxmd [--quick] [--fig docs/bench_peer_jaxmd.png]``
+``python -m benchmarks.peer_jaxmd [--quick] [--tune] [--law LAW] [--fig docs/bench_peer_jaxmd.png]``
 
 jax-md (https://github.com/jax-md/jax-md) is optional and never a dependency of hgrain; without
 it this prints how to install it and exits 0.
@@ -27,6 +27,10 @@ packing.  jax-md runs in float64.
    ``space.periodic_general(side, fractional_coordinates=True)`` with the box side passed at
    call time.  hgrain: ``packing.jam`` with ``protocol="bisection"`` and the default
    ``"enthalpy"``, ftol chosen so that max|F| < 1e-12 absolute.
+
+3. With ``--tune``, jax-md in the best configuration found as well: the start φ and FIRE's
+   dt_max of ``TUNE_GRID`` are tried on seed 1, and the fastest converged one runs the task on
+   every seed ("bisection tuned").  hgrain keeps its defaults.
 
 After the tables, the figure (``--fig``) shows the µs per FIRE step of both codes against N and
 the seconds of the full task per code and protocol.
@@ -61,6 +65,9 @@ UNJAM_U = 1e-16           # jax-md bisection: energy per disk below this = unjam
 SKIN = 0.3                # jax-md dr_threshold (hgrain's skin is 0.3 too)
 CHUNK = 25                # jax-md bisection: steps between convergence checks
 PHI_INIT = 0.80
+#: ``--tune``: jax-md configurations tried on seed 1, (start φ, dt_max), dt_start 0.1; 0.84 is
+#: near φ_J of this mixture, and FIRE's semi-implicit limit is 2/sqrt(λ_max) ≈ 0.9
+TUNE_GRID = [(phi, dt) for phi in (0.80, 0.84) for dt in (0.4, 0.6, 0.8)]
 SIGMA = np.array([[1.0, 1.2], [1.2, 1.4]])  # σ_ij = r_i + r_j for diameters 1 and 1.4
 
 
@@ -265,7 +272,8 @@ STEP_COLUMNS = [("N", "{}"), ("phi", "{}"), ("steps/run", "{}"), ("runs", "{}"),
 class _JaxBisection:
     """O'Hern bisection on ln φ with jax-md's fire_descent (fractional coordinates)."""
 
-    def __init__(self, max_stage_steps):
+    def __init__(self, max_stage_steps, phi_init=PHI_INIT, dt_start=0.1, dt_max=0.4,
+                 label="bisection"):
         import jax
         import jax.numpy as jnp
         from jax_md import energy, minimize, partition, space
@@ -273,16 +281,26 @@ class _JaxBisection:
         self.jax, self.jnp = jax, jnp
         self.energy, self.partition, self.space, self.minimize = energy, partition, space, minimize
         self.max_stage_steps = max_stage_steps
+        self.phi_init, self.dt_start, self.dt_max = phi_init, dt_start, dt_max
+        self.label = label
+
+    @property
+    def config(self) -> str:
+        return f"phi_init {self.phi_init:g}, dt_start {self.dt_start:g}, dt_max {self.dt_max:g}"
 
     def _build(self, n, species, R, side, alloc_side):
         jax, jnp = self.jax, self.jnp
+        # a second build from equal inputs (the same seed again, as --tune does) otherwise trips
+        # jax's trace cache on the neighbour list's static fields (jax 0.10.2, jax-md 0.2.29)
+        jax.clear_caches()
         disp, shift = self.space.periodic_general(side, fractional_coordinates=True)
         sig = jnp.asarray(SIGMA)
         neighbor_fn, energy_fn = self.energy.soft_sphere_neighbor_list(
             disp, side, species=jnp.asarray(species), sigma=sig, epsilon=_epsilon(sig),
             alpha=2.0, dr_threshold=SKIN, format=self.partition.OrderedSparse,
             fractional_coordinates=True)
-        init_fn, apply_fn = self.minimize.fire_descent(energy_fn, shift)
+        init_fn, apply_fn = self.minimize.fire_descent(energy_fn, shift, dt_start=self.dt_start,
+                                                       dt_max=self.dt_max)
         max_steps = self.max_stage_steps
 
         def stage(R, side, nbrs):
@@ -332,7 +350,7 @@ class _JaxBisection:
         rad = 0.5 * diam
         species = _species(rad)
         area = math.pi * float(np.sum(rad ** 2))
-        side = box_for(diam, PHI_INIT, 1.0)[0]
+        side = box_for(diam, self.phi_init, 1.0)[0]
         alloc_side = box_for(diam, 0.95, 1.0)[0]
         R = jax.random.uniform(jax.random.PRNGKey(seed), (n, 2), dtype=jnp.float64)
         side_j = jnp.asarray(side, dtype=jnp.float64)
@@ -378,7 +396,7 @@ class _JaxBisection:
         seconds = time.perf_counter() - t0
         x = np.asarray(R) * side
         fmax_h, p_h, _, _ = _hgrain_eval(x, np.array([side, side]), rad)
-        return dict(code="jax-md", protocol="bisection", seed=seed, status=why,
+        return dict(code="jax-md", protocol=self.label, seed=seed, status=why,
                     seconds=seconds, steps=total, stages=stages, fmax=fmax,
                     dp=abs(p - P_T) / P_T, phi=area / side ** 2, compile_s=compile_s,
                     fmax_h=fmax_h, p_h=p_h, recompiles=recompiles)
@@ -411,6 +429,36 @@ def _task_row(r):
 
 
 # ------------------------------------------------------------------------------ main -------
+def _tune(seeds, time_cap, results):
+    """Search TUNE_GRID on seed 1, print it, run the fastest converged configuration on every
+    seed (appended to ``results`` as protocol "bisection tuned"); return its description."""
+    rows, best = [], None
+    for phi, dt in TUNE_GRID:
+        bis = _JaxBisection(max_stage_steps=2_000_000, phi_init=phi, dt_start=0.1, dt_max=dt)
+        r = bis.run(1024, 1, time_cap)
+        rows.append([phi, dt, r["status"], r["seconds"], r["steps"], r["stages"], r["phi"]])
+        print(f"  tune jax-md {bis.config}: {r['seconds']:.1f} s, {r['steps']} steps, "
+              f"{r['status']}", flush=True)
+        if r["status"] == "converged" and (best is None or r["seconds"] < best[0]):
+            best = (r["seconds"], phi, dt)
+    print("\n   jax-md configurations on seed 1 (N = 1024, the same task; dt_start 0.1)")
+    print(table(rows, [("phi_init", "{}"), ("dt_max", "{}"), ("status", "{}"),
+                       ("seconds", "{:.2f}"), ("FIRE steps", "{}"), ("stages", "{}"),
+                       ("phi", "{:.5f}")]))
+    if best is None:
+        print("   no configuration converged; no tuned run")
+        return None
+    bis = _JaxBisection(max_stage_steps=2_000_000, phi_init=best[1], dt_start=0.1,
+                        dt_max=best[2], label="bisection tuned")
+    for seed in seeds:
+        r = bis.run(1024, seed, time_cap)
+        results.append(r)
+        print(f"  jax-md bisection tuned seed {seed}: {r['seconds']:.1f} s, {r['steps']} steps, "
+              f"{r['status']}", flush=True)
+    return bis.config + " (fastest converged on seed 1; one seed picks it, so the other seeds "\
+        "are the fair test)"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
@@ -418,6 +466,10 @@ def main(argv=None):
     ap.add_argument("--law", choices=("harmonic", "harmonic_scaled"), default="harmonic",
                     help="contact law of both codes (default: hgrain's default, jax-md's stock "
                          "soft_sphere with epsilon = 1)")
+    ap.add_argument("--tune", action="store_true",
+                    help="also search jax-md's start phi and dt_max (TUNE_GRID, seed 1) and run "
+                         "the full task with the fastest configuration found (about 6 minutes "
+                         "more)")
     add_figure_option(ap, "peer_jaxmd")
     args = ap.parse_args(argv)
     global LAW
@@ -474,6 +526,7 @@ def main(argv=None):
         results.append(r)
         print(f"  jax-md bisection seed {seed}: {r['seconds']:.1f} s, {r['steps']} steps, "
               f"{r['status']}", flush=True)
+    tuned = _tune(seeds, time_cap, results) if args.tune else None
     results.sort(key=lambda r: (r["code"] != "jax-md", r["protocol"], r["seed"]))
     print(f"\n2. the full task: N = 1024, p_t = {P_T:.0e}, max|F| < {FMAX_ABS:.0e} (absolute), "
           f"|p - p_t| <= {PTOL:.0e} p_t\n   jax-md: O'Hern bisection on ln phi (fire_descent at "
@@ -486,11 +539,14 @@ def main(argv=None):
         v = [r[key] for r in results if r["code"] == code and r["protocol"] == protocol]
         return statistics.median(v) if v else math.nan
 
-    tj = med("jax-md", "bisection")
-    for protocol in ("bisection", "enthalpy"):
-        th = med("hgrain", protocol)
-        print(f"time ratio jax-md bisection / hgrain {protocol} (medians over seeds): "
-              f"{tj:.2f} s / {th:.2f} s = {tj / th:.1f}x")
+    for jax_protocol in ("bisection", "bisection tuned") if tuned else ("bisection",):
+        tj = med("jax-md", jax_protocol)
+        for protocol in ("bisection", "enthalpy"):
+            th = med("hgrain", protocol)
+            print(f"time ratio jax-md {jax_protocol} / hgrain {protocol} (medians over seeds): "
+                  f"{tj:.2f} s / {th:.2f} s = {tj / th:.1f}x")
+    if tuned:
+        print(f"jax-md 'bisection tuned': {tuned}")
     print(f"\nnotes: hgrain jam ftol = {HGRAIN_FTOL:g} (relative to <f>); its max|F| = "
           f"residual x <f>, <f> from packing.contacts overlaps under the law {LAW}. jax-md max|F| "
           "from its own forces at the end; 'max|F| hgrain-eval' re-evaluates every final state "
