@@ -23,7 +23,8 @@ The H-theorem check (see :mod:`entropy.htheorem`) and the theory against packing
 """
 
 from entropy.compare import PfComparison, compare_forces, compare_pf
-from entropy.htheorem import ConstancyTest, HCheck, check_htheorem, constancy_test
+from entropy.constancy import ConstancyTest, constancy_test
+from entropy.htheorem import HCheck, check_htheorem
 from entropy.layertheory import LayerSample, LayerTheory, layer_theory, pool_layers
 from entropy.htheory import HDifference, TheoryEntropy, h_difference, theory_entropy
 from entropy.recursion import RecursionResult, RecursionStep, recursion_step, solve_recursion

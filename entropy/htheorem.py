@@ -4,9 +4,11 @@ The paper's theorem (Sec. III, Eqs. (trans2), (Hdef), (equilib)) says that every
 large packing sits at the minimum of H for its own fabric and stress, ρ_j being the equilibrium
 form of paper Eq. (conneqn).  Three tests are built on the measured H_j; what each can show:
 
-* **Periodic: dH/dx = 0** (this module).  A weighted least-squares slope dH/dx with its
-  confidence interval, and a χ² test of H_j against their weighted mean (a slope alone misses a
-  U shape or a step); both must pass for ``consistent_with_zero``.  On an ensemble of periodic
+* **Periodic: dH/dx = 0** (this module, the statistics in :mod:`entropy.constancy`).  A
+  weighted least-squares slope dH/dx with its confidence interval (jackknife over the packing
+  groups, Student's t), and a χ² test of H_j against their weighted mean with one variance per
+  grain pooled over the layers (a slope alone misses a U shape or a step); both must pass for
+  ``consistent_with_zero``.  On an ensemble of periodic
   packings the expected H_j is the *same at every x by translation symmetry*, whatever the
   theorem says: a pass there shows only that the error bars are calibrated, never that the
   theorem holds.  It fails on a built change of preparation along x (two differently prepared
@@ -33,8 +35,7 @@ tests mean what they mean for walled packings without gravity.
 
 Layers used in the tests are spaced at least one largest diameter apart, so that no grain belongs
 to two of them: the χ² then adds terms that share no grains (their forces are still weakly
-correlated through the network; the remaining dependence is one reason the level is set at 1 %,
-not 5 %).
+correlated through the network: ``ConstancyTest.neighbor_corr`` measures it).
 """
 
 from __future__ import annotations
@@ -43,110 +44,22 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import stats as sps
 
 from entropy._inputs import first_and_rest as _first_and_rest
+from entropy.constancy import ConstancyTest, constancy_test
 from entropy.recursion import RecursionResult
 from packing._validate import InputError
 
 #: significance level of both tests (see the module docstring)
 ALPHA = 0.01
-#: fewest packings (jackknife groups) for error bars the tests can trust: with 2 or 3 groups
-#: the delete-one variance has 1-2 degrees of freedom, some layers get near-zero errors by
-#: chance, and the chi^2 test rejects constant H (measured: p < 0.01 for 2 and 3 packings of
-#: N = 4096 whose 5- and 10-packing tests give p = 0.81 and 0.89; benchmarks/hcheck.py)
+#: fewest packings (jackknife groups) for the tests: the slope's error is a jackknife on G − 1
+#: degrees of freedom, and with 4 its 99 % t quantile is already 4.6 (entropy.constancy; the
+#: pooled chi^2 would hold its level with 3, tests/test_constancy.py)
 MIN_PACKINGS = 5
 #: most jackknife groups of the wall profile's layers (one per packing up to this): its Hotelling
 #: test on 3 near-wall ranks has power 0.83 against a 3.5-sigma wall line with 20 groups and
 #: 0.68 with 10 (tests/test_htheorem.py)
 WALL_GROUPS = 20
-
-
-@dataclasses.dataclass(frozen=True)
-class ConstancyTest:
-    """Is H_j constant along x?  Weighted slope and χ² constancy test.
-
-    Attributes
-    ----------
-    x, h, h_err : ndarray, shape (m,)
-        The layers tested (positions in small diameters, H in nats, 1σ errors).
-    slope, slope_err : float
-        dH/dx in nats per small diameter from weighted least squares (weights 1/h_err²) and
-        its standard error.
-    slope_ci : (float, float)
-        Two-sided (1 − ALPHA) confidence interval of the slope (normal quantile).
-    mean, mean_err : float
-        Weighted mean of H_j and its error.
-    chi2, dof, pvalue : float, int, float
-        χ² of H_j against the weighted mean, m − 1 degrees of freedom, and P(χ²_dof ≥ chi2).
-    slope_consistent, constant : bool
-        0 in ``slope_ci``; ``pvalue`` ≥ ALPHA.
-    consistent_with_zero : bool
-        Both.
-    """
-
-    x: np.ndarray
-    h: np.ndarray
-    h_err: np.ndarray
-    slope: float
-    slope_err: float
-    slope_ci: tuple
-    mean: float
-    mean_err: float
-    chi2: float
-    dof: int
-    pvalue: float
-    slope_consistent: bool
-    constant: bool
-    consistent_with_zero: bool
-    alpha: float = ALPHA
-
-
-def constancy_test(x, h, h_err, *, alpha=ALPHA) -> ConstancyTest:
-    """Weighted slope and χ² constancy test of H_j(x_j) (see the module docstring).
-
-    Parameters
-    ----------
-    x, h, h_err : array_like, shape (m,)
-        Layer positions, H_j and their 1σ errors (> 0), m >= 3.
-    """
-    x = np.asarray(x, dtype=float)
-    h = np.asarray(h, dtype=float)
-    e = np.asarray(h_err, dtype=float)
-    if not (x.shape == h.shape == e.shape) or x.ndim != 1:
-        raise InputError(f"x, h and h_err must be 1-D arrays of one length, got shapes "
-                         f"{x.shape}, {h.shape}, {e.shape}")
-    if x.size < 3:
-        raise InputError(f"the constancy test needs at least 3 layers, got {x.size}")
-    for name, arr in (("x", x), ("h", h), ("h_err", e)):
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if bad.size:
-            raise InputError(f"{name} must be finite, got {float(arr[bad[0]])!r} at index {bad[0]}")
-    bad = np.flatnonzero(~(e > 0))
-    if bad.size:
-        raise InputError(f"h_err must be > 0, got {float(e[bad[0]])!r} at index {bad[0]}")
-    if not 0 < alpha < 1:
-        raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
-    w = 1.0 / e ** 2
-    W = w.sum()
-    xm = float(np.sum(w * x) / W)
-    hm = float(np.sum(w * h) / W)
-    sxx = float(np.sum(w * (x - xm) ** 2))
-    if not sxx > 0:
-        raise InputError("the layers must not all sit at the same x")
-    slope = float(np.sum(w * (x - xm) * (h - hm)) / sxx)
-    slope_err = math.sqrt(1.0 / sxx)
-    zq = float(sps.norm.ppf(1.0 - alpha / 2.0))
-    ci = (slope - zq * slope_err, slope + zq * slope_err)
-    chi2 = float(np.sum(w * (h - hm) ** 2))
-    dof = int(x.size - 1)
-    pvalue = float(sps.chi2.sf(chi2, dof))
-    slope_ok = bool(ci[0] <= 0.0 <= ci[1])
-    const_ok = bool(pvalue >= alpha)
-    return ConstancyTest(x=x, h=h, h_err=e, slope=slope, slope_err=slope_err, slope_ci=ci,
-                         mean=hm, mean_err=math.sqrt(1.0 / W), chi2=chi2, dof=dof,
-                         pvalue=pvalue, slope_consistent=slope_ok, constant=const_ok,
-                         consistent_with_zero=slope_ok and const_ok, alpha=alpha)
 
 
 def spaced_layers(x, spacing, period=None) -> np.ndarray:
@@ -243,7 +156,10 @@ class HCheck:
         b = self.bulk
         out = dict(
             slope=b.slope, slope_err=b.slope_err, slope_ci=list(b.slope_ci),
+            slope_dof=b.slope_dof, errors=b.method, n_groups=b.n_groups,
             constancy_chi2=b.chi2, constancy_dof=b.dof, constancy_pvalue=b.pvalue,
+            constancy_variance_dof=b.variance_dof, common_share=b.common_share,
+            neighbor_corr=b.neighbor_corr,
             consistent_with_zero=b.consistent_with_zero, alpha=b.alpha,
             n_packings=self.n_packings, n_layers=int(b.x.size), spacing=self.spacing,
             x=b.x.tolist(), H=b.h.tolist(), H_err=b.h_err.tolist(), H_mean=b.mean,
@@ -368,7 +284,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     if keep.size < 3:
         raise InputError(f"only {keep.size} bulk layers with enough Z = 4 grains: use more or "
                          f"larger packings (see LayerEntropy.excluded)")
-    btest = constancy_test(x[keep], le.H[keep], le.H_err[keep], alpha=alpha)
+    btest = _constancy(le, keep, alpha)
     wtest = None
     wall = None
     bx = bh = be = np.zeros(0)
@@ -385,7 +301,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         bx, bh, be = xa[edge], la.H[edge], la.H_err[edge]
         allk = spaced_layers(xa, spacing)
         if allk.size >= 3:
-            wtest = constancy_test(xa[allk], la.H[allk], la.H_err[allk], alpha=alpha)
+            wtest = _constancy(la, allk, alpha)
         parts = []
         for a in wall_axes:
             if a == axis:
@@ -418,6 +334,16 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                   h_recursion_err=hre, n_packings=le.n_packings, spacing=spacing,
                   notes=tuple(notes), wall=wall, theory=lt, periodic=periodic,
                   gravity=gravity, load_change=load_change, load_change_err=load_change_err)
+
+
+def _constancy(le, rows, alpha):
+    """(10.1)–(10.2) on the included layers ``rows`` of a LayerEntropy: errors from its
+    jackknife replicates, weights from its grains per layer (entropy.constancy)."""
+    x = le.x[le.layer][rows]
+    n = le.n_grains[le.layer][rows]
+    reps = None if le.H_replicates is None else le.H_replicates[rows]
+    return constancy_test(x, le.H[rows], le.H_err[rows], replicates=reps,
+                          n=None if reps is None else n, alpha=alpha)
 
 
 def _load_change(pairs, axis, n_layers):

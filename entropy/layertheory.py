@@ -61,6 +61,7 @@ import numpy as np
 from scipy import stats as sps
 
 from packing._validate import InputError, array, integer, real
+from entropy.constancy import constancy_test
 from stats._familywise import max_z_test
 
 ALPHA = 0.01
@@ -462,7 +463,6 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
     -------
     LayerTheory
     """
-    from entropy.htheorem import constancy_test  # lazy: entropy.htheorem imports this module
     from entropy.recursion import solve_recursion
 
     if isinstance(samples, (str, bytes)) or not hasattr(samples, "__iter__"):

@@ -156,9 +156,12 @@ def run(args) -> int:
         return 0
     b = hc.bulk
     print(f"H theorem check: {hc.n_packings} packings, {b.x.size} bulk layers along {args.axis}")
-    print(f"  dH/dx = {b.slope:+.3e} nats/diameter, {100 * (1 - b.alpha):.0f}% CI "
-          f"[{b.slope_ci[0]:+.3e}, {b.slope_ci[1]:+.3e}]")
-    print(f"  constancy: chi2 = {b.chi2:.1f} on {b.dof} dof, p = {b.pvalue:.3f}")
+    print(f"  dH/dx = {b.slope:+.3e} +- {b.slope_err:.2e} nats/diameter, "
+          f"{100 * (1 - b.alpha):.0f}% CI [{b.slope_ci[0]:+.3e}, {b.slope_ci[1]:+.3e}] "
+          f"(errors: {b.method}, t on {b.slope_dof:g} dof)")
+    print(f"  constancy: chi2 = {b.chi2:.1f} on {b.dof} dof, p = {b.pvalue:.3f} (pooled "
+          f"variance on {b.variance_dof:g} dof); shared by a packing's layers: "
+          f"{b.common_share:.2f} of the variance; neighbour correlation {b.neighbor_corr:+.3f}")
     print(f"  mean H = {b.mean:.3f} +- {b.mean_err:.3f} nats; isotropic recursion H = "
           f"{hc.h_recursion:.3f}")
     print(f"  consistent with dH/dx = 0: {'yes' if b.consistent_with_zero else 'NO'}")

@@ -382,6 +382,8 @@ LIB_CASES = [
     ("constancy_test err 0", lambda c: entropy.constancy_test([1, 2, 3], [1, 2, 2], [0, 1, 1]), r"h_err must be > 0", None),
     ("constancy_test alpha", lambda c: entropy.constancy_test([1, 2, 3], [1, 2, 2], [1, 1, 1], alpha=1.5), r"alpha", None),
     ("constancy_test 1 layer", lambda c: entropy.constancy_test([1], [1], [1]), r"at least 3 layers", None),
+    ("constancy_test replicates shape", lambda c: entropy.constancy_test([1, 2, 3], [1, 2, 2], replicates=np.ones((3, 2))), r"at least 3 groups, got 2", None),
+    ("constancy_test n", lambda c: entropy.constancy_test([1, 2, 3], [1, 2, 2], replicates=np.ones((3, 4)), n=[1, 0, 1]), r"n must be > 0, got 0", None),
     ("check_htheorem axis", lambda c: entropy.check_htheorem([c["net"], c["net"]], axis="z"), r"axis .*'z'", None),
     ("check_htheorem spacing", lambda c: entropy.check_htheorem([c["net"], c["net"]], spacing=-1.0), r"spacing must be > 0", None),
     ("check_htheorem n_layers", lambda c: entropy.check_htheorem([c["net"], c["net"]], n_layers=0), r"n_layers must be >= 1", None),
