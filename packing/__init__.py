@@ -11,10 +11,10 @@ from packing.convergence import FloorWarning, JamStatus
 from packing.ensembles import EnsembleResult, ensemble
 from packing.io import iter_packings
 from packing.law import CONTACT_LAWS, BalanceStatus, LawBalance, LawWarning
-from packing.protocols import jam
+from packing.protocols import INTEGRATORS, jam
 from packing.packing import Box, JamStage, Packing
 from packing.scene import Scene
 
-__all__ = ["CONTACT_LAWS", "BalanceStatus", "Box", "Contacts", "EnsembleResult", "FloorWarning",
-           "InputError", "JamStage", "JamStatus", "LawBalance", "LawWarning", "Packing", "Psi6",
-           "Scene", "ensemble", "find_contacts", "iter_packings", "jam", "psi6"]
+__all__ = ["CONTACT_LAWS", "INTEGRATORS", "BalanceStatus", "Box", "Contacts", "EnsembleResult",
+           "FloorWarning", "InputError", "JamStage", "JamStatus", "LawBalance", "LawWarning",
+           "Packing", "Psi6", "Scene", "ensemble", "find_contacts", "iter_packings", "jam", "psi6"]

@@ -18,7 +18,8 @@ from packing._numba import njit, twin
 from packing._kernels_slots import (N_SLAB_MAX, CONVERGED, CHUNK_DONE, MAX_STEPS, STAGNATED,
                                     NONFINITE, UPHILL, NL_OVERFLOW, UNJAMMED, IP_PERIODIC,
                                     IP_SCALE_MODE, IP_NDELAY, IP_MAX_STEPS, IP_STALL, IP_NPNEG_MAX,
-                                    IP_CHUNK, IP_GRAVITY, IP_PARALLEL, FP_PT, FP_ALPHA_LAW, FP_G,
+                                    IP_CHUNK, IP_GRAVITY, IP_PARALLEL, IP_VERLET, FP_PT,
+                                    FP_ALPHA_LAW, FP_G,
                                     FP_FTOL, FP_PTOL, FP_DTMAX, FP_DTMIN, FP_FINC, FP_FDEC,
                                     FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM,
                                     FP_LAW_SCALED, IS_STEP, IS_NPOS, IS_NNEG, IS_LAST_IMPROVE,
@@ -233,6 +234,7 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
             sigmax = 2.0 * rad[i]
 
     par = ipar[IP_PARALLEL] != 0
+    verlet = ipar[IP_VERLET] != 0
     cap = nl.shape[0]
     pi = np.empty(cap, dtype=np.uint32)
     pj = np.empty(cap, dtype=np.uint32)
@@ -286,6 +288,10 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         dt = fstate[FS_DT]
         a = fstate[FS_ALPHA]
         P = Pp + Fb[0] * vb[0] + Fb[1] * vb[1]
+        # velocity-Verlet form: power and mixing on the synchronous velocity v + ½Δt_old F
+        h = 0.5 * dt if verlet else dt
+        if verlet:
+            P += h * (f2p + (Fb[0] * Fb[0] + Fb[1] * Fb[1]) / M)
         if P > 0.0:
             istate[IS_NPOS] += 1
             istate[IS_NNEG] = 0
@@ -318,18 +324,24 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
             vb[1] = 0.0
             Pp = 0.0
             v2p = 0.0
+            if verlet:
+                h = 0.0
         # semi-implicit Euler: v <- v + dt F, then FIRE mixing v <- (1 - a) v + a |v| F/|F|.
         # |v + dt F|² = |v|² + 2 dt F·v + dt² |F|² from the sums of the force pass.
-        v2 = v2p + 2.0 * dt * Pp + dt * dt * f2p
+        if not verlet:
+            h = dt
+        v2 = v2p + 2.0 * h * Pp + h * h * f2p
         if v2 < 0.0:
             v2 = 0.0
         f2 = f2p
         for k in range(2):
-            vb[k] += dt * Fb[k] / M
+            vb[k] += h * Fb[k] / M
             v2 += M * vb[k] * vb[k]
             f2 += Fb[k] * Fb[k] / M
         c = a * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
         keep = (1.0 - a) if f2 > 0.0 else 1.0
+        if verlet:
+            c += 0.5 * dt  # the second half kick, with the new Δt
         for k in range(2):
             vb[k] = keep * vb[k] + c * Fb[k] / M
         # Cap the largest displacement of a disk or a box edge at dmax per step.  Far from a
@@ -348,14 +360,14 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
             hx = dt / L[0]
             hy = dt / L[1]
             if par:
-                _advance_parallel(s, vel, F, s_ref, L, keep, c, dt, hx, hy, chunks)
+                _advance_parallel(s, vel, F, s_ref, L, keep, c, h, hx, hy, chunks)
             else:
-                _advance_serial(s, vel, F, s_ref, L, keep, c, dt, hx, hy, chunks)
+                _advance_serial(s, vel, F, s_ref, L, keep, c, h, hx, hy, chunks)
         else:
             if par:
-                _mix_parallel(vel, F, keep, c, dt, chunks)
+                _mix_parallel(vel, F, keep, c, h, chunks)
             else:
-                _mix_serial(vel, F, keep, c, dt, chunks)
+                _mix_serial(vel, F, keep, c, h, chunks)
         vmax2 = 0.0
         d2max = 0.0
         for k in range(chunks.shape[0]):

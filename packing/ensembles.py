@@ -201,7 +201,7 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
              workers: int | None = None, progress: bool = True, ftol: float | None = None,
              ptol: float = _JAM_DEFAULTS["ptol"], max_steps: int = _JAM_DEFAULTS["max_steps"],
              stall_steps: int | None = _JAM_DEFAULTS["stall_steps"],
-             retry_failed: bool = False) -> EnsembleResult:
+             retry_failed: bool = False, integrator: str = "euler") -> EnsembleResult:
     """Jam ``scene`` once per seed and write one packing file per seed into ``out_dir``.
 
     Parameters
@@ -230,6 +230,9 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     retry_failed : bool
         Jam again the seeds whose file exists with ``converged=False`` (default: report them as
         failed without jamming).
+    integrator : {"euler", "verlet"}
+        FIRE's form, as in :func:`packing.jam` (recorded per run in the manifest).  It changes
+        the trajectory, not the ensemble: members jammed with either are draws of the same one.
 
     Returns
     -------
@@ -282,6 +285,9 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
         v.integer("workers", workers, minimum=1)
     if not isinstance(retry_failed, bool):
         raise v.InputError(f"retry_failed must be True or False, got {retry_failed!r}")
+    from packing.protocols import INTEGRATORS
+
+    v.choice("integrator", integrator, INTEGRATORS)
     for msg in floor_warnings(scene, ftol, ftol_given=ftol_given):  # once, not per member
         warnings.warn(msg, FloorWarning, stacklevel=2)
 
@@ -338,7 +344,7 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
                                          else type(executor).__name__),
                workers=n_workers, requested=len(seeds), to_jam=len(todo),
                max_steps=max_steps, stall_steps=stall_steps, retry_failed=retry_failed,
-               versions=versions, interrupted=False, finished=None)
+               integrator=integrator, versions=versions, interrupted=False, finished=None)
     if own:
         run["pool_restarts"] = 0
         run["threads"] = dict(NUMBA_NUM_THREADS=1,
@@ -364,7 +370,8 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
 
         bar = tqdm(total=len(seeds), initial=len(skipped) + len(failed), unit="packing",
                    desc=f"ensemble N={scene.n}", dynamic_ncols=True)
-    options = dict(ftol=ftol, ptol=ptol, max_steps=max_steps, stall_steps=stall_steps)
+    options = dict(ftol=ftol, ptol=ptol, max_steps=max_steps, stall_steps=stall_steps,
+                   integrator=integrator)
     pool = None
     pending: dict = {}
     try:

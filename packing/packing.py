@@ -68,6 +68,9 @@ class JamStage:
         ``packing.protocols.LADDER_FTOL``).
     status : str
         How the minimisation stopped (``converged``, ``unjammed``, ``stagnated``, …).
+    dt_max : float
+        FIRE's largest time step in the stage (``jam(integrator="verlet")`` sets it per stage
+        from the stiffest mode, :mod:`packing.timestep`).
     """
 
     pressure: float
@@ -76,6 +79,7 @@ class JamStage:
     contacts: int
     residual: float
     status: str
+    dt_max: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

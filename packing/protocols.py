@@ -37,6 +37,7 @@ from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
+from packing.timestep import stage_fire
 
 #: FIRE 2.0 parameters (Guénolé et al., Comput. Mater. Sci. 175, 109584, 2020; time unit
 #: sqrt(m/ε) with m = 1 and ε = 1).  Deviations from their Table 1, measured on jammed bidisperse
@@ -48,6 +49,10 @@ FIRE_DEFAULTS = dict(
     dt0=0.05, dt_max_factor=10.0, dt_min_factor=0.02, n_delay=20, f_inc=1.1, f_dec=0.5,
     alpha_start=0.1, f_alpha=0.99, n_uphill_max=2000, dmax=0.1, skin=0.3, box_mass=1.0,
 )
+#: FIRE's two forms (jam(integrator=...)): "euler", FIRE 2.0's semi-implicit Euler at
+#: Δt_max = 10·Δt₀; "verlet", power and mixing on the synchronous velocity, Δt_max from each
+#: stage's stiffest mode (packing.timestep)
+INTEGRATORS = ("euler", "verlet")
 #: steps per kernel call: fixed, so that the result never depends on how it is reported
 CHUNK_STEPS = 2000
 #: pressure ladder (see _ladder): first stage and the force tolerance of intermediate stages
@@ -128,6 +133,7 @@ def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, fto
     ipar[K.IP_CHUNK] = chunk
     ipar[K.IP_GRAVITY] = 1 if gravity > 0 else 0
     ipar[K.IP_PARALLEL] = 1 if parallel else 0
+    ipar[K.IP_VERLET] = 1 if fire.get("verlet", False) else 0
     fpar = np.zeros(K.N_FPAR)
     fpar[K.FP_PT] = pressure
     fpar[K.FP_ALPHA_LAW] = alpha
@@ -207,6 +213,7 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
         fbar = float(out[K.O_FBAR])
         stages.append(JamStage(
             pressure=float(pressure), steps=int(istate[K.IS_STEP]),
+            dt_max=float(fire["dt0"] * fire["dt_max_factor"]),
             seconds=time.perf_counter() - t0, contacts=int(out[K.O_NC]),
             residual=float(out[K.O_FMAX]) / fbar if fbar > 0 else math.inf,
             status=STATUS_TEXT.get(int(status), f"status {int(status)}")))
@@ -314,7 +321,7 @@ def default_stall(scene: Scene) -> int:
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
         positions=None, box=None, diameters=None, threads: int = 1, warn: bool = True,
-        newton: bool = False):
+        newton: bool = False, integrator: str = "euler"):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
 
     Parameters
@@ -365,6 +372,14 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         the plain one.  Default False: measured 1.01–1.13× fewer FIRE steps at N = 1024–4096,
         p = 1e-4 and 1e-6, with the same excess and φ (BENCHMARKS.md), which does not pay for
         the factorisations on a shared machine.  Deterministic like the rest.
+    integrator : {"euler", "verlet"}
+        FIRE's form.  ``"euler"`` (default): FIRE 2.0, semi-implicit Euler, Δt_max = 10·Δt₀.
+        ``"verlet"``: the power F·v and the mixing on the synchronous velocity, with each
+        stage after the first at Δt_max = 0.88·2/√λ_max of the state it starts from
+        (:mod:`packing.timestep`, docs/physics.md §3): 1.5–1.6× fewer steps to the same
+        tolerances at N = 1024–4096, p = 1e-6 (BENCHMARKS.md).  A different trajectory, so a
+        different packing of the same ensemble; deterministic like the rest.  Enthalpy and grow
+        protocols only (bisection's stages pass through unjammed states).
 
     Returns
     -------
@@ -421,6 +436,11 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         raise v.InputError(f"warn must be True or False, got {warn!r}")
     if not isinstance(newton, bool):
         raise v.InputError(f"newton must be True or False, got {newton!r}")
+    v.choice("integrator", integrator, INTEGRATORS)
+    if integrator == "verlet" and scene.protocol == "bisection":
+        raise v.InputError("integrator='verlet' needs the enthalpy or grow protocol, got "
+                           "protocol='bisection': its fixed-box stages pass through unjammed "
+                           "states, whose stiffest mode understates the one to come")
     for msg in floor_warnings(units, ftol, ftol_given=ftol_given) if warn else ():
         warnings.warn(msg, FloorWarning, stacklevel=2)
     t0 = time.perf_counter()
@@ -437,6 +457,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         s = x / L
     periodic = scene.boundary == "periodic"
     fire = fire_units(FIRE_DEFAULTS, ell, scene.contact_law)
+    fire["verlet"] = integrator == "verlet"
 
     bar = None
     if progress:
@@ -543,6 +564,9 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None,
     for k, pk in enumerate(stages):
         last = k == len(stages) - 1
         opts = dict(common)
+        # the Verlet form's Δt_max from the state this stage starts at
+        opts["fire"] = stage_fire(common["fire"], s, L, rad, periodic=common["periodic"],
+                                  scene=common["scene"])
         if not last:
             opts["ftol"] = max(common["ftol"], LADDER_FTOL)
             opts["ptol"] = max(common["ptol"], 1e-2)
@@ -588,7 +612,9 @@ def _bisection(s, L, rad, *, scene, ptol, max_steps, common):
         budget = max_steps - total
         if budget <= 0:
             return run, total, dict(ok=False, why="step cap reached", history=history)
-        run = _fire(s, L, rad, scale_mode=0, pressure=pt, max_steps=budget, **common)
+        opts = dict(common, fire=stage_fire(common["fire"], s, L, rad,
+                                            periodic=common["periodic"], scene=scene))
+        run = _fire(s, L, rad, scale_mode=0, pressure=pt, max_steps=budget, **opts)
         total += run.steps
         s, L = run.s, run.L
         if run.status not in (K.CONVERGED, K.UNJAMMED):

@@ -330,3 +330,29 @@ def balance_matrix(backbone, contacts, i, j, normal):
                 B[2 * b, q] += nx
                 B[2 * b + 1, q] += ny
     return B
+
+
+def harmonic_hessian(positions, radii, box):
+    """Dense Hessian (2n, 2n) of U = Σ ½ (δ/σ)² (the default law) over the overlapping pairs of
+    a periodic packing, plain loops: K = n nᵀ/σ² − δ/(σ² r) (I − n nᵀ) per contact."""
+    x = np.asarray(positions, float)
+    n = x.shape[0]
+    L = np.asarray(box, float)
+    H = np.zeros((2 * n, 2 * n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = x[j] - x[i]
+            d -= L * np.round(d / L)
+            r = math.hypot(d[0], d[1])
+            sig = radii[i] + radii[j]
+            if r >= sig:
+                continue
+            u = d / r
+            nn = np.outer(u, u)
+            K = nn / sig ** 2 - (sig - r) / (sig ** 2 * r) * (np.eye(2) - nn)
+            a, b = slice(2 * i, 2 * i + 2), slice(2 * j, 2 * j + 2)
+            H[a, a] += K
+            H[b, b] += K
+            H[a, b] -= K
+            H[b, a] -= K
+    return H

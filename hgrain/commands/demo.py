@@ -33,6 +33,9 @@ def register(sub) -> None:
     p.add_argument("--contact-law", default="harmonic",
                    help="harmonic (default, O'Hern et al. 2003 / jax-md), hertz, harmonic_scaled "
                         "or hertz_scaled (docs/physics.md section 2)")
+    p.add_argument("--integrator", default="euler",
+                   help="FIRE's form: euler (default, FIRE 2.0) or verlet (a larger step from "
+                        "each stage's stiffest mode: 1.5-1.6x fewer steps at p = 1e-6)")
     p.set_defaults(func=run)
 
 
@@ -60,6 +63,9 @@ def run(args) -> int:
         raise InputError(f"--samples must be >= 100000, got {args.samples}")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.integrator not in packing.INTEGRATORS:
+        raise InputError(f"--integrator must be one of {', '.join(packing.INTEGRATORS)}, got "
+                         f"{args.integrator!r}")
     scene = packing.Scene(n=args.n, pressure=args.pressure, contact_law=args.contact_law)
     out = args.out
     os.makedirs(out, exist_ok=True)
@@ -68,7 +74,7 @@ def run(args) -> int:
 
     log(f"[1/5] jamming {args.count} packings of N={scene.n} at p={scene.pressure:g}")
     ens = packing.ensemble(scene, range(1, args.count + 1), os.path.join(out, "packings"),
-                           workers=args.workers)
+                           workers=args.workers, integrator=args.integrator)
     if not ens.ok:
         log(f"      {len(ens.failed)} packings failed: " +
             "; ".join(f"seed {f.seed}: {f.reason}" for f in ens.failed))

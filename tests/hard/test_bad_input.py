@@ -154,6 +154,7 @@ LIB_CASES = [
     ("ensemble seeds -1", lambda c: packing.ensemble(S8, [-1], "unused-dir"), r"seeds\[0\] must be >= 0", None),
     ("ensemble seeds empty", lambda c: packing.ensemble(S8, [], "unused-dir"), r"at least one seed", None),
     ("ensemble seeds twice", lambda c: packing.ensemble(S8, [1, 1], "unused-dir"), r"distinct", None),
+    ("ensemble integrator", lambda c: packing.ensemble(S8, [1], "unused-dir", integrator="leapfrog"), r"integrator must be one of", None),
     ("ensemble seeds str", lambda c: packing.ensemble(S8, "ab", "unused-dir"), r"seeds must be", None),
     ("ensemble workers 0", lambda c: packing.ensemble(S8, [1], "unused-dir", workers=0), r"workers must be >= 1", None),
     ("ensemble executor", lambda c: packing.ensemble(S8, [1], "unused-dir", executor=5), r"executor", None),
@@ -474,6 +475,8 @@ LIB_CASES = [
     ("solve gravity contact_law pressure", lambda c: forces.solve_forces(forces.contact_network(c["walls"], gravity=1e-7), method="contact_law", pressure=1.0), r"contact_law.* under gravity", None),
     # -- packing.newton (the Newton polisher) and jam's option --------------------------------
     ("jam newton str", lambda c: packing.jam(S8, newton="yes"), r"newton must be True or False, got 'yes'", None),
+    ("jam integrator", lambda c: packing.jam(S8, integrator="rk4"), r"integrator must be one of 'euler', 'verlet', got 'rk4'", None),
+    ("jam verlet bisection", lambda c: packing.jam(S8.replace(protocol="bisection"), integrator="verlet"), r"needs the enthalpy or grow protocol", None),
     ("newton.system rad -1", lambda c: newton.system(np.full((4, 2), 0.5), (3, 3), [0.5, 0.5, -0.5, 0.5], periodic=True, scale_mode=1, pressure=1e-3, alpha=2.0), r"rad must be > 0, got -0\.5 at index 2", None),
     ("newton.system scale_mode", lambda c: newton.system(np.full((4, 2), 0.5), (3, 3), np.full(4, 0.5), periodic=True, scale_mode=3, pressure=1e-3, alpha=2.0), r"scale_mode must be one of 0, 1, 2, got 3", None),
     ("newton.system part", lambda c: newton.system(np.full((4, 2), 0.5), (3, 3), np.full(4, 0.5), periodic=True, scale_mode=1, pressure=1e-3, alpha=2.0, part="x"), r"part must be one of", None),
@@ -665,6 +668,7 @@ CLI_CASES = [
     # pack (values checked before any work; a jam of 16 disks takes < 1 s where one runs)
     ("pack n -5", ["pack", "--n", "-5", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack n abc", ["pack", "--n", "abc", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
+    ("pack integrator", ["pack", "--integrator", "rk4", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack pressure nan", ["pack", "--pressure", "nan", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack pressure -1", ["pack", "--pressure", "-1", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack boundary", ["pack", "--boundary", "torus", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
@@ -758,6 +762,7 @@ CLI_CASES = [
     # demo (each refused before the report folder is made)
     ("demo count 1", ["demo", "--count", "1", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo count 4", ["demo", "--count", "4", "--out", "{o}/demo"], ["{o}/demo"], None),
+    ("demo integrator", ["demo", "--integrator", "rk4", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo samples 10", ["demo", "--samples", "10", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo n 1", ["demo", "--n", "1", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo pressure 2", ["demo", "--pressure", "2", "--out", "{o}/demo"], ["{o}/demo"], None),
