@@ -8,7 +8,8 @@
 
 ``--stages`` instead: steps and seconds of every stage of the pressure ladder
 (``Packing.stages``) for N = 1024 … ``--max-n`` at p = 1e-4 and 1e-6 (``--max-n-low`` caps N at
-1e-6), beside the contacts and residual each stage ends with.
+1e-6), beside the contacts and residual each stage ends with; ``--integrator euler verlet`` runs
+both forms of FIRE seed by seed (``jam(integrator=...)``) and prints the ratio of their steps.
 Every time is printed beside the accuracy it bought.  The figure (``--fig``, drawn after the
 tables) shows 1 as steps, seconds and µs per step against N, and 2 and 3 as seconds against the
 residual, pressure error and excess contacts reached.
@@ -49,6 +50,9 @@ def main(argv=None):
     ap.add_argument("--only-n", action="store_true", help="table 1 only")
     ap.add_argument("--stages", action="store_true",
                     help="only the per-stage table of the pressure ladder")
+    ap.add_argument("--integrator", nargs="+", default=["euler"], choices=packing.INTEGRATORS,
+                    help="--stages: FIRE's forms to run, interleaved per seed (e.g. euler "
+                         "verlet for before and after)")
     ap.add_argument("--max-n-low", type=int, default=16384,
                     help="largest N of the per-stage table at p = 1e-6")
     add_figure_option(ap, "fire")
@@ -192,10 +196,10 @@ def _draw(plt, rows_n, rows_p, rows_ftol):
     return fig
 
 
-STAGE_COLUMNS = [("N", "{}"), ("p_t", "{:.0e}"), ("threads", "{}"), ("stage", "{}"),
-                 ("p_k", "{:.0e}"), ("steps", "{}"), ("seconds", "{:.2f}"),
-                 ("us/step", "{:.1f}"), ("contacts", "{}"), ("max|F|/<f>", "{:.1e}"),
-                 ("status", "{}")]
+STAGE_COLUMNS = [("N", "{}"), ("p_t", "{:.0e}"), ("seed", "{}"), ("integrator", "{}"),
+                 ("threads", "{}"), ("stage", "{}"), ("p_k", "{:.0e}"), ("dt_max", "{:.4f}"),
+                 ("steps", "{}"), ("seconds", "{:.2f}"), ("us/step", "{:.1f}"),
+                 ("contacts", "{}"), ("max|F|/<f>", "{:.1e}"), ("status", "{}")]
 
 
 def stages(args):
@@ -211,20 +215,33 @@ def stages(args):
             if n > nmax or n < args.min_n:
                 continue
             for seed in range(1, args.seeds + 1):
-                p = packing.jam(packing.Scene(n=n, pressure=pt, seed=seed), threads=threads)
-                for k, st in enumerate(p.stages):
-                    rows.append([n, pt, threads, k + 1, st.pressure, st.steps, st.seconds,
-                                 1e6 * st.seconds / max(st.steps, 1), st.contacts,
-                                 st.residual, st.status[:12]])
-                totals.append([n, pt, p.status[:24], p.steps, p.seconds, p.excess, p.phi])
-                print(f"  N={n}, p={pt:.0e}, seed {seed}: {p.steps} steps, {p.seconds:.1f} s",
-                      flush=True)
+                for integ in args.integrator:   # interleaved, so the load hits both alike
+                    p = packing.jam(packing.Scene(n=n, pressure=pt, seed=seed),
+                                    threads=threads, integrator=integ)
+                    for k, st in enumerate(p.stages):
+                        rows.append([n, pt, seed, integ, threads, k + 1, st.pressure,
+                                     st.dt_max, st.steps, st.seconds,
+                                     1e6 * st.seconds / max(st.steps, 1), st.contacts,
+                                     st.residual, st.status[:12]])
+                    totals.append([n, pt, seed, integ, p.status[:24], p.steps, p.seconds,
+                                   p.residual, p.excess, p.phi])
+                    print(f"  N={n}, p={pt:.0e}, seed {seed}, {integ}: {p.steps} steps, "
+                          f"{p.seconds:.1f} s", flush=True)
     print("\nper stage (the last stage is held to the jam's ftol and ptol, the others to "
           "LADDER_FTOL and 1e-2)")
     print(table(rows, STAGE_COLUMNS))
     print("\nwhole jams")
-    print(table(totals, [("N", "{}"), ("p_t", "{:.0e}"), ("status", "{}"), ("steps", "{}"),
-                         ("seconds", "{:.1f}"), ("excess", "{}"), ("phi", "{:.5f}")]))
+    print(table(totals, [("N", "{}"), ("p_t", "{:.0e}"), ("seed", "{}"), ("integrator", "{}"),
+                         ("status", "{}"), ("steps", "{}"), ("seconds", "{:.1f}"),
+                         ("max|F|/<f>", "{:.1e}"), ("excess", "{}"), ("phi", "{:.5f}")]))
+    if len(args.integrator) > 1:
+        print(f"\nsteps summed over the seeds, {args.integrator[0]} / each other integrator")
+        for n, pt in dict.fromkeys((r[0], r[1]) for r in totals):   # in the order run
+            base = sum(r[5] for r in totals if r[:2] == [n, pt] and r[3] == args.integrator[0])
+            for integ in args.integrator[1:]:
+                other = sum(r[5] for r in totals if r[:2] == [n, pt] and r[3] == integ)
+                print(f"  N={n}, p_t={pt:.0e}: {base} / {other} = {base / max(other, 1):.2f}x "
+                      f"({integ})")
 
 
 def sweep():

@@ -26,7 +26,7 @@ import math
 import numpy as np
 from scipy import stats as sps
 
-from packing._validate import InputError
+from packing._validate import InputError, array
 
 #: significance level of both tests
 ALPHA = 0.01
@@ -138,13 +138,7 @@ def constancy_test(x, h, h_err=None, *, replicates=None, n=None,
         raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
     e = None
     if h_err is not None:
-        e = np.asarray(h_err, dtype=float)
-        if e.shape != x.shape:
-            raise InputError(f"h_err must have the shape of x, {x.shape}, got {e.shape}")
-        _finite("h_err", e)
-        bad = np.flatnonzero(~(e > 0))
-        if bad.size:
-            raise InputError(f"h_err must be > 0, got {float(e[bad[0]])!r} at index {bad[0]}")
+        e = array("h_err", h_err, shape=x.shape, positive=True)
     if replicates is None:
         if e is None:
             raise InputError("the constancy test needs h_err or replicates")
@@ -162,13 +156,7 @@ def constancy_test(x, h, h_err=None, *, replicates=None, n=None,
     if n is None:
         w = np.ones(x.size)
     else:
-        w = np.asarray(n, dtype=float)
-        if w.shape != x.shape:
-            raise InputError(f"n must have the shape of x, {x.shape}, got {w.shape}")
-        _finite("n", w)
-        bad = np.flatnonzero(~(w > 0))
-        if bad.size:
-            raise InputError(f"n must be > 0, got {float(w[bad[0]])!r} at index {bad[0]}")
+        w = array("n", n, shape=x.shape, positive=True)
         w = w / w.mean()
     return _jackknife(x, h, e, reps, w, alpha)
 

@@ -7,7 +7,7 @@ limit Δt < 2/√λ_max, λ_max the largest eigenvalue of the Hessian (unit mass
 semi-implicit Euler form is not: it stalls from Δt_max ≈ 0.8 on jams where λ_max ≈ 5 (limit
 0.9).  So each ladder stage (and each bisection stage) takes
 
-    Δt_max = min(VERLET_CAP·Δt₀, VERLET_SAFETY · 2/√λ_max)                  (docs/physics.md (3.12))
+    Δt_max = min(VERLET_CAP·Δt₀, VERLET_SAFETY · 2/√λ_max)                  (docs/physics.md (3.13))
 
 with λ_max of the state the stage starts from (sparse Hessian of its contacts,
 :func:`packing.newton.system`; Lanczos, ``scipy.sparse.linalg.eigsh``, from a fixed start vector),

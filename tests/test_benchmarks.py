@@ -196,7 +196,7 @@ def _fake_jam(scene, ftol=1e-9, **_):
         z_backbone=4.0 + 2 * excess / scene.n,
         stages=tuple(types.SimpleNamespace(pressure=pk, steps=steps // 2, seconds=1e-8 * steps,
                                            contacts=2 * scene.n, residual=0.9 * ftol,
-                                           status="converged")
+                                           status="converged", dt_max=0.5)
                      for pk in (1e-3, scene.pressure)))
 
 
@@ -242,8 +242,19 @@ def test_fire_stages_prints_every_stage_of_every_jam(fake_jam, capsys):
     per_stage = out[out.index("per stage"):out.index("whole jams")]
     rows = [ln.split() for ln in per_stage.splitlines() if ln[:4].strip().isdigit()]
     # N = 1024 and 4096 at p = 1e-4 and 1e-6, two stages each in the stand-in
-    assert [(r[0], r[1], r[3]) for r in rows] == [
+    assert [(r[0], r[1], r[5]) for r in rows] == [
         (n, p, k) for p in ("1e-04", "1e-06") for n in ("1024", "4096") for k in ("1", "2")]
+
+
+def test_fire_stages_runs_both_integrators_seed_by_seed(fake_jam, capsys):
+    fire.main(["--stages", "--max-n", "1024", "--seeds", "1", "--integrator", "euler", "verlet"])
+    out = capsys.readouterr().out
+    per_stage = out[out.index("per stage"):out.index("whole jams")]
+    rows = [ln.split() for ln in per_stage.splitlines() if ln[:4].strip().isdigit()]
+    assert [(r[1], r[3], r[5]) for r in rows] == [
+        (p, i, k) for p in ("1e-04", "1e-06") for i in ("euler", "verlet") for k in ("1", "2")]
+    # the stand-in takes the same steps either way
+    assert "N=1024, p_t=1e-04: 5430 / 5430 = 1.00x (verlet)" in out
 
 
 def test_isostatic_main_draws_table_1(fake_jam, tmp_path, capsys):
