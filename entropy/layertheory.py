@@ -15,12 +15,13 @@ j (or slab of adjacent layers):
 3. H_j of the layer's grains is estimated with the same estimator, Υ from the same Z = 4
    population (the grains' own contact forces split by hemisphere), with a delete-one-group
    jackknife error over packings;
-4. D_j = H_j − H_theory,j with σ_j² = σ(H_j)² + σ(H_theory,j)², and the verdict: χ² = Σ (D_j/σ_j)²
-   on m degrees of freedom (m layers) and the largest |D_j/σ_j| with its Šidák-corrected
-   p-value 1 − (1 − p₁)^m, p₁ from the tail of z_j with σ_j itself estimated on few replicate
-   groups (:func:`stats._familywise.max_z_test`; the normal's tail would raise false alarms
-   from 1 % to 20 % with six groups and 53 layers).  Both at ``alpha`` or above: consistent
-   with the theorem.
+4. D_j = H_j − H_theory,j with σ_j² = σ(H_j)² + σ(H_theory,j)², z_j = D_j/σ_j, and the
+   verdict, both tests on the tail of z_j with σ_j itself estimated on few replicate groups:
+   a χ² of the normal scores of the z_j on m degrees of freedom (m layers;
+   :func:`stats._familywise.chi2_test`; Σ z_j² against χ²_m raised false alarms from 1 % to
+   22 % with six groups and 53 layers) and the largest |z_j| with its Šidák-corrected p-value
+   1 − (1 − p₁)^m (:func:`stats._familywise.max_z_test`; the normal's tail: 20 %).  Both at
+   ``alpha`` or above: consistent with the theorem.
 
 Alongside, ``offset`` (the weighted mean of D_j) and a constancy test of D_j (slope and χ² about
 that mean): a layer-independent offset is what an estimator difference between the two sides, or
@@ -34,9 +35,9 @@ periodic ones, 18 on 67 layers of a composition gradient) -- the plain test is c
 ``calibrate=True`` measures the spread instead: the layer's even and odd replicate groups
 (disjoint sets of packings) each get their own solution and difference D_A, D_B at their own
 size, and var(D_j) is estimated as (D_A − D_B)²/4 (sampling variances scale as 1/n).  The ratio
-c of that to σ_j², averaged over the m layers, scales every σ_j; the χ² test then compares
-(χ²/m)/c with F(m, m), and the largest |z|/√c by :func:`stats._familywise.max_z_test` with
-each variance's dof a replaced by 1/(1/a + 1/m) (c is itself estimated from m one-dof terms).
+c of that to σ_j², averaged over the m layers, scales every σ_j; both tests then take z_j/√c
+with each variance's dof a replaced by 1/(1/a + 1/m) (c is itself estimated from m one-dof
+terms).
 Measured (N = 4096, lines along x): c = 0.50 ± 0.10 on 20 walled packings, 0.44 ± 0.09 on 6
 periodic ones, 0.27 ± 0.05 on 16 walled packings with a composition gradient.
 
@@ -58,11 +59,10 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import stats as sps
 
 from packing._validate import InputError, array, integer, real
 from entropy.constancy import constancy_test
-from stats._familywise import max_z_test
+from stats._familywise import chi2_test, max_z_test
 
 ALPHA = 0.01
 
@@ -225,7 +225,11 @@ class LayerTheory:
     slab : ndarray of int64, shape (m,)
         The slab (recursion solution) each layer used.
     chi2, dof, pvalue : float, int, float
-        Σ z², m, P(χ²_m ≥ chi2).
+        Σ u_j² of the normal scores u_j = Φ⁻¹(1 − p_j/2), p_j the tail of |z_j| with its error
+        estimated on few groups (:func:`stats._familywise.chi2_test`), m, and P(χ²_m ≥ chi2).
+    sum_z2 : float
+        Σ z_j², for the record: not χ²_m when the σ_j are estimated (E z² = 5/3 for a jackknife
+        over 6 groups).
     max_abs_z, max_z_pvalue : float
         The largest |z| and the Šidák-corrected p-value of the smallest per-layer p-value, each
         from the tail of z_j with its error estimated on few groups
@@ -287,6 +291,7 @@ class LayerTheory:
     n_theory: np.ndarray = None
     jackknife_share: float = math.nan
     n_groups: np.ndarray = None
+    sum_z2: float = math.nan
 
     def summary(self) -> dict:
         def ct(t):
@@ -300,7 +305,7 @@ class LayerTheory:
             H_theory=self.h_theory.tolist(), H_theory_err=self.h_theory_err.tolist(),
             diff=self.diff.tolist(), diff_err=self.diff_err.tolist(), z=self.z.tolist(),
             slab=self.slab.tolist(), chi2=self.chi2, dof=self.dof, pvalue=self.pvalue,
-            max_abs_z=self.max_abs_z, max_z_pvalue=self.max_z_pvalue,
+            sum_z2=self.sum_z2, max_abs_z=self.max_abs_z, max_z_pvalue=self.max_z_pvalue,
             consistent=self.consistent, alpha=self.alpha, offset=self.offset,
             offset_err=self.offset_err, diff_constancy=ct(self.diff_constancy),
             H_constancy=ct(self.h_constancy),
@@ -536,14 +541,11 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
             raise InputError("the split-half calibration found no spread of D_j")
         de = de * math.sqrt(cal)
     z = d / de
-    chi2 = float(np.sum(z ** 2))
-    if calibrate:
-        # the errors are scaled by a variance estimated on m one-dof terms: F(m, m)
-        p = float(sps.f.sf(chi2 / m, m, m))
-    else:
-        p = float(sps.chi2.sf(chi2, m))
-    zmax, pmax, share = max_z_test(z, he, hte, rows["k"], rows["r"],
-                                   calibrated_on=m if calibrate else None)
+    # both verdicts on the null model of estimated errors (docs/physics.md Eq. 10.4); with the
+    # calibration every dof a becomes 1/(1/a + 1/m) (c is estimated from m one-dof terms)
+    on = m if calibrate else None
+    chi2, p, sum_z2 = chi2_test(z, he, hte, rows["k"], rows["r"], calibrated_on=on)
+    zmax, pmax, share = max_z_test(z, he, hte, rows["k"], rows["r"], calibrated_on=on)
     w = 1.0 / de ** 2
     off = float(np.sum(w * d) / w.sum())
     off_err = math.sqrt(1.0 / w.sum())
@@ -565,4 +567,5 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
                        excluded=tuple(excluded), recursion_converged=np.array(converged),
                        alpha=float(alpha), settings=settings, calibration=cal,
                        calibration_err=cal_err, n_theory=np.asarray(rows["nt"], np.int64),
-                       jackknife_share=share, n_groups=np.asarray(rows["k"], np.int64))
+                       jackknife_share=share, n_groups=np.asarray(rows["k"], np.int64),
+                       sum_z2=sum_z2)

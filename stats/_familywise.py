@@ -6,6 +6,7 @@ error of a mean of replicates.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from scipy import integrate
@@ -34,6 +35,46 @@ def _p_abs_z(c, share, a, b):
 
     val = integrate.quad(f, 0.0, math.inf, limit=400, epsabs=1e-14, epsrel=1e-10)[0]
     return float(min(1.0, max(0.0, 0.5 + val / math.pi)))
+
+
+def _dofs(groups, replicates, calibrated_on):
+    """Per layer, the dofs (a, b) of the jackknife and the replicate variance (max_z_test)."""
+    a = np.asarray(groups, dtype=float) - 1.0
+    r = np.asarray(replicates, dtype=float)
+    b = np.where(r > 1, r - 1.0, np.inf)
+    if calibrated_on is not None:
+        a = 1.0 / (1.0 / a + 1.0 / calibrated_on)
+        b = 1.0 / (1.0 / b + 1.0 / calibrated_on)
+    return a, b
+
+
+def chi2_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):
+    """χ² of m z-scores whose errors were estimated, on the null model of
+    :func:`max_z_test` (docs/physics.md Eq. 10.4).
+
+    Σ z_j² is not χ²_m when each σ_j is a jackknife over few groups: E z_j² = a/(a − 2) for
+    Student's t on a dof (5/3 with 6 groups), so a constant offset of the theory reads as
+    significant.  Each |z_j| is mapped through its own tail (:func:`_p_abs_z`, the jackknife's
+    share pooled) to the normal score u_j = Φ⁻¹(1 − p_j/2); under the null the u_j are N(0, 1)
+    and Σ u_j² is χ²_m.
+
+    Returns
+    -------
+    (float, float, float)
+        Σ u_j², its p-value P(χ²_m ≥ Σ u_j²), and Σ z_j² (for the record).
+    """
+    za = np.abs(np.asarray(z, dtype=float))
+    he2 = np.asarray(h_err, dtype=float) ** 2
+    ht2 = np.asarray(theory_err, dtype=float) ** 2
+    share = float(he2.sum() / (he2 + ht2).sum())
+    a, b = _dofs(groups, replicates, calibrated_on)
+    with warnings.catch_warnings():  # quad's roundoff note at |z| ≲ 1e-3, where p ≈ 1 anyway
+        warnings.simplefilter("ignore", integrate.IntegrationWarning)
+        p = np.array([_p_abs_z(float(c), share, float(aj), float(bj))
+                      for c, aj, bj in zip(za, a, b)])
+    u = sps.norm.isf(np.maximum(p, 1e-300) / 2.0)
+    chi2 = float(np.sum(u ** 2))
+    return chi2, float(sps.chi2.sf(chi2, za.size)), float(np.sum(za ** 2))
 
 
 def max_z_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):

@@ -442,3 +442,28 @@ def test_max_z_rule_keeps_its_level_with_few_replicate_groups():
     se = np.sqrt(alpha * (1 - alpha) / trials)
     assert new / trials <= alpha + 3 * se, new / trials
     assert old / trials > 0.1, old / trials               # the failure the rule fixes
+
+
+def test_chi2_of_normal_scores_keeps_its_level_with_few_replicate_groups():
+    """The null model of the max-|z| test above, for the χ² of (10.4): 53 layers, σ(H_j) from 6
+    groups, σ(H_theory,j) from 20 replicates.  Σ z_j² against χ²_m raises ~22 % false alarms
+    at a 1 % level (E z² = 5/3 for t on 5 dof); the normal scores' χ² must stay at the level:
+    at most 1 % + 3 binomial standard errors of 300 trials (2.7 %); measured 0.75 % on 400."""
+    from stats._familywise import chi2_test
+
+    rng = np.random.default_rng(11)
+    m, g, r, trials, alpha = 53, 6, 20, 300, 0.01
+    new = old = 0
+    for _ in range(trials):
+        groups = rng.normal(0.0, 1.0, (m, g))
+        he = groups.std(1, ddof=1) / np.sqrt(g)
+        reps = rng.normal(0.0, 0.5 * np.sqrt(r / g), (m, r))
+        hte = reps.std(1, ddof=1) / np.sqrt(r)
+        z = (groups.mean(1) - reps.mean(1)) / np.sqrt(he ** 2 + hte ** 2)
+        chi2, p, sum_z2 = chi2_test(z, he, hte, np.full(m, g), np.full(m, r))
+        np.testing.assert_allclose(sum_z2, np.sum(z ** 2), rtol=1e-12)
+        new += p < alpha
+        old += sps.chi2.sf(sum_z2, m) < alpha
+    se = np.sqrt(alpha * (1 - alpha) / trials)
+    assert new / trials <= alpha + 3 * se, new / trials
+    assert old / trials > 0.1, old / trials               # the failure the normal scores fix
