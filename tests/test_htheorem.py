@@ -260,8 +260,8 @@ THEORY = dict(gap_min=0.95 * np.pi / 3, recursion_samples=300_000, replicates=10
 def test_states_drawn_from_the_theory_pass_the_layer_comparison(theory_pool):
     # every layer's rho_j IS the equilibrium form (drawn from the isotropic solution, whose
     # matched own-fabric solution is the same rho), so D_j = 0 in expectation; at fixed seeds
-    # the verdict is deterministic (measured chi^2 p = 0.72 here; a pass has probability 98 %,
-    # both tests at 1 %)
+    # the verdict is deterministic (measured: the normal scores' chi^2 p = 0.47 here; a pass
+    # has probability 98 %, both tests at 1 %)
     iso, step = theory_pool
     assert iso.converged
     F, T = _draws(step, np.random.default_rng(0))
@@ -274,8 +274,10 @@ def test_states_drawn_from_the_theory_pass_the_layer_comparison(theory_pool):
 def test_a_density_reweighted_off_the_equilibrium_form_fails_it(theory_pool):
     # the same draws reweighted by exp(-10 CV^2) of each grain's four forces: forces inside a
     # grain made more equal than G Psi Upsilon allows at that fabric.  The theorem says H is
-    # then above the fabric's minimum: measured D_j = +0.21 to +0.33 nats at 2.8 to 5.7 sigma
-    # per layer of 250 grains, chi^2 p ~ 2e-11 over three layers (the pass above: p = 0.72)
+    # then above the fabric's minimum: measured D_j > 0 in every layer at z = 2.4 to 3.9
+    # per layer of 250 grains; over three layers the normal scores' chi^2 gives p = 2.4e-4
+    # (sum z^2 = 30.0; with 10 groups a z of 3.9 is less extreme than the normal's tail says)
+    # and the max-|z| rule p = 0.009 (the pass above: p = 0.47)
     _, step = theory_pool
     F, T = _draws(step, np.random.default_rng(0),
                   reweight=lambda f: np.exp(-10.0 * f.var(axis=1) / f.mean(axis=1) ** 2))
