@@ -85,14 +85,14 @@ def _print_theory(t) -> None:
               f"{t.h_theory[k]:+.3f} +- {t.h_theory_err[k]:.3f}   {t.diff[k]:+.3f} +- "
               f"{t.diff_err[k]:.3f}  {t.z[k]:+6.2f}")
     print(f"  chi2 = {t.chi2:.1f} on {t.dof} dof, p = {t.pvalue:.3g}; max |z| = "
-          f"{t.max_abs_z:.2f}, p = {t.max_z_pvalue:.3g}")
+          f"{t.max_abs_z:.2f}, p = {t.max_z_pvalue:.3g} (sum z^2 = {t.sum_z2:.1f})")
     if t.n_groups is not None:
-        print(f"  (max |z| from the tails of z with errors estimated on {int(t.n_groups.min())} "
-              f"packing groups, Sidak-corrected over the {t.dof} layers)")
+        print(f"  (both from the tails of z with errors estimated on {int(t.n_groups.min())} "
+              f"packing groups: chi2 of the normal scores, max |z| Sidak-corrected over the "
+              f"{t.dof} layers)")
     if math.isfinite(t.calibration):
         print(f"  errors scaled by the split-half calibration: var(D) / sigma^2 = "
-              f"{t.calibration:.2f} +- {t.calibration_err:.2f} (F test; the max |z| rule's "
-              f"dof reduced)")
+              f"{t.calibration:.2f} +- {t.calibration_err:.2f} (both tests' dof reduced)")
     else:
         print("  errors are conservative (both sides share the layer's angle sets; "
               "--calibrate measures them)")
