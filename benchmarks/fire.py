@@ -42,7 +42,7 @@ def main(argv=None):
     ap.add_argument("--max-n", type=int, default=65536)
     ap.add_argument("--seeds", type=int, default=2, help="seeds per row of tables 2 and 3")
     ap.add_argument("--sweep", action="store_true",
-                    help="only the FIRE-parameter sweep behind packing.protocols.FIRE_DEFAULTS")
+                    help="only the FIRE-parameter sweep behind packing.fire.FIRE_DEFAULTS")
     ap.add_argument("--min-n", type=int, default=0)
     ap.add_argument("--threads", type=int, nargs="+", default=[1],
                     help="thread counts for table 1 (each N is jammed once per count; the "
@@ -246,27 +246,27 @@ def stages(args):
 
 def sweep():
     """FIRE steps summed over six jams for a few parameter variants (the FIRE_DEFAULTS choice)."""
-    from packing import protocols
+    from packing import fire as settings
 
     print(header("hgrain FIRE parameter sweep"))
     cases = [(1024, 1e-5, 1), (1024, 1e-4, 2), (2048, 1e-4, 1), (4096, 1e-4, 1), (1024, 1e-6, 3),
              (512, 1e-4, 5)]
-    base = dict(protocols.FIRE_DEFAULTS)
+    base = dict(settings.FIRE_DEFAULTS)
     variants = [("defaults", {}), ("alpha_start=0.25", dict(alpha_start=0.25)),
                 ("box_mass=10", dict(box_mass=10.0)), ("n_delay=5", dict(n_delay=5)),
                 ("dt0=0.02", dict(dt0=0.02))]
     rows = []
     try:
         for name, change in variants:
-            protocols.FIRE_DEFAULTS.update(base)
-            protocols.FIRE_DEFAULTS.update(change)
+            settings.FIRE_DEFAULTS.update(base)
+            settings.FIRE_DEFAULTS.update(change)
             got = [packing.jam(packing.Scene(n=n, pressure=p, seed=s)) for n, p, s in cases]
             rows.append([name, sum(g.converged for g in got), sum(g.steps for g in got),
                          sum(g.seconds for g in got), max(g.residual for g in got)])
             print(f"  {name}: {[g.steps for g in got]}", flush=True)
     finally:
-        protocols.FIRE_DEFAULTS.clear()
-        protocols.FIRE_DEFAULTS.update(base)
+        settings.FIRE_DEFAULTS.clear()
+        settings.FIRE_DEFAULTS.update(base)
     print(table(rows, [("variant", "{}"), ("converged/6", "{}"), ("steps", "{}"),
                        ("seconds", "{:.1f}"), ("worst max|F|/<f>", "{:.1e}")]))
 

@@ -50,8 +50,8 @@ import packing
 from benchmarks._report import add_figure_option, header, table, tidy_log, write_figure
 from packing import _kernels as K
 from packing.law import kernel_parameters, law_force
-from packing.protocols import (FIRE_DEFAULTS, _spatial_order, fire_parameters,
-                               parallel_available)
+from packing.fire import FIRE_DEFAULTS, fire_parameters
+from packing.protocols import _spatial_order, parallel_available
 from packing.scene import box_for
 
 P_T = 1e-4

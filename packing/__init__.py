@@ -11,7 +11,8 @@ from packing.convergence import FloorWarning, JamStatus
 from packing.ensembles import EnsembleResult, ensemble
 from packing.io import iter_packings
 from packing.law import CONTACT_LAWS, BalanceStatus, LawBalance, LawWarning
-from packing.protocols import INTEGRATORS, jam
+from packing.fire import INTEGRATORS
+from packing.protocols import jam
 from packing.packing import Box, JamStage, Packing
 from packing.scene import Scene
 

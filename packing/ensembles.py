@@ -285,7 +285,7 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
         v.integer("workers", workers, minimum=1)
     if not isinstance(retry_failed, bool):
         raise v.InputError(f"retry_failed must be True or False, got {retry_failed!r}")
-    from packing.protocols import INTEGRATORS
+    from packing.fire import INTEGRATORS
 
     v.choice("integrator", integrator, INTEGRATORS)
     for msg in floor_warnings(scene, ftol, ftol_given=ftol_given):  # once, not per member

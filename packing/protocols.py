@@ -30,37 +30,18 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _validate as v
-from packing.law import kernel_parameters
 from packing.polishing import _NewtonPlan, _Polisher
 from packing.units import force_unit, pressure_unit, unit_scene
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
+from packing.fire import FIRE_DEFAULTS, INTEGRATORS, UNJAM_ENERGY, fire_parameters, fire_units
 from packing.timestep import stage_fire
 
-#: FIRE 2.0 parameters (Guénolé et al., Comput. Mater. Sci. 175, 109584, 2020; time unit
-#: sqrt(m/ε) with m = 1 and ε = 1).  Deviations from their Table 1, measured on jammed bidisperse
-#: disks here (``python -m benchmarks.fire --sweep``): α_start = 0.1 (Bitzek et al. 2006's
-#: value; 0.25 took about 1.9× the FIRE steps summed over six N = 512 … 4096 jams at
-#: p = 1e-4 … 1e-6), dt0 = 0.05 with dt_max = 10·dt0 (dt0 = 0.1 made runs stall, 0.02 doubled
-#: the steps); the box-scale mass is box_mass·V, so the box mode's frequency does not depend on N.
-FIRE_DEFAULTS = dict(
-    dt0=0.05, dt_max_factor=10.0, dt_min_factor=0.02, n_delay=20, f_inc=1.1, f_dec=0.5,
-    alpha_start=0.1, f_alpha=0.99, n_uphill_max=2000, dmax=0.1, skin=0.3, box_mass=1.0,
-)
-#: FIRE's two forms (jam(integrator=...)): "euler", FIRE 2.0's semi-implicit Euler at
-#: Δt_max = 10·Δt₀; "verlet", power and mixing on the synchronous velocity, Δt_max from each
-#: stage's stiffest mode (packing.timestep)
-INTEGRATORS = ("euler", "verlet")
-#: steps per kernel call: fixed, so that the result never depends on how it is reported
-CHUNK_STEPS = 2000
 #: pressure ladder (see _ladder): first stage and the force tolerance of intermediate stages
 LADDER_START = 1e-3
 LADDER_FTOL = 1e-4
-#: energy per disk below which a fixed-box state counts as unjammed (U = 0 up to rounding)
-UNJAM_ENERGY = 1e-28
-
 STATUS_TEXT = {
     K.CONVERGED: "converged",
     K.MAX_STEPS: "step cap reached",
@@ -84,76 +65,10 @@ class _Run:
     newton: tuple = ()  # NewtonResult of each polish tried (packing.newton)
 
 
-def fire_units(fire, diameter, contact_law) -> dict:
-    """FIRE's settings in the units of the smallest diameter ℓ (docs/physics.md §3).
-
-    :data:`FIRE_DEFAULTS` are for ℓ = 1.  The lengths (``dmax``, ``skin``) scale with ℓ, and the
-    time step with the period of the stiffest contacts: the contact stiffness is ∝ 1/σ² under
-    the default laws (ε/σ² at unit relative overlap, unit disk mass), so Δt ∝ ℓ, and ∝ 1/σ under
-    the scaled ones, so Δt ∝ √ℓ; the unjamming energy per disk scales with the energy unit (1,
-    or ℓ under the scaled laws).  With it the minimisation is the same in any length unit: a
-    packing jammed with diameters 4d at p_t/16 (default laws; p_t/4 scaled) is the packing of d
-    at p_t scaled by 4, bit for bit, in the same number of steps, by every protocol
-    (``tests/test_packing``; the ladder starts at :func:`ladder_start`).
-    Without it, diameters of 0.1 made every step unstable (3 million steps, then a stall) and
-    diameters of 10 rebuilt the neighbour list at a skin of 0.03 diameters.
-    """
-    _, scaled = kernel_parameters(contact_law)
-    ell = float(diameter)
-    out = dict(fire)
-    out["dt0"] = fire["dt0"] * (math.sqrt(ell) if scaled else ell)
-    out["dmax"] = fire["dmax"] * ell
-    out["skin"] = fire["skin"] * ell
-    out["unjam_energy"] = UNJAM_ENERGY * (ell if scaled else 1.0)  # the energy unit
-    return out
-
-
 def ladder_start(diameter, contact_law) -> float:
     """The pressure ladder's first stage, ``LADDER_START`` in :func:`pressure_unit`: the same
-    dimensionless pressure in any length unit (:func:`fire_units`)."""
+    dimensionless pressure in any length unit (:func:`packing.fire.fire_units`)."""
     return LADDER_START * pressure_unit(diameter, contact_law)
-
-
-def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, ftol, ptol,
-                    max_steps, stall, fire, chunk=CHUNK_STEPS, n_uphill_max=None,
-                    unjam_energy=UNJAM_ENERGY, parallel=False):
-    """The (ipar, fpar) arrays of :func:`packing._kernels.fire_run` for these settings.
-
-    ``contact_law`` is a name of :data:`packing.law.CONTACT_LAWS`; the kernel gets its exponent
-    and σ-scaling flag as plain numbers (:func:`packing.law.kernel_parameters`).
-    """
-    alpha, scaled = kernel_parameters(contact_law)
-    ipar = np.zeros(K.N_IPAR, dtype=np.int64)
-    ipar[K.IP_PERIODIC] = 1 if periodic else 0
-    ipar[K.IP_SCALE_MODE] = scale_mode
-    ipar[K.IP_NDELAY] = fire["n_delay"]
-    ipar[K.IP_MAX_STEPS] = max_steps
-    ipar[K.IP_STALL] = stall
-    ipar[K.IP_NPNEG_MAX] = fire["n_uphill_max"] if n_uphill_max is None else n_uphill_max
-    ipar[K.IP_CHUNK] = chunk
-    ipar[K.IP_GRAVITY] = 1 if gravity > 0 else 0
-    ipar[K.IP_PARALLEL] = 1 if parallel else 0
-    ipar[K.IP_VERLET] = 1 if fire.get("verlet", False) else 0
-    fpar = np.zeros(K.N_FPAR)
-    fpar[K.FP_PT] = pressure
-    fpar[K.FP_ALPHA_LAW] = alpha
-    fpar[K.FP_LAW_SCALED] = scaled
-    fpar[K.FP_G] = gravity
-    fpar[K.FP_FTOL] = ftol
-    fpar[K.FP_PTOL] = ptol
-    dt0 = fire["dt0"]
-    fpar[K.FP_DT0] = dt0
-    fpar[K.FP_DTMAX] = dt0 * fire["dt_max_factor"]
-    fpar[K.FP_DTMIN] = dt0 * fire["dt_min_factor"]
-    fpar[K.FP_FINC] = fire["f_inc"]
-    fpar[K.FP_FDEC] = fire["f_dec"]
-    fpar[K.FP_ASTART] = fire["alpha_start"]
-    fpar[K.FP_FALPHA] = fire["f_alpha"]
-    fpar[K.FP_DMAX] = fire["dmax"]
-    fpar[K.FP_SKIN] = fire["skin"]
-    fpar[K.FP_MASS] = fire["box_mass"]
-    fpar[K.FP_UNJAM] = unjam_energy
-    return ipar, fpar
 
 
 def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_steps, stall,

@@ -3,7 +3,7 @@
 
 Under the default laws the contact energy is ε at any σ (U = (ε/α)(δ/σ)^α), so pressures go as
 ε/ℓ² and forces as ε/ℓ; under the scaled laws (U ∝ σ) as ε/ℓ and ε.  The floor's predictions
-(:mod:`packing.convergence`) and FIRE's settings (:data:`packing.protocols.FIRE_DEFAULTS`) are
+(:mod:`packing.convergence`) and FIRE's settings (:data:`packing.fire.FIRE_DEFAULTS`) are
 for ℓ = 1; these functions carry them to any ℓ.
 """
 

@@ -420,7 +420,7 @@ def test_command_line_warnings_are_one_line(tmp_path, capsys):
 def test_jam_is_the_same_in_any_length_unit(law, factor, boundary, protocol):
     """Diameters 4d at p_t/16 (default laws: pressure unit ε/ℓ²) or p_t/4 (scaled laws: ε/ℓ) is
     the same physical system as d at p_t; multiplying by powers of two is exact, so the packing
-    must be the same scaled by 4 bit for bit, in the same steps (packing.protocols.fire_units,
+    must be the same scaled by 4 bit for bit, in the same steps (packing.fire.fire_units,
     ladder_start).  Before the units were scaled, diameters of 0.1 took 3 million unstable
     steps."""
     sc = packing.Scene(n=64, pressure=1e-3, seed=3, contact_law=law, boundary=boundary,

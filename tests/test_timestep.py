@@ -9,7 +9,7 @@ import pytest
 from tests import naive
 import packing
 from packing import InputError, Scene, jam
-from packing.protocols import FIRE_DEFAULTS
+from packing.fire import FIRE_DEFAULTS
 from packing.timestep import (VERLET_CAP, VERLET_GRID, VERLET_SAFETY, largest_eigenvalue,
                               stage_fire)
 
