@@ -96,15 +96,6 @@ class ConstancyTest:
     neighbor_corr: float = math.nan
 
 
-def _finite(name, arr):
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        idx = tuple(int(i) for i in np.unravel_index(bad[0], arr.shape))
-        where = idx[0] if len(idx) == 1 else idx
-        raise InputError(f"{name} must be finite, got {float(arr.flat[bad[0]])!r} at index "
-                         f"{where}")
-
-
 def constancy_test(x, h, h_err=None, *, replicates=None, n=None,
                    alpha=ALPHA) -> ConstancyTest:
     """Slope and χ² tests of H_j(x_j) = const (module docstring; docs/physics.md (10.1),
@@ -132,8 +123,8 @@ def constancy_test(x, h, h_err=None, *, replicates=None, n=None,
                          f"{h.shape}")
     if x.size < 3:
         raise InputError(f"the constancy test needs at least 3 layers, got {x.size}")
-    _finite("x", x)
-    _finite("h", h)
+    x = array("x", x, shape=x.shape)
+    h = array("h", h, shape=x.shape)
     if not 0 < alpha < 1:
         raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
     e = None
@@ -152,7 +143,7 @@ def constancy_test(x, h, h_err=None, *, replicates=None, n=None,
                          f"{reps.shape}")
     if reps.shape[1] < 3:
         raise InputError(f"replicates must hold at least 3 groups, got {reps.shape[1]}")
-    _finite("replicates", reps)
+    reps = array("replicates", reps, shape=reps.shape)
     if n is None:
         w = np.ones(x.size)
     else:

@@ -288,8 +288,9 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         dt = fstate[FS_DT]
         a = fstate[FS_ALPHA]
         P = Pp + Fb[0] * vb[0] + Fb[1] * vb[1]
-        # velocity-Verlet form: power and mixing on the synchronous velocity v + ½Δt_old F
-        h = 0.5 * dt if verlet else dt
+        # the kick before the mixing: ½Δt_old (Verlet form: power and mixing on the synchronous
+        # velocity v + ½Δt_old F, docs/physics.md (3.12)); the Euler form's is set below
+        h = 0.5 * dt
         if verlet:
             P += h * (f2p + (Fb[0] * Fb[0] + Fb[1] * Fb[1]) / M)
         if P > 0.0:

@@ -63,6 +63,7 @@ from typing import Iterable
 
 from packing import _validate as v
 from packing._atomic import atomic_path
+from packing.fire import INTEGRATORS
 from packing.io import _json_safe, format1_scene  # noqa: F401
 from packing.io import iter_packings  # noqa: F401  (iter_packings: its old home)
 from packing.scene import Scene
@@ -285,8 +286,6 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
         v.integer("workers", workers, minimum=1)
     if not isinstance(retry_failed, bool):
         raise v.InputError(f"retry_failed must be True or False, got {retry_failed!r}")
-    from packing.fire import INTEGRATORS
-
     v.choice("integrator", integrator, INTEGRATORS)
     for msg in floor_warnings(scene, ftol, ftol_given=ftol_given):  # once, not per member
         warnings.warn(msg, FloorWarning, stacklevel=2)

@@ -527,9 +527,7 @@ def _bisection(s, L, rad, *, scene, ptol, max_steps, common):
         budget = max_steps - total
         if budget <= 0:
             return run, total, dict(ok=False, why="step cap reached", history=history)
-        opts = dict(common, fire=stage_fire(common["fire"], s, L, rad,
-                                            periodic=common["periodic"], scene=scene))
-        run = _fire(s, L, rad, scale_mode=0, pressure=pt, max_steps=budget, **opts)
+        run = _fire(s, L, rad, scale_mode=0, pressure=pt, max_steps=budget, **common)
         total += run.steps
         s, L = run.s, run.L
         if run.status not in (K.CONVERGED, K.UNJAMMED):

@@ -55,7 +55,7 @@ def largest_eigenvalue(s, L, rad, *, periodic, scene) -> float:
 
     kexp = 1.0 - kernel_parameters(scene.contact_law)[1]
     H, _, _, _ = newton.system(s, L, rad, periodic=periodic, scale_mode=0,
-                               pressure=max(scene.pressure, 1e-300), alpha=scene.law_exponent,
+                               pressure=scene.pressure, alpha=scene.law_exponent,
                                kexp=kexp, gravity=scene.gravity, pin=False)
     m = H.shape[0]
     if m == 0:

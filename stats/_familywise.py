@@ -37,6 +37,13 @@ def _p_abs_z(c, share, a, b):
     return float(min(1.0, max(0.0, 0.5 + val / math.pi)))
 
 
+def _share(h_err, theory_err) -> float:
+    """The jackknife's share w of σ_j², pooled over the layers: Σ σ(H_j)² / Σ σ_j²."""
+    he2 = np.asarray(h_err, dtype=float) ** 2
+    ht2 = np.asarray(theory_err, dtype=float) ** 2
+    return float(he2.sum() / (he2 + ht2).sum())
+
+
 def _dofs(groups, replicates, calibrated_on):
     """Per layer, the dofs (a, b) of the jackknife and the replicate variance (max_z_test)."""
     a = np.asarray(groups, dtype=float) - 1.0
@@ -64,9 +71,7 @@ def chi2_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):
         Σ u_j², its p-value P(χ²_m ≥ Σ u_j²), and Σ z_j² (for the record).
     """
     za = np.abs(np.asarray(z, dtype=float))
-    he2 = np.asarray(h_err, dtype=float) ** 2
-    ht2 = np.asarray(theory_err, dtype=float) ** 2
-    share = float(he2.sum() / (he2 + ht2).sum())
+    share = _share(h_err, theory_err)
     a, b = _dofs(groups, replicates, calibrated_on)
     with warnings.catch_warnings():  # quad's roundoff note at |z| ≲ 1e-3, where p ≈ 1 anyway
         warnings.simplefilter("ignore", integrate.IntegrationWarning)
@@ -110,20 +115,12 @@ def max_z_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):
         max |z_j|, the corrected p-value and the pooled share w.
     """
     za = np.abs(np.asarray(z, dtype=float))
-    he2 = np.asarray(h_err, dtype=float) ** 2
-    ht2 = np.asarray(theory_err, dtype=float) ** 2
-    share = float(he2.sum() / (he2 + ht2).sum())
-    g = np.asarray(groups, dtype=float)
-    r = np.asarray(replicates, dtype=float)
+    share = _share(h_err, theory_err)
+    a, b = _dofs(groups, replicates, calibrated_on)
     m = za.size
     pmin = 1.0
-    for gj, rj in sorted(set(zip(g.tolist(), r.tolist()))):  # the tail falls with |z|: one
-        c = float(np.max(za[(g == gj) & (r == rj)]))         # integral per (G, R)
-        a = gj - 1.0
-        b = rj - 1.0 if rj > 1 else math.inf
-        if calibrated_on is not None:
-            a = 1.0 / (1.0 / a + 1.0 / calibrated_on)
-            b = 1.0 / (1.0 / b + 1.0 / calibrated_on)
-        pmin = min(pmin, _p_abs_z(c, share, a, b))
+    for aj, bj in set(zip(a.tolist(), b.tolist())):   # the tail falls with |z|: one integral
+        c = float(np.max(za[(a == aj) & (b == bj)]))  # per pair of dofs, at its largest |z|
+        pmin = min(pmin, _p_abs_z(c, share, aj, bj))
     pmax = float(-np.expm1(m * np.log1p(-pmin))) if pmin < 1 else 1.0
     return float(np.max(za)), pmax, share

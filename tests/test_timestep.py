@@ -112,6 +112,8 @@ def test_the_same_ensemble_by_both_forms():
     se = np.sqrt(pe.var(ddof=1) / 8 + pv.var(ddof=1) / 8)
     assert abs(pe.mean() - pv.mean()) < 3.5 * se, (pe.mean(), pv.mean(), se)
     xe, xv = np.array([p.excess for p in e]), np.array([p.excess for p in v])
+    # the same 3.5 standard errors; the excess is an integer, and the 0.25 (the variance of a
+    # unit rounding step) keeps two samples without spread from being held to equal means
     assert abs(xe.mean() - xv.mean()) <= 3.5 * np.sqrt(xe.var(ddof=1) / 8 + xv.var(ddof=1) / 8
                                                        + 0.25)
 

@@ -50,7 +50,7 @@ def run(args) -> int:
     import packing
     import stats
     from packing._atomic import atomic_path
-    from packing._validate import InputError
+    from packing._validate import InputError, choice
     from stats import plot as splot
 
     from entropy.htheorem import MIN_PACKINGS
@@ -63,9 +63,7 @@ def run(args) -> int:
         raise InputError(f"--samples must be >= 100000, got {args.samples}")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
-    if args.integrator not in packing.INTEGRATORS:
-        raise InputError(f"--integrator must be one of {', '.join(packing.INTEGRATORS)}, got "
-                         f"{args.integrator!r}")
+    choice("--integrator", args.integrator, packing.INTEGRATORS)
     scene = packing.Scene(n=args.n, pressure=args.pressure, contact_law=args.contact_law)
     out = args.out
     os.makedirs(out, exist_ok=True)
