@@ -47,11 +47,17 @@ def default_integrator(protocol: str) -> str:
 
 
 def resolve_integrator(integrator, protocol: str) -> str:
-    """``integrator`` checked against :data:`INTEGRATORS`, or the protocol's default
-    (:func:`default_integrator`) when None."""
+    """``integrator`` checked against :data:`INTEGRATORS` and ``protocol``, or the protocol's
+    default (:func:`default_integrator`) when None.  The Verlet form is refused under bisection
+    (see :func:`default_integrator`)."""
     if integrator is None:
         return default_integrator(protocol)
-    return v.choice("integrator", integrator, INTEGRATORS)
+    integrator = v.choice("integrator", integrator, INTEGRATORS)
+    if integrator == "verlet" and protocol == "bisection":
+        raise v.InputError("integrator='verlet' needs the enthalpy or grow protocol, got "
+                           "protocol='bisection': its fixed-box stages pass through unjammed "
+                           "states, whose stiffest mode understates the one to come")
+    return integrator
 
 
 def form_settings(integrator: str) -> dict:

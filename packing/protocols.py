@@ -356,10 +356,6 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     if not isinstance(newton, bool):
         raise v.InputError(f"newton must be True or False, got {newton!r}")
     integrator = resolve_integrator(integrator, scene.protocol)
-    if integrator == "verlet" and scene.protocol == "bisection":
-        raise v.InputError("integrator='verlet' needs the enthalpy or grow protocol, got "
-                           "protocol='bisection': its fixed-box stages pass through unjammed "
-                           "states, whose stiffest mode understates the one to come")
     for msg in floor_warnings(units, ftol, ftol_given=ftol_given) if warn else ():
         warnings.warn(msg, FloorWarning, stacklevel=2)
     t0 = time.perf_counter()

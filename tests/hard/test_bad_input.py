@@ -155,6 +155,7 @@ LIB_CASES = [
     ("ensemble seeds empty", lambda c: packing.ensemble(S8, [], "unused-dir"), r"at least one seed", None),
     ("ensemble seeds twice", lambda c: packing.ensemble(S8, [1, 1], "unused-dir"), r"distinct", None),
     ("ensemble integrator", lambda c: packing.ensemble(S8, [1], "unused-dir", integrator="leapfrog"), r"integrator must be one of", None),
+    ("ensemble verlet bisection", lambda c: packing.ensemble(S8.replace(protocol="bisection"), [1], "unused-dir", integrator="verlet"), r"needs the enthalpy or grow protocol", None),
     ("ensemble seeds str", lambda c: packing.ensemble(S8, "ab", "unused-dir"), r"seeds must be", None),
     ("ensemble workers 0", lambda c: packing.ensemble(S8, [1], "unused-dir", workers=0), r"workers must be >= 1", None),
     ("ensemble executor", lambda c: packing.ensemble(S8, [1], "unused-dir", executor=5), r"executor", None),
