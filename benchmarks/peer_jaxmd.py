@@ -580,7 +580,5 @@ def figure(path, step_rows, task_results):
                         fmax_abs=FMAX_ABS)
 
 
-
-
 if __name__ == "__main__":
     raise SystemExit(main())
