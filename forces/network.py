@@ -71,13 +71,17 @@ class ContactNetwork:
     z : ndarray of int64, shape (n,)
         Contacts of each disk with non-rattlers and walls (0 for rattlers).
     rattler : ndarray of bool, shape (n,)
-        Rattlers, removed iteratively (:mod:`packing.rattlers`): without gravity fewer than 3
-        contacts or all in one half-plane; under gravity, no non-negative set of contact forces
-        balances the disk's weight.
+        Rattlers, those of ``packing.contacts`` (:mod:`packing.rattlers`: without gravity fewer
+        than 3 contacts or all in one half-plane; under gravity, no non-negative set of contact
+        forces balances the disk's weight; the Hessian's where a rattler of that rule touches a
+        disk, docs/physics.md §4.2).
     in_backbone : ndarray of bool, shape (m,)
         Contacts between two non-rattlers (or a non-rattler and a wall).
     backbone : ndarray of int64, shape (N′,)
         Indices of the non-rattler disks, increasing.
+    stress_rows : int
+        Imposed stress rows of the isostatic count: 2 for a walled packing held by two pistons
+        (the enthalpy protocol), else 1 (:func:`packing.isostatic_count`).
     backbone_contacts : ndarray of int64, shape (N_c,)
         Indices of the backbone contacts, increasing.
 
@@ -110,6 +114,7 @@ class ContactNetwork:
     in_backbone: np.ndarray
     backbone: np.ndarray
     backbone_contacts: np.ndarray
+    stress_rows: int = 1
 
     def __post_init__(self):
         if not isinstance(self.box, Box):
@@ -172,9 +177,10 @@ class ContactNetwork:
 
     @property
     def isostatic_count(self) -> int:
-        """Contacts of an isostatic backbone: 2(N′ − 1) + 1 periodic, 2N′ + 1 with walls
-        (docs/physics.md §4; the same count as ``Packing.excess``)."""
-        return isostatic_count(self.n_backbone, self.periodic)
+        """Contacts of an isostatic backbone: 2(N′ − 1) + 1 periodic, 2N′ + 1 with walls, 2N′ + 2
+        with two pistons (``stress_rows`` 2; docs/physics.md (4.2); the same count as
+        ``Packing.excess``)."""
+        return isostatic_count(self.n_backbone, self.periodic, self.stress_rows)
 
     @property
     def excess(self) -> int:
@@ -339,7 +345,7 @@ def contact_network(packing, *, gap_tol=0.0, gravity=None) -> ContactNetwork:
         force=_frozen(force), z=_frozen(np.asarray(c.z, dtype=np.int64)),
         rattler=_frozen(np.asarray(c.rattler, dtype=bool)),
         in_backbone=_frozen(np.asarray(c.backbone, dtype=bool)), backbone=_frozen(backbone),
-        backbone_contacts=_frozen(bc),
+        backbone_contacts=_frozen(bc), stress_rows=int(c.stress_rows),
     )
 
 

@@ -184,7 +184,10 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         below the weight's share gives tensile forces (``n_tensile``).
     stress : array_like, shape (2, 2), optional
         Impose the virial stress tensor instead of the pressure: rows xx, yy, xy periodic (a
-        fixed box then needs 2(N′−1)+3 contacts), xx, yy with walls (2N′+2).
+        fixed box then needs 2(N′−1)+3 contacts), xx, yy with walls (2N′+2).  A network held
+        by two pistons (``network.stress_rows`` 2: the enthalpy protocol with walls) always
+        has its rows xx and yy: σ = diag(p, p) for a given ``pressure``, and by default the
+        diagonal of its own contact-law virial stress.
     tol : float
         Relative tolerance of ``lsmr``/``lsqr``, atol = btol (default 1e-14: they stop when
         ‖Af − b‖ ≤ tol (‖b‖ + ‖A‖‖f‖), which leaves a balance residual of ~1e-12 ⟨f⟩ on
@@ -229,6 +232,11 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
                                    f"contact-law virial pressure, but the backbone's mean "
                                    f"contact-law force is {net.mean_force:.3g} (touching "
                                    f"contacts): pass pressure=")
+            if net.stress_rows == 2:  # two pistons: both wall loads are the packing's own
+                stress = np.diag(np.diag(net.virial_stress()))
+        elif net.stress_rows == 2:  # two pistons at one pressure: σ_xx = σ_yy = p
+            stress = pressure * np.eye(2)
+    if stress is None:
         p_target = pressure
     else:
         p_target = 0.5 * float(stress[0, 0] + stress[1, 1])

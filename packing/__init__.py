@@ -6,7 +6,7 @@
 """
 
 from packing._validate import InputError
-from packing.contacts import Contacts, Psi6, find_contacts, psi6
+from packing.contacts import Contacts, Psi6, find_contacts, isostatic_count, psi6
 from packing.convergence import FloorWarning, JamStatus
 from packing.ensembles import EnsembleResult, ensemble
 from packing.io import iter_packings
@@ -15,7 +15,9 @@ from packing.fire import INTEGRATORS
 from packing.protocols import jam
 from packing.packing import Box, JamStage, Packing
 from packing.scene import Scene
+from packing.hessian import Stability, StabilityStatus, stability
 
 __all__ = ["CONTACT_LAWS", "INTEGRATORS", "BalanceStatus", "Box", "Contacts", "EnsembleResult",
            "FloorWarning", "InputError", "JamStage", "JamStatus", "LawBalance", "LawWarning",
-           "Packing", "Psi6", "Scene", "ensemble", "find_contacts", "iter_packings", "jam", "psi6"]
+           "Packing", "Psi6", "Scene", "Stability", "StabilityStatus", "ensemble", "find_contacts",
+           "isostatic_count", "iter_packings", "jam", "psi6", "stability"]

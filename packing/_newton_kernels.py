@@ -60,7 +60,7 @@ def _add(rows, cols, vals, m, a, b, v):
 
 
 @njit
-def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, gn,
+def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, gn, fmin,
              rows, cols, vals, grad):
     """Gradient and Hessian (COO, duplicates to be summed) of ℋ on the pair rows ``nl[:count]``.
 
@@ -79,6 +79,9 @@ def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, g
     gn : (n,) bool, pairs touching a disk with gn[i] get the Gauss–Newton form k_s n nᵀ in
         their disk–disk blocks, with the secant stiffness k_s = f/δ and no tension term
         (rattlers; see :mod:`packing.newton`).
+    fmin : contacts (pairs and walls) whose contact-law force is below ``fmin`` are left out,
+        as if open (0: every overlapping contact; :mod:`packing.hessian` passes the force
+        below which a contact is in doubt).
     rows, cols, vals : output triplets (capacity >= 36·count + 24·n + 8).
     grad : (ndof,) output, ∂ℋ/∂(u, λ) (zeroed here).
 
@@ -108,6 +111,8 @@ def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, g
             continue
         d = math.sqrt(d2)
         f, e, kn = law((sig - d) / sig, sig, alpha, kexp)
+        if f < fmin:
+            continue
         nx = rx / d
         ny = ry / d
         t = f / d
@@ -198,6 +203,8 @@ def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, g
                 if not h < r:
                     continue
                 f, e, kn = law((r - h) / sig, sig, alpha, kexp)
+                if f < fmin:
+                    continue
                 # h = e^λ h0 moves with the scale; ∂h/∂u = +1 (w even) or −1 (w odd)
                 sg = 1.0 if w % 2 == 0 else -1.0
                 q = di + axis if di >= 0 else -1

@@ -63,6 +63,10 @@ class Contacts:
     gap_tol: float
     #: gravity g along −y the rattler rule used (0: the zero-load rule)
     gravity: float = 0.0
+    #: imposed stress rows of the isostatic count (2: two pistons; :func:`isostatic_count`)
+    stress_rows: int = 1
+    #: which rule made ``rattler``: "zero load", "gravity" or "hessian" (:mod:`packing.hessian`)
+    rule: str = ""
 
     @property
     def i(self) -> np.ndarray:
@@ -82,7 +86,10 @@ class Contacts:
 
     @property
     def rattler_rule(self) -> str:
-        """"zero load" or "gravity": which rule of :mod:`packing.rattlers` made ``rattler``."""
+        """"zero load" or "gravity" (the rules of :mod:`packing.rattlers`), or "hessian" where
+        the Hessian decided (:func:`packing.hessian.stability`)."""
+        if self.rule:
+            return self.rule
         return "gravity" if self.gravity > 0 else "zero load"
 
     @property
@@ -101,13 +108,8 @@ class Contacts:
 
     @property
     def isostatic_count(self) -> int:
-        """Contacts an isostatic backbone has.
-
-        Periodic box of fixed shape: 2(N′ − 1) + 1 (two global translations are not
-        constrained, one scale is fixed by the pressure; Goodrich, Liu, Nagel 2012).  Rigid
-        container of fixed shape: 2N′ + 1 (walls take the net force; one scale).
-        """
-        return isostatic_count(self.n_backbone, self.periodic)
+        """Contacts an isostatic backbone has (:func:`isostatic_count` with ``stress_rows``)."""
+        return isostatic_count(self.n_backbone, self.periodic, self.stress_rows)
 
     @property
     def excess(self) -> int:
@@ -115,21 +117,34 @@ class Contacts:
         return self.n_contacts - self.isostatic_count
 
 
-def isostatic_count(n_backbone: int, periodic: bool) -> int:
-    """Contacts an isostatic backbone of ``n_backbone`` disks has (docs/physics.md §4; the one
-    home of the count, used by :class:`Contacts` and ``forces.ContactNetwork``).
+def isostatic_count(n_backbone: int, periodic: bool, stress_rows: int = 1) -> int:
+    """Contacts an isostatic backbone of ``n_backbone`` disks has (docs/physics.md (4.2); the
+    one home of the count, used by :class:`Contacts`, ``forces.ContactNetwork``, the verdict and
+    :mod:`packing.hessian`).
 
-    Periodic box of fixed shape: 2(N′ − 1) + 1 (two global translations are not constrained,
-    one scale is fixed by the pressure; Goodrich, Liu, Nagel 2012).  Rigid container of fixed
-    shape: 2N′ + 1 (walls take the net force; one scale).  0 for an empty backbone.
+    N_c,iso = 2N′ − t + s: 2N′ balance rows, less the t = 2 global translations of a periodic
+    box (t = 0 with walls, which take the net force), plus s imposed stress rows: s = 1 for a
+    fixed box or one common scale (the pressure fixes the force scale), s = 2 for two pistons
+    (the enthalpy protocol with walls holds σ_xx and σ_yy).  0 for an empty backbone.
+
+    Parameters
+    ----------
+    n_backbone : int
+        N′ >= 0.
+    periodic : bool
+    stress_rows : {1, 2}
+        s above (:func:`packing.hessian.stress_rows` gives it for a scene).
     """
+    n_backbone = v.integer("n_backbone", n_backbone, minimum=0)
+    if isinstance(stress_rows, bool) or stress_rows not in (1, 2):
+        raise v.InputError(f"stress_rows must be 1 or 2, got {stress_rows!r}")
     if n_backbone == 0:
         return 0
-    return 2 * (n_backbone - 1) + 1 if periodic else 2 * n_backbone + 1
+    return 2 * n_backbone - (2 if periodic else 0) + stress_rows
 
 
 def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
-                  gravity=0.0) -> Contacts:
+                  gravity=0.0, stress_rows=1) -> Contacts:
     """Contacts (overlapping pairs and disk–wall overlaps) and rattlers.
 
     Parameters
@@ -148,6 +163,9 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
         Gravity g >= 0 along −y (walls only).  g > 0 selects the gravity rattler rule of
         :mod:`packing.rattlers` (a disk is held when its contacts can balance its weight);
         0 the zero-load rule.
+    stress_rows : {1, 2}
+        Imposed stress rows of the isostatic count (:func:`isostatic_count`): 2 for a walled
+        packing held by two pistons, default 1.
     """
     x = v.array("positions", positions, shape=(None, 2))
     n = x.shape[0]
@@ -158,6 +176,7 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
     v.choice("boundary", boundary, ("periodic", "walls"))
     gap_tol = v.real("gap_tol", gap_tol, nonnegative=True)
     gravity = v.real("gravity", gravity, nonnegative=True)
+    v.choice("stress_rows", stress_rows, (1, 2))
     periodic = boundary == "periodic"
     if gravity > 0 and periodic:
         raise v.InputError(f"gravity needs boundary='walls' (in a periodic box nothing carries "
@@ -190,7 +209,31 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
         arr.setflags(write=False)
     return Contacts(a=a, b=b, shift=shift, normal=normal, distance=dist, overlap=overlap,
                     rattler=rattler, z=z, backbone=backbone, periodic=periodic, gap_tol=gap_tol,
-                    gravity=float(gravity))
+                    gravity=float(gravity), stress_rows=stress_rows)
+
+
+def with_rattlers(contacts: Contacts, rattler, rule: str) -> Contacts:
+    """``contacts`` with another rattler mask (``z`` and ``backbone`` follow it), named ``rule``.
+
+    Parameters
+    ----------
+    contacts : Contacts
+    rattler : array_like of bool, shape (n,)
+    rule : str
+        The rule's name, as ``Contacts.rattler_rule`` reports it (e.g. "hessian").
+    """
+    c = contacts
+    rattler = np.array(rattler, dtype=bool)
+    if rattler.shape != c.rattler.shape:
+        raise v.InputError(f"rattler must have shape {c.rattler.shape}, got {rattler.shape}")
+    backbone = ~rattler[c.a] & ((c.b < 0) | ~rattler[np.maximum(c.b, 0)])
+    z = np.zeros(rattler.shape[0], dtype=np.int64)
+    np.add.at(z, c.a[backbone], 1)
+    bb = c.b[backbone]
+    np.add.at(z, bb[bb >= 0], 1)
+    for arr in (rattler, z, backbone):
+        arr.setflags(write=False)
+    return dataclasses.replace(c, rattler=rattler, z=z, backbone=backbone, rule=rule)
 
 
 @dataclasses.dataclass(frozen=True)

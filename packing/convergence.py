@@ -17,8 +17,12 @@ A packing is called converged only when it is a jammed packing (docs/physics.md 
     force on its disks.
 (b) **pressure on target**: |p − p_t| <= ptol·p_t (each piston wall with two pistons); the
     FIRE kernel (or the bisection) checks this at its stopping point.
-(c) **rigid backbone**: the excess contacts N_c − N_iso >= 0, with N_iso = 2(N′ − 1) + 1 in a
-    periodic box and 2N′ + 1 with walls (:attr:`packing.Contacts.isostatic_count`).  Under
+(c) **rigid backbone**: the Hessian of the protocol's energy has no negative and no floppy
+    mode beyond the rattlers' (:func:`packing.hessian.stability`, docs/physics.md §4.2), and
+    the excess contacts N_c − N_iso >= 0 with the protocol's count: N_iso = 2(N′ − 1) + 1 in a
+    periodic box, 2N′ + 1 with walls at a fixed shape, 2N′ + 2 with two pistons
+    (:func:`packing.contacts.isostatic_count`).  Where a rattler of the contact rule touches a
+    disk, the Hessian decides which disks are rattlers (``Packing.contacts``).  Under
     gravity the zero-load rattler rule of :func:`packing.find_contacts` is wrong: a disk resting
     in a pocket on two contacts is held by its weight, yet has fewer than three contacts; the
     rule then strips whole packings down to no backbone (measured, N = 128, g = 1e-4,
@@ -234,15 +238,15 @@ def floor_warnings(scene, ftol, *, ftol_given) -> list[str]:
 
 # -- rigidity -------------------------------------------------------------------------------
 def rigidity(p) -> dict:
-    """The counts of condition (c) for a packing ``p``, under the rattler rule of its scene
-    (:mod:`packing.rattlers`: the zero-load rule, or the weight rule under gravity; the same
-    rule as ``p.contacts`` and ``p.excess``).
+    """The counts of condition (c) for a packing ``p`` over the backbone of ``p.contacts`` (the
+    contact rule of its scene, or the Hessian's rattlers where they differ) and against the
+    isostatic count of its protocol (:func:`packing.contacts.isostatic_count`).
 
     Returns
     -------
     dict
         ``n_backbone`` (N′), ``n_contacts`` (N_c), ``isostatic`` (N_iso), ``excess``
-        (N_c − N_iso), ``rule`` ("zero load" or "gravity") and the ``rattler`` mask.
+        (N_c − N_iso), ``rule`` ("zero load", "gravity" or "hessian") and the ``rattler`` mask.
     """
     c = p.contacts
     return dict(n_backbone=c.n_backbone, n_contacts=c.n_contacts, isostatic=c.isostatic_count,
@@ -280,11 +284,14 @@ def verdict(p, mean_force) -> tuple[JamStatus, str]:
         ``RESIDUAL`` when both fail) with a message that says by how much.
     """
     rig = rigidity(p)
+    stab = p.stability()
     gravity = ", gravity-aware rattlers" if rig["rule"] == "gravity" else ""
     if rig["n_backbone"] == 0:
         fails = [(JamStatus.NOT_RIGID, f"not rigid: no backbone (every disk a rattler{gravity})")]
     else:
         fails = []
+        if not stab.stable:
+            fails.append((JamStatus.NOT_RIGID, f"not rigid: {stab.message}"))
         if rig["excess"] < 0:
             fails.append((JamStatus.NOT_RIGID,
                           f"not rigid: {-rig['excess']} contact(s) short of the isostatic count "
@@ -299,6 +306,8 @@ def verdict(p, mean_force) -> tuple[JamStatus, str]:
                           f"contact force (f_min = {fmin / mean_force:.2e} <f>; bound "
                           f"{WEAK_FRACTION:g} x f_min)"))
     if not fails:
+        if rig["rule"] == "hessian":  # the contact rule and the Hessian disagreed: say so
+            return JamStatus.CONVERGED, f"converged ({stab.message})"
         return JamStatus.CONVERGED, "converged"
     msg = "; ".join(m for _, m in fails)
     floor = double_precision_floor(tuple(p.box), mean_force)

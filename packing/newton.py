@@ -172,7 +172,7 @@ def _contacts(s, L, rad, periodic):
 
 
 def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravity=0.0,
-           rattler=None, part="all", pin=True):
+           rattler=None, part="all", pin=True, fmin=0.0):
     """The Newton system at a state: (H, grad, dof, box_dof) with H a scipy CSC matrix.
 
     Parameters
@@ -200,8 +200,12 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
         form, their diagonal shifted); the non-rattlers and the box, rattlers held fixed (the
         exact Hessian of that subproblem); or the rattlers alone at a fixed box and backbone
         (Gauss–Newton form, shifted).
-    pin : bool
-        Hold the first non-rattler fixed in a periodic box (removes the translations).
+    pin : bool or int
+        Hold the first non-rattler fixed in a periodic box (removes the translations); an int
+        names the disk to hold instead (when it is a degree of freedom).
+    fmin : float
+        Leave out the contacts whose contact-law force is below ``fmin`` (default 0: all);
+        a disk is then a degree of freedom only if one of its contacts is kept.
 
     Returns
     -------
@@ -222,10 +226,13 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
         s = _wrapped(s)
     nl, _ = _contacts(s, L, rad, periodic)
     count = nl.shape[0]
-    a, b, _, normal, _ = K.contact_list(s, L, rad, periodic, 0.0, nl, count)
+    a, b, _, normal, dist = K.contact_list(s, L, rad, periodic, 0.0, nl, count)
     if rattler is None:
         rattler = _rattlers(n, a, b, normal, gravity)
     touched = np.zeros(n, dtype=bool)
+    if fmin > 0:
+        kept = contact_force(a, b, dist, rad, alpha, kexp) >= fmin
+        a, b = a[kept], b[kept]
     touched[a] = True
     touched[b[b >= 0]] = True
     live = touched.copy()
@@ -237,9 +244,11 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
         live &= rattler
         gn = np.ones(n, dtype=np.bool_)
         scale_mode = 0
-    if pin and periodic and part != "rattlers":
-        backbone = np.flatnonzero(~rattler & touched)
-        if backbone.size:
+    if pin is not False and periodic and part != "rattlers":
+        backbone = np.flatnonzero(live & ~rattler)
+        if pin is not True and live[int(pin)]:
+            live[int(pin)] = False
+        elif backbone.size:
             live[backbone[0]] = False
     dof = np.full(n, -1, dtype=np.int64)
     idx = np.flatnonzero(live)
@@ -258,7 +267,8 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
     vals = np.empty(cap)
     grad = np.zeros(m)
     nnz = NK.assemble(s, L, rad, nl, count, periodic, float(alpha), float(kexp),
-                      float(pressure), float(gravity), box_dof, dof, gn, rows, cols, vals, grad)
+                      float(pressure), float(gravity), box_dof, dof, gn, float(fmin),
+                      rows, cols, vals, grad)
     H = sp.coo_matrix((vals[:nnz], (rows[:nnz], cols[:nnz])), shape=(m, m)).tocsc()
     shifted = live & gn
     rat_dofs = np.concatenate([dof[shifted], dof[shifted] + 1])
@@ -269,6 +279,17 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
         H = (H + sp.diags(shift, format="csc")).tocsc()
     H.sort_indices()
     return H, grad, dof, box_dof
+
+
+def contact_force(a, b, dist, rad, alpha, kexp):
+    """Contact-law force f = σ^(−k)(δ/σ)^(α−1) of contacts (a, b) at centre distances ``dist``
+    (b = −1 − w a wall: σ = 2r_a, δ = r_a − dist), as :func:`packing._newton_kernels.law`; 0
+    where δ <= 0."""
+    wall = b < 0
+    sig = np.where(wall, 2.0 * rad[a], rad[a] + rad[np.maximum(b, 0)])
+    delta = np.where(wall, rad[a] - dist, sig - dist)
+    x = np.clip(delta / sig, 0.0, None)
+    return sig ** (-kexp) * x ** (alpha - 1.0)
 
 
 def _mean_stiffness(s, L, rad, nl, alpha, kexp):

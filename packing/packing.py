@@ -11,11 +11,12 @@ import numpy as np
 
 from packing import _validate as v
 from packing._validate import frozen as _frozen
-from packing.contacts import Contacts, find_contacts, psi6
+from packing.contacts import Contacts, find_contacts, psi6, with_rattlers
 from packing.convergence import JamStatus, status_from_text
 from packing.law import DEFAULT_LAW, LawBalance, LawWarning, check_law, contact_sigma, \
     force_balance, law_force
 from packing.scene import Scene
+from packing.hessian import Stability, StabilityStatus, stability, stress_rows
 
 
 @dataclasses.dataclass(frozen=True)
@@ -167,8 +168,9 @@ class Packing:
         if seconds is not None:
             kw["seconds"] = seconds
         q = dataclasses.replace(self, **kw)
-        if "contacts" in self.__dict__:
-            q.__dict__["contacts"] = self.__dict__["contacts"]
+        for key in ("contacts", "_stability"):
+            if key in self.__dict__:
+                q.__dict__[key] = self.__dict__[key]
         return q
 
     # -- construction --------------------------------------------------------------------
@@ -270,11 +272,30 @@ class Packing:
     def contacts(self) -> Contacts:
         """Contacts and rattlers (strict overlap; see :func:`packing.contacts.find_contacts`).
 
-        The rattler rule is the scene's: under gravity a disk is held when its contacts can
-        balance its weight (:mod:`packing.rattlers`); the counts ``n_rattlers``,
-        ``n_backbone``, ``n_contacts`` and ``excess`` all follow it."""
-        return find_contacts(self.positions, self.radii, tuple(self.box), self.boundary,
-                             gravity=self.gravity)
+        The rattler rule is the scene's contact rule (:mod:`packing.rattlers`: the zero-load
+        rule, or under gravity the weight rule) where every rattler it finds touches nothing;
+        where one of them touches a disk, the Hessian decides (:meth:`stability`: a disk is a
+        rattler when it has no load-bearing contact or carries a soft local mode,
+        docs/physics.md §4.2), and ``contacts.rattler_rule`` is "hessian".  The isostatic
+        count is the protocol's (:func:`packing.contacts.isostatic_count`).  The counts
+        ``n_rattlers``, ``n_backbone``, ``n_contacts`` and ``excess`` all follow it."""
+        c = find_contacts(self.positions, self.radii, tuple(self.box), self.boundary,
+                          gravity=self.gravity, stress_rows=stress_rows(self.scene, self.boundary))
+        touching = c.overlap > 0
+        if not (c.rattler[c.a[touching]].any()
+                or c.rattler[c.b[touching & (c.b >= 0)]].any()):
+            return c  # no rattler of the rule touches anything: the Hessian cannot disagree
+        st = self.stability()
+        if st.status is StabilityStatus.NO_BACKBONE or np.array_equal(st.rattler, c.rattler):
+            return c
+        return with_rattlers(c, st.rattler, "hessian")
+
+    def stability(self) -> Stability:
+        """The Hessian's verdict on this packing (:func:`packing.hessian.stability`): its
+        lowest modes, negative and floppy ones, and the rattlers it finds.  Cached."""
+        if "_stability" not in self.__dict__:
+            self.__dict__["_stability"] = stability(self)
+        return self.__dict__["_stability"]
 
     @property
     def n_contacts(self) -> int:

@@ -18,7 +18,7 @@ import pytest
 
 from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces,
                         gravity_box, hcheck, isostatic, knn_bias, layers, newton, paper_case,
-                        peer_jaxmd, recursion)
+                        peer_jaxmd, recursion, stability)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -56,6 +56,8 @@ CASES = {
         p, [["N=1024\np=1e-04\nseed 1", [25533, 8982], [25533, 6100], 1.2, 1.1],
             ["N=4096\np=1e-06\nseed 1", [18435, 17846, 49491, 179138],
              [18435, 17846, 49491, 176000], 1.02, 1.0]]),
+    "stability": lambda p: stability.figure(p, [0.5, 1.2, 3.0, 8.0], [2.0, 5.0],
+                                            [(1024, 0.05, 4.0), (4096, 0.4, 40.0)]),
     "isostatic": lambda p: isostatic.figure(
         p, [[1e-2, 3, 3, 0.868, 4e-4, 0.866, 0.87, 4.57, 0.85, 292.4, 283, 309, 0.3],
             [1e-3, 3, 3, 0.844, 3e-4, 0.843, 0.846, 4.17, 3.0, 86.4, 80, 91, 0.9],

@@ -151,9 +151,12 @@ def check_below_floor(p):
     unless it is jammed; when not, the status names the failed condition with its numbers."""
     check_honest(p, p.ftol)
     assert not (p.converged and (p.excess < 0 or rigidity(p)["excess"] < 0))
+    assert not (p.converged and not p.stability().stable)
     if p.jam_status is JamStatus.NOT_RIGID:
-        assert p.status.startswith("not rigid") and ("short of the isostatic count" in p.status
-                                                     or "no backbone" in p.status)
+        # the count or the Hessian (packing.hessian) names what failed, with its numbers
+        assert p.status.startswith("not rigid") and any(
+            why in p.status for why in ("short of the isostatic count", "no backbone",
+                                        "negative mode(s), lowest", "zero mode(s)"))
     if p.jam_status is JamStatus.RESIDUAL:
         assert "x the weakest backbone contact force" in p.status
 
@@ -167,7 +170,10 @@ def test_n100_p1e_12_is_not_called_converged():
     p = jam_quiet(packing.Scene(n=100, pressure=1e-12, seed=0), integrator="euler")
     check_below_floor(p)
     assert not p.converged and p.jam_status is JamStatus.NOT_RIGID
-    assert p.excess == -5 and "5 contact(s) short" in p.status
+    # a rattler of the contact rule touches the backbone, so the Hessian decides the rattlers
+    # (12, the rule 11): 6 contacts short over its backbone (5 over the rule's), and unstable
+    assert p.contacts.rattler_rule == "hessian" and p.n_rattlers == 12
+    assert p.excess == -6 and "6 contact(s) short" in p.status and "unstable" in p.status
     assert "residual not resolved" in p.status
 
 

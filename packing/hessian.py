@@ -1,0 +1,379 @@
+"""Mechanical stability from the Hessian: is a packing a local minimum of its protocol's energy?
+(docs/physics.md §4.2)
+
+The contact count of :mod:`packing.contacts` is a necessary condition for rigidity; the test
+itself is the Hessian.  :func:`stability` builds the sparse Hessian of the energy the packing was
+minimised under (:func:`energy_dofs`: the enthalpy ℋ = U + p_t V with the protocol's box scales,
+or U at a fixed box) over the disks that carry a *load-bearing* contact, and finds its lowest
+eigenvalues by shift-invert Lanczos (``scipy.sparse.linalg.eigsh``).  Then
+
+* a contact is load-bearing when its contact-law force is at least ``max_i |F_i| / WEAK_FRACTION``
+  (:data:`packing.convergence.WEAK_FRACTION`): below that its sign is in doubt (condition (a) of
+  the verdict), and a contact that can open costs nothing to open, which a harmonic Hessian
+  cannot see; such contacts are left out, as open;
+* the two uniform translations of a periodic box, exact zero modes, are projected out of the
+  computed modes (Rayleigh–Ritz on the rest);
+* a mode softer than ``SOFT``·λ_σ (λ_σ = ⟨f⟩/⟨d⟩, the tension stiffness f/d of a mean
+  contact) that lies on single disks (each holding at least ``CARRIER`` of it) is a *rattler
+  mode*: those disks hold less than ``SOFT`` of a mean contact's load along a free direction,
+  and are rattlers;
+* any other mode below ``−ZERO``·λ_σ is an instability, any other within ``ZERO``·λ_σ of zero a
+  floppy mode.  A packing is stable when it has neither.
+
+Eigenvalues are reported in units of λ_σ, with unit mass per disk and the affine box modes
+weighted by their kinetic metric n L_a²/12 (the inertia of the spectrum, which decides the
+verdict, does not depend on these choices).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+
+import numpy as np
+
+from packing import newton
+from packing._validate import InputError
+from packing.contacts import find_contacts, isostatic_count
+from packing.law import contact_sigma, force_exponents, law_force
+
+#: a local mode softer than SOFT·λ_σ is a rattler's (its disks hold < SOFT of a mean load)
+SOFT = 1e-3
+#: an extended mode within ZERO·λ_σ of zero is floppy, one below −ZERO·λ_σ unstable
+ZERO = 1e-6
+#: a disk holding this share of a soft direction carries a rattler mode (a mode on <= 3 disks)
+CARRIER = 0.3
+#: dense eigensolver below this many degrees of freedom
+DENSE_MAX = 400
+#: eigenpairs asked for first (doubled while every one found is soft)
+K_START = 8
+
+
+class StabilityStatus(enum.Enum):
+    """The Hessian's verdict (``Stability.status``; ``Stability.message`` says it in words)."""
+
+    #: no negative and no floppy mode beyond the rattlers' and the trivial ones
+    STABLE = "stable"
+    #: a mode below −ZERO·λ_σ that is not a rattler's: not a local minimum
+    UNSTABLE = "unstable"
+    #: a non-trivial zero mode that is not a rattler's
+    FLOPPY = "floppy"
+    #: no contact carries a resolved force: nothing to judge
+    NO_BACKBONE = "no_backbone"
+    #: the eigensolver failed
+    UNSOLVED = "unsolved"
+
+
+@dataclasses.dataclass(frozen=True)
+class Stability:
+    """The lowest modes of a packing's Hessian and what they say (:func:`stability`).
+
+    Attributes
+    ----------
+    status : StabilityStatus
+    message : str
+        The verdict in words, with the numbers.
+    energy : str
+        The energy whose Hessian it is ("enthalpy, one scale", "enthalpy, two pistons",
+        "energy at fixed box").
+    box_dofs : int
+        Box scales among the degrees of freedom (0, 1 or 2).
+    eigenvalues : ndarray
+        The lowest eigenvalues found, sorted, in units of ``stress_scale`` (rattler modes
+        included, the two translations of a periodic box not).
+    lowest : float
+        The lowest eigenvalue that is not a rattler mode (units of ``stress_scale``); NaN when
+        none was computed.
+    n_negative, n_zero : int
+        Unstable and floppy modes (rattler modes excluded).
+    n_rattler_modes : int
+        Soft local modes, each held by the rattlers it marks.
+    stress_scale : float
+        λ_σ = ⟨f⟩/⟨d⟩ over the load-bearing contacts (force per length).
+    load_floor : float
+        The force below which a contact is not load-bearing (left out as open).
+    rattler : ndarray of bool, shape (n,)
+        Disks with no load-bearing contact, and the carriers of rattler modes.
+    rule_rattlers : int
+        Rattlers by the contact rule of :func:`packing.find_contacts`, for comparison.
+    n_backbone, n_contacts, isostatic, excess : int
+        N′, N_c, the isostatic count of the protocol and N_c minus it, over the backbone the
+        Hessian leaves (:func:`packing.contacts.isostatic_count`).
+    seconds : float
+        Wall time of the analysis.
+    """
+
+    status: StabilityStatus
+    message: str
+    energy: str
+    box_dofs: int
+    eigenvalues: np.ndarray
+    lowest: float
+    n_negative: int
+    n_zero: int
+    n_rattler_modes: int
+    stress_scale: float
+    load_floor: float
+    rattler: np.ndarray
+    rule_rattlers: int
+    n_backbone: int
+    n_contacts: int
+    isostatic: int
+    excess: int
+    seconds: float
+
+    @property
+    def stable(self) -> bool:
+        return self.status is StabilityStatus.STABLE
+
+    def summary(self) -> dict:
+        """Plain-dict form (``hgrain pack --json``, ensemble manifests)."""
+        lowest = None if math.isnan(self.lowest) else float(self.lowest)
+        return dict(status=self.status.value, message=self.message, energy=self.energy,
+                    lowest=lowest, n_negative=self.n_negative, n_zero=self.n_zero,
+                    n_rattler_modes=self.n_rattler_modes, stress_scale=self.stress_scale,
+                    n_rattlers=int(np.count_nonzero(self.rattler)),
+                    rule_rattlers=self.rule_rattlers, excess=self.excess,
+                    isostatic=self.isostatic, seconds=self.seconds)
+
+
+#: the box scales of each protocol's energy (docs/physics.md §3): name, scales, stress rows
+_ENERGY = {0: "energy at fixed box", 1: "enthalpy, one scale", 2: "enthalpy, two pistons"}
+
+
+def energy_dofs(scene, boundary) -> int:
+    """Box scales of the energy a packing was minimised under: 2 for the enthalpy protocol with
+    walls (two pistons), 1 for ``enthalpy`` in a periodic box and for ``grow`` (one common
+    scale), 0 for ``bisection`` and for packings made elsewhere (``scene`` None: fixed box)."""
+    if scene is None or scene.protocol == "bisection":
+        return 0
+    return 2 if (scene.protocol == "enthalpy" and boundary == "walls") else 1
+
+
+def stress_rows(scene, boundary) -> int:
+    """Imposed stress components that the isostatic count adds: 2 for two pistons (σ_xx and
+    σ_yy both held), otherwise 1 (the pressure, or the scale at a fixed box)."""
+    return 2 if energy_dofs(scene, boundary) == 2 else 1
+
+
+def net_forces(contacts, forces, weights=None) -> np.ndarray:
+    """(n, 2) net contact force on every disk (minus its weight under gravity), from the
+    contact-law ``forces`` (m,) along ``contacts.normal`` (a → b)."""
+    n = contacts.rattler.shape[0]
+    F = np.zeros((n, 2))
+    fn = forces[:, None] * contacts.normal
+    np.add.at(F, contacts.a, -fn)
+    pair = contacts.b >= 0
+    np.add.at(F, contacts.b[pair], fn[pair])
+    if weights is not None:
+        F[:, 1] -= weights
+    return F
+
+
+def stability(packing) -> Stability:
+    """The Hessian verdict on a packing (module docstring; docs/physics.md §4.2).
+
+    Parameters
+    ----------
+    packing : packing.Packing
+        Jammed by :func:`packing.jam` (its scene names the protocol) or imported (fixed box).
+
+    Returns
+    -------
+    Stability
+    """
+    from packing.convergence import WEAK_FRACTION
+    from packing.packing import Packing  # lazy: packing.packing builds on this module
+
+    if not isinstance(packing, Packing):
+        raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
+    t0 = time.perf_counter()
+    p = packing
+    L = np.array([p.box.Lx, p.box.Ly], dtype=float)
+    rad = np.asarray(p.radii, dtype=float)
+    periodic = p.boundary == "periodic"
+    mode = energy_dofs(p.scene, p.boundary)
+    rows = stress_rows(p.scene, p.boundary)
+    weights = math.pi * rad ** 2 * p.gravity if p.gravity > 0 else None
+    c = find_contacts(p.positions, rad, tuple(L), p.boundary, gravity=p.gravity)
+    f = law_force(c.overlap, contact_sigma(c.a, c.b, rad), p.contact_law)
+    F = net_forces(c, f, weights)
+    touched = np.zeros(p.n, dtype=bool)
+    touched[c.a[c.overlap > 0]] = True
+    touched[c.b[(c.overlap > 0) & (c.b >= 0)]] = True
+    fmax = float(np.max(np.hypot(F[touched, 0], F[touched, 1]))) if touched.any() else 0.0
+    loaded_any = f[f > 0]
+    floor = max(fmax / WEAK_FRACTION, 1e-12 * float(loaded_any.mean()) if loaded_any.size else 0.0)
+    load = f >= floor if floor > 0 else f > 0
+    held = _disks_of(c, load, p.n)
+    base = dict(energy=_ENERGY[mode], box_dofs=mode, load_floor=floor,
+                rule_rattlers=int(np.count_nonzero(c.rattler)))
+    if not held.any():
+        return _result(StabilityStatus.NO_BACKBONE, "no contact carries a resolved force",
+                       c, ~held, rows, periodic, t0, eigenvalues=np.empty(0), lowest=math.nan,
+                       n_negative=0, n_zero=0, n_rattler_modes=0, stress_scale=math.nan, **base)
+    lam_sigma = _stress_scale(c, f, load)
+    H, dof = _hessian(p, L, rad, periodic, mode, floor, c, load, held)
+    try:
+        vals, vecs = _lowest_modes(H, lam_sigma)
+    except RuntimeError as exc:
+        return _result(StabilityStatus.UNSOLVED, f"eigensolver failed: {exc}", c, ~held, rows,
+                       periodic, t0, eigenvalues=np.empty(0), lowest=math.nan, n_negative=0,
+                       n_zero=0, n_rattler_modes=0, stress_scale=lam_sigma, **base)
+    cls = _classify(H / lam_sigma, vals / lam_sigma, vecs, dof, p.n, periodic)
+    rattler = ~held | cls["carriers"]
+    status, message = _message(cls, p, rattler, c)
+    return _result(status, message, c, rattler, rows, periodic, t0,
+                   eigenvalues=cls["vals"], lowest=cls["lowest"],
+                   n_negative=cls["n_negative"], n_zero=cls["n_zero"],
+                   n_rattler_modes=cls["n_rattler_modes"], stress_scale=lam_sigma, **base)
+
+
+def _disks_of(c, mask, n) -> np.ndarray:
+    """Disks with at least one contact in ``mask``."""
+    out = np.zeros(n, dtype=bool)
+    out[c.a[mask]] = True
+    out[c.b[mask & (c.b >= 0)]] = True
+    return out
+
+
+def _stress_scale(c, f, load) -> float:
+    """λ_σ = ⟨f⟩/⟨d⟩ over the load-bearing contacts (disk pairs; walls when there are none)."""
+    sel = load & (c.b >= 0)
+    if not sel.any():
+        sel = load
+    return float(np.mean(f[sel]) / np.mean(c.distance[sel]))
+
+
+def _hessian(p, L, rad, periodic, mode, floor, c, load, held):
+    """Hessian of the protocol's energy over the held disks and load-bearing contacts, box
+    modes weighted by their kinetic metric; and the dof index of each disk (−1: none)."""
+    import scipy.sparse as sp
+
+    alpha, kexp = force_exponents(p.contact_law)
+    pt = p.scene.pressure if p.scene is not None else p.pressure
+    H, _, dof, box_dof = newton.system(
+        np.asarray(p.positions) / L, L, rad, periodic=periodic, scale_mode=mode,
+        pressure=pt if mode else 1.0, alpha=alpha, kexp=kexp, gravity=p.gravity,
+        rattler=~held, part="backbone", pin=False, fmin=floor)
+    n_live = int(np.count_nonzero(dof >= 0))
+    w = np.ones(H.shape[0])
+    if mode == 1:
+        w[box_dof[0]] = n_live * float(L[0] ** 2 + L[1] ** 2) / 12.0
+    elif mode == 2:
+        w[box_dof[0]] = n_live * float(L[0] ** 2) / 12.0
+        w[box_dof[1]] = n_live * float(L[1] ** 2) / 12.0
+    D = sp.diags(1.0 / np.sqrt(w))
+    return (D @ H @ D).tocsc(), dof
+
+
+def _lowest_modes(H, lam_sigma):
+    """Eigenpairs of H from the bottom up to past SOFT·λ_σ (dense for small H)."""
+    import scipy.sparse.linalg as spla
+
+    m = H.shape[0]
+    if m == 0:
+        return np.empty(0), np.empty((0, 0))
+    if m <= DENSE_MAX:
+        vals, vecs = np.linalg.eigh(H.toarray())
+        keep = max(int(np.searchsorted(vals, SOFT * lam_sigma, side="right")) + 1, K_START)
+        return vals[:keep], vecs[:, :keep]
+    v0 = np.random.default_rng(0).standard_normal(m)
+    k = min(K_START, m - 2)
+    while True:
+        try:
+            vals, vecs = spla.eigsh(H, k=k, sigma=-0.5 * SOFT * lam_sigma, which="LM", v0=v0)
+        except spla.ArpackNoConvergence as exc:
+            raise RuntimeError(f"ARPACK did not converge for k = {k}") from exc
+        order = np.argsort(vals)
+        vals, vecs = vals[order], vecs[:, order]
+        if vals[-1] > SOFT * lam_sigma or k >= m - 2:
+            return vals, vecs
+        k = min(2 * k, m - 2)
+
+
+def _classify(H, vals, vecs, dof, n, periodic) -> dict:
+    """Split the computed modes (eigenvalues in units of λ_σ) into rattler modes, unstable
+    and floppy ones, and find the carriers of the rattler modes.
+
+    The soft subspace S (|λ| <= SOFT) is taken whole, since its modes can mix where they are
+    degenerate: a disk holding at least ``CARRIER`` of S's weight carries a rattler mode; the
+    directions of S that lie mostly off the carriers (singular values of S restricted to the
+    other degrees of freedom) are extended, and their Rayleigh quotients say floppy or
+    unstable.
+    """
+    if periodic:
+        vals, vecs = _without_translations(H, vals, vecs, dof)
+    soft = np.abs(vals) <= SOFT
+    idx = np.flatnonzero(dof >= 0)
+    carriers = np.zeros(n, dtype=bool)
+    ext_vals = vals[vals < -SOFT]
+    n_local = 0
+    if soft.any():
+        V = vecs[:, soft]
+        share = (V[dof[idx]] ** 2 + V[dof[idx] + 1] ** 2).sum(axis=1)
+        carry = idx[share >= CARRIER]
+        carriers[carry] = True
+        off = np.ones(V.shape[0], dtype=bool)
+        off[dof[carry]] = False
+        off[dof[carry] + 1] = False
+        _, sv, wt = np.linalg.svd(V[off], full_matrices=False)
+        ext = wt[sv ** 2 >= 0.5]
+        n_local = int(np.count_nonzero(soft)) - ext.shape[0]
+        if ext.size:
+            ext_vals = np.concatenate([ext_vals, np.linalg.eigvalsh((ext * vals[soft]) @ ext.T)])
+        if n_local == 0:
+            carriers[:] = False
+    rest = np.concatenate([ext_vals, vals[vals > SOFT]])
+    return dict(vals=vals, carriers=carriers, n_rattler_modes=n_local,
+                n_negative=int(np.count_nonzero(ext_vals < -ZERO)),
+                n_zero=int(np.count_nonzero(np.abs(ext_vals) <= ZERO)),
+                lowest=float(rest.min()) if rest.size else math.nan)
+
+
+def _without_translations(H, vals, vecs, dof):
+    """The computed modes with the two uniform translations of a periodic box projected out:
+    Rayleigh–Ritz of H on the computed subspace less the translations (exact zero modes)."""
+    idx = np.flatnonzero(dof >= 0)
+    T = np.zeros((H.shape[0], 2))
+    T[dof[idx], 0] = 1.0
+    T[dof[idx] + 1, 1] = 1.0
+    T /= math.sqrt(max(idx.size, 1))
+    W = vecs - T @ (T.T @ vecs)
+    u, sv, _ = np.linalg.svd(W, full_matrices=False)
+    Q = u[:, sv > 0.5]
+    mu, y = np.linalg.eigh(Q.T @ (H @ Q))
+    return mu, Q @ y
+
+
+def _message(cls, p, rattler, c) -> tuple[StabilityStatus, str]:
+    """The status and its message."""
+    rule = int(np.count_nonzero(c.rattler))
+    hess = int(np.count_nonzero(rattler))
+    extra = ""
+    if cls["n_rattler_modes"]:
+        extra += f"; {cls['n_rattler_modes']} soft local mode(s) mark rattlers"
+    if hess != rule:
+        extra += f"; {hess} rattlers by the Hessian, {rule} by the contact rule"
+    if cls["n_negative"]:
+        return StabilityStatus.UNSTABLE, (
+            f"unstable: {cls['n_negative']} negative mode(s), lowest "
+            f"{cls['lowest']:.2g} x <f>/<d>{extra}")
+    if cls["n_zero"]:
+        return StabilityStatus.FLOPPY, f"floppy: {cls['n_zero']} zero mode(s){extra}"
+    return StabilityStatus.STABLE, f"stable: lowest mode {cls['lowest']:.3g} x <f>/<d>{extra}"
+
+
+def _result(status, message, c, rattler, rows, periodic, t0, **kw) -> Stability:
+    """The Stability record with the counts over the backbone that ``rattler`` leaves."""
+    rattler = np.asarray(rattler, dtype=bool)
+    bb = ~rattler[c.a] & ((c.b < 0) | ~rattler[np.maximum(c.b, 0)]) & (c.overlap > 0)
+    nb = int(np.count_nonzero(~rattler))
+    nc = int(np.count_nonzero(bb))
+    iso = isostatic_count(nb, periodic, rows)
+    rattler.setflags(write=False)
+    return Stability(status=status, message=message, rattler=rattler, n_backbone=nb,
+                     n_contacts=nc, isostatic=iso, excess=nc - iso,
+                     seconds=time.perf_counter() - t0, **kw)
