@@ -133,7 +133,8 @@ class Stability:
         lowest = None if math.isnan(self.lowest) else float(self.lowest)
         return dict(status=self.status.value, message=self.message, energy=self.energy,
                     lowest=lowest, n_negative=self.n_negative, n_zero=self.n_zero,
-                    n_rattler_modes=self.n_rattler_modes, stress_scale=self.stress_scale,
+                    n_rattler_modes=self.n_rattler_modes,
+                    stress_scale=None if math.isnan(self.stress_scale) else self.stress_scale,
                     n_rattlers=int(np.count_nonzero(self.rattler)),
                     rule_rattlers=self.rule_rattlers, excess=self.excess,
                     isostatic=self.isostatic, seconds=self.seconds)

@@ -143,4 +143,14 @@ def _member_record(p, name, *, seconds, where, versions) -> dict:
                 steps=int(p.steps),
                 residual=_finite(p.residual), pressure=_finite(p.pressure), seconds=seconds,
                 worker=where, hgrain=None if versions is None else versions["hgrain"],
-                finished=_now() if seconds is not None else None)
+                finished=_now() if seconds is not None else None, stability=_stability(p))
+
+
+def _stability(p):
+    """The Hessian's numbers of a member (``Stability.summary`` less its wall time), or None
+    when it was not judged (non-finite state)."""
+    if p.jam_status.value == "nonfinite":
+        return None
+    rec = p.stability().summary()
+    rec.pop("seconds")
+    return rec

@@ -360,7 +360,8 @@ class Packing:
         return float(np.sum(f * self.contacts.distance) / (2.0 * self.box.area))
 
     def summary(self) -> dict:
-        """Plain-dict summary (the ``hgrain pack --json`` fields)."""
+        """Plain-dict summary (the ``hgrain pack --json`` fields), with the Hessian's verdict
+        under ``stability`` (:meth:`Stability.summary`; None for a non-finite state)."""
         return dict(
             n=self.n, boundary=self.boundary, phi=self.phi, pressure=self.pressure,
             target_pressure=None if self.scene is None else self.scene.pressure,
@@ -373,6 +374,8 @@ class Packing:
             wall_loads=None if self.wall_loads is None else [float(w) for w in self.wall_loads],
             seconds=self.seconds,
             stages=[dataclasses.asdict(s) for s in self.stages],
+            stability=(None if self.jam_status is JamStatus.NONFINITE
+                       else self.stability().summary()),
         )
 
     # -- files ---------------------------------------------------------------------------
