@@ -21,8 +21,9 @@ A packing is called converged only when it is a jammed packing (docs/physics.md 
     mode beyond the rattlers' (:func:`packing.hessian.stability`, docs/physics.md §4.2), and
     the excess contacts N_c − N_iso >= 0 with the protocol's count: N_iso = 2(N′ − 1) + 1 in a
     periodic box, 2N′ + 1 with walls at a fixed shape, 2N′ + 2 with two pistons
-    (:func:`packing.contacts.isostatic_count`).  Where a rattler of the contact rule touches a
-    disk, the Hessian decides which disks are rattlers (``Packing.contacts``).  Under
+    (:func:`packing.contacts.isostatic_count`).  Where the contact rule's backbone is not the
+    set of disks with a load-bearing contact, the Hessian decides which disks are rattlers
+    (``Packing.contacts``).  Under
     gravity the zero-load rattler rule of :func:`packing.find_contacts` is wrong: a disk resting
     in a pocket on two contacts is held by its weight, yet has fewer than three contacts; the
     rule then strips whole packings down to no backbone (measured, N = 128, g = 1e-4,

@@ -37,7 +37,7 @@ import numpy as np
 from packing import newton
 from packing._validate import InputError
 from packing.contacts import find_contacts, isostatic_count
-from packing.law import contact_sigma, force_exponents, law_force
+from packing.law import contact_sigma, force_exponents, law_force, net_forces
 
 #: a local mode softer than SOFT·λ_σ is a rattler's (its disks hold < SOFT of a mean load)
 SOFT = 1e-3
@@ -159,20 +159,6 @@ def stress_rows(scene, boundary) -> int:
     return 2 if energy_dofs(scene, boundary) == 2 else 1
 
 
-def net_forces(contacts, forces, weights=None) -> np.ndarray:
-    """(n, 2) net contact force on every disk (minus its weight under gravity), from the
-    contact-law ``forces`` (m,) along ``contacts.normal`` (a → b)."""
-    n = contacts.rattler.shape[0]
-    F = np.zeros((n, 2))
-    fn = forces[:, None] * contacts.normal
-    np.add.at(F, contacts.a, -fn)
-    pair = contacts.b >= 0
-    np.add.at(F, contacts.b[pair], fn[pair])
-    if weights is not None:
-        F[:, 1] -= weights
-    return F
-
-
 def stability(packing) -> Stability:
     """The Hessian verdict on a packing (module docstring; docs/physics.md §4.2).
 
@@ -184,8 +170,14 @@ def stability(packing) -> Stability:
     Returns
     -------
     Stability
+        ``NO_BACKBONE`` when no contact bears load, ``UNSOLVED`` when ARPACK does not converge
+        (the counts then over the disks without a load-bearing contact as rattlers).
+
+    Raises
+    ------
+    InputError
+        ``packing`` is not a :class:`packing.Packing`.
     """
-    from packing.convergence import WEAK_FRACTION
     from packing.packing import Packing  # lazy: packing.packing builds on this module
 
     if not isinstance(packing, Packing):
@@ -197,18 +189,8 @@ def stability(packing) -> Stability:
     periodic = p.boundary == "periodic"
     mode = energy_dofs(p.scene, p.boundary)
     rows = stress_rows(p.scene, p.boundary)
-    weights = math.pi * rad ** 2 * p.gravity if p.gravity > 0 else None
     c = find_contacts(p.positions, rad, tuple(L), p.boundary, gravity=p.gravity)
-    f = law_force(c.overlap, contact_sigma(c.a, c.b, rad), p.contact_law)
-    F = net_forces(c, f, weights)
-    touched = np.zeros(p.n, dtype=bool)
-    touched[c.a[c.overlap > 0]] = True
-    touched[c.b[(c.overlap > 0) & (c.b >= 0)]] = True
-    fmax = float(np.max(np.hypot(F[touched, 0], F[touched, 1]))) if touched.any() else 0.0
-    loaded_any = f[f > 0]
-    floor = max(fmax / WEAK_FRACTION, 1e-12 * float(loaded_any.mean()) if loaded_any.size else 0.0)
-    load = f >= floor if floor > 0 else f > 0
-    held = _disks_of(c, load, p.n)
+    f, floor, load, held = load_bearing(p, c)
     base = dict(energy=_ENERGY[mode], box_dofs=mode, load_floor=floor,
                 rule_rattlers=int(np.count_nonzero(c.rattler)))
     if not held.any():
@@ -230,6 +212,41 @@ def stability(packing) -> Stability:
                    eigenvalues=cls["vals"], lowest=cls["lowest"],
                    n_negative=cls["n_negative"], n_zero=cls["n_zero"],
                    n_rattler_modes=cls["n_rattler_modes"], stress_scale=lam_sigma, **base)
+
+
+def load_bearing(packing, contacts):
+    """Which contacts of a packing bear load (module docstring, docs/physics.md (4.6)).
+
+    Parameters
+    ----------
+    packing : packing.Packing
+    contacts : packing.Contacts
+        Its contacts (:func:`packing.find_contacts`; any rattler mask).
+
+    Returns
+    -------
+    forces : ndarray, shape (m,)
+        Contact-law force of every contact (0 where δ <= 0).
+    floor : float
+        f_* = max_i |F_i| / WEAK_FRACTION (at least 1e-12 ⟨f⟩): below it a contact is in doubt.
+    load : ndarray of bool, shape (m,)
+        The contacts with force >= f_*.
+    held : ndarray of bool, shape (n,)
+        The disks with at least one of them.
+    """
+    from packing.convergence import WEAK_FRACTION
+
+    p, c = packing, contacts
+    rad = np.asarray(p.radii, dtype=float)
+    f = law_force(c.overlap, contact_sigma(c.a, c.b, rad), p.contact_law)
+    weights = math.pi * rad ** 2 * p.gravity if p.gravity > 0 else None
+    F = net_forces(c.a, c.b, c.normal, f, p.n, weights)
+    touched = _disks_of(c, c.overlap > 0, p.n)
+    fmax = float(np.max(np.hypot(F[touched, 0], F[touched, 1]))) if touched.any() else 0.0
+    positive = f[f > 0]
+    floor = max(fmax / WEAK_FRACTION, 1e-12 * float(positive.mean()) if positive.size else 0.0)
+    load = f >= floor if floor > 0 else f > 0
+    return f, floor, load, _disks_of(c, load, p.n)
 
 
 def _disks_of(c, mask, n) -> np.ndarray:

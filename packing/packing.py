@@ -16,7 +16,7 @@ from packing.convergence import JamStatus, status_from_text
 from packing.law import DEFAULT_LAW, LawBalance, LawWarning, check_law, contact_sigma, \
     force_balance, law_force
 from packing.scene import Scene
-from packing.hessian import Stability, StabilityStatus, stability, stress_rows
+from packing.hessian import Stability, StabilityStatus, load_bearing, stability, stress_rows
 
 
 @dataclasses.dataclass(frozen=True)
@@ -273,18 +273,17 @@ class Packing:
         """Contacts and rattlers (strict overlap; see :func:`packing.contacts.find_contacts`).
 
         The rattler rule is the scene's contact rule (:mod:`packing.rattlers`: the zero-load
-        rule, or under gravity the weight rule) where every rattler it finds touches nothing;
-        where one of them touches a disk, the Hessian decides (:meth:`stability`: a disk is a
-        rattler when it has no load-bearing contact or carries a soft local mode,
-        docs/physics.md §4.2), and ``contacts.rattler_rule`` is "hessian".  The isostatic
+        rule, or under gravity the weight rule) where its backbone is exactly the set of disks
+        with a load-bearing contact (:func:`packing.hessian.load_bearing`); elsewhere the
+        Hessian decides (:meth:`stability`: a disk is a rattler when it has no load-bearing
+        contact or carries a soft local mode, docs/physics.md §4.2), and
+        ``contacts.rattler_rule`` is "hessian".  The isostatic
         count is the protocol's (:func:`packing.contacts.isostatic_count`).  The counts
         ``n_rattlers``, ``n_backbone``, ``n_contacts`` and ``excess`` all follow it."""
         c = find_contacts(self.positions, self.radii, tuple(self.box), self.boundary,
                           gravity=self.gravity, stress_rows=stress_rows(self.scene, self.boundary))
-        touching = c.overlap > 0
-        if not (c.rattler[c.a[touching]].any()
-                or c.rattler[c.b[touching & (c.b >= 0)]].any()):
-            return c  # no rattler of the rule touches anything: the Hessian cannot disagree
+        if c.n_backbone > 0 and np.array_equal(load_bearing(self, c)[3], ~c.rattler):
+            return c  # the rule's backbone is the set of loaded disks: the two agree
         st = self.stability()
         if st.status is StabilityStatus.NO_BACKBONE or np.array_equal(st.rattler, c.rattler):
             return c

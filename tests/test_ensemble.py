@@ -131,6 +131,9 @@ def test_two_workers_match_in_process_jams_and_manifest(reference, tmp_path):
         m = man["members"][str(s)]
         assert m["state"] == "made" and m["converged"] and m["steps"] == steps[s]
         assert m["seconds"] > 0 and m["file"] == member_filename(s)
+        # the Hessian's numbers of the member (packing.hessian), its wall time left out
+        assert m["stability"]["status"] == "stable" and m["stability"]["n_negative"] == 0
+        assert m["stability"]["lowest"] > 0 and "seconds" not in m["stability"]
     [run] = man["runs"]
     assert run["made"] == 8 and run["workers"] == 2 and not run["interrupted"]
     assert run["threads"]["NUMBA_NUM_THREADS"] == 1 and run["versions"]["numba"]

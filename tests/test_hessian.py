@@ -12,6 +12,8 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import forces
 import packing
@@ -197,3 +199,36 @@ def test_seed_1049_is_remade_and_converges():
     q = packing.Packing.load(os.path.join(DATA, "jam_4096_seed1049.npz"))
     np.testing.assert_array_equal(p.positions, q.positions)
     assert p.jam_status is JamStatus.CONVERGED, p.status
+
+
+def test_pack_json_carries_the_stability(tmp_path, capsys):
+    import json
+
+    from hgrain.cli import main
+
+    rc = main(["pack", "--n", "64", "--pressure", "1e-4", "--seed", "2", "--json",
+               "--out", str(tmp_path / "p.npz")])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["converged"]
+    st = s["stability"]
+    assert st["status"] == "stable" and st["energy"] == "enthalpy, one scale"
+    assert st["n_negative"] == 0 and st["n_zero"] == 0 and st["lowest"] > SOFT
+    assert st["excess"] == s["excess"]
+    rc = main(["pack", "--n", "64", "--pressure", "1e-4", "--seed", "2", "--out",
+               str(tmp_path / "q.npz")])
+    out = capsys.readouterr().out
+    assert rc == 0 and "Hessian (enthalpy, one scale): stable: lowest mode" in out
+
+
+@settings(max_examples=8, deadline=None)
+@given(dx=st.floats(0.0, 1.0), dy=st.floats(0.0, 1.0))
+def test_spectrum_is_translation_invariant(small_jams, dx, dy):
+    p = small_jams["periodic"]
+    L = np.array(tuple(p.box))
+    q = packing.Packing.from_arrays(np.asarray(p.positions) + np.array([dx, dy]) * L, p.radii,
+                                    tuple(L), warn=False)
+    q = dataclasses.replace(q, scene=p.scene)
+    a, b = p.stability(), q.stability()
+    assert b.status is a.status and b.n_rattler_modes == a.n_rattler_modes
+    # rounding of the shifted positions moves overlaps by ~1e-16 L: eigenvalues ~1e-10 relative
+    np.testing.assert_allclose(b.eigenvalues, a.eigenvalues, rtol=1e-8)

@@ -121,6 +121,8 @@ def run(args) -> int:
               f"phi={p.phi:.5f} p={p.pressure:.4e} steps={p.steps} residual={p.residual:.2e} "
               f"N_c={p.n_contacts} N'={p.n_backbone} rattlers={p.n_rattlers} "
               f"excess={p.excess} ({p.seconds:.1f} s) -> {args.out}")
+        if s["stability"] is not None:
+            print(f"  Hessian ({s['stability']['energy']}): {s['stability']['message']}")
         if len(p.stages) > 1:
             print("  stages: " + "; ".join(f"p={st.pressure:.0e} {st.steps} steps "
                                            f"{st.seconds:.1f} s" for st in p.stages))
