@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from packing._validate import InputError
+from packing.validation import InputError
 
 
 def first_and_rest(items):

@@ -27,7 +27,7 @@ import numpy as np
 from entropy._kernels_cone import (TWO_PI, _cone_log_integral, _cone_rays,  # noqa: F401
                                    _set_geometry, cone_rays, rows_log_integral)
 from entropy._kernels_rng import _uniform, chunk_seed  # noqa: F401
-from packing._numba import njit
+from packing.jit import njit
 
 HALF_PI = 0.5 * np.pi
 

@@ -11,17 +11,73 @@ admissible ray); likewise contacts 2 / 4 with D_1 + D_2 / D_3 + D_4.  Each ray i
 force sum, so f = a r1 + b r2 with a, b >= 0 and sum_i f_i = a + b.  On the singular families
 (two antipodal pairs, e.g. theta = (alpha, pi - alpha, pi + alpha, -alpha)) the rays stay finite
 and the Jacobian |det dw/d(a,b)| goes to 0 continuously, where the naive 4x4 solve of
-(balance, w_x, w_y) is singular.  The rays themselves are
-:func:`stats._kernels_cone.cone_rays_unit_sum` (the one home of the cone rays).
+(balance, w_x, w_y) is singular.  The rays themselves are :func:`_cone_rays` (their one home:
+``stats`` has a batch form scaled to unit length for the cone coordinates).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from packing._numba import njit
-from stats._angles import TWO_PI
-from stats._kernels_cone import cone_rays_unit_sum as _cone_rays
+from packing.jit import njit
+from stats.angles import TWO_PI
+
+
+@njit
+def _cone_rays(d1, d2, d3, d4, r1, r2, sc):
+    """Extreme rays of the stable force cone from the four ccw gaps (radians).
+
+    Writes the two rays (unit force sum) into ``r1``, ``r2`` (contact order 1..4) and
+    (sin, cos) of d1, d2, d3 into ``sc`` (for the caller's absolute angles); returns 0, or 1 when
+    there is no two-dimensional stable cone (a gap >= pi, or a degenerate set whose ray
+    vanishes).  Only six trigonometric calls: the other sines follow by angle addition.
+    """
+    if d1 >= np.pi or d2 >= np.pi or d3 >= np.pi or d4 >= np.pi:
+        return 1
+    s1 = np.sin(d1)
+    c1 = np.cos(d1)
+    s2 = np.sin(d2)
+    c2 = np.cos(d2)
+    s3 = np.sin(d3)
+    c3 = np.cos(d3)
+    sc[0] = s1
+    sc[1] = c1
+    sc[2] = s2
+    sc[3] = c2
+    sc[4] = s3
+    sc[5] = c3
+    s12 = s1 * c2 + c1 * s2          # sin(d1 + d2)
+    c12 = c1 * c2 - s1 * s2
+    s23 = s2 * c3 + c2 * s3          # sin(d2 + d3)
+    s4 = -(s12 * c3 + c12 * s3)      # sin(d4) = -sin(d1 + d2 + d3)
+    if d4 + d1 <= d2 + d3:  # omit contact 1: merged gap d4 + d1, sin = -sin(d2 + d3)
+        r1[0] = 0.0
+        r1[1] = s3
+        r1[2] = max(-s23, 0.0)
+        r1[3] = s2
+    else:                   # omit contact 3: merged gap d2 + d3
+        r1[0] = max(s23, 0.0)
+        r1[1] = s4
+        r1[2] = 0.0
+        r1[3] = s1
+    if d1 + d2 <= d3 + d4:  # omit contact 2: merged gap d1 + d2
+        r2[0] = s3
+        r2[1] = 0.0
+        r2[2] = s4
+        r2[3] = max(s12, 0.0)
+    else:                   # omit contact 4: merged gap d3 + d4, sin = -sin(d1 + d2)
+        r2[0] = s2
+        r2[1] = max(-s12, 0.0)
+        r2[2] = s1
+        r2[3] = 0.0
+    t1 = r1[0] + r1[1] + r1[2] + r1[3]
+    t2 = r2[0] + r2[1] + r2[2] + r2[3]
+    if not (t1 > 1e-12 and t2 > 1e-12):
+        return 1
+    for i in range(4):
+        r1[i] /= t1
+        r2[i] /= t2
+    return 0
 
 
 @njit

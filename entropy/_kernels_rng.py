@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from packing._numba import njit
+from packing.jit import njit
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)

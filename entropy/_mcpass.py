@@ -17,7 +17,7 @@ from scipy.special import roots_genlaguerre as _roots_genlaguerre
 
 from entropy import _kernels as K
 from entropy import _validate as V
-from stats._angles import TWO_PI
+from stats.angles import TWO_PI
 
 CHUNK_SETS = 16384          # angle sets per chunk (fixed: defines the random streams)
 LAMBDA = 0.5                # rate of each cone coordinate's Exp proposal (sum f ~ Gamma(2, 2))

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stats._angles import TWO_PI
+from stats.angles import TWO_PI
 
 PEAK_WIDTH = 0.1            # standard deviation of the "peak" initial P, in units of <f>
 RELIABLE = 0.25             # relative error below which a histogram bin counts as resolved

@@ -1,4 +1,4 @@
-"""Input checks for ``entropy`` (raise :class:`packing._validate.InputError`, one line each)."""
+"""Input checks for ``entropy`` (raise :class:`packing.validation.InputError`, one line each)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from packing._validate import InputError, array, choice, integer, real
-from stats._angles import TWO_PI, cyclic_gaps
+from packing.validation import InputError, array, choice, integer, real
+from stats.angles import TWO_PI, cyclic_gaps
 
 __all__ = ["InputError", "choice", "integer", "real", "array", "angle_rows", "executor",
            "pair"]

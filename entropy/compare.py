@@ -26,8 +26,7 @@ import numpy as np
 
 from entropy._inputs import first_and_rest as _first_and_rest
 from entropy.recursion import RecursionResult
-from packing._validate import InputError, array, real
-from stats._validate import nonnegative
+from packing.validation import InputError, array, real
 
 TAIL = 2.5            # tail mass beyond this many <f>
 MAX_SPLITS = 64       # half-splits used when the packings allow more
@@ -221,9 +220,9 @@ def compare_forces(edges, p_theory, groups, *, p_theory_err=None, p_overflow=0.0
     if p_th.shape != (edges.size - 1,):
         raise InputError(f"p_theory must have one value per bin ({edges.size - 1}), got shape "
                          f"{p_th.shape}")
-    p_th = nonnegative("p_theory", array("p_theory", p_th, shape=(edges.size - 1,)))
-    p_err = np.zeros_like(p_th) if p_theory_err is None else nonnegative(
-        "p_theory_err", array("p_theory_err", p_theory_err, shape=(edges.size - 1,)))
+    p_th = array("p_theory", p_th, shape=(edges.size - 1,), nonnegative=True)
+    p_err = np.zeros_like(p_th) if p_theory_err is None else array(
+        "p_theory_err", p_theory_err, shape=(edges.size - 1,), nonnegative=True)
     p_overflow = real("p_overflow", p_overflow, minimum=0.0, maximum=1.0)
     tail = real("tail", tail, positive=True)
     if isinstance(groups, (str, bytes)) or not hasattr(groups, "__iter__"):
@@ -278,7 +277,7 @@ def z4_groups(packings, *, bulk=4.0, strips=None):
     length (a few diameters) are nearly independent, which gives a noise floor for one large
     packing.  ``strips=None``: 1 for 4 or more packings, else enough to make 8 units."""
     import stats
-    from stats.pooled import _network_and_forces
+    from stats.pooled import network_and_forces
 
     bulk = real("bulk", bulk, nonnegative=True)
     if strips is not None:  # checked before any force is solved
@@ -293,7 +292,7 @@ def z4_groups(packings, *, bulk=4.0, strips=None):
     per = []
     n = 0
     for item in stream:
-        net, sol = _network_and_forces(item)
+        net, sol = network_and_forces(item)
         ng = stats.network_grains(net, sol, z=4, bulk=bulk if net.boundary == "walls" else None)
         n += ng.n
         x = np.asarray(net.positions, dtype=float)[ng.grains, 0]

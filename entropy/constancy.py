@@ -26,7 +26,7 @@ import math
 import numpy as np
 from scipy import stats as sps
 
-from packing._validate import InputError, array
+from packing.validation import InputError, array
 
 #: significance level of both tests
 ALPHA = 0.01

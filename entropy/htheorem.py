@@ -48,7 +48,7 @@ import numpy as np
 from entropy._inputs import first_and_rest as _first_and_rest
 from entropy.constancy import ConstancyTest, constancy_test
 from entropy.recursion import RecursionResult
-from packing._validate import InputError
+from packing.validation import InputError
 
 #: significance level of both tests (see the module docstring)
 ALPHA = 0.01

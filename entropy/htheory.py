@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from entropy import _validate as V
-from stats._angles import TWO_PI
+from stats.angles import TWO_PI
 
 #: decimals of the angle key that identifies one packing row across the sets that reuse it
 ROW_DECIMALS = 9

@@ -18,9 +18,9 @@ j (or slab of adjacent layers):
 4. D_j = H_j − H_theory,j with σ_j² = σ(H_j)² + σ(H_theory,j)², z_j = D_j/σ_j, and the
    verdict, both tests on the tail of z_j with σ_j itself estimated on few replicate groups:
    a χ² of the normal scores of the z_j on m degrees of freedom (m layers;
-   :func:`stats._familywise.chi2_test`; Σ z_j² against χ²_m raised false alarms from 1 % to
+   :func:`entropy.familywise.chi2_test`; Σ z_j² against χ²_m raised false alarms from 1 % to
    22 % with six groups and 53 layers) and the largest |z_j| with its Šidák-corrected p-value
-   1 − (1 − p₁)^m (:func:`stats._familywise.max_z_test`; the normal's tail: 20 %).  Both at
+   1 − (1 − p₁)^m (:func:`entropy.familywise.max_z_test`; the normal's tail: 20 %).  Both at
    ``alpha`` or above: consistent with the theorem.
 
 Alongside, ``offset`` (the weighted mean of D_j) and a constancy test of D_j (slope and χ² about
@@ -60,9 +60,9 @@ import math
 
 import numpy as np
 
-from packing._validate import InputError, array, integer, real
+from packing.validation import InputError, array, integer, real
 from entropy.constancy import constancy_test
-from stats._familywise import chi2_test, max_z_test
+from entropy.familywise import chi2_test, max_z_test
 
 ALPHA = 0.01
 
@@ -93,9 +93,9 @@ class LayerSample:
 
 def _pairs(items):
     """(network, forces) of every item: packings get their forces solved once."""
-    from stats.pooled import _network_and_forces
+    from stats.pooled import network_and_forces
 
-    return [_network_and_forces(item) for item in items]
+    return [network_and_forces(item) for item in items]
 
 
 def pool_layers(items, *, axis="x", n_layers=None, bulk=None, gap_min=None, n_groups=10,
@@ -226,14 +226,14 @@ class LayerTheory:
         The slab (recursion solution) each layer used.
     chi2, dof, pvalue : float, int, float
         Σ u_j² of the normal scores u_j = Φ⁻¹(1 − p_j/2), p_j the tail of |z_j| with its error
-        estimated on few groups (:func:`stats._familywise.chi2_test`), m, and P(χ²_m ≥ chi2).
+        estimated on few groups (:func:`entropy.familywise.chi2_test`), m, and P(χ²_m ≥ chi2).
     sum_z2 : float
         Σ z_j², for the record: not χ²_m when the σ_j are estimated (E z² = 5/3 for a jackknife
         over 6 groups).
     max_abs_z, max_z_pvalue : float
         The largest |z| and the Šidák-corrected p-value of the smallest per-layer p-value, each
         from the tail of z_j with its error estimated on few groups
-        (:func:`stats._familywise.max_z_test`).
+        (:func:`entropy.familywise.max_z_test`).
     consistent : bool
         Both p-values >= ``alpha``.
     offset, offset_err : float
@@ -249,7 +249,7 @@ class LayerTheory:
         Recursion samples, replicates, slab width, estimator settings.
     jackknife_share : float
         Share of Σ σ_j² from the packings' jackknife (the rest from the theory's replicates), with
-        which the tails of z_j are taken (:func:`stats._familywise.max_z_test`).
+        which the tails of z_j are taken (:func:`entropy.familywise.max_z_test`).
     n_groups : ndarray of int64, shape (m,)
         Replicate groups of each layer's jackknife (G_j).
     n_theory : ndarray of int64, shape (m,)
@@ -326,7 +326,7 @@ def measured_h(sample, *, axis="x", coords="cone", gap_min=0.0, seed=0):
     jackknife over the sample's groups (at least 2).
     """
     import stats
-    from stats._jackknife import jackknife_se
+    from stats.resampling import jackknife_se
 
     g = np.asarray(sample.groups, dtype=np.int64)
     labels, gi = np.unique(g, return_inverse=True)

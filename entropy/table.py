@@ -19,8 +19,8 @@ import numpy as np
 from entropy.compare import TAIL, PfComparison, compare_forces, z4_groups
 from entropy.recursion import RecursionResult, solve_recursion
 from entropy.result import FABRIC_MOMENTS
-from packing._validate import InputError, integer, real
-from stats._angles import cyclic_gaps
+from packing.validation import InputError, integer, real
+from stats.angles import cyclic_gaps
 
 FABRICS = ("isotropic", "packings")
 WEIGHTINGS = ("sampled", "matched")

@@ -52,8 +52,8 @@ import math
 import numpy as np
 from scipy import stats as sps
 
-from packing._validate import InputError, integer, real
-from stats._jackknife import jackknife_cov
+from packing.validation import InputError, integer, real
+from stats.resampling import jackknife_cov
 
 #: default level of the near-wall test
 ALPHA = 0.01

@@ -1,7 +1,7 @@
 """Input checks for ``forces`` (the one validation helper of this package).
 
 Every public function of ``forces`` validates its arguments here and raises
-:class:`packing._validate.InputError` (a ``ValueError``) with a one-line message naming the
+:class:`packing.validation.InputError` (a ``ValueError``) with a one-line message naming the
 argument, the offending value and what is allowed.  A network that cannot carry the load (too few
 contacts, a floppy mode, a numerically singular equilibrium matrix) raises :class:`NotRigidError`,
 a subclass of ``InputError``: the command line prints it as one line like any other bad input.
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from packing._validate import InputError, array, choice, integer, real
+from packing.validation import InputError, array, choice, integer, real
 from packing.packing import Packing
 
 __all__ = ["InputError", "NotRigidError", "array", "choice", "integer", "real", "packing_arg",

@@ -16,7 +16,7 @@ import numpy as np
 from forces import _validate as v
 from forces.solution import ForceSolution
 from packing.contacts import WALL_NAMES, find_contacts, isostatic_count
-from packing._validate import frozen as _frozen
+from packing.validation import frozen as _frozen
 from packing.packing import Box
 from packing.law import CONTACT_LAWS, LAW_EXPONENT, law_force  # noqa: F401  (the law's one home)
 

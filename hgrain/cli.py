@@ -52,7 +52,7 @@ def main(argv=None) -> int:
         return 2
     import warnings
 
-    from packing._validate import InputError
+    from packing.validation import InputError
 
     def one_line(message, category, filename, lineno, file=None, line=None):
         text = str(message).splitlines()[0] if str(message) else category.__name__

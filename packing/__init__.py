@@ -5,7 +5,7 @@
 >>> p.converged, p.excess
 """
 
-from packing._validate import InputError
+from packing.validation import InputError
 from packing.contacts import Contacts, Psi6, find_contacts, isostatic_count, psi6
 from packing.convergence import FloorWarning, JamStatus
 from packing.ensembles import EnsembleResult, ensemble

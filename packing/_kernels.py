@@ -16,7 +16,7 @@ the kernels live in the modules next to it, one concept each:
 * :mod:`packing._kernels_contacts` -- contacts and rattlers (docs/physics.md §4).
 
 Threads: the pair loop and the particle passes of FIRE exist twice, serial and parallel, from
-one source (``packing._numba.twin``).  The pair list is grouped so that concurrent groups never
+one source (``packing.jit.twin``).  The pair list is grouped so that concurrent groups never
 touch the same disk (:func:`group_pairs`), and every sum is formed per fixed group or chunk and
 then added in order, so the result is bitwise the same with any thread count.
 """

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from packing._numba import njit
+from packing.jit import njit
 
 
 @njit

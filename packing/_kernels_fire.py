@@ -2,7 +2,7 @@
 
 :func:`fire_run` runs a chunk of steps on plain arrays (parameter and state slots in
 :mod:`packing._kernels_slots`) and returns a status code; the particle passes exist serial and
-parallel from one source (``packing._numba.twin``) with bitwise the same result
+parallel from one source (``packing.jit.twin``) with bitwise the same result
 (:mod:`packing._kernels`).  Convergence measure and stagnation: docs/physics.md §3.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 
 from numba import prange
 
-from packing._numba import njit, twin
+from packing.jit import njit, twin
 from packing._kernels_slots import (N_SLAB_MAX, CONVERGED, CHUNK_DONE, MAX_STEPS, STAGNATED,
                                     NONFINITE, UPHILL, NL_OVERFLOW, UNJAMMED, IP_PERIODIC,
                                     IP_SCALE_MODE, IP_NDELAY, IP_MAX_STEPS, IP_STALL, IP_NPNEG_MAX,

@@ -10,10 +10,10 @@ once per law, ``_pairs_harmonic_scaled`` / ``_default``).  A disk–wall contact
 with σ replaced by the disk *diameter* 2r and δ = r − (distance from the centre to the wall).
 
 The pair loop and the particle sums exist twice, serial and parallel, from one source
-(``packing._numba.twin``); sums are formed per fixed group or chunk and added in order, so the
+(``packing.jit.twin``); sums are formed per fixed group or chunk and added in order, so the
 result is bitwise the same with any thread count (:mod:`packing._kernels`).
 
-``_pairs_harmonic`` is copied by ``packing._numba.variant`` with this module's globals at the
+``_pairs_harmonic`` is copied by ``packing.jit.variant`` with this module's globals at the
 moment of the copy, so every name its body uses must be defined above that line.
 """
 
@@ -25,7 +25,7 @@ import numpy as np
 
 from numba import prange
 
-from packing._numba import njit, twin, variant
+from packing.jit import njit, twin, variant
 from packing._kernels_slots import (N_SLAB_MAX, N_CHUNK, O_U, O_P, O_FMAX, O_FBAR, O_NC, O_WXX,
                                     O_WYY, O_WXY, O_WL, O_PX, O_PY, O_GY)
 from packing._kernels_nl import build_neighbors, group_pairs
@@ -104,7 +104,7 @@ def pair_forces(s, L, rad, pi, pj, px, py, gstart, nslab, alpha, scaled, F, out,
 
 
 #: which harmonic law a compiled copy of _pairs_harmonic computes (a compile-time constant of
-#: each copy, see packing._numba.variant; this module-level value is never used)
+#: each copy, see packing.jit.variant; this module-level value is never used)
 _SCALED = False
 
 

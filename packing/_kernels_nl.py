@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from packing._numba import njit
+from packing.jit import njit
 from packing._kernels_slots import N_SLAB_MAX
 
 

@@ -9,7 +9,7 @@ numba freezes these module-level integers into the compiled kernels as constants
 from __future__ import annotations
 
 #: most slabs of the race-free pair grouping (group_pairs); most chunks of disks for the
-#: particle passes (n_chunks).  Both are independent of the thread count (packing/_numba.py).
+#: particle passes (n_chunks).  Both are independent of the thread count (packing/jit.py).
 N_SLAB_MAX = 16
 N_CHUNK = 16
 

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from packing import _kernels as K
-from packing import _validate as v
+from packing import validation as v
 from packing.rattlers import gravity_rattlers
 
 WALL_NAMES = ("left", "right", "bottom", "top")

@@ -190,7 +190,7 @@ def check_resolvable(scene) -> None:
     :func:`packing.jam` requires) can be met, so no run is started.  Above that the jam goes on
     with a :class:`FloorWarning` (see :func:`floor_warnings`).
     """
-    from packing._validate import InputError
+    from packing.validation import InputError
 
     floor = predicted_floor(scene)
     if floor >= 1.0:

@@ -61,8 +61,8 @@ import warnings
 from concurrent.futures.process import BrokenProcessPool
 from typing import Iterable
 
-from packing import _validate as v
-from packing._atomic import atomic_path
+from packing import validation as v
+from packing.atomic import atomic_path
 from packing.fire import resolve_integrator
 from packing.io import _json_safe, format1_scene  # noqa: F401
 from packing.io import iter_packings  # noqa: F401  (iter_packings: its old home)

@@ -13,7 +13,7 @@ import contextlib
 import os
 import socket
 
-from packing import _validate as v
+from packing import validation as v
 from packing.scene import Scene
 
 

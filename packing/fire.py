@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from packing import _kernels as K
-from packing import _validate as v
+from packing import validation as v
 from packing.law import kernel_parameters
 
 #: FIRE 2.0 parameters (Guénolé et al., Comput. Mater. Sci. 175, 109584, 2020; time unit

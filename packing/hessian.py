@@ -35,7 +35,7 @@ import time
 import numpy as np
 
 from packing import newton
-from packing._validate import InputError
+from packing.validation import InputError
 from packing.contacts import find_contacts, isostatic_count
 from packing.law import contact_sigma, force_exponents, law_force, net_forces
 

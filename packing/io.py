@@ -5,7 +5,7 @@ The .npz is a zip of ``.npy`` arrays (no pickle) with a format tag and version n
 written deterministically (fixed zip timestamps, fixed member order), so the same packing gives
 bitwise the same file, and atomically (temporary name, then rename), so an interrupted write
 never leaves a partial file.  Loading checks the tag, the version, the shapes and the values and
-answers a bad file with one :class:`~packing._validate.InputError` line.
+answers a bad file with one :class:`~packing.validation.InputError` line.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from typing import Iterator
 
 import numpy as np
 
-from packing import _validate as v
-from packing._atomic import atomic_path
-from packing._validate import frozen as _frozen
+from packing import validation as v
+from packing.atomic import atomic_path
+from packing.validation import frozen as _frozen
 from packing.convergence import JamStatus, mean_contact_force, verdict
 from packing.law import CONTACT_LAWS, DEFAULT_LAW, FORMAT1_NAMES
 from packing.packing import Box, Packing

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from packing import _validate as v
+from packing import validation as v
 
 #: every contact law, the default first
 CONTACT_LAWS = ("harmonic", "hertz", "harmonic_scaled", "hertz_scaled")

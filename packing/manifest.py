@@ -17,7 +17,7 @@ import math
 import os
 import platform
 
-from packing import _validate as v
+from packing import validation as v
 from packing.io import format1_scene
 from packing.scene import Scene
 

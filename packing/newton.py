@@ -41,7 +41,7 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _newton_kernels as NK
-from packing import _validate as v
+from packing import validation as v
 
 #: rattler diagonal shift, relative to the mean normal stiffness of the contacts
 RATTLER_SHIFT = 1e-3

@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
-from packing import _validate as v
-from packing._validate import frozen as _frozen
+from packing import validation as v
+from packing.validation import frozen as _frozen
 from packing.contacts import Contacts, find_contacts, psi6, with_rattlers
 from packing.convergence import JamStatus, status_from_text
 from packing.law import DEFAULT_LAW, LawBalance, LawWarning, check_law, contact_sigma, \

@@ -29,7 +29,7 @@ import numba
 import numpy as np
 
 from packing import _kernels as K
-from packing import _validate as v
+from packing import validation as v
 from packing.polishing import _NewtonPlan, _Polisher
 from packing.units import force_unit, pressure_unit, unit_scene
 from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
@@ -268,7 +268,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         two halves hold different mixtures).  The scene's dispersity is then only a label.
     threads : int
         Threads for the force loop and the particle passes of FIRE (default 1).  The packing is
-        bitwise the same for every value (:mod:`packing._numba`); only the time differs.  Worth
+        bitwise the same for every value (:mod:`packing.jit`); only the time differs.  Worth
         it from N ≈ 4096 on free cores (1.6× at N = 4096 and 1.8× at N = 16384 with 2 threads,
         benchmarks/fire.py); below N ≈ 2048 the per-step synchronisation costs more than it
         saves.  The default stays 1 because the threads wait for each other every step: on

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from packing import _validate as v
+from packing import validation as v
 from packing.law import CONTACT_LAWS, DEFAULT_LAW, LAW_EXPONENT, check_law  # noqa: F401
 
 DISPERSITIES = ("bidisperse", "monodisperse", "polydisperse")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from packing import _validate as v
+from packing import validation as v
 from packing.law import kernel_parameters
 from packing.scene import Scene
 

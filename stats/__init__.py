@@ -12,7 +12,7 @@ level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds 
 array([[1., 1., 1., 1.]])
 """
 
-from packing._validate import InputError
+from packing.validation import InputError
 from stats.jamming_criticality import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, Gaps,
                                PackingSample, bucklers, contact_gaps, criticality,
                                packing_sample)
@@ -24,7 +24,7 @@ from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ConeCoordinate
                           labelled_first_contact, mixture_gap_range, psi, sorted_gaps,
                           stable_state, steric_min_gap)
 from stats import knn  # noqa: F401  (stats.knn: every k-NN name in one place, as before)
-from stats._jackknife import Jackknife, jackknife
+from stats.resampling import Jackknife, jackknife
 from stats.grainspace import (GrainCoordinates, GrainEntropy, grain_coordinates, grain_entropy,
                               state_entropy)
 from stats.hlayer import HEstimate, layer_h, layer_h_jackknife

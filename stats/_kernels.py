@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from packing._numba import njit
-from stats._angles import TWO_PI
+from packing.jit import njit
+from stats.angles import TWO_PI
 
 
 # --- status codes of grain_inverse ---------------------------------------------------------

@@ -1,17 +1,17 @@
 """Input checks for ``stats`` (the one validation helper of this package).
 
 Every public function of ``stats`` validates its arguments here before any kernel runs and raises
-:class:`packing._validate.InputError` (a ``ValueError``) with a one-line message naming the
+:class:`packing.validation.InputError` (a ``ValueError``) with a one-line message naming the
 argument, the offending value (with its index for arrays) and what is allowed, e.g.
 ``forces must be >= 0, got -0.5 at index (3, 1)``.  The generic helpers of
-:mod:`packing._validate` are re-exported so the modules of ``stats`` import from one place.
+:mod:`packing.validation` are re-exported so the modules of ``stats`` import from one place.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from packing._validate import InputError, array, choice, integer, real
+from packing.validation import InputError, array, choice, integer, real
 
 __all__ = ["InputError", "array", "choice", "integer", "real", "first_bad", "nonnegative",
            "positive", "mask", "grain_arrays", "loads", "seed", "workers", "callable_arg",

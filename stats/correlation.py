@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stats import _validate as V
-from stats._angles import TWO_PI
+from stats.angles import TWO_PI
 from stats.network_stats import (_end_rows, bulk_arg, bulk_mask, contact_ends, forces_arg,
                                  network_arg)
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stats import _validate as V
-from stats._angles import TWO_PI
+from stats.angles import TWO_PI
 
 
 

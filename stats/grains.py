@@ -45,7 +45,7 @@ import numpy as np
 from stats import _kernels as K
 from stats import _kernels_cone as KC
 from stats import _validate as V
-from stats._angles import TWO_PI
+from stats.angles import TWO_PI
 
 
 #: status codes of :func:`forces_from_state` and what they mean

@@ -44,7 +44,7 @@ import numpy as np
 from stats import _kernels as Kn
 from stats import _validate as V
 from stats import grains as G
-from stats._angles import TWO_PI
+from stats.angles import TWO_PI
 from stats.kl import DEFAULT_K, DEFAULT_NORM, KLEntropy, kl_entropy
 
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stats import _validate as V
-from stats._jackknife import Jackknife, jackknife
+from stats.resampling import Jackknife, jackknife
 from stats.grainspace import GrainEntropy, grain_entropy
 from stats.kl import DEFAULT_K, DEFAULT_NORM
 from stats.upsilon import DEFAULT_K1D, Upsilon, mean_log_upsilon

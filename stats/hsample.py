@@ -40,7 +40,7 @@ from stats import grains as G
 from stats import grainspace as GS
 from stats import replicates as R
 from stats import upsilon as U
-from stats._jackknife import jackknife_se  # noqa: F401  (importable from here)
+from stats.resampling import jackknife_se  # noqa: F401  (importable from here)
 from stats.kl import DEFAULT_K, DEFAULT_NORM
 
 UPSILON_POPULATIONS = ("z4", "all")

@@ -13,7 +13,7 @@ one place to import them from; each lives in its own module.
   log f), :func:`mean_log_upsilon` (E[log Υ±], paper Eq. pmAMC) and the Z = 4 hemisphere samples;
 * :mod:`stats.hlayer` -- :func:`layer_h`, H = E[log ρ] − E[log Υ±] of one sample (paper Eq. Hdef),
   and :func:`layer_h_jackknife`;
-* :mod:`stats._jackknife` -- :func:`jackknife` (error bars from replicate groups, i.e. packings);
+* :mod:`stats.resampling` -- :func:`jackknife` (error bars from replicate groups, i.e. packings);
 * :mod:`stats.replicates` -- :func:`kl_entropy_replicates`, :func:`mean_log_upsilon_replicates`
   (every delete-one-group replicate from one shared neighbour search).  Never bootstrap with
   replacement: duplicated points give zero neighbour distances and break every nearest-neighbour
@@ -23,7 +23,7 @@ All entropies are in nats.
 """
 
 # re-exports only: nothing in the library imports this module
-from stats._jackknife import Jackknife, jackknife  # noqa: F401
+from stats.resampling import Jackknife, jackknife  # noqa: F401
 from stats.grainspace import (THETA_PERIOD, GrainCoordinates, GrainEntropy,  # noqa: F401
                               _check_gap_min, _whitened_entropy, _whitened_points,
                               grain_coordinates, grain_entropy, state_entropy)

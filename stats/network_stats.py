@@ -28,7 +28,7 @@ import numpy as np
 
 from stats import _validate as V
 from stats import grains as G
-from stats._angles import wrap
+from stats.angles import wrap
 
 
 POPULATIONS = ("backbone", "z4", "bulk", "z4_bulk")

@@ -166,7 +166,7 @@ class LayerEntropy:
                     upsilon_population=self.upsilon_population)
 
 
-def _network_and_forces(item):
+def network_and_forces(item):
     """(network, forces) from a Packing, a ContactNetwork, a ForceSolution or a (network, forces)
     pair; a packing or bare network gets its forces solved (forces.solve_forces defaults)."""
     import forces as F
@@ -327,7 +327,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     layer_bulk = None
     n_pk = 0
     for gi, item in enumerate(items):
-        net, fr = _network_and_forces(item)
+        net, fr = network_and_forces(item)
         f = NS.forces_arg(net, fr)
         if normalize == "mean":
             fb = f[net.backbone_contacts]

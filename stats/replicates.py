@@ -5,7 +5,7 @@
   and every delete-one-group replicate from one shared neighbour search (one k + extra tree query;
   one sort per hemisphere), each replicate equal to a fresh estimate on its points.
 
-The jackknife itself is in :mod:`stats._jackknife` and :func:`layer_h_jackknife` in
+The jackknife itself is in :mod:`stats.resampling` and :func:`layer_h_jackknife` in
 :mod:`stats.hlayer`; both stay importable from here.
 """
 
@@ -19,7 +19,7 @@ from scipy.special import digamma
 
 from stats import _kernels as Kn
 from stats import _validate as V
-from stats._jackknife import Jackknife, jackknife  # noqa: F401  (importable from here)
+from stats.resampling import Jackknife, jackknife  # noqa: F401  (importable from here)
 from stats.hlayer import layer_h_jackknife  # noqa: F401  (importable from here)
 from stats.kl import (DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, check_distinct,
                       log_unit_ball_volume, periodic_tree)

@@ -16,7 +16,7 @@ from scipy import stats as st
 
 from entropy.compare import _splits, compare_forces
 from entropy.table import theory_table
-from packing._validate import InputError
+from packing.validation import InputError
 
 EDGES = np.linspace(0.0, 15.0, 601)
 CENTRES = 0.5 * (EDGES[1:] + EDGES[:-1])

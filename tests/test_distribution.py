@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import naive  # noqa: E402
 
-from packing._validate import InputError  # noqa: E402
+from packing.validation import InputError  # noqa: E402
 from stats.distribution import force_distribution  # noqa: E402
 from stats.fabric import angle_histogram, fabric_tensor  # noqa: E402
 

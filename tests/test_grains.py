@@ -23,7 +23,7 @@ from scipy.optimize import brentq
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import naive  # noqa: E402
 
-from packing._validate import InputError  # noqa: E402
+from packing.validation import InputError  # noqa: E402
 from stats import _kernels as K  # noqa: E402
 from stats import grains as G  # noqa: E402
 

@@ -26,7 +26,7 @@ import pytest
 import entropy
 import stats
 from entropy import htheory as HT
-from packing._validate import InputError
+from packing.validation import InputError
 from stats import grains as G
 from tests import naive
 

@@ -37,7 +37,7 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import naive  # noqa: E402
 
-from packing._validate import InputError  # noqa: E402
+from packing.validation import InputError  # noqa: E402
 from stats import grains as G  # noqa: E402
 from stats import knn  # noqa: E402
 

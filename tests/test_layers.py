@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 import forces
 import stats
-from packing._validate import InputError
+from packing.validation import InputError
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ import pytest
 from entropy import RecursionResult, RecursionStatus, recursion_step, solve_recursion
 from entropy import _kernels as K
 from entropy import recursion as R
-from packing._validate import InputError
+from packing.validation import InputError
 from tests import naive
 
 TWO_PI = 2.0 * math.pi

@@ -21,7 +21,7 @@ import pytest
 
 import forces
 import stats
-from packing._validate import InputError
+from packing.validation import InputError
 
 
 @pytest.fixture(scope="module")

@@ -38,11 +38,11 @@ def log(*parts) -> None:
 
 
 def save_figure(fig, path) -> None:
-    """Write a matplotlib figure atomically (see :func:`packing._atomic.atomic_path`)."""
+    """Write a matplotlib figure atomically (see :func:`packing.atomic.atomic_path`)."""
     import os
 
-    from packing._atomic import atomic_path
-    from packing._validate import InputError
+    from packing.atomic import atomic_path
+    from packing.validation import InputError
 
     ext = os.path.splitext(os.fspath(path))[1].lstrip(".").lower()
     kinds = fig.canvas.get_supported_filetypes()

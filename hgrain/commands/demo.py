@@ -50,8 +50,8 @@ def run(args) -> int:
     import forces
     import packing
     import stats
-    from packing._atomic import atomic_path
-    from packing._validate import InputError, choice
+    from packing.atomic import atomic_path
+    from packing.validation import InputError, choice
     from stats import plot as splot
 
     from entropy.htheorem import MIN_PACKINGS

@@ -109,7 +109,7 @@ def _print_theory(t) -> None:
 def run(args) -> int:
     from entropy import check_htheorem, solve_recursion
     from entropy.htheorem import SCOPE
-    from packing._validate import InputError, choice
+    from packing.validation import InputError, choice
 
     choice("--axis", args.axis, ("x", "y"))
     if args.recursion_samples < 0:

@@ -33,7 +33,7 @@ def run(args) -> int:
     import forces
     import stats
     from packing import Packing
-    from packing._validate import InputError
+    from packing.validation import InputError
 
     if args.layers < 1:
         raise InputError(f"--layers must be >= 1, got {args.layers}")

@@ -61,7 +61,7 @@ def _packing_items(items):
         if item == "isotropic":
             return False
         if not os.path.exists(item):
-            from packing._validate import InputError
+            from packing.validation import InputError
 
             raise InputError(f"--fabric: {item!r} is not 'isotropic' and no such file or folder "
                              f"exists")
@@ -73,7 +73,7 @@ def _packing_items(items):
 
 def _run_table(args) -> int:
     from entropy.table import theory_table
-    from packing._validate import InputError
+    from packing.validation import InputError
 
     if args.out:
         raise InputError("--out writes one recursion result; with packings (four solutions) "
@@ -96,7 +96,7 @@ def _run_table(args) -> int:
 
 
 def _load_fabric(items):
-    from packing._validate import InputError
+    from packing.validation import InputError
 
     if items == ["isotropic"]:
         return "isotropic"
@@ -118,7 +118,7 @@ def _load_fabric(items):
 def _angles_of(path):
     """(n, 4) ccw angle sets from an .npz holding ``angles``, or the Z = 4 grains of an hgrain
     packing file (forces solved from geometry; bulk grains only with walls)."""
-    from packing._validate import InputError
+    from packing.validation import InputError
     from packing.io import FORMAT, read_npz
 
     data = read_npz(path, "--fabric file")

@@ -33,7 +33,7 @@ def run(args) -> int:
     import forces
     import stats
     from packing import iter_packings
-    from packing._validate import InputError
+    from packing.validation import InputError
 
     if args.bins < 1:
         raise InputError(f"--bins must be >= 1, got {args.bins}")

@@ -58,10 +58,12 @@ def real(name, value, *, positive=False, nonnegative=False, minimum=None, maximu
     return value
 
 
-def array(name, value, *, shape, dtype=np.float64, finite=True, positive=False):
+def array(name, value, *, shape, dtype=np.float64, finite=True, positive=False,
+          nonnegative=False):
     """Convert to a C-contiguous array of ``dtype`` and check shape and values.
 
-    ``shape`` is a tuple whose entries are ints or ``None`` (any length).
+    ``shape`` is a tuple whose entries are ints or ``None`` (any length); ``finite``,
+    ``positive`` and ``nonnegative`` ask every entry to be finite, > 0 and >= 0.
     """
     if np.iscomplexobj(value):
         raise InputError(f"{name} must be real numbers, got a complex array")
@@ -85,6 +87,11 @@ def array(name, value, *, shape, dtype=np.float64, finite=True, positive=False):
         idx = tuple(int(k) for k in np.unravel_index(bad, arr.shape))
         idx = idx[0] if len(idx) == 1 else idx
         raise InputError(f"{name} must be > 0, got {arr.ravel()[bad].item()!r} at index {idx}")
+    if nonnegative and arr.size and not np.all(arr >= 0):
+        bad = np.flatnonzero(~(arr.ravel() >= 0))[0]
+        idx = tuple(int(k) for k in np.unravel_index(bad, arr.shape))
+        idx = idx[0] if len(idx) == 1 else idx
+        raise InputError(f"{name} must be >= 0, got {arr.ravel()[bad].item()!r} at index {idx}")
     return np.ascontiguousarray(arr)
 
 
