@@ -8,12 +8,12 @@ their lower cutoffs against p, and Δz, φ against p and pN².
 Ensembles are jammed with :func:`packing.ensemble` into ``DIR/crit-{N}-{p}`` (seeds 0 … count−1,
 resumable: members already there are reused, so a second run only analyses).  Per ensemble the
 benchmark prints what it cost (mean jam and solve seconds per packing), Δz = z − z_iso and φ;
-for the ensembles with enough forces it fits θ_e, θ_ℓ and γ (:func:`stats.criticality`, window
-rule of :mod:`stats.powerlaw`, bootstrap over packings) and prints the windows, whose lower ends
-are the lower cutoffs of the power laws.  For the largest N = 1024 ensemble at the lowest p (the
-main one) it also refits with changed window parameters, to show how far the exponents move.
-The p^½ law of Δz and the collapse of N·Δz in pN² (Goodrich, Liu, Nagel 2012) come from
-:func:`stats.pressure_scaling`.  After the tables the figure (``--fig``, default
+for the ensembles with enough forces it fits θ_e, θ_ℓ and γ (:func:`stats.criticality`,
+window rule of :mod:`stats.jamming.powerlaw`, bootstrap over packings) and prints the windows,
+whose lower ends are the lower cutoffs of the power laws.  For the largest N = 1024 ensemble at
+the lowest p (the main one) it also refits with changed window parameters, to show how far the
+exponents move.  The p^½ law of Δz and the collapse of N·Δz in pN² (Goodrich, Liu, Nagel 2012)
+come from :func:`stats.pressure_scaling`.  After the tables the figure (``--fig``, default
 ``docs/bench_criticality.png``) shows the cumulative distributions of the main ensemble with the
 mean-field slopes, and N·Δz against pN².
 """
@@ -233,7 +233,7 @@ def figure(path, curves, scaling_rows, cut_rows, main):
 
 
 def _draw(plt, curves, scaling_rows, cut_rows, main):
-    from stats.jamming_criticality import GAMMA, THETA_E, THETA_L
+    from stats.jamming.exponents import GAMMA, THETA_E, THETA_L
     from stats.plot import fit_curve
 
     fig, axes = plt.subplots(1, 4, figsize=(18, 4.3))

@@ -332,7 +332,7 @@ def theory_entropy(result, n, *, replicates=20, seed=0, rows="per_sample",
             f"({draws.n_sets} angle sets, acceptance {draws.acceptance:.3f}), fewer than "
             f"n x replicates = {need} usable ones: solve with a larger keep (and samples), or "
             f"pool further recursion_step results")
-    opts = dict(axis="x", coords="cone", k=stats.knn.DEFAULT_K, k1d=stats.knn.DEFAULT_K1D,
+    opts = dict(axis="x", coords="cone", k=stats.h.kl.DEFAULT_K, k1d=stats.h.upsilon.DEFAULT_K1D,
                 workers=1)
     opts.update(estimator_options)
     if "gap_min" not in estimator_options or opts["gap_min"] is None:

@@ -93,7 +93,7 @@ class LayerSample:
 
 def _pairs(items):
     """(network, forces) of every item: packings get their forces solved once."""
-    from stats.pooled import network_and_forces
+    from stats.h.pooled import network_and_forces
 
     return [network_and_forces(item) for item in items]
 
@@ -133,7 +133,7 @@ def pool_layers(items, *, axis="x", n_layers=None, bulk=None, gap_min=None, n_gr
     """
     import stats
     from stats import grains as SG
-    from stats.pooled import layer_rows
+    from stats.h.pooled import layer_rows
 
     if axis not in ("x", "y"):
         raise InputError(f"axis must be 'x' or 'y', got {axis!r}")

@@ -3,7 +3,8 @@
 See docs/physics.md §6 and §8.  Everything here takes
 plain arrays (one row per Z = 4 grain, or flat arrays of forces / angles); the contact-network
 level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds on it in
-:mod:`stats.network_stats` and :mod:`stats.layers` (drawing: :mod:`stats.plot`).
+:mod:`stats.network_stats` and :mod:`stats.layers`; the H estimator is the subpackage
+:mod:`stats.h`, jamming criticality :mod:`stats.jamming` (drawing: :mod:`stats.plot`).
 
 >>> import numpy as np, stats
 >>> th = np.array([[0.0, np.pi / 2, np.pi, 3 * np.pi / 2]])
@@ -13,9 +14,8 @@ array([[1., 1., 1., 1.]])
 """
 
 from packing.validation import InputError
-from stats.jamming_criticality import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, Gaps,
-                               PackingSample, bucklers, contact_gaps, criticality,
-                               packing_sample)
+from stats.correlation import (CorrelationAccumulator, ForceAngleCorrelation,
+                               force_angle_correlation)
 from stats.distribution import ForceDistribution, force_distribution
 from stats.fabric import AngleHistogram, FabricTensor, angle_histogram, fabric_tensor
 from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ConeCoordinates,
@@ -23,25 +23,21 @@ from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ConeCoordinate
                           cone_coordinates, forces_from_state, grain_states,
                           labelled_first_contact, mixture_gap_range, psi, sorted_gaps,
                           stable_state, steric_min_gap)
-from stats import knn  # noqa: F401  (stats.knn: every k-NN name in one place, as before)
-from stats.resampling import Jackknife, jackknife
-from stats.grainspace import (GrainCoordinates, GrainEntropy, grain_coordinates, grain_entropy,
-                              state_entropy)
-from stats.hlayer import HEstimate, layer_h, layer_h_jackknife
-from stats.kl import KLEntropy, kl_entropy, log_unit_ball_volume
-from stats.upsilon import LogDensity1D, Upsilon, log_density_1d, mean_log_upsilon
-from stats.upsilon import z4_hemisphere_samples
-from stats.hsample import SampleH, sample_h
+from stats.h import (GrainCoordinates, GrainEntropy, HEstimate, KLEntropy, LayerEntropy,
+                     LogDensity1D, SampleH, Upsilon, default_gap_min, grain_coordinates,
+                     grain_entropy, kl_entropy, layer_entropy, layer_h, layer_h_jackknife,
+                     log_density_1d, log_unit_ball_volume, mean_log_upsilon, sample_h,
+                     state_entropy, z4_hemisphere_samples)
+from stats.jamming import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, EnsembleState, Gaps,
+                           PackingSample, PowerLawFit, PressureScaling, WindowFit, bucklers,
+                           contact_gaps, criticality, ensemble_state, packing_sample,
+                           power_law_fit, pressure_scaling, window_fit)
 from stats.layers import Layers, cut_load, layer_loads
-from stats.pooled import LayerEntropy, default_gap_min, layer_entropy
-from stats.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
-from stats.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
 from stats.network_stats import (ContactEnds, ContactPopulation, NetworkGrains, P4Theta,
                                  ZDistribution, bulk_mask, contact_angles, contact_ends,
                                  contact_populations, grain_states_from_network, network_fabric,
                                  network_grains, p4theta, z_distribution)
-from stats.correlation import (CorrelationAccumulator, ForceAngleCorrelation,
-                               force_angle_correlation)
+from stats.resampling import Jackknife, jackknife
 
 __all__ = [
     "AngleHistogram", "CONE_STATUS", "ConeBasis", "ConeCoordinates", "FabricTensor",
@@ -61,7 +57,7 @@ __all__ = [
     "contact_populations", "cut_load", "default_gap_min", "force_angle_correlation",
     "grain_states_from_network", "layer_entropy", "layer_loads", "network_fabric", "network_grains",
     "p4theta", "z_distribution",
-    # jamming criticality (stats.jamming_criticality, stats.powerlaw, stats.scaling)
+    # jamming criticality (stats.jamming)
     "Bucklers", "Criticality", "EnsembleState", "GAMMA", "Gaps", "PackingSample",
     "PowerLawFit", "PressureScaling", "THETA_E", "THETA_L", "WindowFit", "bucklers",
     "contact_gaps", "criticality", "ensemble_state", "packing_sample", "power_law_fit",

@@ -3,7 +3,7 @@
 Plain C-contiguous float64/int64 arrays in and out, integer status codes out, no Python objects,
 no exceptions (docs/README.md, "Layout").  Angles are radians, forces and loads are in the
 caller's force unit.  The public, validated wrappers are in :mod:`stats.grains` and
-:mod:`stats.knn`; the meaning of every status code is spelled out in
+:mod:`stats.h`; the meaning of every status code is spelled out in
 :data:`stats.grains.INVERSE_STATUS` and :data:`stats.grains.CONE_STATUS`.
 
 Conventions (docs/physics.md §6): θ is the direction of the

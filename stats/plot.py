@@ -148,7 +148,7 @@ def criticality(crit, axes=None):
 
     ``axes`` is a pair of axes (a new two-panel figure when None); returns the figure.
     """
-    from stats.jamming_criticality import GAMMA, THETA_E, THETA_L
+    from stats.jamming.exponents import GAMMA, THETA_E, THETA_L
 
     if axes is None:
         import matplotlib

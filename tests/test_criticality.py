@@ -20,7 +20,7 @@ import forces
 import packing
 import stats
 from hgrain.cli import main
-from stats.powerlaw import power_law_fit, window_fit
+from stats.jamming.powerlaw import power_law_fit, window_fit
 
 
 # ------------------------------------------------------------------ synthetic samples -----

@@ -260,14 +260,14 @@ def test_sample_h_is_the_layer_estimator_on_its_own_contacts():
     """stats.sample_h with the Z = 4 population equals the array-level composition (relabelling,
     grain coordinates + KL, mean_log_upsilon on the grains' own hemisphere contacts), and its
     shared-search replicates equal fresh estimates on the reduced grains (1-D term exactly)."""
-    from stats import knn
+    from stats.h import grainspace as GS
 
     rng = np.random.default_rng(71)
     f, th = cone_sample(rng, 300, "exp")
     s = stats.sample_h(f, th, gap_min=GAP_MIN, seed=4)
     lab = stats.labelled_first_contact(stats.grain_states(f, th), seed=4)
     gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=GAP_MIN, labelled=True)
-    kl, mlj = knn._whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=4,
+    kl, mlj = GS._whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=4,
                                     norm="euclidean", whiten=True, workers=1)
     fwd = np.cos(lab.theta) > 0
     ups = stats.mean_log_upsilon(lab.forces, lab.theta, lab.forces[fwd], lab.forces[~fwd])

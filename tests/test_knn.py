@@ -1,4 +1,4 @@
-"""Tests of stats.knn: the Kozachenko–Leonenko estimator, its calibration on densities with known
+"""Tests of stats.h: the Kozachenko–Leonenko estimator, its calibration on densities with known
 entropy, the exact Jacobians of the grain coordinates, the 1-D densities, H and the jackknife.
 
 Calibration numbers (bias = mean(estimate − truth), sd = spread of one estimate; k = 4,
@@ -39,7 +39,12 @@ import naive  # noqa: E402
 
 from packing.validation import InputError  # noqa: E402
 from stats import grains as G  # noqa: E402
-from stats import knn  # noqa: E402
+from stats.h import grainspace as GS  # noqa: E402
+from stats.h import kl as KL  # noqa: E402
+from stats.h import layer as HL  # noqa: E402
+from stats.h import replicates as REP  # noqa: E402
+from stats import resampling as RS  # noqa: E402
+from stats.h import upsilon as UPS  # noqa: E402
 
 TWO_PI = 2 * math.pi
 GAP_MIN = math.pi / 3
@@ -85,10 +90,10 @@ def cone_truth():
 # ------------------------------------------------------------------------------------------------
 
 def test_log_unit_ball_volume():
-    assert knn.log_unit_ball_volume(6) == pytest.approx(math.log(math.pi ** 3 / 6), rel=1e-15)
-    assert knn.log_unit_ball_volume(6, "max") == pytest.approx(6 * math.log(2), rel=1e-15)
-    assert knn.log_unit_ball_volume(2) == pytest.approx(math.log(math.pi), rel=1e-15)
-    assert knn.log_unit_ball_volume(1) == pytest.approx(math.log(2), rel=1e-15)
+    assert KL.log_unit_ball_volume(6) == pytest.approx(math.log(math.pi ** 3 / 6), rel=1e-15)
+    assert KL.log_unit_ball_volume(6, "max") == pytest.approx(6 * math.log(2), rel=1e-15)
+    assert KL.log_unit_ball_volume(2) == pytest.approx(math.log(math.pi), rel=1e-15)
+    assert KL.log_unit_ball_volume(1) == pytest.approx(math.log(2), rel=1e-15)
 
 
 @pytest.mark.parametrize("norm", ["euclidean", "max"])
@@ -98,7 +103,7 @@ def test_kl_matches_brute_force_with_a_periodic_coordinate(norm, k):
     x = rng.standard_normal((400, 6))
     x[:, 5] = rng.uniform(0, 1.5, 400)              # periodic coordinate, period 1.5
     periods = np.array([0, 0, 0, 0, 0, 1.5])
-    fast = knn.kl_entropy(x, k=k, norm=norm, periods=periods)
+    fast = KL.kl_entropy(x, k=k, norm=norm, periods=periods)
     # identical formula, independent neighbour search: equal to rounding
     assert fast.h == pytest.approx(naive.kl_entropy(x, k, norm, periods), abs=1e-12)
     # the period matters (so the comparison above is not vacuous)
@@ -110,24 +115,24 @@ def test_kl_rejects_duplicates_and_tiny_samples():
     x = rng.standard_normal((100, 6))
     boot = x[rng.integers(0, 100, 100)]                 # a bootstrap resample has duplicates
     with pytest.raises(InputError, match="duplicate"):
-        knn.kl_entropy(boot)
+        KL.kl_entropy(boot)
     with pytest.raises(InputError, match="more than k"):
-        knn.kl_entropy(x[:4], k=4)
+        KL.kl_entropy(x[:4], k=4)
 
 
 def test_kl_one_dimensional_uniform_and_gaussian():
     rng = np.random.default_rng(13)
     # 1-D: the KL bias is O(1/n)-small; the sd of one estimate at n = 1e4, k = 4 is ~0.006
-    h = knn.kl_entropy(rng.uniform(0, 3, (10000, 1))).h
+    h = KL.kl_entropy(rng.uniform(0, 3, (10000, 1))).h
     assert h == pytest.approx(math.log(3), abs=0.03)
-    h = knn.kl_entropy(rng.standard_normal((10000, 1))).h
+    h = KL.kl_entropy(rng.standard_normal((10000, 1))).h
     assert h == pytest.approx(0.5 * math.log(2 * math.pi * math.e), abs=0.03)
 
 
 def test_calibration_gaussian_6d():
     # measured at n = 1e4: bias −0.064, sd 0.015 -> window [−0.064 − 0.075, −0.064 + 0.075]
     rng = np.random.default_rng(14)
-    h = knn.kl_entropy(rng.standard_normal((10000, 6))).h
+    h = KL.kl_entropy(rng.standard_normal((10000, 6))).h
     assert -0.14 < h - H_GAUSS6 < 0.011
 
 
@@ -136,7 +141,7 @@ def test_calibration_design_density():
     rng = np.random.default_rng(15)
     n = 10000
     _, t1, gaps = random_angles(rng, n)
-    est = knn.state_entropy(rng.exponential(size=n), rng.exponential(size=n), t1, gaps,
+    est = GS.state_entropy(rng.exponential(size=n), rng.exponential(size=n), t1, gaps,
                             coords="loads", gap_min=GAP_MIN)
     assert -0.112 < est.h - H_DESIGN < 0.028
 
@@ -145,7 +150,7 @@ def test_calibration_cone_density(cone_truth):
     # measured at n = 1e4: bias −0.040, sd 0.022 -> −0.040 ± 0.11
     rng = np.random.default_rng(16)
     f, th = cone_grains(rng, 10000)
-    est = knn.grain_entropy(f, th, coords="cone", gap_min=GAP_MIN)
+    est = GS.grain_entropy(f, th, coords="cone", gap_min=GAP_MIN)
     assert -0.15 < est.h - cone_truth < 0.07
 
 
@@ -154,8 +159,8 @@ def test_cone_coordinates_remove_the_wedge_bias(cone_truth):
     +0.75 nats (measured, n = 1e4); the cone coordinates are not.  Guards the default."""
     rng = np.random.default_rng(17)
     f, th = cone_grains(rng, 10000)
-    loads = knn.grain_entropy(f, th, coords="loads", gap_min=GAP_MIN).h - cone_truth
-    cone = knn.grain_entropy(f, th, coords="cone", gap_min=GAP_MIN).h - cone_truth
+    loads = GS.grain_entropy(f, th, coords="loads", gap_min=GAP_MIN).h - cone_truth
+    cone = GS.grain_entropy(f, th, coords="cone", gap_min=GAP_MIN).h - cone_truth
     assert loads > 0.4 and abs(cone) < 0.15
 
 
@@ -168,14 +173,14 @@ def _y_of_x(x6, coords):
     wx, wy, t1, d1, d2, d3 = x6
     th = np.array([[t1, t1 + d1, t1 + d1 + d2, t1 + d1 + d2 + d3]])
     f = G.forces_from_state([wx], [wy], th).forces
-    return knn.grain_coordinates(f, th, coords=coords, gap_min=0.9, labelled=True).y[0]
+    return GS.grain_coordinates(f, th, coords=coords, gap_min=0.9, labelled=True).y[0]
 
 
 @pytest.mark.parametrize("coords", ["cone", "loads"])
 def test_log_jacobian_against_finite_differences(coords):
     rng = np.random.default_rng(18)
     f, th = cone_grains(rng, 6)
-    gc = knn.grain_coordinates(f, th, coords=coords, gap_min=0.9, labelled=True)
+    gc = GS.grain_coordinates(f, th, coords=coords, gap_min=0.9, labelled=True)
     s = G.grain_states(f, th)
     gaps = np.mod(np.diff(th, axis=1), TWO_PI)
     for g in range(6):
@@ -195,10 +200,10 @@ def test_coordinates_validate_gap_min_and_positivity():
     rng = np.random.default_rng(19)
     f, th = cone_grains(rng, 20)
     with pytest.raises(InputError, match="gap_min"):
-        knn.grain_coordinates(f, th, gap_min=1.2)            # > the gaps (>= π/3)
+        GS.grain_coordinates(f, th, gap_min=1.2)            # > the gaps (>= π/3)
     f[3, 2] = 0.0
     with pytest.raises(InputError, match="forces must be > 0 for coords='cone'"):
-        knn.grain_coordinates(f, th)
+        GS.grain_coordinates(f, th)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -211,10 +216,10 @@ def test_log_density_1d_matches_brute_force(transform):
     sample = rng.exponential(size=300)
     at = np.concatenate([sample[:50], rng.exponential(size=50)])
     ins = np.r_[np.ones(50, bool), np.zeros(50, bool)]
-    fast = knn.log_density_1d(sample, at, in_sample=ins, k=7, transform=transform).log_p
+    fast = UPS.log_density_1d(sample, at, in_sample=ins, k=7, transform=transform).log_p
     np.testing.assert_allclose(fast, naive.log_density_1d(sample, at, ins, 7, transform),
                                rtol=0, atol=1e-12)
-    loo = knn.log_density_1d(sample, k=7, transform=transform).log_p
+    loo = UPS.log_density_1d(sample, k=7, transform=transform).log_p
     np.testing.assert_allclose(loo, naive.log_density_1d(sample, sample, np.ones(300, bool), 7,
                                                          transform), rtol=0, atol=1e-12)
 
@@ -227,18 +232,18 @@ def test_log_density_1d_recovers_minus_entropy(gen, h):
     # E[log P(f)] = −h.  Measured at n = 1e4, k = 10: |bias| <= 0.004, sd 0.011 -> 0.06 (5 sd)
     rng = np.random.default_rng(21)
     sample = gen(rng, 10000)
-    assert knn.log_density_1d(sample).log_p.mean() == pytest.approx(-h, abs=0.06)
-    assert knn.log_density_1d(sample, gen(rng, 10000)).log_p.mean() == pytest.approx(-h, abs=0.06)
+    assert UPS.log_density_1d(sample).log_p.mean() == pytest.approx(-h, abs=0.06)
+    assert UPS.log_density_1d(sample, gen(rng, 10000)).log_p.mean() == pytest.approx(-h, abs=0.06)
 
 
 def test_log_density_1d_errors():
     s = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     with pytest.raises(InputError, match="marked in_sample but is not in sample"):
-        knn.log_density_1d(s, [2.5], in_sample=True, k=2)
+        UPS.log_density_1d(s, [2.5], in_sample=True, k=2)
     with pytest.raises(InputError, match="copies"):
-        knn.log_density_1d(np.r_[s, 2.0, 2.0], [2.0], in_sample=False, k=2)
+        UPS.log_density_1d(np.r_[s, 2.0, 2.0], [2.0], in_sample=False, k=2)
     with pytest.raises(InputError, match="sample must be > 0"):
-        knn.log_density_1d(np.r_[s, 0.0], k=2)
+        UPS.log_density_1d(np.r_[s, 0.0], k=2)
 
 
 def _layer(rng, n, extra=2000):
@@ -253,23 +258,23 @@ def _layer(rng, n, extra=2000):
 def test_upsilon_hemispheres_and_leave_one_out():
     rng = np.random.default_rng(22)
     f, th, fwd_s, rev_s = _layer(rng, 500)
-    ups = knn.mean_log_upsilon(f, th, fwd_s, rev_s)
+    ups = UPS.mean_log_upsilon(f, th, fwd_s, rev_s)
     np.testing.assert_array_equal(ups.forward, np.cos(th) > 0)
     # by hand: forward contacts against the forward sample (left out), the rest against reverse
     lp = np.empty_like(f)
     lp[ups.forward] = naive.log_density_1d(fwd_s, f[ups.forward],
-                                           np.ones(ups.forward.sum(), bool), knn.DEFAULT_K1D)
+                                           np.ones(ups.forward.sum(), bool), UPS.DEFAULT_K1D)
     lp[~ups.forward] = naive.log_density_1d(rev_s, f[~ups.forward],
-                                            np.ones((~ups.forward).sum(), bool), knn.DEFAULT_K1D)
+                                            np.ones((~ups.forward).sum(), bool), UPS.DEFAULT_K1D)
     np.testing.assert_allclose(ups.log_upsilon, 0.5 * lp.sum(axis=1), atol=1e-11)
-    auto = knn.mean_log_upsilon(f, th, fwd_s, rev_s, contacts_in_samples="auto")
+    auto = UPS.mean_log_upsilon(f, th, fwd_s, rev_s, contacts_in_samples="auto")
     assert auto.mean == pytest.approx(ups.mean, abs=1e-13)
     # axis="y" uses n_y > 0
-    np.testing.assert_array_equal(knn.mean_log_upsilon(f, th, f.ravel(), f.ravel(), axis="y",
+    np.testing.assert_array_equal(UPS.mean_log_upsilon(f, th, f.ravel(), f.ravel(), axis="y",
                                                        contacts_in_samples="auto").forward,
                                   np.sin(th) > 0)
     with pytest.raises(InputError, match="forward_sample"):
-        knn.mean_log_upsilon(f, th, rng.exponential(size=100), rev_s)
+        UPS.mean_log_upsilon(f, th, rng.exponential(size=100), rev_s)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -284,13 +289,13 @@ def test_h_invariant_under_uniform_force_scaling(lam):
     standardised, and 1-D neighbour distances in log f do not change."""
     rng = np.random.default_rng(23)
     f, th, fwd_s, rev_s = _layer(rng, 3000)
-    h1 = knn.layer_h(f, th, fwd_s, rev_s)
-    h2 = knn.layer_h(lam * f, th, lam * fwd_s, lam * rev_s)
+    h1 = HL.layer_h(f, th, fwd_s, rev_s)
+    h2 = HL.layer_h(lam * f, th, lam * fwd_s, lam * rev_s)
     assert h2.H == pytest.approx(h1.H, abs=1e-9)
     assert h2.e_log_rho - h1.e_log_rho == pytest.approx(-2 * math.log(lam), abs=1e-9)
     assert h2.e_log_upsilon - h1.e_log_upsilon == pytest.approx(-2 * math.log(lam), abs=1e-9)
     # a non-uniform change (only the forward hemisphere sample rescaled) does change H
-    h3 = knn.layer_h(f, th, lam * fwd_s, rev_s, contacts_in_samples="auto")
+    h3 = HL.layer_h(f, th, lam * fwd_s, rev_s, contacts_in_samples="auto")
     assert abs(h3.H - h1.H) > 0.1
 
 
@@ -306,7 +311,7 @@ def test_h_against_independent_truth(cone_truth):
     centres = 0.5 * (edges[1:] + edges[:-1])
     logp_u = np.log(np.maximum(counts, 1) / (u.size * np.diff(edges)))
     f, th, fwd_s, rev_s = _layer(rng, 20000, extra=0)
-    est = knn.layer_h(f, th, fwd_s, rev_s, gap_min=GAP_MIN)
+    est = HL.layer_h(f, th, fwd_s, rev_s, gap_min=GAP_MIN)
     lf = np.log(f)
     true_ups = float(np.mean(0.5 * np.sum(np.interp(lf, centres, logp_u) - lf, axis=1)))
     # Υ part: 1-D k-NN bias <= 0.004 per contact, 2 contacts' worth -> 0.03
@@ -320,11 +325,11 @@ def test_layer_h_mask_and_validation():
     rng = np.random.default_rng(25)
     f, th, fwd_s, rev_s = _layer(rng, 600)
     keep = np.arange(600) % 2 == 0
-    a = knn.layer_h(f, th, fwd_s, rev_s, mask=keep)
-    b = knn.layer_h(f[keep], th[keep], fwd_s, rev_s)
+    a = HL.layer_h(f, th, fwd_s, rev_s, mask=keep)
+    b = HL.layer_h(f[keep], th[keep], fwd_s, rev_s)
     assert a.H == b.H and a.n_grains == 300
     with pytest.raises(InputError, match="axis"):
-        knn.layer_h(f, th, fwd_s, rev_s, axis="z")
+        HL.layer_h(f, th, fwd_s, rev_s, axis="z")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -343,7 +348,7 @@ def test_jackknife_of_the_mean_is_the_standard_error(rows):
     def stat(drop):
         return x[groups != drop].mean() if drop is not None else x.mean()
 
-    jk = knn.jackknife(stat, groups)
+    jk = RS.jackknife(stat, groups)
     gm = data.mean(axis=1)
     se = gm.std(ddof=1) / math.sqrt(len(gm))
     assert jk.se == pytest.approx(se, rel=1e-9, abs=1e-9)
@@ -360,11 +365,11 @@ def test_layer_h_jackknife_over_packings():
     rev = np.concatenate([p[3] for p in parts])
     fg = np.concatenate([np.full(p[2].size, i) for i, p in enumerate(parts)])
     rg = np.concatenate([np.full(p[3].size, i) for i, p in enumerate(parts)])
-    jk = knn.layer_h_jackknife(f, th, groups, fwd, fg, rev, rg)
-    assert jk.estimate == knn.layer_h(f, th, fwd, rev).H
+    jk = HL.layer_h_jackknife(f, th, groups, fwd, fg, rev, rg)
+    assert jk.estimate == HL.layer_h(f, th, fwd, rev).H
     assert jk.n_groups == 4 and 0 < jk.se < 0.5
     with pytest.raises(InputError, match="at least 2"):
-        knn.jackknife(lambda d: 0.0, [1])
+        RS.jackknife(lambda d: 0.0, [1])
 
 
 # ------------------------------------------------------------------------------------------------
@@ -382,27 +387,27 @@ def test_kl_replicates_equal_fresh_queries(extra):
     x[:, 5] = rng.uniform(0, 3.0, n)
     per = np.array([0, 0, 0, 0, 0, 3.0])
     groups = rng.integers(0, 7, n) * 10 + 3          # labels need not be 0..G-1
-    r = knn.kl_entropy_replicates(x, groups, periods=per, extra=extra)
-    full = knn.kl_entropy(x, periods=per)
+    r = REP.kl_entropy_replicates(x, groups, periods=per, extra=extra)
+    full = KL.kl_entropy(x, periods=per)
     assert r.full == full
     assert r.labels.tolist() == sorted(set(groups.tolist()))
     for i, g in enumerate(r.labels):
-        fresh = knn.kl_entropy(x[groups != g], periods=per)
+        fresh = KL.kl_entropy(x[groups != g], periods=per)
         assert r.h[i] == fresh.h and r.mean_log_eps[i] == fresh.mean_log_eps
         assert r.n[i] == fresh.n
     if extra == 0:
         assert r.n_fallback > 100        # ~ (1 − (6/7)^... ) of the points: the fallback ran
-    assert r.k_list == knn.DEFAULT_K + extra
+    assert r.k_list == KL.DEFAULT_K + extra
 
 
 def test_kl_replicates_validation():
     x = np.random.default_rng(41).standard_normal((50, 3))
     with pytest.raises(InputError, match="groups must have shape"):
-        knn.kl_entropy_replicates(x, np.zeros(49))
+        REP.kl_entropy_replicates(x, np.zeros(49))
     with pytest.raises(InputError, match="distinct"):
-        knn.kl_entropy_replicates(np.vstack([x, x[:1]]), np.arange(51) % 2)
+        REP.kl_entropy_replicates(np.vstack([x, x[:1]]), np.arange(51) % 2)
     with pytest.raises(InputError, match="replicate without group"):
-        knn.kl_entropy_replicates(x, np.r_[np.zeros(47, int), [1, 1, 1]], k=4)
+        REP.kl_entropy_replicates(x, np.r_[np.zeros(47, int), [1, 1, 1]], k=4)
 
 
 def test_upsilon_replicates_equal_fresh_estimates():
@@ -423,14 +428,14 @@ def test_upsilon_replicates_equal_fresh_estimates():
     tie_group = (groups[np.flatnonzero(comp.any(axis=1))[0]] + 1) % 5
     fwd = np.concatenate([fwd, [fwd[0]]])
     fg = np.concatenate([fg, [tie_group]])
-    r = knn.mean_log_upsilon_replicates(f, th, groups, fwd, fg, rev, rg)
-    assert r.mean == knn.mean_log_upsilon(f, th, fwd, rev).mean
+    r = REP.mean_log_upsilon_replicates(f, th, groups, fwd, fg, rev, rg)
+    assert r.mean == UPS.mean_log_upsilon(f, th, fwd, rev).mean
     for i, g in enumerate(r.labels):
         keep = groups != g
-        fresh = knn.mean_log_upsilon(f[keep], th[keep], fwd[fg != g], rev[rg != g]).mean
+        fresh = UPS.mean_log_upsilon(f[keep], th[keep], fwd[fg != g], rev[rg != g]).mean
         assert r.replicates[i] == fresh
     with pytest.raises(InputError, match="forward_groups must have shape"):
-        knn.mean_log_upsilon_replicates(f, th, groups, fwd, fg[:-1], rev, rg)
+        REP.mean_log_upsilon_replicates(f, th, groups, fwd, fg[:-1], rev, rg)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -442,10 +447,10 @@ def test_calibration_at_1e5(cone_truth):
     rng = np.random.default_rng(27)
     n = 100_000
     # measured bias −0.045; sd 0.0017 from 8 samples, taken as 0.0024 (the 1e4 sd / √10 / 2)
-    assert -0.057 < knn.kl_entropy(rng.standard_normal((n, 6))).h - H_GAUSS6 < -0.033
+    assert -0.057 < KL.kl_entropy(rng.standard_normal((n, 6))).h - H_GAUSS6 < -0.033
     _, t1, gaps = random_angles(rng, n)
-    h = knn.state_entropy(rng.exponential(size=n), rng.exponential(size=n), t1, gaps,
+    h = GS.state_entropy(rng.exponential(size=n), rng.exponential(size=n), t1, gaps,
                           coords="loads", gap_min=GAP_MIN).h
     assert -0.064 < h - H_DESIGN < -0.004      # −0.034 ± 5 x 0.006
     f, th = cone_grains(rng, n)
-    assert -0.056 < knn.grain_entropy(f, th, gap_min=GAP_MIN).h - cone_truth < -0.006   # ±5 x 0.005
+    assert -0.056 < GS.grain_entropy(f, th, gap_min=GAP_MIN).h - cone_truth < -0.006   # ±5 x 0.005

@@ -226,9 +226,10 @@ def test_h_matches_array_level_estimator(ensemble_400):
     assert le.upsilon_population == "all" and z4.upsilon_population == "z4"
     lab, _, fw, _, rv, _ = _pooled_layer(ensemble_400, seed=5)
     gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
-    from stats import knn
+    from stats.h import grainspace as GS
+    from stats.h import kl as KL
 
-    kl, mlj = knn._whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=knn.DEFAULT_K,
+    kl, mlj = GS._whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=KL.DEFAULT_K,
                                     norm="euclidean", whiten=True, workers=1)
     ups = stats.mean_log_upsilon(lab.forces, lab.theta, fw, rv)
     assert le.H[0] == pytest.approx(-(kl.h - mlj) - ups.mean, abs=1e-12)
@@ -304,7 +305,9 @@ def test_shared_replicates_equal_fresh_estimates_on_a_real_layer(ensemble_400):
     KL query on the replicate's points in the full sample's whitened metric plus a fresh
     mean_log_upsilon on the replicate's grains and samples -- so the error bars, rebuilt here
     from those fresh estimates, agree to rounding of the final sum (1e-12)."""
-    from stats import knn
+    from stats.h import grainspace as GS
+    from stats.h import kl as KL
+    from stats.h import upsilon as UPS
 
     kw = dict(n_layers=1, min_grains=7, seed=5, n_groups=3, upsilon_population="all")
     le = stats.layer_entropy(ensemble_400, **kw)
@@ -315,14 +318,14 @@ def test_shared_replicates_equal_fresh_estimates_on_a_real_layer(ensemble_400):
         np.testing.assert_array_equal(getattr(le, a), getattr(ref, a))
     lab, g, fw, fwg, rv, rvg = _pooled_layer(ensemble_400, seed=5)
     gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
-    pts, per, logdet_w, log_scale = knn._whitened_points(gc.y[:, :5], gc.y[:, 5],
+    pts, per, logdet_w, log_scale = GS._whitened_points(gc.y[:, :5], gc.y[:, 5],
                                                          gc.log_jacobian, k=4, whiten=True)
     reps = []
     for d in range(3):
         keep = g != d
-        kl = knn.kl_entropy(pts[keep], periods=per)
+        kl = KL.kl_entropy(pts[keep], periods=per)
         e_rho = -(kl.h - (float(np.mean(gc.log_jacobian[keep])) + logdet_w + log_scale))
-        u = knn.mean_log_upsilon(lab.forces[keep], lab.theta[keep], fw[fwg != d],
+        u = UPS.mean_log_upsilon(lab.forces[keep], lab.theta[keep], fw[fwg != d],
                                  rv[rvg != d]).mean
         reps.append((e_rho, u))
     reps = np.array(reps)

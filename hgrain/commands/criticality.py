@@ -1,5 +1,5 @@
 """``hgrain criticality FILES_OR_DIRS``: small-force and gap exponents of an ensemble of packings
-(θ_e, θ_ℓ, γ with bootstrap intervals over packings; :mod:`stats.jamming_criticality`)."""
+(θ_e, θ_ℓ, γ with bootstrap intervals over packings; :mod:`stats.jamming.exponents`)."""
 
 from __future__ import annotations
 

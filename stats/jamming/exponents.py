@@ -14,14 +14,14 @@ tied by γ = 1/(2 + θ_e) and θ_ℓ = 1 − 2γ.  Here σ = r_i + r_j is the su
 
 Forces are those of :func:`forces.solve_forces` (balanced on every backbone disk to rounding),
 in units of the packing's mean backbone force ⟨f⟩.  Exponents are fitted by
-:func:`stats.powerlaw.power_law_fit` (maximum likelihood in a window chosen by a fixed rule,
+:func:`stats.jamming.powerlaw.power_law_fit` (maximum likelihood in a window chosen by a fixed rule,
 bootstrap over packings); its docstring states the rule.
 
 Pressure and size dependence: Δz = z − z_iso = 2(N_c − N_iso)/N′ against p, the p^½ law for
 pN² ≫ 1 and the collapse of N·Δz against pN² (Goodrich, Liu, Nagel, PRL 109, 095704 (2012)),
 and φ against p (φ − φ_J ∝ p^(1/(α−1)) for the contact law U ∝ δ^α).
 
-The measurements of one packing are in :mod:`stats.critical_sample` (importable from here).
+The measurements of one packing are in :mod:`stats.jamming.sample`.
 """
 
 from __future__ import annotations
@@ -33,9 +33,8 @@ import time
 import numpy as np
 
 from stats import _validate as V
-from stats.critical_sample import (RULES, Bucklers, Gaps, PackingSample,  # noqa: F401
-                                   bucklers, contact_gaps, packing_sample)
-from stats.powerlaw import PowerLawFit, cumulative, power_law_fit
+from stats.jamming.sample import RULES, PackingSample, packing_sample
+from stats.jamming.powerlaw import PowerLawFit, cumulative, power_law_fit
 
 #: mean-field exponents (Charbonneau et al. 2015, quoting the infinite-d solution)
 THETA_E = 0.42311
@@ -199,7 +198,7 @@ def criticality(packings, *, f_hi=0.1, h_hi=0.01, h_max=0.5, rule="weakest", n_f
         Localized-force rule (:func:`bucklers`).
     n_floor, per_packing, decades : int, float, float
         Counting floor, optional finite-size floor (``per_group``) and the decades of the
-        cumulative distribution a window spans (:func:`stats.powerlaw.power_law_fit`).
+        cumulative distribution a window spans (:func:`stats.jamming.powerlaw.power_law_fit`).
     floor_factor : float
         Precision floors: forces ``floor_factor`` × the largest force error of a packing
         (:attr:`PackingSample.precision`); gaps ``floor_factor`` × the largest mean overlap

@@ -16,7 +16,7 @@ The hemisphere samples (``upsilon_population``):
 
 ``"z4"``
     the contact forces of the same Z = 4 grains as ρ, split by the sign of n_axis
-    (:func:`stats.upsilon.z4_hemisphere_samples`).  Then H is a functional of one population,
+    (:func:`stats.h.upsilon.z4_hemisphere_samples`).  Then H is a functional of one population,
     the grains of ρ, and P, P′ are the hemisphere marginals of that ρ -- what the recursion's
     P(f) = ∫ ρ δ(f − f(g)) is (paper Eq. colleq).  This is the only population a sample drawn
     from the theory has.
@@ -25,7 +25,7 @@ The hemisphere samples (``upsilon_population``):
     definition of P′_j, P_j before this option existed).
 
 With ``groups`` the delete-one-group replicates come from shared neighbour searches
-(:mod:`stats.replicates`), each equal to a fresh estimate on its points in the full sample's
+(:mod:`stats.h.replicates`), each equal to a fresh estimate on its points in the full sample's
 whitened metric.
 """
 
@@ -37,11 +37,10 @@ import numpy as np
 
 from stats import _validate as V
 from stats import grains as G
-from stats import grainspace as GS
-from stats import replicates as R
-from stats import upsilon as U
-from stats.resampling import jackknife_se  # noqa: F401  (importable from here)
-from stats.kl import DEFAULT_K, DEFAULT_NORM
+import stats.h.grainspace as GS
+import stats.h.replicates as R
+import stats.h.upsilon as U
+from stats.h.kl import DEFAULT_K, DEFAULT_NORM
 
 UPSILON_POPULATIONS = ("z4", "all")
 REPLICATE_MODES = ("shared", "refit")
@@ -65,7 +64,7 @@ class SampleH:
         (E[log ρ], E[log Υ±]) without group g, g = 0..G−1 (None without groups).
     n_fallback : int
         Replicate points re-queried afresh (``"shared"``; see
-        :func:`stats.replicates.kl_entropy_replicates`).
+        :func:`stats.h.replicates.kl_entropy_replicates`).
     upsilon_population : str
         ``"z4"`` or ``"all"``.
     """

@@ -3,7 +3,7 @@ grain density ρ(g) in the flat measure dw_x dw_y dθ₁..dθ₄ (docs/physics.m
 
 * :func:`grain_coordinates` -- the better-conditioned coordinates and the exact log Jacobian;
 * :func:`grain_entropy` / :func:`state_entropy` -- h of ρ(g), estimated in those coordinates
-  with :func:`stats.kl.kl_entropy` and mapped back with the Jacobian.
+  with :func:`stats.h.kl.kl_entropy` and mapped back with the Jacobian.
 
 Grain entropies use the labelled-first-contact convention of :mod:`stats.grains` (θ₁ a
 uniformly chosen contact, then the ccw gaps); the sorted labelling would be log 4 lower.
@@ -45,7 +45,7 @@ from stats import _kernels as Kn
 from stats import _validate as V
 from stats import grains as G
 from stats.angles import TWO_PI
-from stats.kl import DEFAULT_K, DEFAULT_NORM, KLEntropy, kl_entropy
+from stats.h.kl import DEFAULT_K, DEFAULT_NORM, KLEntropy, kl_entropy
 
 
 #: period of θ₁ after scaling (a uniform θ₁ then has unit variance)

@@ -1,6 +1,6 @@
 """H of one layer sample: H = E[log ρ(g)] − E[log Υ±(g)] (paper Eq. Hdef, docs/physics.md §8),
-with E[log ρ] from :func:`stats.grainspace.grain_entropy` and E[log Υ±] from
-:func:`stats.upsilon.mean_log_upsilon` (paper Eq. pmAMC), and its delete-one-packing
+with E[log ρ] from :func:`stats.h.grainspace.grain_entropy` and E[log Υ±] from
+:func:`stats.h.upsilon.mean_log_upsilon` (paper Eq. pmAMC), and its delete-one-packing
 jackknife error bar."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import numpy as np
 
 from stats import _validate as V
 from stats.resampling import Jackknife, jackknife
-from stats.grainspace import GrainEntropy, grain_entropy
-from stats.kl import DEFAULT_K, DEFAULT_NORM
-from stats.upsilon import DEFAULT_K1D, Upsilon, mean_log_upsilon
+from stats.h.grainspace import GrainEntropy, grain_entropy
+from stats.h.kl import DEFAULT_K, DEFAULT_NORM
+from stats.h.upsilon import DEFAULT_K1D, Upsilon, mean_log_upsilon
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ class LayerEntropy:
 
     H_j = E[log ρ_j(g)] − E[log Υ±_j(g)] over the Z = 4 bulk grains of layer j of every packing
     (the same fractional position x_j/L in each), E[log ρ] by the Kozachenko–Leonenko estimate in
-    the 6-D g-space (:mod:`stats.knn`, coordinates ``coords``, labelled-first-contact convention,
+    the 6-D g-space (:mod:`stats.h`, coordinates ``coords``, labelled-first-contact convention,
     one fixed ``gap_min`` for all layers so its bias cancels in dH/dx), E[log Υ±] from the 1-D
     k-NN densities of the layer's forward (P′_j) and reverse (P_j) hemisphere samples at the
     grains' own forces (each left out of its own estimate); the samples hold the contacts of the
@@ -149,7 +149,7 @@ class LayerEntropy:
         if self.H_replicates is None:
             err = math.nan
         else:
-            from stats.hsample import jackknife_se
+            from stats.resampling import jackknife_se
             err = jackknife_se(self.H_replicates[sel].mean(axis=0))
         return h, err, float(np.mean(self.n_grains[self.layer[sel]]))
 
@@ -247,7 +247,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         :func:`default_gap_min` of the first packing's radii.  Grains with a gap <= gap_min are
         dropped (counted in ``n_dropped``).
     k, k1d : int, optional
-        Neighbour orders (defaults of :mod:`stats.knn`).
+        Neighbour orders (defaults of :mod:`stats.h.kl` and :mod:`stats.h.upsilon`).
     n_groups : int
         Jackknife groups of packings (round-robin), at most the number of packings.  Each
         replicate drops one group (never resampling with replacement).
@@ -263,10 +263,10 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     replicates : {"shared", "refit"}
         How the jackknife replicates are estimated.  ``"shared"`` (default): the 6-D coordinates
         are whitened once, on the layer's full sample, and every replicate uses that fixed metric;
-        one neighbour query of k + :data:`stats.replicates.DEFAULT_EXTRA` neighbours serves the
-        full sample and all replicates (:func:`stats.replicates.kl_entropy_replicates`; the rare
+        one neighbour query of k + :data:`stats.h.replicates.DEFAULT_EXTRA` neighbours serves the
+        full sample and all replicates (:func:`stats.h.replicates.kl_entropy_replicates`; the rare
         points whose list falls short are queried afresh), and each hemisphere sample is sorted
-        once (:func:`stats.replicates.mean_log_upsilon_replicates`).  Every value equals a fresh
+        once (:func:`stats.h.replicates.mean_log_upsilon_replicates`).  Every value equals a fresh
         estimate on the replicate's points in that metric, and the full-sample values are those of
         ``"refit"``.  ``"refit"``: each replicate re-whitens its own sample and queries afresh
         (G + 1 full estimates per layer, about 7x slower at 100 packings); its replicates differ
@@ -278,7 +278,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         as the theory's P(f) is that of its (all Z = 4) grains (paper Eq. colleq) and as
         :func:`entropy.theory_entropy` estimates it.  ``"all"``: every bulk contact end of the
         grains the line cuts, every Z (the only choice before this option; bitwise the same
-        results as then).  See :mod:`stats.hsample` and docs/physics.md §8.
+        results as then).  See :mod:`stats.h.sample` and docs/physics.md §8.
     progress : callable, optional
         Called as ``progress(i)`` after packing i has been read.
 
@@ -288,8 +288,11 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     """
     import time
 
-    from stats import hsample as HS
-    from stats import knn as KN
+    import stats.h.grainspace as GS
+    import stats.h.sample as HS
+    from stats.h.kl import DEFAULT_K
+    from stats.h.upsilon import DEFAULT_K1D
+    from stats.resampling import jackknife_se
 
     t0 = time.perf_counter()
     ax = _axis(axis)
@@ -297,8 +300,8 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     bulk = NS.bulk_arg(bulk)
     V.choice("coords", coords, ("cone", "loads", "plain"))
     V.choice("normalize", normalize, ("mean", "none"))
-    k = KN.DEFAULT_K if k is None else V.integer("k", k, minimum=1)
-    k1d = KN.DEFAULT_K1D if k1d is None else V.integer("k1d", k1d, minimum=1)
+    k = DEFAULT_K if k is None else V.integer("k", k, minimum=1)
+    k1d = DEFAULT_K1D if k1d is None else V.integer("k1d", k1d, minimum=1)
     n_groups = V.integer("n_groups", n_groups, minimum=2)
     min_grains = V.integer("min_grains", min_grains, minimum=7)
     seed = V.integer("seed", seed, minimum=0)
@@ -306,7 +309,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     V.choice("replicates", replicates, ("shared", "refit"))
     V.choice("upsilon_population", upsilon_population, HS.UPSILON_POPULATIONS)
     if gap_min is not None:
-        gap_min = KN._check_gap_min(gap_min)
+        gap_min = GS._check_gap_min(gap_min)
     try:
         items = iter(items)
     except TypeError:
@@ -431,8 +434,8 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         if G_used:
             reps = est.replicates
             hrep = reps[:, 0] - reps[:, 1]
-            errs = (HS.jackknife_se(hrep), HS.jackknife_se(reps[:, 0]),
-                    HS.jackknife_se(reps[:, 1]))
+            errs = (jackknife_se(hrep), jackknife_se(reps[:, 0]),
+                    jackknife_se(reps[:, 1]))
             res["H_rep"].append(hrep)
         else:
             errs = (math.nan,) * 3

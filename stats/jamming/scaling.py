@@ -21,7 +21,8 @@ import numpy as np
 
 from packing.law import LAW_EXPONENT
 from stats import _validate as V
-from stats.jamming_criticality import Criticality, PackingSample, _packings
+from stats.jamming.exponents import Criticality, _packings
+from stats.jamming.sample import PackingSample
 
 #: exponent α of U ∝ δ^α of each contact law (packing.law.LAW_EXPONENT)
 LAW_ALPHA = LAW_EXPONENT
@@ -96,8 +97,8 @@ def ensemble_state(packings) -> EnsembleState:
     Parameters
     ----------
     packings : path, iterable of paths, of ``packing.Packing``, of
-        :class:`stats.jamming_criticality.PackingSample`, or a
-        :class:`stats.jamming_criticality.Criticality` (its samples)
+        :class:`stats.jamming.sample.PackingSample`, or a
+        :class:`stats.jamming.exponents.Criticality` (its samples)
 
     Returns
     -------

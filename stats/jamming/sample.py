@@ -4,7 +4,7 @@ and both together with Δz and φ (:func:`packing_sample`).
 
 Forces are those of :func:`forces.solve_forces`, in units of the packing's mean backbone force
 ⟨f⟩; gaps h = d/σ − 1 with σ = r_i + r_j the sum of the two *radii*.  The ensemble fits and the
-mean-field exponents are in :mod:`stats.jamming_criticality`.
+mean-field exponents are in :mod:`stats.jamming.exponents`.
 """
 
 from __future__ import annotations

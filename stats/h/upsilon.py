@@ -5,8 +5,6 @@ docs/physics.md §7-§8).
 * :func:`mean_log_upsilon` -- E[log Υ±] of Z = 4 grains from the hemisphere samples of P′ and P.
 * :func:`z4_hemisphere_samples` -- those samples built from the Z = 4 grains themselves (the
   population of ρ), the choice that matches the theory's P(f) (docs/physics.md §8).
-
-Formerly part of :mod:`stats.knn`, which still exports these names.
 """
 
 from __future__ import annotations

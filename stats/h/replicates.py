@@ -6,7 +6,7 @@
   one sort per hemisphere), each replicate equal to a fresh estimate on its points.
 
 The jackknife itself is in :mod:`stats.resampling` and :func:`layer_h_jackknife` in
-:mod:`stats.hlayer`; both stay importable from here.
+:mod:`stats.h.layer`.
 """
 
 from __future__ import annotations
@@ -19,11 +19,9 @@ from scipy.special import digamma
 
 from stats import _kernels as Kn
 from stats import _validate as V
-from stats.resampling import Jackknife, jackknife  # noqa: F401  (importable from here)
-from stats.hlayer import layer_h_jackknife  # noqa: F401  (importable from here)
-from stats.kl import (DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, check_distinct,
+from stats.h.kl import (DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, check_distinct,
                       log_unit_ball_volume, periodic_tree)
-from stats.upsilon import DEFAULT_K1D, mean_log_upsilon  # noqa: F401  (cited in docstrings)
+from stats.h.upsilon import DEFAULT_K1D, mean_log_upsilon  # noqa: F401  (cited in docstrings)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,0 +1,23 @@
+"""stats.jamming: jamming criticality measured on packings (docs/physics.md §4, §11).
+
+* :mod:`stats.jamming.sample` -- the measurements of one packing: bucklers, the small forces of
+  the extended and the localized populations, the gaps of nearly touching pairs
+  (:func:`packing_sample`, :func:`bucklers`, :func:`contact_gaps`);
+* :mod:`stats.jamming.powerlaw` -- maximum-likelihood power-law fits in a window chosen by a
+  fixed rule (:func:`power_law_fit`, :func:`window_fit`);
+* :mod:`stats.jamming.exponents` -- θ_e, θ_ℓ and γ of an ensemble with bootstrap intervals
+  over packings, against their mean-field values (:func:`criticality`);
+* :mod:`stats.jamming.scaling` -- Δz and φ against pressure and size
+  (:func:`ensemble_state`, :func:`pressure_scaling`).
+"""
+
+from stats.jamming.exponents import GAMMA, THETA_E, THETA_L, Criticality, criticality
+from stats.jamming.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
+from stats.jamming.sample import (Bucklers, Gaps, PackingSample, bucklers, contact_gaps,
+                                  packing_sample)
+from stats.jamming.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
+
+__all__ = ["GAMMA", "THETA_E", "THETA_L", "Bucklers", "Criticality", "EnsembleState", "Gaps",
+           "PackingSample", "PowerLawFit", "PressureScaling", "WindowFit", "bucklers",
+           "contact_gaps", "criticality", "ensemble_state", "packing_sample", "power_law_fit",
+           "pressure_scaling", "window_fit"]
