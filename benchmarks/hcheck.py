@@ -5,7 +5,7 @@
 Uses the first k packings of an ensemble folder (``hgrain ensemble``) for each k, runs
 :func:`entropy.check_htheorem` and prints the median per-layer error of H, the slope's standard
 error, the constancy p-value and the wall time — what a tighter test of dH/dx = 0 costs.
-Sizes below :data:`entropy.htheorem.MIN_PACKINGS` (5), which the check refuses, are skipped.
+Sizes below :data:`entropy.htests.check.MIN_PACKINGS` (5), which the check refuses, are skipped.
 The figure (``--fig``, drawn after the table) shows dH/dx with its error bar, the error bars
 and the seconds against the packings used.
 """
@@ -29,7 +29,7 @@ def main(argv=None):
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 7, 10])
     add_figure_option(ap, "hcheck")
     args = ap.parse_args(argv)
-    from entropy.htheorem import MIN_PACKINGS
+    from entropy.htests.check import MIN_PACKINGS
 
     pks = list(packing.iter_packings([args.ensemble], converged_only=True))
     print(header("hgrain H-check error against ensemble size", ensemble=args.ensemble,

@@ -32,7 +32,7 @@ def _l1_noise(step_or_result):
 
 
 def main(argv=None):
-    from entropy import recursion as R
+    import entropy.recursion.solver as R
     from entropy import recursion_step, solve_recursion
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.recursion", description=__doc__)

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from entropy._inputs import first_and_rest as _first_and_rest
-from entropy.recursion import RecursionResult
+from entropy.recursion.solver import RecursionResult
 from packing.validation import InputError, array, real
 
 TAIL = 2.5            # tail mass beyond this many <f>

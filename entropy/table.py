@@ -17,8 +17,8 @@ import math
 import numpy as np
 
 from entropy.compare import TAIL, PfComparison, compare_forces, z4_groups
-from entropy.recursion import RecursionResult, solve_recursion
-from entropy.result import FABRIC_MOMENTS
+from entropy.recursion.solver import RecursionResult, solve_recursion
+from entropy.recursion.result import FABRIC_MOMENTS
 from packing.validation import InputError, integer, real
 from stats.angles import cyclic_gaps
 
@@ -59,7 +59,7 @@ class TheoryTable:
         The data's noise floors (from half-splits of the packings; see
         :mod:`entropy.compare`); l1_floor without the theory's Monte Carlo part, which each
         cell's comparison adds.
-    packing_fabric_moments : (4,) moments (:data:`entropy.result.FABRIC_MOMENTS`) of the
+    packing_fabric_moments : (4,) moments (:data:`entropy.recursion.result.FABRIC_MOMENTS`) of the
         packings' Z = 4 angle sets with a stable cone.
     n_packings : int
         independent units (packings, or strips of them; see :func:`entropy.compare.z4_groups`).

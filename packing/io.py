@@ -100,7 +100,7 @@ def save_packing(p, path) -> None:
 
 def check_format(data, path, fmt: str, newest: int, what: str) -> int:
     """The format version of a file read by :func:`read_npz`, checked; the one format check of
-    hgrain's versioned files (packings here, recursion results in :mod:`entropy.result`).
+    hgrain's versioned files (packings here, recursion results in :mod:`entropy.recursion.result`).
 
     Parameters
     ----------

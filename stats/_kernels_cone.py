@@ -6,7 +6,7 @@ whose two extreme rays each load three contacts, with forces ∝ the sines of th
 them (Lami).  :func:`cone_rays` (a batch of grains, for :mod:`stats.grains`) scales each ray to
 unit length and returns the load map K of the cone coordinates.  The recursion sampler has its
 own form for one angle set (unit force sum, six trigonometric calls by angle addition;
-``entropy._kernels_cone``); the two agree to rounding (tests/test_recursion.py checks the
+``entropy.recursion._kernels_cone``); the two agree to rounding (tests/test_recursion.py checks the
 sampler's rays against a naive solve) and are kept apart because merging them would change the
 last bits of one of their users.
 """

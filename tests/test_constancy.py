@@ -1,12 +1,12 @@
-"""The dH/dx = 0 tests (entropy.constancy): with errors as known, and with the errors from the
-jackknife replicates, whose level is measured on a null model of the sizes the check runs at."""
+"""The dH/dx = 0 tests (entropy.htests.constancy): with errors as known, and with the errors from
+the jackknife replicates, whose level is measured on a null model of the sizes the check runs at."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from entropy.constancy import constancy_test
+from entropy.htests.constancy import constancy_test
 from packing import InputError
 
 

@@ -1,4 +1,4 @@
-"""Tests of the recursion solver (entropy.recursion, entropy._kernels).
+"""Tests of the recursion solver (entropy.recursion.solver, entropy.recursion._kernels).
 
 The independent route is plain numpy (tests/naive.py): the naive 4x4 solve of
 (balance, w_x, w_y) for the forces of a grain state, and a brute-force Monte Carlo of one
@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from entropy import RecursionResult, RecursionStatus, recursion_step, solve_recursion
-from entropy import _kernels as K
-from entropy import recursion as R
+import entropy.recursion._kernels as K
+import entropy.recursion.solver as R
 from packing.validation import InputError
 from tests import naive
 

@@ -54,7 +54,7 @@ def run(args) -> int:
     from packing.validation import InputError, choice
     from stats import plot as splot
 
-    from entropy.htheorem import MIN_PACKINGS
+    from entropy.htests.check import MIN_PACKINGS
 
     if args.count < MIN_PACKINGS:
         # refused before any work: the H check's jackknife needs this many packings

@@ -108,7 +108,7 @@ def _print_theory(t) -> None:
 
 def run(args) -> int:
     from entropy import check_htheorem, solve_recursion
-    from entropy.htheorem import SCOPE
+    from entropy.htests.check import SCOPE
     from packing.validation import InputError, choice
 
     choice("--axis", args.axis, ("x", "y"))

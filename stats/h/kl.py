@@ -16,7 +16,7 @@ from scipy.special import digamma, gammaln
 
 from stats import _validate as V
 
-#: defaults chosen from the calibration (bias table in the docstring of tests/test_knn.py):
+#: defaults chosen from the calibration (bias table in the docstring of tests/test_stats_h.py):
 #: at n = 1e4 in 6-D, k = 1 has a similar bias (6-D normal −0.039 vs −0.064 nats, docs/physics.md §8
 #: density −0.028 vs −0.042) but a 1.6x larger spread (sd 0.024 vs 0.015); the max norm is no
 #: better than the Euclidean one (−0.066, sd 0.021).  k = 10 for the 1-D densities: bias

@@ -17,7 +17,7 @@ from scipy.special import digamma
 from stats import _kernels as Kn
 from stats import _validate as V
 
-#: neighbour order of the 1-D densities (calibration in tests/test_knn.py): bias <= 0.004 nats
+#: neighbour order of the 1-D densities (calibration in tests/test_stats_h.py): bias <= 0.004 nats
 #: per contact at n >= 1e4 for exponential, gamma(2) and half-normal P(f)
 DEFAULT_K1D = 10
 

@@ -21,7 +21,7 @@ import pytest
 import entropy
 import forces
 import packing
-from entropy import recursion as R
+import entropy.recursion.solver as R
 
 SCENE = packing.Scene(n=64, pressure=1e-4, seed=5)
 #: 400 000 samples without the ramp: 4 chunks of CHUNK_SETS angle sets per step, so a step is

@@ -16,17 +16,17 @@ threads or processes that run the chunks.  The kernels are serial and release th
 would pick the GNU OpenMP layer here, which kills any later ``fork`` -- i.e. the default
 ``ProcessPoolExecutor`` on Linux -- so it is not used.)
 
-The splitmix64 streams are in :mod:`entropy._kernels_rng`, the cone of stable forces of one
-angle set and its integral in :mod:`entropy._kernels_cone`.
+The splitmix64 streams are in :mod:`entropy.recursion._kernels_rng`, the cone of stable forces of
+one angle set and its integral in :mod:`entropy.recursion._kernels_cone`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from entropy._kernels_cone import (TWO_PI, _cone_log_integral, _cone_rays,  # noqa: F401
+from entropy.recursion._kernels_cone import (TWO_PI, _cone_log_integral, _cone_rays,  # noqa: F401
                                    _set_geometry, cone_rays, rows_log_integral)
-from entropy._kernels_rng import _uniform, chunk_seed  # noqa: F401
+from entropy.recursion._kernels_rng import _uniform, chunk_seed  # noqa: F401
 from packing.jit import njit
 
 HALF_PI = 0.5 * np.pi

@@ -1,5 +1,5 @@
 """numba kernels: the splitmix64 random streams of the recursion sampler, one per
-(seed, iteration, chunk) (see :mod:`entropy._kernels` for why per chunk)."""
+(seed, iteration, chunk) (see :mod:`entropy.recursion._kernels` for why per chunk)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """numba kernels: the cone of stable forces of one angle set of four contacts, and its
-partition-function integral (plain arrays in and out; used by :mod:`entropy._kernels`).
+partition-function integral (plain arrays in and out; used by :mod:`entropy.recursion._kernels`).
 
 Force recovery (the stable route).  For contact directions phi_1..phi_4 in counterclockwise order
 with gaps D_1..D_4 (D_i from contact i to contact i+1, sum 2 pi), the balanced forces form a 2-D
@@ -91,7 +91,7 @@ def cone_rays(d1, d2, d3, d4, r1, r2):
 def _logp_smooth(f, logp, inv_h, tail_a, tail_s):
     """log P at force f for the cone integral: linear between bin centres, constant below the
     first centre, the exponential tail from the last centre on (continuous at the grid edge for
-    the models of :mod:`entropy.recursion`, whose last bins already follow the tail)."""
+    the models of :mod:`entropy.recursion.solver`, whose last bins already follow the tail)."""
     nb = logp.shape[0]
     x = f * inv_h - 0.5
     if x <= 0.0:

@@ -41,7 +41,7 @@ the errors are right) is the check of that.
 
 What it can and cannot show: the profile shows whether and over what distance the wall changes
 H_j; it does not say whether the near-wall layers sit at *their* fabric's minimum (that is the
-layer-by-layer theory comparison, :mod:`entropy.layertheory`).
+layer-by-layer theory comparison, :mod:`entropy.htests.layers`).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The model of P(f) that enters Upsilon, its initial forms and rescaling, and the Anderson
-acceleration of the fixed-point iteration (helpers of :mod:`entropy.recursion`; see its module
-notes "Force scale" and "Support of P")."""
+acceleration of the fixed-point iteration (helpers of :mod:`entropy.recursion.solver`; see its
+module notes "Force scale" and "Support of P")."""
 
 from __future__ import annotations
 

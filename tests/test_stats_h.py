@@ -15,7 +15,7 @@ stable cone density, "cone", m=π/3          −0.022 (sd 0.056)  −0.040 (sd 0
 At the sizes a pooled layer holds (n = 100–1000) the bias depends on n and on where the density's
 hard gap edge lies relative to gap_min: benchmarks/knn_bias.py tabulates it (e.g. the stable cone
 density at n = 250: +0.009 ± 0.009 nats with gap_min at the edge π/3, +0.287 ± 0.009 with the
-packings' 0.8166), and tests/test_htheory.py tests its cancellation in same-size differences.
+packings' 0.8166), and tests/test_theory_h.py tests its cancellation in same-size differences.
 
 A tolerance below is "measured bias ± 5 sd" of a single estimate unless argued otherwise: a
 correct estimator fails it with probability ~1e-6, while the mistakes it is meant to catch shift

@@ -4,7 +4,7 @@ The paper's theorem (Sec. III, Eqs. (trans2), (Hdef), (equilib)) says that every
 large packing sits at the minimum of H for its own fabric and stress, ρ_j being the equilibrium
 form of paper Eq. (conneqn).  Three tests are built on the measured H_j; what each can show:
 
-* **Periodic: dH/dx = 0** (this module, the statistics in :mod:`entropy.constancy`).  A
+* **Periodic: dH/dx = 0** (this module, the statistics in :mod:`entropy.htests.constancy`).  A
   weighted least-squares slope dH/dx with its confidence interval (jackknife over the packing
   groups, Student's t), and a χ² test of H_j against their weighted mean with one variance per
   grain pooled over the layers (a slope alone misses a U shape or a step); both must pass for
@@ -13,12 +13,12 @@ form of paper Eq. (conneqn).  Three tests are built on the measured H_j; what ea
   theorem says: a pass there shows only that the error bars are calibrated, never that the
   theorem holds.  It fails on a built change of preparation along x (two differently prepared
   halves), so it can detect a real change of H.
-* **Walls: the wall profile** (:mod:`entropy.wallprofile`).  H_j against the distance from the
+* **Walls: the wall profile** (:mod:`entropy.htests.walls`).  H_j against the distance from the
   nearest wall, both walls (and optionally both axes) folded together, the near-wall ranks tested
   against the bulk value (a test that flat bulk layers cannot dilute), an exponential profile fit
   and where the profile reaches the bulk.  It shows whether and over what distance a wall changes
   H; not whether the changed layers are at their fabric's minimum.
-* **Layer by layer: H_j − H_theory,j** (:mod:`entropy.layertheory`).  The recursion solved for
+* **Layer by layer: H_j − H_theory,j** (:mod:`entropy.htests.layers`).  The recursion solved for
   each layer's own fabric, its H estimated by the same estimator at the layer's sample size, and a
   χ² and largest-|z| test of the differences.  This is the test with the theorem's content: it
   can fail in a layer whose ρ_j is not the equilibrium form, on periodic, walled and gradient
@@ -46,19 +46,19 @@ import math
 import numpy as np
 
 from entropy._inputs import first_and_rest as _first_and_rest
-from entropy.constancy import ConstancyTest, constancy_test
-from entropy.recursion import RecursionResult
+from entropy.htests.constancy import ConstancyTest, constancy_test
+from entropy.recursion.solver import RecursionResult
 from packing.validation import InputError
 
 #: significance level of both tests (see the module docstring)
 ALPHA = 0.01
 #: fewest packings (jackknife groups) for the tests: the slope's error is a jackknife on G − 1
-#: degrees of freedom, and with 4 its 99 % t quantile is already 4.6 (entropy.constancy; the
+#: degrees of freedom, and with 4 its 99 % t quantile is already 4.6 (entropy.htests.constancy; the
 #: pooled chi^2 would hold its level with 3, tests/test_constancy.py)
 MIN_PACKINGS = 5
 #: most jackknife groups of the wall profile's layers (one per packing up to this): its Hotelling
 #: test on 3 near-wall ranks has power 0.83 against a 3.5-sigma wall line with 20 groups and
-#: 0.68 with 10 (tests/test_htheorem.py)
+#: 0.68 with 10 (tests/test_htests.py)
 WALL_GROUPS = 20
 
 
@@ -113,9 +113,9 @@ class HCheck:
         dilutes a change confined to the layers next to the walls (measured: p = 0.04 over 53
         layers of 20 walled packings whose wall layers differ by 5σ); ``wall`` is the test
         for that.
-    wall : entropy.wallprofile.WallProfile or None
+    wall : entropy.htests.walls.WallProfile or None
         The folded wall profile and its near-wall test (walled ensembles).
-    theory : entropy.layertheory.LayerTheory or None
+    theory : entropy.htests.layers.LayerTheory or None
         The layer-by-layer comparison with the own-fabric theory (``theory=True``).
     h_recursion, h_recursion_err : float
         H of a recursion solution supplied by the caller (NaN if none): the theorem says the bulk
@@ -219,16 +219,16 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         (small diameters).
     theory : bool
         Also compare every layer with the theory solved for its own fabric
-        (:func:`entropy.layertheory.layer_theory`; a recursion per layer, seconds each).
+        (:func:`entropy.htests.layers.layer_theory`; a recursion per layer, seconds each).
     theory_options : dict, optional
-        Passed to :func:`entropy.layertheory.layer_theory` (slab, recursion_samples,
+        Passed to :func:`entropy.htests.layers.layer_theory` (slab, recursion_samples,
         replicates, min_grains, seed).
     **layer_options
         Passed to :func:`stats.layer_entropy` (coords, gap_min, k, n_groups, …).
     """
     import stats
-    from entropy.layertheory import _pairs, layer_theory, pool_layers  # lazy: it imports us back
-    from entropy.wallprofile import lines_of, wall_profile
+    from entropy.htests.layers import _pairs, layer_theory, pool_layers  # lazy: it imports us back
+    from entropy.htests.walls import lines_of, wall_profile
 
     if not 0 < alpha < 1:
         raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
@@ -338,7 +338,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
 
 def _constancy(le, rows, alpha):
     """(10.1)–(10.2) on the included layers ``rows`` of a LayerEntropy: errors from its
-    jackknife replicates, weights from its grains per layer (entropy.constancy)."""
+    jackknife replicates, weights from its grains per layer (entropy.htests.constancy)."""
     x = le.x[le.layer][rows]
     n = le.n_grains[le.layer][rows]
     reps = None if le.H_replicates is None else le.H_replicates[rows]

@@ -14,7 +14,7 @@ Two ways to know the errors, and why the first is the one :func:`entropy.check_h
   when the σ_j are exact.  With σ_j from a jackknife over few packings they are not: the largest
   of the weights 1/σ_j² are the layers whose error came out small by chance, and the χ² of 53
   layers whose H is the same everywhere rejects at the 1 % level in 51 % of ensembles of 6
-  packings, 20 % with 10 (null model in ``tests/test_htheorem.py``).  A variance shared by all
+  packings, 20 % with 10 (null model in ``tests/test_htests.py``).  A variance shared by all
   layers of a packing pulls the other way: it is in every σ_j but not in the differences.
 """
 

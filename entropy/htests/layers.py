@@ -10,7 +10,7 @@ j (or slab of adjacent layers):
    recursion solved with ``fabric_weight="matched"`` (:func:`entropy.solve_recursion`; docs/
    physics.md §9): its solution has exactly the layer's fabric;
 2. H_theory,j is the H of that solution estimated by the same k-NN estimator on samples of the
-   layer's own size n_j (:func:`entropy.htheory.theory_entropy`), so the estimator's bias, which
+   layer's own size n_j (:func:`entropy.theory_h.theory_entropy`), so the estimator's bias, which
    depends on n, cancels in the difference;
 3. H_j of the layer's grains is estimated with the same estimator, Υ from the same Z = 4
    population (the grains' own contact forces split by hemisphere), with a delete-one-group
@@ -18,9 +18,9 @@ j (or slab of adjacent layers):
 4. D_j = H_j − H_theory,j with σ_j² = σ(H_j)² + σ(H_theory,j)², z_j = D_j/σ_j, and the
    verdict, both tests on the tail of z_j with σ_j itself estimated on few replicate groups:
    a χ² of the normal scores of the z_j on m degrees of freedom (m layers;
-   :func:`entropy.familywise.chi2_test`; Σ z_j² against χ²_m raised false alarms from 1 % to
+   :func:`entropy.htests.familywise.chi2_test`; Σ z_j² against χ²_m raised false alarms from 1 % to
    22 % with six groups and 53 layers) and the largest |z_j| with its Šidák-corrected p-value
-   1 − (1 − p₁)^m (:func:`entropy.familywise.max_z_test`; the normal's tail: 20 %).  Both at
+   1 − (1 − p₁)^m (:func:`entropy.htests.familywise.max_z_test`; the normal's tail: 20 %).  Both at
    ``alpha`` or above: consistent with the theorem.
 
 Alongside, ``offset`` (the weighted mean of D_j) and a constancy test of D_j (slope and χ² about
@@ -61,8 +61,8 @@ import math
 import numpy as np
 
 from packing.validation import InputError, array, integer, real
-from entropy.constancy import constancy_test
-from entropy.familywise import chi2_test, max_z_test
+from entropy.htests.constancy import constancy_test
+from entropy.htests.familywise import chi2_test, max_z_test
 
 ALPHA = 0.01
 
@@ -226,19 +226,20 @@ class LayerTheory:
         The slab (recursion solution) each layer used.
     chi2, dof, pvalue : float, int, float
         Σ u_j² of the normal scores u_j = Φ⁻¹(1 − p_j/2), p_j the tail of |z_j| with its error
-        estimated on few groups (:func:`entropy.familywise.chi2_test`), m, and P(χ²_m ≥ chi2).
+        estimated on few groups (:func:`entropy.htests.familywise.chi2_test`), m, and
+        P(χ²_m ≥ chi2).
     sum_z2 : float
         Σ z_j², for the record: not χ²_m when the σ_j are estimated (E z² = 5/3 for a jackknife
         over 6 groups).
     max_abs_z, max_z_pvalue : float
         The largest |z| and the Šidák-corrected p-value of the smallest per-layer p-value, each
         from the tail of z_j with its error estimated on few groups
-        (:func:`entropy.familywise.max_z_test`).
+        (:func:`entropy.htests.familywise.max_z_test`).
     consistent : bool
         Both p-values >= ``alpha``.
     offset, offset_err : float
         Weighted mean of D_j and its error.
-    diff_constancy, h_constancy : entropy.htheorem.ConstancyTest or None
+    diff_constancy, h_constancy : entropy.htests.check.ConstancyTest or None
         Slope and χ² tests of D_j and of H_j along x (None with fewer than 3 layers or no
         positions): whether H_j changes, and whether D_j follows it.
     excluded : tuple of (int, str)
@@ -249,7 +250,7 @@ class LayerTheory:
         Recursion samples, replicates, slab width, estimator settings.
     jackknife_share : float
         Share of Σ σ_j² from the packings' jackknife (the rest from the theory's replicates), with
-        which the tails of z_j are taken (:func:`entropy.familywise.max_z_test`).
+        which the tails of z_j are taken (:func:`entropy.htests.familywise.max_z_test`).
     n_groups : ndarray of int64, shape (m,)
         Replicate groups of each layer's jackknife (G_j).
     n_theory : ndarray of int64, shape (m,)
@@ -341,9 +342,9 @@ MAX_STEPS = 12
 
 
 def _drawable_rows(pool) -> int:
-    """Distinct fabric rows (angle sets, sorted, rounded as :mod:`entropy.htheory` identifies
+    """Distinct fabric rows (angle sets, sorted, rounded as :mod:`entropy.theory_h` identifies
     them) that hold positive weight somewhere in the pool."""
-    from entropy.htheory import row_keys
+    from entropy.theory_h import row_keys
 
     keys = []
     for st in pool:
@@ -362,7 +363,7 @@ def _drawable_rows(pool) -> int:
 
 
 def _theory(res, fabric, n, *, samples, replicates, seed, step_seed, estimator, pool):
-    """H_theory at sample size n through :func:`entropy.htheory.theory_entropy`.
+    """H_theory at sample size n through :func:`entropy.theory_h.theory_entropy`.
 
     The draws come from ``pool``: :func:`entropy.recursion_step` results at the solution's P
     (one weight scale), each keeping all its samples.  Each angle set gives at most one draw and
@@ -375,8 +376,8 @@ def _theory(res, fabric, n, *, samples, replicates, seed, step_seed, estimator, 
     """
     import inspect
 
-    from entropy.htheory import theory_entropy
-    from entropy.recursion import recursion_step
+    from entropy.theory_h import theory_entropy
+    from entropy.recursion.solver import recursion_step
 
     params = inspect.signature(theory_entropy).parameters
     kw = {k: v for k, v in estimator.items() if k in params}
@@ -405,7 +406,7 @@ def _split_halves(members, index, si, *, recursion_samples, max_iter, replicates
                   estimator):
     """(D_A, D_B) of each layer of a slab: the even and the odd replicate groups, each with the
     theory solved on its own half of the slab's fabric at its own sample size."""
-    from entropy.recursion import solve_recursion
+    from entropy.recursion.solver import solve_recursion
 
     out = [[math.nan, math.nan] for _ in members]
     for half in (0, 1):
@@ -468,7 +469,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
     -------
     LayerTheory
     """
-    from entropy.recursion import solve_recursion
+    from entropy.recursion.solver import solve_recursion
 
     if isinstance(samples, (str, bytes)) or not hasattr(samples, "__iter__"):
         raise InputError(f"samples must be a sequence of entropy.LayerSample (from "

@@ -16,7 +16,7 @@ directions of the contact normals, counterclockwise; theta_1 is a distinguished 
 [0, 2 pi) and the gaps Delta_1..Delta_3 follow counterclockwise (the labelled-first-contact
 convention).  w_x = 1/2 sum_i f_i |cos theta_i|, w_y = 1/2 sum_i f_i |sin theta_i|.
 
-How a step works (the kernels are in :mod:`entropy._kernels`):
+How a step works (the kernels are in :mod:`entropy.recursion._kernels`):
 
 1. draw an angle set from the fabric G: isotropic (gaps theta_min + (2 pi - 4 theta_min)
    Dirichlet(1,1,1,1) and a uniform rotation, exactly flat on the sterically allowed region),
@@ -51,8 +51,8 @@ lab axes (the result reports the solution's fabric moments next to the sampled o
 ``"matched"`` each set is weighted by 1 / Z(theta), the choice of G (the paper's "fabric partition
 factor") that makes the solution's fabric equal to the sampled one.  Z(theta) = |det| I(theta) is
 computed per set by deterministic quadrature (Gauss-Legendre across the cone, generalised
-Gauss-Laguerre along each ray; :func:`entropy._kernels._cone_log_integral`) -- once per distinct
-row for packing fabrics, per drawn set for the isotropic one -- so each load's weight
+Gauss-Laguerre along each ray; :func:`entropy.recursion._kernels._cone_log_integral`) -- once per
+distinct row for packing fabrics, per drawn set for the isotropic one -- so each load's weight
 Upsilon e^{-beta.w} / (q K I) has mean exactly 1/K over the loads: no ratio of random sums and
 no dependence on ``loads_per_set`` (which only trades variance for speed).  The quadrature
 integrates log P interpolated between bin centres; against a Monte Carlo of the histogram's
@@ -74,10 +74,10 @@ import time
 import numpy as np
 from scipy.stats import chi2 as _chi2
 
-from entropy import _kernels as K
-from entropy import _mcpass as P
+import entropy.recursion._kernels as K
+import entropy.recursion._mcpass as P
 from entropy import _validate as V
-from entropy._mcpass import (  # noqa: F401  (CHUNK_SETS, _make_fabric: for callers and tests)
+from entropy.recursion._mcpass import (  # noqa: F401  (CHUNK_SETS, _make_fabric: for callers and tests)
     CHUNK_SETS,
     COARSE_EDGES,
     _coarse_of,
@@ -85,7 +85,7 @@ from entropy._mcpass import (  # noqa: F401  (CHUNK_SETS, _make_fabric: for call
     _make_fabric,
     _summarise,
 )
-from entropy._pmodel import (
+from entropy.recursion._pmodel import (
     ANDERSON_M,
     RELIABLE,
     _anderson,
@@ -94,7 +94,7 @@ from entropy._pmodel import (
     _model_from_hist,
     _rescale,
 )
-from entropy.result import RecursionResult, RecursionStatus, RecursionStep
+from entropy.recursion.result import RecursionResult, RecursionStatus, RecursionStep
 
 THREADS = None              # threads of a step without executor (None: all usable CPUs)
 BLOCK_CHUNKS = 8            # chunks per executor task
@@ -123,7 +123,7 @@ def _threads():
 
 
 def _mc_pass(*args):
-    """:func:`entropy._mcpass.mc_pass` with this module's THREADS and BLOCK_CHUNKS."""
+    """:func:`entropy.recursion._mcpass.mc_pass` with this module's THREADS and BLOCK_CHUNKS."""
     return P.mc_pass(*args, threads=_threads(), block_chunks=BLOCK_CHUNKS)
 
 

@@ -98,7 +98,7 @@ def max_z_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):
     split-half calibration the dofs a become 1/(1/a + 1/m) (a variance ratio estimated on m
     one-dof terms scales every σ_j).  The smallest p-value is Šidák-corrected,
     1 − (1 − p_min)^m.  Measured on that null model (2000 trials of 53 layers, 1 % level):
-    1.3 %, 0.75 % and 0.55 % false alarms with 3, 6 and 20 groups (``tests/test_htheorem``).
+    1.3 %, 0.75 % and 0.55 % false alarms with 3, 6 and 20 groups (``tests/test_htests``).
 
     Parameters
     ----------

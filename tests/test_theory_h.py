@@ -1,7 +1,7 @@
-"""Tests of entropy.htheory: H of the recursion's ρ(g) by the per-layer estimator at the layer's
+"""Tests of entropy.theory_h: H of the recursion's ρ(g) by the per-layer estimator at the layer's
 sample size, and the cancellation of the estimator's bias in H_packing − H_theory.
 
-The known density throughout is the stable cone density of tests/test_knn.py: the first contact
+The known density throughout is the stable cone density of tests/test_stats_h.py: the first contact
 angle uniform, the gaps flat on the simplex with gaps >= π/3, the cone coordinates a, b of the
 forces independent with a known law (Exp(1) or Gamma(2)).  Its entropy is
 h = h(a) + h(b) + h_θ + E[log |det K(θ)|], so the entropy change from Exp(1) to Gamma(2) loads is
@@ -25,7 +25,7 @@ import pytest
 
 import entropy
 import stats
-from entropy import htheory as HT
+import entropy.theory_h as HT
 from packing.validation import InputError
 from stats import grains as G
 from tests import naive

@@ -1,7 +1,7 @@
 """Results of the recursion solver: :class:`RecursionStep` and :class:`RecursionResult`.
 
-Frozen dataclasses (see :mod:`entropy.recursion` for how they are computed); a result is saved
-as a versioned .npz and read back with its format checked.
+Frozen dataclasses (see :mod:`entropy.recursion.solver` for how they are computed); a result is
+saved as a versioned .npz and read back with its format checked.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """One Monte Carlo pass of the recursion (docs/physics.md §9): the fabric, the chunks of
 angle sets run on threads or an executor, and the summaries of their accumulators.
 
-Private to :mod:`entropy.recursion`, which documents the method; the kernels are in
-:mod:`entropy._kernels`.
+Private to :mod:`entropy.recursion.solver`, which documents the method; the kernels are in
+:mod:`entropy.recursion._kernels`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import roots_genlaguerre as _roots_genlaguerre
 
-from entropy import _kernels as K
+import entropy.recursion._kernels as K
 from entropy import _validate as V
 from stats.angles import TWO_PI
 
@@ -99,7 +99,8 @@ def _quadrature_cached(ns, nt):
 
 def _quadrature():
     """(s nodes, s weights on [0, 1]; T nodes, T weights for the weight T e^{-T}) of the
-    matched weighting's cone integral (see :func:`entropy._kernels._cone_log_integral`)."""
+    matched weighting's cone integral (see
+    :func:`entropy.recursion._kernels._cone_log_integral`)."""
     return tuple(np.ascontiguousarray(a, dtype=np.float64)
                  for a in _quadrature_cached(QUAD_S, QUAD_T))
 
@@ -114,7 +115,7 @@ def _coarse_of(centres):
 def mc_pass(fab, model, h, nb, n_sets, loads, seed, iteration, beta, matched, keep, executor, *,
             threads, block_chunks):
     """One Monte Carlo step's accumulators: ``n_sets`` angle sets of ``fab`` with ``loads``
-    loads each, weighted with the P model ``model`` (see :mod:`entropy.recursion`).
+    loads each, weighted with the P model ``model`` (see :mod:`entropy.recursion.solver`).
 
     The chunks run on ``threads`` Python threads when ``executor`` is None, else in tasks of
     ``block_chunks`` chunks on the executor; the result is the same bitwise either way.

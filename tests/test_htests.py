@@ -8,10 +8,10 @@ from scipy import stats as sps
 
 import packing
 from entropy import check_htheorem, compare_pf, solve_recursion
-from entropy.constancy import constancy_test
-from entropy.htheorem import spaced_layers
-from entropy.layertheory import LayerSample, layer_theory
-from entropy.wallprofile import fold_lines, lines_of, wall_profile
+from entropy.htests.constancy import constancy_test
+from entropy.htests.check import spaced_layers
+from entropy.htests.layers import LayerSample, layer_theory
+from entropy.htests.walls import fold_lines, lines_of, wall_profile
 from packing import InputError
 from packing.scene import box_for
 
@@ -415,7 +415,7 @@ def test_cli_prints_the_wall_profile_and_the_theory_comparison(walled_dir, capsy
 def test_max_z_tail_is_student_t_when_only_the_jackknife_is_noisy():
     # with the whole variance from the jackknife (share 1) z_j is exactly Student's t on G − 1
     # dof; Imhof's integral reproduces scipy's t to quadrature precision (1e-9 relative)
-    from entropy.familywise import _p_abs_z
+    from entropy.htests.familywise import _p_abs_z
 
     for c in (0.5, 2.0, 4.55, 6.0):
         for a in (2.0, 5.0, 19.0):
@@ -428,7 +428,7 @@ def test_max_z_rule_keeps_its_level_with_few_replicate_groups():
     σ(H_j) from 6 groups and σ(H_theory,j) from 20 replicates.  At a 1 % level the normal's tail
     (what the rule used before) raises ~20 % false alarms; max_z_test must stay at its level:
     at most 1 % + 3 binomial standard errors (0.9 % on 1000 trials), measured 0.75 %."""
-    from entropy.familywise import max_z_test
+    from entropy.htests.familywise import max_z_test
 
     rng = np.random.default_rng(7)
     m, g, r, trials, alpha = 53, 6, 20, 1000, 0.01
@@ -453,7 +453,7 @@ def test_chi2_of_normal_scores_keeps_its_level_with_few_replicate_groups():
     groups, σ(H_theory,j) from 20 replicates.  Σ z_j² against χ²_m raises ~22 % false alarms
     at a 1 % level (E z² = 5/3 for t on 5 dof); the normal scores' χ² must stay at the level:
     at most 1 % + 3 binomial standard errors of 300 trials (2.7 %); measured 0.75 % on 400."""
-    from entropy.familywise import chi2_test
+    from entropy.htests.familywise import chi2_test
 
     rng = np.random.default_rng(11)
     m, g, r, trials, alpha = 53, 6, 20, 300, 0.01
