@@ -9,8 +9,9 @@
 
 from forces._validate import InputError, NotRigidError
 from forces.network import ContactNetwork, contact_law_force, contact_network
-from forces.solve import (CartesianLoads, ForceSolution, ForceStatus, body_load,
-                          cartesian_loads, equilibrium_matrix, solve_forces)
+from forces.solution import ForceSolution, ForceStatus
+from forces.solve import (CartesianLoads, body_load, cartesian_loads, equilibrium_matrix,
+                          solve_forces)
 
 __all__ = ["CartesianLoads", "ContactNetwork", "ForceSolution", "ForceStatus", "InputError",
            "NotRigidError", "cartesian_loads", "body_load", "contact_law_force", "contact_network",

@@ -18,7 +18,7 @@ from forces.solution import ForceSolution
 from packing.contacts import WALL_NAMES, find_contacts, isostatic_count
 from packing.validation import frozen as _frozen
 from packing.packing import Box
-from packing.law import CONTACT_LAWS, LAW_EXPONENT, law_force  # noqa: F401  (the law's one home)
+from packing.law import CONTACT_LAWS, law_force
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -37,8 +37,8 @@ import scipy.sparse.linalg as spla
 
 from forces import _validate as v
 from forces._bordered import COND_MAX, _Bordered, _floppy, _onenormest
-from forces.network import ContactNetwork, forces_for, network_arg  # noqa: F401
-from forces.solution import ForceSolution, ForceStatus  # noqa: F401  (also here: their old home)
+from forces.network import forces_for, network_arg
+from forces.solution import ForceSolution, ForceStatus
 
 #: forces below −TENSILE_TOL·⟨|f|⟩ count as tensile (rounding noise of a zero force is smaller)
 TENSILE_TOL = 1e-9

@@ -39,7 +39,6 @@ from packing._kernels_nl import build_neighbors, group_pairs
 from packing._kernels_forces import (pair_forces, wall_forces, gravity_forces, n_chunks, all_forces,
                                      work_array, evaluate)
 from packing._kernels_fire import probe_parallel, fire_run
-from packing._kernels_fire import _box_forces, _ratio  # noqa: F401 (packing.newton)
 from packing._kernels_contacts import contact_list, rattler_mask
 
 __all__ = ["N_SLAB_MAX", "N_CHUNK", "CONVERGED", "CHUNK_DONE", "MAX_STEPS", "STAGNATED",

@@ -41,7 +41,6 @@ import math
 
 import numpy as np
 
-from packing.rattlers import gravity_rattlers  # noqa: F401  (the rule's home; re-exported)
 
 #: max|F| must stay below this fraction of the weakest backbone contact force (see (a) above)
 WEAK_FRACTION = 0.1

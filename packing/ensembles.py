@@ -64,16 +64,14 @@ from typing import Iterable
 from packing import validation as v
 from packing.atomic import atomic_path
 from packing.fire import resolve_integrator
-from packing.io import _json_safe, format1_scene  # noqa: F401
-from packing.io import iter_packings  # noqa: F401  (iter_packings: its old home)
+from packing.io import _json_safe
 from packing.scene import Scene
-from packing.manifest import (MANIFEST, MANIFEST_FORMAT, MANIFEST_VERSION,  # noqa: F401
-                              FILE_PREFIX, member_filename, _versions, _now, _scene_record,
+from packing.manifest import (MANIFEST, MANIFEST_FORMAT, MANIFEST_VERSION,
+                              member_filename, _versions, _now, _scene_record,
                               _read_manifest, _check_member, _remove_stale_temporaries,
                               _member_record)
-from packing.executors import (_QUEUE_PER_WORKER, _jam_member, _warm_up,  # noqa: F401
-                               _usable_cores, local_executor, worker_environment,
-                               _stop_local_pool)
+from packing.executors import (_QUEUE_PER_WORKER, _jam_member, _stop_local_pool, _usable_cores,
+                               local_executor, worker_environment)
 
 _JAM_DEFAULTS = dict(ptol=1e-4, max_steps=5_000_000, stall_steps=None)
 

@@ -24,7 +24,7 @@ blocks k_s n nᵀ with the secant stiffness k_s = f/δ, their diagonal shifted b
 ``RATTLER_SHIFT``·⟨k_n⟩), which leave the fixed point, zero force, unchanged.
 
 A Newton step is accepted only if it lowers the convergence measure r of the FIRE kernel
-(:func:`packing._kernels._ratio`, the same (3.5) as FIRE) and leaves the backbone's contacts as
+(:func:`packing._kernels_fire._ratio`, the same (3.5) as FIRE) and leaves the backbone's contacts as
 they were: no new overlapping pair and no lost contact between two backbone disks.  The polished
 state must meet (3.5) over all disks with the same backbone.  Otherwise the polisher stops with
 a :class:`NewtonStatus` saying why, and :func:`packing.jam` goes on with FIRE from the state FIRE
@@ -41,6 +41,7 @@ import numpy as np
 
 from packing import _kernels as K
 from packing import _newton_kernels as NK
+from packing._kernels_fire import _box_forces, _ratio
 from packing import validation as v
 
 #: rattler diagonal shift, relative to the mean normal stiffness of the contacts
@@ -141,8 +142,8 @@ def _evaluate(s, L, rad, periodic, mode, pt, ftol, ptol, alpha, g, kexp):
     w = _wrapped(s) if periodic else s
     K.evaluate(w, L, rad, periodic, g > 0, alpha, kexp == 0.0, g, 0.3, F, out)
     Fb = np.zeros(2)
-    K._box_forces(out, L, mode, pt, Fb)
-    r = K._ratio(out, mode, periodic, pt, ftol, ptol, 0.0, s.shape[0])
+    _box_forces(out, L, mode, pt, Fb)
+    r = _ratio(out, mode, periodic, pt, ftol, ptol, 0.0, s.shape[0])
     if not np.isfinite(out[K.O_FMAX]):
         r = math.nan
     return out, F, float(r)
@@ -410,7 +411,7 @@ def _rattlers(n, a, b, normal, gravity):
     rule, or under gravity the rule with the weight as one more constraint (a disk resting on
     two contacts carries its weight and belongs to the backbone)."""
     if gravity > 0:
-        from packing.convergence import gravity_rattlers
+        from packing.rattlers import gravity_rattlers
 
         return gravity_rattlers(n, a, b, normal)
     return K.rattler_mask(n, a, b, normal)[0]

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from packing import _kernels as K
+from packing._kernels_fire import _ratio
 from packing.law import force_exponents
 
 #: Newton polishing (jam(newton=True)): FIRE stops at these looser tolerances, then
@@ -50,7 +50,7 @@ class _Polisher:
         kw = self.kw
         ftol = max(kw["ftol"], self.plan.ftol) * self.gate
         ptol = max(kw["ptol"], self.plan.ptol)
-        return K._ratio(out, self.mode, self.periodic, kw["pressure"], ftol, ptol, 0.0, 1) <= 1.0
+        return _ratio(out, self.mode, self.periodic, kw["pressure"], ftol, ptol, 0.0, 1) <= 1.0
 
     def run(self, s, L, rad):
         from packing.newton import polish_state

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from packing import validation as v
-from packing.law import CONTACT_LAWS, DEFAULT_LAW, LAW_EXPONENT, check_law  # noqa: F401
+from packing.law import DEFAULT_LAW, LAW_EXPONENT, check_law
 
 DISPERSITIES = ("bidisperse", "monodisperse", "polydisperse")
 BOUNDARIES = ("periodic", "walls")

@@ -55,7 +55,6 @@ so every Z = 4 grain of the layer finds its own forces in its hemisphere samples
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -346,12 +345,8 @@ def cut_load(network, forces, positions, *, axis="x", edge="centre") -> np.ndarr
     return out
 
 
-#: marks an argument not given (the deprecated ``n`` of :func:`layers`)
-_UNSET = object()
-
-
-def layer_loads(network, forces, *, axis="x", n_layers=100, positions=None, bulk=None,
-           n=_UNSET) -> Layers:
+def layer_loads(network, forces, *, axis="x", n_layers=100, positions=None,
+                bulk=None) -> Layers:
     """Layers of a network: grains S_j, the load W_j and the hemisphere samples (module
     docstring; docs/physics.md §7).
 
@@ -371,27 +366,17 @@ def layer_loads(network, forces, *, axis="x", n_layers=100, positions=None, bulk
     bulk : float, optional
         Bulk distance (small diameters) for ``end_bulk`` and ``layer_bulk``; the load always
         uses every grain.
-    n : int, optional
-        Deprecated alias of ``n_layers`` (a DeprecationWarning; not both).
 
     Returns
     -------
     Layers
     """
-    name = "n_layers"
-    if n is not _UNSET:
-        warnings.warn("stats.layer_loads(n=...) is deprecated: use n_layers=... (the name of "
-                      "stats.layer_entropy)", DeprecationWarning, stacklevel=2)
-        if n_layers != 100:
-            raise V.InputError(f"give n_layers or its deprecated alias n, not both, got "
-                               f"n_layers={n_layers!r} and n={n!r}")
-        n_layers, name = n, "n"
     net = NS.network_arg(network)
     f = NS.forces_arg(net, forces)
     ax = _axis(axis)
     bulk = NS.bulk_arg(bulk)
     _check_box(net, ax)
-    X = _line_positions(net, ax, n_layers, positions, name)
+    X = _line_positions(net, ax, n_layers, positions, "n_layers")
     L = float(net.box[ax])
     W_perp = float(net.box[1 - ax])
     periodic = net.periodic

@@ -23,7 +23,8 @@ import pytest
 
 import packing
 from packing import InputError, Scene
-from packing.ensembles import MANIFEST, local_executor, member_filename
+from packing.executors import local_executor
+from packing.manifest import MANIFEST, member_filename
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENE = Scene(n=64, pressure=1e-3)

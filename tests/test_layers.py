@@ -182,17 +182,6 @@ def test_bad_input(solved_walls, solved_256):
         stats.layer_loads(net, sol, n_layers=0)
 
 
-def test_n_is_a_deprecated_alias_of_n_layers(solved_256):
-    """``layers(n=)`` (the old name) warns and cuts the same lines as ``n_layers=``, the name
-    :func:`stats.layer_entropy` uses."""
-    net, sol = solved_256
-    with pytest.warns(DeprecationWarning, match="n_layers"):
-        old = stats.layer_loads(net, sol, n=7)
-    new = stats.layer_loads(net, sol, n_layers=7)
-    assert old.n == new.n == 7
-    assert np.array_equal(old.x, new.x) and np.array_equal(old.loads, new.loads)
-
-
 # ------------------------------------------------------------------------------------------------
 # H per layer
 # ------------------------------------------------------------------------------------------------

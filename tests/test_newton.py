@@ -13,6 +13,7 @@ import pytest
 
 import packing
 from packing import _kernels as K
+from packing import _kernels_fire as KF
 from packing import newton as NW
 from packing import polishing
 from tests import naive_packing as naive
@@ -110,7 +111,7 @@ def test_gradient_is_the_fire_kernels_forces(boundary, mode, kexp):
     out = np.zeros(K.N_OUT)
     K.evaluate(s, L, rad, periodic, False, 2.0, kexp == 0.0, 0.0, 0.3, F, out)
     Fb = np.zeros(2)
-    K._box_forces(out, L, mode, pt, Fb)
+    KF._box_forces(out, L, mode, pt, Fb)
     live = dof >= 0
     np.testing.assert_allclose(grad[dof[live]], -F[live, 0], rtol=0, atol=1e-14)
     np.testing.assert_allclose(grad[dof[live] + 1], -F[live, 1], rtol=0, atol=1e-14)
@@ -338,7 +339,7 @@ def test_jam_newton_threads_bitwise():
 def test_system_takes_the_weight_rule_for_its_default_rattlers_under_gravity():
     # a walled packing under gravity: the weight holds disks the zero-load rule calls rattlers
     # (2 against 9 here); system(rattler=None) must use the rule the verdict uses
-    from packing.convergence import gravity_rattlers
+    from packing.rattlers import gravity_rattlers
 
     p = packing.jam(packing.Scene(n=128, boundary="walls", gravity=1e-5, pressure=1e-4, seed=1))
     assert p.converged

@@ -18,7 +18,9 @@ import pytest
 
 from entropy import RecursionResult, RecursionStatus, recursion_step, solve_recursion
 import entropy.recursion._kernels as K
+import entropy.recursion._kernels_cone as KC
 import entropy.recursion.solver as R
+from entropy.recursion._mcpass import _make_fabric
 from packing.validation import InputError
 from tests import naive
 
@@ -71,7 +73,7 @@ def _rays(theta):
     gaps = np.mod(np.diff(np.append(theta, theta[0] + TWO_PI)), TWO_PI)
     gaps[3] = TWO_PI - gaps[:3].sum()
     r1, r2 = np.empty(4), np.empty(4)
-    status = K.cone_rays(gaps[0], gaps[1], gaps[2], gaps[3], r1, r2)
+    status = KC.cone_rays(gaps[0], gaps[1], gaps[2], gaps[3], r1, r2)
     return status, r1, r2
 
 
@@ -417,7 +419,7 @@ def test_matched_cone_integral_matches_monte_carlo():
     p0 = (0.5 + 3.0 * CENTRES) * np.exp(-2.0 * CENTRES)
     model = R._model_from_hist(p0 / (p0.sum() * H), np.zeros(NB), CENTRES)
     for row in rows:
-        fab = R._make_fabric(row[None, :], 0.7)
+        fab = _make_fabric(row[None, :], 0.7)
         _, s, _, _, _, _ = R._mc_pass(fab, model, H, NB, 2000, 1000, 3, 0, (0.0, 0.0), True,
                                       0, None)
         assert s[K.ST_NLOGZ] == 0

@@ -24,9 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from entropy.recursion._kernels_cone import (TWO_PI, _cone_log_integral, _cone_rays,  # noqa: F401
-                                   _set_geometry, cone_rays, rows_log_integral)
-from entropy.recursion._kernels_rng import _uniform, chunk_seed  # noqa: F401
+from entropy.recursion._kernels_cone import TWO_PI, _cone_log_integral, _cone_rays
+from entropy.recursion._kernels_rng import _uniform, chunk_seed
 from packing.jit import njit
 
 HALF_PI = 0.5 * np.pi

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.special import roots_genlaguerre as _roots_genlaguerre
 
 import entropy.recursion._kernels as K
+from entropy.recursion._kernels_cone import rows_log_integral
 from entropy import _validate as V
 from stats.angles import TWO_PI
 
@@ -129,7 +130,7 @@ def mc_pass(fab, model, h, nb, n_sets, loads, seed, iteration, beta, matched, ke
     row_logi = np.zeros(1)
     if matched and fab.kind == 1:  # one cone integral per distinct row, before the chunks
         row_logi = np.empty(fab.rows.shape[0])
-        K.rows_log_integral(fab.rows, model.logp, 1.0 / h, model.tail_a, model.tail_s,
+        rows_log_integral(fab.rows, model.logp, 1.0 / h, model.tail_a, model.tail_s,
                             beta[0], beta[1], log_ref, *quad, row_logi)
     payload = dict(row_logi=row_logi, quad=quad, kind=fab.kind, rows=fab.rows,
                    theta_min=fab.theta_min, logp=model.logp,

@@ -77,8 +77,7 @@ from scipy.stats import chi2 as _chi2
 import entropy.recursion._kernels as K
 import entropy.recursion._mcpass as P
 from entropy import _validate as V
-from entropy.recursion._mcpass import (  # noqa: F401  (CHUNK_SETS, _make_fabric: for callers and tests)
-    CHUNK_SETS,
+from entropy.recursion._mcpass import (
     COARSE_EDGES,
     _coarse_of,
     _entropy,

@@ -21,7 +21,7 @@ from stats import _kernels as Kn
 from stats import _validate as V
 from stats.h.kl import (DEFAULT_K, DEFAULT_NORM, KLEntropy, _kl_formula, check_distinct,
                       log_unit_ball_volume, periodic_tree)
-from stats.h.upsilon import DEFAULT_K1D, mean_log_upsilon  # noqa: F401  (cited in docstrings)
+from stats.h.upsilon import DEFAULT_K1D
 
 
 # ------------------------------------------------------------------------------------------------

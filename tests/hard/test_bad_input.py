@@ -272,8 +272,6 @@ LIB_CASES = [
     ("cut_load forces", lambda c: stats.cut_load(c["net"], np.ones(3), [1.0]), r"forces must have length", None),
     ("cut_load network", lambda c: stats.cut_load("x", c["sol"], [1.0]), r"network must be", None),
     ("layers n_layers 0", lambda c: stats.layer_loads(c["net"], c["sol"], n_layers=0), r"n_layers must be >= 1", None),
-    ("layers n 0 (deprecated alias)", lambda c: stats.layer_loads(c["net"], c["sol"], n=0), r"^n must be >= 1", None),
-    ("layers n and n_layers", lambda c: stats.layer_loads(c["net"], c["sol"], n=5, n_layers=6), r"give n_layers or its deprecated alias n, not both", None),
     ("layers bulk nan", lambda c: stats.layer_loads(c["net"], c["sol"], bulk=NAN), r"bulk must be finite", None),
     ("layers bulk -1", lambda c: stats.layer_loads(c["net"], c["sol"], bulk=-1.0), r"bulk must be >= 0", None),
     ("layers positions empty", lambda c: stats.layer_loads(c["net"], c["sol"], positions=[]), r"positions must not be empty", None),

@@ -22,6 +22,7 @@ import entropy
 import forces
 import packing
 import entropy.recursion.solver as R
+from entropy.recursion._mcpass import CHUNK_SETS
 
 SCENE = packing.Scene(n=64, pressure=1e-4, seed=5)
 #: 400 000 samples without the ramp: 4 chunks of CHUNK_SETS angle sets per step, so a step is
@@ -70,7 +71,7 @@ def test_force_solve_is_bitwise_reproducible(periodic_256, tmp_path, method):
 
 
 def test_recursion_is_bitwise_reproducible(monkeypatch):
-    assert REC["samples"] // REC.get("loads_per_set", 8) > 2 * R.CHUNK_SETS  # several chunks
+    assert REC["samples"] // REC.get("loads_per_set", 8) > 2 * CHUNK_SETS  # several chunks
     a = entropy.solve_recursion(**REC)
     b = entropy.solve_recursion(**REC)
     assert rec_bytes(a) == rec_bytes(b)

@@ -10,7 +10,8 @@ import pytest
 
 import packing
 from packing import JamStatus
-from packing.convergence import WEAK_FRACTION, gravity_rattlers, rigidity
+from packing.convergence import WEAK_FRACTION, rigidity
+from packing.rattlers import gravity_rattlers
 from tests import naive_packing as naive
 
 
