@@ -268,15 +268,10 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         two halves hold different mixtures).  The scene's dispersity is then only a label.
     threads : int
         Threads for the force loop and the particle passes of FIRE (default 1).  The packing is
-        bitwise the same for every value (:mod:`packing.jit`); only the time differs.  Worth
-        it from N ≈ 4096 on free cores (1.6× at N = 4096 and 1.8× at N = 16384 with 2 threads,
-        benchmarks/fire.py); below N ≈ 2048 the per-step synchronisation costs more than it
-        saves.  The default stays 1 because the threads wait for each other every step: on
-        cores that other work also uses, a 2-thread force evaluation was measured 4–15×
-        *slower* than a serial one (N = 4096, two other busy processes on 2 cores).  Ensembles
-        run one serial packing per core instead.  Needs numba's ``omp``
-        or ``tbb`` threading layer; with ``workqueue`` (or in a child forked from a process that
-        already used GNU OpenMP, which is not fork-safe) it warns and runs serially.
+        bitwise the same for every value (:mod:`packing.jit`); only the time differs (where it
+        pays, and why the default is 1: BENCHMARKS.md).  Needs numba's ``omp`` or ``tbb``
+        threading layer; with ``workqueue`` (or in a child forked from a process that already
+        used GNU OpenMP, which is not fork-safe) it warns and runs serially.
     warn : bool
         Issue the :class:`~packing.FloorWarning` below (default True; ``packing.ensemble`` warns
         once for all its members and jams them with False).
@@ -285,20 +280,15 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         steps on the enthalpy once FIRE is within ftol 1e-5 / ptol 1e-2 (:mod:`packing.newton`,
         docs/physics.md §3).  A try that fails (contacts change, no decrease, singular Hessian,
         rattlers not placed) leaves FIRE running as without it, so the result is then bitwise
-        the plain one.  Default False: measured 1.01–1.13× fewer FIRE steps at N = 1024–4096,
-        p = 1e-4 and 1e-6, with the same excess and φ (BENCHMARKS.md), which does not pay for
-        the factorisations on a shared machine.  Deterministic like the rest.
+        the plain one.  Default False.
     integrator : {"verlet", "euler"}, optional
-        FIRE's form.  ``"verlet"`` (the default under the enthalpy and grow protocols): the
-        power F·v and the mixing on the synchronous velocity, each ladder stage at
-        Δt_max = 0.88·2/√λ_max of the state it starts from (:mod:`packing.timestep`,
-        docs/physics.md §3), with α decaying faster (:data:`packing.fire.VERLET_SETTINGS`):
-        1.7–2.6× fewer steps than the Euler form to the same tolerances (BENCHMARKS.md).
-        ``"euler"`` (the default, and the only form, under bisection, whose stages pass through
-        unjammed states): FIRE 2.0 as published, semi-implicit Euler, Δt_max = 10·Δt₀; the form
-        of every packing hgrain made before the Verlet form was its default.  The two forms
-        follow different trajectories, so they give different packings of the same ensemble;
-        each is deterministic.
+        FIRE's form (docs/physics.md §3, (3.12)–(3.13)).  ``"verlet"``, the default under the
+        enthalpy and grow protocols: the power F·v and the mixing on the synchronous velocity,
+        each ladder stage at Δt_max = 0.88·2/√λ_max of the state it starts from
+        (:mod:`packing.timestep`), α decaying as :data:`packing.fire.VERLET_SETTINGS` says.
+        ``"euler"``, the default and the only form under bisection: FIRE 2.0's semi-implicit
+        Euler form, Δt_max = 10·Δt₀.  The two forms follow different trajectories, so they give
+        different packings of the same ensemble; each is deterministic.
 
     Returns
     -------
@@ -306,12 +296,11 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         With ``converged``, ``jam_status`` (:class:`~packing.JamStatus`), ``status`` (the
         message), ``steps``, ``residual`` (max|F|/⟨f⟩), ``seconds`` and ``stages`` (each FIRE
         minimisation's steps, seconds and end state, :class:`~packing.JamStage`).
-        ``converged`` means a jammed packing (:mod:`packing.convergence`): ftol and ptol met,
-        and then also max|F| <= 0.1 × the weakest backbone contact force
-        (``JamStatus.RESIDUAL`` otherwise) and a rigid backbone, excess >= 0
-        (``JamStatus.NOT_RIGID`` otherwise; under gravity with a rattler rule that lets the
-        weight hold a disk).  Meeting a raised default ftol
-        near the floor is therefore not enough.
+        ``converged`` means a jammed packing (:mod:`packing.convergence`, docs/physics.md
+        (3.6)): ftol and ptol met, max|F| <= 0.1 × the weakest backbone contact force
+        (``JamStatus.RESIDUAL`` otherwise), and a rigid backbone: the Hessian of the protocol's
+        energy stable and the contacts at least the protocol's isostatic count
+        (``JamStatus.NOT_RIGID`` otherwise; :meth:`Packing.stability`).
 
     Raises
     ------
@@ -325,15 +314,11 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         Before any work, one line each: when the predicted double-precision floor at this N,
         box and p_t is above the residual a typical packing needs (p_t below
         :func:`packing.convergence.lowest_pressure`) or within a decade of it (where some
-        seeds fail), and when an ``ftol`` the caller gave is
-        below the floor (a tenth of the prediction, which errs high).  The jam then goes on.
-        It warns rather than refuses because the prediction is a statistical one: the floor
-        estimate is good to a factor of a few and the weakest contact force varies by a decade
-        or more from seed to seed, so near the limit some seeds converge and some do not
-        (benchmarks/floor.py), and the measured verdict after the run (``converged``,
-        ``jam_status``) is the one that counts; a refusal would also stop the sweeps that
-        measure the limit.  To refuse instead, turn the warning into an error:
-        ``warnings.simplefilter("error", packing.FloorWarning)``.
+        seeds fail), and when an ``ftol`` the caller gave is below the floor (a tenth of the
+        prediction, which errs high).  The jam then goes on, since the prediction is
+        statistical and the verdict after the run is the one that counts (docs/physics.md,
+        "The double-precision floor"); ``warnings.simplefilter("error",
+        packing.FloorWarning)`` turns it into a refusal.
     """
     from packing.packing import Packing
 
