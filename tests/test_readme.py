@@ -63,7 +63,7 @@ def test_shell_commands_run(tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.parametrize("page", ["README.md", "docs/README.md", "docs/guide.md",
-                                  "docs/results.md", "docs/physics.md"])
+                                  "docs/results.md", "docs/physics.md", "docs/examples.md"])
 def test_links_point_at_files(page):
     path = os.path.join(ROOT, page)
     with open(path, encoding="utf-8") as fh:
