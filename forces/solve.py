@@ -216,14 +216,36 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     tol = v.tolerance("tol", tol)
     if pressure is not None and stress is not None:
         raise v.InputError("give pressure or stress, not both")
-    gravity = float(net.gravity)
-    if gravity > 0 and net.periodic:
-        raise v.InputError(f"gravity = {gravity!r} needs a walled network: in a periodic box the "
-                           f"balance rows sum to the total weight, which nothing carries")
-    nb, nc = net.n_backbone, net.n_contacts
-    if nb == 0:
+    if net.gravity > 0 and net.periodic:
+        raise v.InputError(f"gravity = {float(net.gravity)!r} needs a walled network: in a "
+                           f"periodic box the balance rows sum to the total weight, which "
+                           f"nothing carries")
+    if net.n_backbone == 0:
         raise v.NotRigidError(f"the packing has no backbone: all {net.n} disks are rattlers",
                               n_contacts=0, n_equations=0, missing=None)
+    pressure, stress, p_target = _targets(net, pressure, stress)
+    maxiter = max(20 * net.n_contacts, 1000) if maxiter is None else maxiter
+    maxiter = v.integer("maxiter", maxiter, minimum=1)
+    sys_ = _system(net, pressure, stress)
+    f_ref, law_ok = _reference(net, method, p_target)
+    method = _choose(method, sys_, net, law_ok)
+    if method in ("lsmr", "lsqr"):
+        f, cond, iterations, used_tol, converged, how = _iterative(sys_, method, tol, maxiter,
+                                                                   net)
+    else:
+        f, method, cond, how = _direct(sys_, method, f_ref, net)
+        iterations, used_tol, converged = 1, math.nan, True
+    if not np.all(np.isfinite(f)):
+        raise v.NotRigidError(f"the force solve gave non-finite forces ({method}): the "
+                              f"equilibrium matrix is numerically singular, not rigid",
+                              n_contacts=net.n_contacts, n_equations=sys_.m_rows)
+    return _solution(net, sys_, f, f_ref, law_ok, p_target, method=method, cond=cond, how=how,
+                     iterations=iterations, tol=used_tol, converged=converged, t0=t0)
+
+
+def _targets(net, pressure, stress):
+    """(pressure, stress, p_target): the imposed scale rows, defaults resolved (docstring of
+    :func:`solve_forces`)."""
     if stress is None:
         if pressure is None:
             pressure = net.pressure
@@ -237,125 +259,161 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         elif net.stress_rows == 2:  # two pistons at one pressure: σ_xx = σ_yy = p
             stress = pressure * np.eye(2)
     if stress is None:
-        p_target = pressure
-    else:
-        p_target = 0.5 * float(stress[0, 0] + stress[1, 1])
-    if maxiter is None:
-        maxiter = max(20 * nc, 1000)
-    maxiter = v.integer("maxiter", maxiter, minimum=1)
+        return pressure, stress, pressure
+    return pressure, stress, 0.5 * float(stress[0, 0] + stress[1, 1])
 
-    # equilibrium matrix A (M × N_c) and right-hand side b
+
+@dataclasses.dataclass(frozen=True)
+class _System:
+    """The equilibrium system A f = b of a network: balance rows ``keep`` (of B), scale rows
+    ``S`` with their ``target`` (scaled by ``factor``), loads ``w_all`` / ``w_keep``."""
+
+    B: object
+    keep: object
+    S: np.ndarray
+    target: np.ndarray
+    labels: list
+    factor: float
+    A: object
+    w_all: np.ndarray
+    w_keep: np.ndarray
+    rhs: np.ndarray
+    counted: str
+
+    @property
+    def m_rows(self) -> int:
+        return self.A.shape[0]
+
+    def null_dim(self, nc) -> int:
+        return nc - self.m_rows
+
+
+def _system(net, pressure, stress) -> _System:
+    """Assemble A (M × N_c) and b; hypostatic counts are refused here (NotRigidError)."""
+    nb, nc = net.n_backbone, net.n_contacts
     B = equilibrium_matrix(net)
     keep = B[: 2 * (nb - 1)] if net.periodic else B
     S, target, labels, factor = _scale_rows(net, pressure, stress)
     A = sp.vstack([keep, sp.csr_matrix(S)], format="csc")
-    m_rows = A.shape[0]
     w_all = body_load(net)
     w_keep = w_all[: keep.shape[0]]
-    rhs = np.concatenate([w_keep, target])
-    n_bal = keep.shape[0]
-    counted = (f"{n_bal} balance rows ({'2(N′−1)' if net.periodic else '2N′'} with "
+    counted = (f"{keep.shape[0]} balance rows ({'2(N′−1)' if net.periodic else '2N′'} with "
                f"N′ = {nb}) + {len(labels)} scale row{'s' if len(labels) > 1 else ''}")
+    out = _System(B=B, keep=keep, S=S, target=target, labels=labels, factor=factor, A=A,
+                  w_all=w_all, w_keep=w_keep, rhs=np.concatenate([w_keep, target]),
+                  counted=counted)
+    m_rows = out.m_rows
     if nc < m_rows:
         raise v.NotRigidError(
             f"the backbone is hypostatic: {nc} contacts for {m_rows} equations ({counted}); "
             f"{m_rows - nc} constraint{'s' if m_rows - nc > 1 else ''} missing, not rigid",
             n_contacts=nc, n_equations=m_rows, missing=m_rows - nc)
-    square = nc == m_rows
-    force_status = ForceStatus.ISOSTATIC if square else ForceStatus.HYPERSTATIC
-    status = force_status.value
-    null_dim = nc - m_rows
-    if method == "splu" and not square:
-        raise v.InputError(f"method 'splu' needs a square (isostatic) system, but the backbone "
-                           f"is hyperstatic ({nc} contacts, {m_rows} equations; null space "
-                           f"{null_dim}): use 'min_norm', 'lsmr', 'lsqr' or 'contact_law'")
+    return out
 
+
+def _reference(net, method, p_target):
+    """(f_ref, law_ok): the contact-law forces at the target pressure (as they are under
+    gravity, whose weights fix the units), and whether the network has elastic forces."""
     p_law = net.pressure
     f_law = net.force[net.backbone_contacts]
     law_ok = p_law > 0 and net.mean_force > LAW_FLOOR
     if method in ("contact_law", "nearest_law") and not law_ok:
         raise v.InputError(f"method {method!r} needs overlapping contacts, but the backbone's "
                            f"mean contact-law force is {net.mean_force:.3g}: use 'min_norm'")
-    if gravity > 0:
-        # the weights fix the units: the contact-law forces are the reference as they are
+    if net.gravity > 0:
         f_ref = f_law.copy() if law_ok else None
         if method == "contact_law" and abs(p_target - p_law) > 1e-12 * p_law:
             raise v.InputError(f"method 'contact_law' under gravity cannot rescale the contact-law "
                                f"forces to pressure {p_target!r} (their own is {p_law!r}): the "
                                f"weights would no longer balance; use 'nearest_law'")
-    else:
-        f_ref = f_law * (p_target / p_law) if law_ok else None
+        return f_ref, law_ok
+    return (f_law * (p_target / p_law) if law_ok else None), law_ok
+
+
+def _choose(method, sys_, net, law_ok) -> str:
+    """The method ``auto`` resolves to; ``splu`` refused on a hyperstatic system."""
+    nc = net.n_contacts
+    square = nc == sys_.m_rows
+    if method == "splu" and not square:
+        raise v.InputError(f"method 'splu' needs a square (isostatic) system, but the backbone "
+                           f"is hyperstatic ({nc} contacts, {sys_.m_rows} equations; null space "
+                           f"{sys_.null_dim(nc)}): use 'min_norm', 'lsmr', 'lsqr' or "
+                           f"'contact_law'")
     if method == "auto":
         # the elastic choice needs elastic forces on every contact: a soft packing (all
         # backbone contacts overlap); touching or gap_tol contacts → the geometric choice
-        elastic = law_ok and bool(np.all(f_law > 0))
+        elastic = law_ok and bool(np.all(net.force[net.backbone_contacts] > 0))
         method = "splu" if square else ("nearest_law" if elastic else "min_norm")
+    return method
 
-    iterations = 0
-    converged = True
-    used_tol = math.nan
-    if method in ("lsmr", "lsqr"):
-        solver = spla.lsmr if method == "lsmr" else spla.lsqr
-        cap = {"maxiter": maxiter} if method == "lsmr" else {"iter_lim": maxiter}
-        out = solver(A, rhs, atol=tol, btol=tol, conlim=COND_MAX, **cap)
-        f = out[0]
-        istop, iterations = int(out[1]), int(out[2])
-        cond = float(out[6])  # lsmr: conda, lsqr: acond (both at index 6)
-        used_tol = tol
-        converged = istop in (1, 2, 4, 5)
+
+def _iterative(sys_, method, tol, maxiter, net):
+    """The minimum-norm solution by LSMR or LSQR: (f, cond, iterations, tol, converged, how)."""
+    solver = spla.lsmr if method == "lsmr" else spla.lsqr
+    cap = {"maxiter": maxiter} if method == "lsmr" else {"iter_lim": maxiter}
+    out = solver(sys_.A, sys_.rhs, atol=tol, btol=tol, conlim=COND_MAX, **cap)
+    f = out[0]
+    istop, iterations = int(out[1]), int(out[2])
+    cond = float(out[6])  # lsmr: conda, lsqr: acond (both at index 6)
+    converged = istop in (1, 2, 4, 5)
+    _check_cond(cond, net, sys_.m_rows)
+    how = (f"minimum-norm solution by {method} (atol = btol = {tol:g}): stop {istop} after "
+           f"{iterations} iterations" + ("" if converged else " — NOT converged"))
+    return f, cond, iterations, tol, converged, how
+
+
+def _direct(sys_, method, f_ref, net):
+    """SuperLU on the square matrix, or the semi-normal equations of a hyperstatic one (the
+    minimum-norm solution, or the balanced forces nearest ``f_ref``): (f, method, cond, how)."""
+    A, rhs, m_rows = sys_.A, sys_.rhs, sys_.m_rows
+    square = net.n_contacts == m_rows
+    if square:
+        lu = _factor(A, "equilibrium matrix", net, m_rows)
+        cond = _cond_square(A, lu)
         _check_cond(cond, net, m_rows)
-        how = (f"minimum-norm solution by {method} (atol = btol = {tol:g}): stop {istop} after "
-               f"{iterations} iterations" + ("" if converged else " — NOT converged"))
+
+        def min_norm(b):  # the unique solution, with one step of iterative refinement
+            x = lu.solve(b)
+            return x + lu.solve(b - A @ x)
     else:
-        if square:
-            lu = _factor(A, "equilibrium matrix", net, m_rows)
-            cond = _cond_square(A, lu)
-            _check_cond(cond, net, m_rows)
+        bord = _Bordered(sys_.keep, sys_.S, net, m_rows)
+        cond = bord.condition(A)
+        _check_cond(cond, net, m_rows)
+    null_dim = sys_.null_dim(net.n_contacts)
+    sstr = f"{null_dim} independent self-stress{'es' if null_dim != 1 else ''}"
+    if method == "contact_law":
+        return f_ref, method, cond, "contact-law forces scaled to the target pressure (not " \
+            "re-balanced)"
+    if square and method == "nearest_law":  # unique solution: nearest = the solution
+        return (f_ref + min_norm(rhs - A @ f_ref), method, cond,
+                "unique solution (LU of the square matrix), as a correction to f_law")
+    if square:
+        return min_norm(rhs), "splu", cond, "unique solution (LU of the square matrix)"
+    if method == "nearest_law":
+        return (bord.solve(sys_.w_keep, sys_.target, f_ref), method, cond,
+                f"balanced forces nearest the contact-law forces of a backbone with {sstr} "
+                f"(semi-normal equations, SuperLU on BBᵀ)")
+    return (bord.solve(sys_.w_keep, sys_.target), "min_norm", cond,
+            f"minimum-norm solution of a backbone with {sstr} (semi-normal equations, "
+            f"SuperLU on BBᵀ)")
 
-            def min_norm(b):  # the unique solution, with one step of iterative refinement
-                x = lu.solve(b)
-                return x + lu.solve(b - A @ x)
-        else:
-            bord = _Bordered(keep, S, net, m_rows)
-            cond = bord.condition(A)
-            _check_cond(cond, net, m_rows)
-        iterations = 1
-        sstr = f"{null_dim} independent self-stress{'es' if null_dim != 1 else ''}"
-        if method == "contact_law":
-            f = f_ref
-            how = "contact-law forces scaled to the target pressure (not re-balanced)"
-        elif square:
-            if method == "nearest_law":  # unique solution: nearest = the solution
-                f = f_ref + min_norm(rhs - A @ f_ref)
-                how = "unique solution (LU of the square matrix), as a correction to f_law"
-            else:
-                f = min_norm(rhs)
-                method = "splu"
-                how = "unique solution (LU of the square matrix)"
-        elif method == "nearest_law":
-            f = bord.solve(w_keep, target, f_ref)
-            how = (f"balanced forces nearest the contact-law forces of a backbone with {sstr} "
-                   f"(semi-normal equations, SuperLU on BBᵀ)")
-        else:
-            f = bord.solve(w_keep, target)
-            method = "min_norm"
-            how = (f"minimum-norm solution of a backbone with {sstr} (semi-normal equations, "
-                   f"SuperLU on BBᵀ)")
-    if not np.all(np.isfinite(f)):
-        raise v.NotRigidError(f"the force solve gave non-finite forces ({method}): the "
-                              f"equilibrium matrix is numerically singular, not rigid",
-                              n_contacts=nc, n_equations=m_rows)
 
-    # diagnostics
+def _solution(net, sys_, f, f_ref, law_ok, p_target, *, method, cond, how, iterations, tol,
+              converged, t0) -> ForceSolution:
+    """The ForceSolution of backbone forces ``f``, with its diagnostics."""
+    nc, m_rows = net.n_contacts, sys_.m_rows
+    square = nc == m_rows
+    force_status = ForceStatus.ISOSTATIC if square else ForceStatus.HYPERSTATIC
+    status = force_status.value
     full = np.zeros(net.i.shape[0])
     full[net.backbone_contacts] = f
     fbar = float(np.mean(np.abs(f))) if nc else 0.0
-    res = B @ f - w_all
+    res = sys_.B @ f - sys_.w_all
     scale = fbar if fbar > 0 else 1.0
     residual = float(np.max(np.abs(res)) / scale) if res.size else 0.0
     residual_rms = float(np.sqrt(np.mean(res ** 2)) / scale) if res.size else 0.0
-    s_res = (S @ f - target) / factor
-    t_scale = float(np.max(np.abs(target / factor)))
+    s_res = (sys_.S @ f - sys_.target) / sys_.factor
+    t_scale = float(np.max(np.abs(sys_.target / sys_.factor)))
     scale_residual = float(np.max(np.abs(s_res)) / t_scale)
     sigma = net.virial_stress(full)
     n_tensile = int(np.count_nonzero(f < -TENSILE_TOL * scale))
@@ -366,8 +424,9 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
         w = net.is_wall & net.in_backbone
         np.add.at(wall_loads, -1 - net.j[w], full[w])
         wall_loads /= np.array([net.box[1], net.box[1], net.box[0], net.box[0]])
-    total_weight = float(np.sum(w_all))
-    message = f"{status}: {nc} contacts, {m_rows} equations ({counted}); {how}"
+    gravity = float(net.gravity)
+    total_weight = float(np.sum(sys_.w_all))
+    message = f"{status}: {nc} contacts, {m_rows} equations ({sys_.counted}); {how}"
     if gravity > 0:
         message += (f"; gravity g = {gravity:g} along -y, backbone weight {total_weight:.6g} in "
                     f"the balance rows")
@@ -376,13 +435,13 @@ def solve_forces(network, *, method="auto", pressure=None, stress=None, tol=1e-1
     if wall_loads is not None:
         wall_loads.setflags(write=False)
     return ForceSolution(
-        forces=full, status=status, force_status=force_status, method=method, null_dim=null_dim,
-        n_equations=m_rows, n_unknowns=nc, residual=residual, residual_rms=residual_rms,
-        row_residual=res, scale_residual=scale_residual, condition=cond, n_tensile=n_tensile,
-        min_force=float(f.min()) if nc else math.nan, stress=sigma, pressure=float(p_target),
-        mean_force=fbar, rel_diff_contact_law=rel, wall_loads=wall_loads, converged=converged,
-        iterations=iterations, tol=used_tol, gravity=gravity, total_weight=total_weight,
-        message=message,
+        forces=full, status=status, force_status=force_status, method=method,
+        null_dim=sys_.null_dim(nc), n_equations=m_rows, n_unknowns=nc, residual=residual,
+        residual_rms=residual_rms, row_residual=res, scale_residual=scale_residual,
+        condition=cond, n_tensile=n_tensile, min_force=float(f.min()) if nc else math.nan,
+        stress=sigma, pressure=float(p_target), mean_force=fbar, rel_diff_contact_law=rel,
+        wall_loads=wall_loads, converged=converged, iterations=iterations, tol=tol,
+        gravity=gravity, total_weight=total_weight, message=message,
         seconds=time.perf_counter() - t0, network=net)
 
 

@@ -275,69 +275,16 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     ftol, ftol_given, stall_steps = resolved_tolerances(scene, ftol, ptol, max_steps,
                                                         stall_steps)
     ftol, ptol = float(ftol), float(ptol)
-    if executor is not None and not isinstance(executor, cf.Executor):
-        raise v.InputError(f"executor must be a concurrent.futures.Executor, got "
-                           f"{type(executor).__name__}")
-    if executor is not None and workers is not None:
-        raise v.InputError("workers sets the size of the default local pool; pass either "
-                           "executor or workers, not both")
-    if workers is not None:
-        v.integer("workers", workers, minimum=1)
-    if not isinstance(retry_failed, bool):
-        raise v.InputError(f"retry_failed must be True or False, got {retry_failed!r}")
+    _check_executor(executor, workers, retry_failed)
     integrator = resolve_integrator(integrator, scene.protocol)
     for msg in floor_warnings(scene, ftol, ftol_given=ftol_given):  # once, not per member
         warnings.warn(msg, FloorWarning, stacklevel=2)
-
-    out_dir = os.fspath(out_dir)
-    parent = os.path.dirname(os.path.abspath(out_dir))
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise v.InputError(f"output folder {out_dir!r} exists and is not a folder")
-    if not os.path.isdir(parent):
-        raise v.InputError(f"the folder {parent!r} that should hold {out_dir!r} does not exist")
-    os.makedirs(out_dir, exist_ok=True)
-    manifest_path = os.path.join(out_dir, MANIFEST)
-    scene_rec = _scene_record(scene)
-    _remove_stale_temporaries(out_dir, seeds)
-
-    # -- what is there already (everything is checked before any work) ------------------------
-    if os.path.exists(manifest_path):
-        man = _read_manifest(manifest_path, out_dir, scene_rec, ftol, ptol)
-    else:
-        man = dict(format=MANIFEST_FORMAT, version=MANIFEST_VERSION, scene=scene_rec,
-                   tolerances=dict(ftol=ftol, ptol=ptol), seeds=[], members={}, errors={},
-                   runs=[], created=_now())
-    man.setdefault("errors", {})
-    man["seeds"] = sorted(set(man["seeds"]) | set(seeds))
+    out_dir, manifest_path = _prepare_folder(out_dir, seeds)
+    man = _open_manifest(manifest_path, out_dir, scene, seeds, ftol, ptol)
     versions = _versions()
-    skipped, failed, todo = [], [], []
-    for s in seeds:
-        name = member_filename(s)
-        path = os.path.join(out_dir, name)
-        if not os.path.exists(path):
-            todo.append(s)
-            continue
-        p = _check_member(path, scene.replace(seed=s), ftol, ptol, out_dir)
-        rec = man["members"].get(str(s))
-        if rec is None:  # manifest lost or made elsewhere: rebuild the record from the file
-            man["members"][str(s)] = _member_record(p, name, seconds=None, where=None,
-                                                    versions=None)
-        if p.converged:
-            skipped.append(s)
-        elif retry_failed:
-            todo.append(s)
-        else:
-            failed.append(Failure(seed=s, kind="not converged", file=path, retried=False,
-                                  reason=f"not converged in an earlier run ({p.status}); "
-                                         f"retry with retry_failed=True / --retry-failed"))
-
+    skipped, failed, todo = _inventory(man, scene, seeds, out_dir, ftol, ptol, retry_failed)
     own = executor is None
-    if own:
-        n_workers = min(workers or _usable_cores(), max(1, len(todo)))
-        env = worker_environment(n_workers)
-    else:
-        n_workers = None
-        env = contextlib.nullcontext()
+    n_workers = min(workers or _usable_cores(), max(1, len(todo))) if own else None
     run = dict(started=_now(), executor=("ProcessPoolExecutor (spawn)" if own
                                          else type(executor).__name__),
                workers=n_workers, requested=len(seeds), to_jam=len(todo),
@@ -348,28 +295,120 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
         run["threads"] = dict(NUMBA_NUM_THREADS=1,
                               other=max(1, _usable_cores() // max(1, n_workers)))
     man["runs"].append(run)
-    made = []
+    book = _Book(man, run, manifest_path, skipped, failed, versions, t0)
+    book.write()
+    options = dict(ftol=ftol, ptol=ptol, max_steps=max_steps, stall_steps=stall_steps,
+                   integrator=integrator)
+    _jam_all(scene, todo, options, executor, n_workers, out_dir, book,
+             progress=progress, total=len(seeds))
+    run["finished"] = _now()
+    book.write()
+    failed.sort(key=lambda f: f.seed)
+    return EnsembleResult(
+        out_dir=out_dir, manifest=manifest_path, made=tuple(sorted(book.made)),
+        skipped=tuple(skipped), failed=tuple(failed), seconds=time.perf_counter() - t0,
+        workers=n_workers, executor=run["executor"])
 
-    def counts():
-        run.update(made=len(made), skipped=len(skipped), failed=len(failed))
 
-    def write_manifest():
-        counts()
-        run["seconds"] = time.perf_counter() - t0
-        with atomic_path(manifest_path) as tmp:
+def _check_executor(executor, workers, retry_failed) -> None:
+    """Refuse an executor that is not one, workers beside it, or a non-boolean retry_failed."""
+    if executor is not None and not isinstance(executor, cf.Executor):
+        raise v.InputError(f"executor must be a concurrent.futures.Executor, got "
+                           f"{type(executor).__name__}")
+    if executor is not None and workers is not None:
+        raise v.InputError("workers sets the size of the default local pool; pass either "
+                           "executor or workers, not both")
+    if workers is not None:
+        v.integer("workers", workers, minimum=1)
+    if not isinstance(retry_failed, bool):
+        raise v.InputError(f"retry_failed must be True or False, got {retry_failed!r}")
+
+
+def _prepare_folder(out_dir, seeds):
+    """(out_dir, manifest path): the folder made if missing (its parent must exist), the
+    temporaries of a killed earlier run removed."""
+    out_dir = os.fspath(out_dir)
+    parent = os.path.dirname(os.path.abspath(out_dir))
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise v.InputError(f"output folder {out_dir!r} exists and is not a folder")
+    if not os.path.isdir(parent):
+        raise v.InputError(f"the folder {parent!r} that should hold {out_dir!r} does not exist")
+    os.makedirs(out_dir, exist_ok=True)
+    _remove_stale_temporaries(out_dir, seeds)
+    return out_dir, os.path.join(out_dir, MANIFEST)
+
+
+def _open_manifest(manifest_path, out_dir, scene, seeds, ftol, ptol) -> dict:
+    """The folder's manifest (checked against this scene and tolerances), or a new one; the
+    seeds asked for now added."""
+    scene_rec = _scene_record(scene)
+    if os.path.exists(manifest_path):
+        man = _read_manifest(manifest_path, out_dir, scene_rec, ftol, ptol)
+    else:
+        man = dict(format=MANIFEST_FORMAT, version=MANIFEST_VERSION, scene=scene_rec,
+                   tolerances=dict(ftol=ftol, ptol=ptol), seeds=[], members={}, errors={},
+                   runs=[], created=_now())
+    man.setdefault("errors", {})
+    man["seeds"] = sorted(set(man["seeds"]) | set(seeds))
+    return man
+
+
+def _inventory(man, scene, seeds, out_dir, ftol, ptol, retry_failed):
+    """(skipped, failed, todo): what the folder holds already, every file checked before any
+    work; records rebuilt from files the manifest does not know."""
+    skipped, failed, todo = [], [], []
+    for s in seeds:
+        name = member_filename(s)
+        path = os.path.join(out_dir, name)
+        if not os.path.exists(path):
+            todo.append(s)
+            continue
+        p = _check_member(path, scene.replace(seed=s), ftol, ptol, out_dir)
+        if man["members"].get(str(s)) is None:  # manifest lost or made elsewhere
+            man["members"][str(s)] = _member_record(p, name, seconds=None, where=None,
+                                                    versions=None)
+        if p.converged:
+            skipped.append(s)
+        elif retry_failed:
+            todo.append(s)
+        else:
+            failed.append(Failure(seed=s, kind="not converged", file=path, retried=False,
+                                  reason=f"not converged in an earlier run ({p.status}); "
+                                         f"retry with retry_failed=True / --retry-failed"))
+    return skipped, failed, todo
+
+
+class _Book:
+    """The run's bookkeeping: the manifest, this run's record, and the members made, skipped
+    and failed so far; :meth:`write` rewrites the manifest atomically."""
+
+    def __init__(self, man, run, path, skipped, failed, versions, t0):
+        self.man, self.run, self.path = man, run, path
+        self.made, self.skipped, self.failed = [], skipped, failed
+        self.versions, self.t0 = versions, t0
+
+    def write(self) -> None:
+        self.run.update(made=len(self.made), skipped=len(self.skipped), failed=len(self.failed))
+        self.run["seconds"] = time.perf_counter() - self.t0
+        with atomic_path(self.path) as tmp:
             with open(tmp, "w") as fh:
-                json.dump(_json_safe(man), fh, indent=1, sort_keys=True)
+                json.dump(_json_safe(self.man), fh, indent=1, sort_keys=True)
                 fh.write("\n")
 
-    write_manifest()
+
+def _jam_all(scene, todo, options, executor, n_workers, out_dir, book, *, progress, total):
+    """Jam the seeds of ``todo`` on the executor (or a local pool of ``n_workers``), each
+    result saved and the manifest rewritten as it comes; on an interrupt the queued work is
+    cancelled and the manifest records it before the exception goes on."""
+    own = executor is None
+    run = book.run
+    env = worker_environment(n_workers) if own else contextlib.nullcontext()
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(seeds), initial=len(skipped) + len(failed), unit="packing",
+        bar = tqdm(total=total, initial=len(book.skipped) + len(book.failed), unit="packing",
                    desc=f"ensemble N={scene.n}", dynamic_ncols=True)
-    options = dict(ftol=ftol, ptol=ptol, max_steps=max_steps, stall_steps=stall_steps,
-                   integrator=integrator)
     pool = None
     pending: dict = {}
     try:
@@ -395,11 +434,11 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
                 done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
                 for fut in sorted(done, key=lambda f: pending[f]):
                     s = pending.pop(fut)
-                    _collect(fut, s, out_dir, man, made, failed, versions)
-                    write_manifest()
+                    _collect(fut, s, out_dir, book.man, book.made, book.failed, book.versions)
+                    book.write()
                     if bar is not None:
                         bar.update(1)
-                        bar.set_postfix_str(f"failed={len(failed)}", refresh=False)
+                        bar.set_postfix_str(f"failed={len(book.failed)}", refresh=False)
     except BaseException:
         run["interrupted"] = True
         for fut in pending:
@@ -408,20 +447,13 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
             _stop_local_pool(pool)
         with contextlib.suppress(BaseException):
             run["finished"] = _now()
-            write_manifest()
+            book.write()
         raise
     finally:
         if bar is not None:
             bar.close()
     if own and pool is not None:
         pool.shutdown(wait=True)
-    run["finished"] = _now()
-    write_manifest()
-    failed.sort(key=lambda f: f.seed)
-    return EnsembleResult(
-        out_dir=out_dir, manifest=manifest_path, made=tuple(sorted(made)),
-        skipped=tuple(skipped), failed=tuple(failed), seconds=time.perf_counter() - t0,
-        workers=n_workers, executor=run["executor"])
 
 
 

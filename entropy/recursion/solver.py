@@ -67,6 +67,7 @@ reported P is the plain histogram.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -321,187 +322,261 @@ def solve_recursion(fabric="isotropic", *, samples=4_000_000, tol=0.0, max_iter=
         init_label = "array"
     matched = fw == "matched"
     warn = _fabric_warnings(fab, fw)
-
     h = f_max / bins
     centres = (np.arange(bins) + 0.5) * h
-    edges = np.arange(bins + 1) * h
-    x, model = _init_p(init, centres, h)     # x: the P that enters Upsilon (its histogram)
-    err_x = np.zeros(bins)
     coarse_of = _coarse_of(centres)
     nc = int(coarse_of.max()) + 1
-    var_cx = np.zeros(nc)
-    over_x = 0.0
-    chi2_crit = float(_chi2.ppf(CHI2_QUANTILE, nc))
-    hx, hg, hz = [], [], []                   # Anderson history: inputs, residuals, coarse z
-
+    ctx = _Context(fab=fab, beta=beta, bins=bins, loads=loads, seed=seed, matched=matched,
+                   keep=keep, executor=executor, samples=samples, tol=tol, h=h,
+                   centres=centres, coarse_of=coarse_of, nc=nc,
+                   chi2_crit=float(_chi2.ppf(CHI2_QUANTILE, nc)), accelerate=accelerate)
+    x, model = _init_p(init, centres, h)     # x: the P that enters Upsilon (its histogram)
     n_now = samples if (not ramp or samples <= RAMP_MIN) else max(RAMP_MIN, samples // 64)
-    hist_d, hist_floor, hist_ess, hist_n, hist_mean, hist_f2 = [], [], [], [], [], []
-    hist_acc, hist_chi2, hist_drift = [], [], []
-    chain_cm, chain_var = [], []              # coarse masses of the current plain full-size chain
-    chain_ok = False                          # the input x is the plain output of a full step
-    f2_chain = []
-    status, streak = RecursionStatus.MAX_ITER, 0
-    last = None
-    collapsed_at = []
+    state = _State(x=x, model=model, err_x=np.zeros(bins), var_cx=np.zeros(nc), over_x=0.0,
+                   n_now=n_now)
+    steps, last, status = [], None, RecursionStatus.MAX_ITER
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=max_iter, desc="recursion", unit="it", leave=False)
     try:
         for it in range(max_iter):
-            n_sets = -(-n_now // loads)
-            hsum, s, log_ref, g, fs, ws = _mc_pass(fab, model, h, bins, n_sets, loads, seed, it,
-                                                   beta, matched, keep, executor)
-            if int(s[K.ST_BAD]):
-                warn.append(f"iteration {it}: {int(s[K.ST_BAD])} samples had a non-finite or "
-                            "overflowing weight and were dropped")
-            if not s[K.ST_W] > 0:
+            out = _iterate(state, it, ctx, warn)
+            if out is None:
                 status = RecursionStatus.ESS_ZERO
-                warn.append(f"iteration {it}: every sample had weight 0 (effective sample size "
-                            "collapsed to 0); stopped with the previous iterate")
                 break
-            summ = _summarise(hsum, s, h)
-            p, err, over = _rescale(summ["mass"], summ["var_density"], summ["over"],
-                                    summ["mean"], h)
-            # distance of the step: the fixed-point residual |T(x) - x|, L1
-            resid = p - x
-            d = float(np.abs(resid).sum() * h)
-            fl = float(math.sqrt(2.0 / math.pi) * np.sqrt(err ** 2 + err_x ** 2).sum() * h)
-            # the same residual on the coarse bins, in units of its Monte Carlo error
-            sig_c = np.sqrt(summ["var_coarse"] + var_cx)
-            rc = np.bincount(coarse_of, weights=resid * h, minlength=nc)
-            rc[-1] += over - over_x
-            zc = rc / np.maximum(sig_c, 1e-300)
-            chi2 = float(zc @ zc)
-            hist_chi2.append(chi2 / nc)
-            hist_d.append(d)
-            hist_floor.append(fl)
-            hist_ess.append(summ["ess"])
-            hist_n.append(n_sets * loads)
-            hist_mean.append(summ["mean"])
-            hist_f2.append(summ["f2"] / summ["mean"] ** 2)
-            if summ["ess"] < ESS_MIN:
-                collapsed_at.append((it, summ["ess"]))
-            full = n_now >= samples
-            # drift over the last DRIFT_WINDOW plain full-size steps (Eq. (9.10)): the iterate
-            # against the one W steps earlier on the coarse bins, which sees a slowly
-            # contracting mode that the single-step residual cannot
-            cm = np.bincount(coarse_of, weights=p * h, minlength=nc)
-            cm[-1] += over
-            if not full:
-                chain_cm, chain_var, f2_chain = [], [], []
-            else:
-                if not chain_ok:
-                    chain_cm, chain_var, f2_chain = [], [], []
-                chain_cm.append(cm)
-                chain_var.append(summ["var_coarse"])
-                f2_chain.append(hist_f2[-1])
-                del chain_cm[:-(DRIFT_WINDOW + 1)], chain_var[:-(DRIFT_WINDOW + 1)]
-                del f2_chain[:-(DRIFT_WINDOW + 1)]
-            drift, drift_ok = math.nan, False
-            if len(chain_cm) > DRIFT_WINDOW:
-                drift = _drift(chain_cm, chain_var)
-                # below the quantile, or (tol > 0) a change per step within the absolute tol
-                per_step = float(np.abs(chain_cm[-1] - chain_cm[0]).sum()) / DRIFT_WINDOW
-                drift_ok = drift <= chi2_crit or per_step <= tol
-            hist_drift.append(drift / nc)
-            hval, herr = _entropy(fab, matched, s, log_ref, beta, summ)
-            last = dict(p=p, err=err, over=over, summ=summ, g=g, f=fs, w=ws, h=hval, herr=herr,
-                        nocone=s[K.ST_NOCONE] / s[K.ST_NSETS],
-                        singular=s[K.ST_SING] / s[K.ST_NSETS])
+            step, last, nxt = out
+            steps.append(step)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(d=f"{d:.2e}", floor=f"{fl:.2e}", ess=f"{summ['ess']:.3g}")
-            if (full and d <= max(tol, FLOOR_FACTOR * fl) and chi2 <= chi2_crit
-                    and summ["ess"] >= ESS_MIN and drift_ok):
-                streak += 1
-                if streak >= PATIENCE:
-                    status = RecursionStatus.CONVERGED
-                    hist_acc.append(False)
-                    break
-            else:
-                streak = 0
-            # next input: a plain step (x <- T(x)) or an Anderson-accelerated one
-            x_new = p
-            used = False
-            if accelerate and summ["ess"] >= ESS_MIN and chi2 > chi2_crit:
-                hx.append(x)
-                hg.append(resid)
-                hz.append(zc)
-                del hx[:-(ANDERSON_M + 1)], hg[:-(ANDERSON_M + 1)], hz[:-(ANDERSON_M + 1)]
-                if len(hx) >= 2:
-                    cand = _anderson(hx, hg, hz)
-                    if cand is not None:
-                        x_new, used = cand, True
-                    else:
-                        hx, hg, hz = [x], [resid], [zc]
-            else:
-                hx, hg, hz = [], [], []
-            hist_acc.append(used)
-            new_model = _model_from_hist(x_new, err, centres)
-            if new_model is None and used:
-                x_new, used = p, False
-                new_model = _model_from_hist(x_new, err, centres)
-            chain_ok = full and not used and new_model is not None
-            if new_model is not None:
-                model = new_model
-            else:
-                warn.append(f"iteration {it}: no histogram bin resolved to {RELIABLE:.0%}; "
-                            "Upsilon kept from the previous iterate")
-            x, err_x, var_cx, over_x = x_new, err, summ["var_coarse"], over
-            if not full and d <= 2.0 * fl:
-                n_now = min(samples, n_now * RAMP_FACTOR)
-                hx, hg, hz = [], [], []  # new noise level: restart the Anderson history
+                bar.set_postfix(d=f"{step.d:.2e}", floor=f"{step.floor:.2e}",
+                                ess=f"{step.ess:.3g}")
+            if nxt is None:
+                status = RecursionStatus.CONVERGED
+                break
+            state = nxt
     finally:
         if bar is not None:
             bar.close()
+    warn.extend(_closing_warnings(status, steps, last, state, ctx, max_iter))
+    return _result(status, steps, last, state, ctx, warn, edges=np.arange(bins + 1) * h,
+                   theta_min=theta_min, fw=fw, init_label=init_label, t0=t0)
 
+
+@dataclasses.dataclass(frozen=True)
+class _Context:
+    """What every iteration of :func:`solve_recursion` reads and none changes."""
+
+    fab: object
+    beta: tuple
+    bins: int
+    loads: int
+    seed: int
+    matched: bool
+    keep: int
+    executor: object
+    samples: int
+    tol: float
+    h: float
+    centres: np.ndarray
+    coarse_of: np.ndarray
+    nc: int
+    chi2_crit: float
+    accelerate: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class _State:
+    """The iterate entering a step: the input P (``x``, its Υ ``model``, its errors), the
+    sample size, the Anderson history, the chain of plain full-size iterates of the drift
+    test (Eq. 9.10) and the convergence streak."""
+
+    x: np.ndarray
+    model: object
+    err_x: np.ndarray
+    var_cx: np.ndarray
+    over_x: float
+    n_now: int
+    hx: tuple = ()
+    hg: tuple = ()
+    hz: tuple = ()
+    chain_cm: tuple = ()
+    chain_var: tuple = ()
+    f2_chain: tuple = ()
+    chain_ok: bool = False       # the input x is the plain output of a full step
+    streak: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class _Step:
+    """One iteration's record, as the result's histories hold it."""
+
+    d: float
+    floor: float
+    ess: float
+    n: int
+    mean: float
+    f2: float
+    chi2: float
+    drift: float
+    accelerated: bool
+
+
+def _iterate(state, it, ctx, warn):
+    """One Monte Carlo step from ``state``: (record, the step's output, the next state), the
+    next state None when the stopping rule holds; None when every sample had weight 0."""
+    h, nc, W = ctx.h, ctx.nc, DRIFT_WINDOW
+    n_sets = -(-state.n_now // ctx.loads)
+    hsum, s, log_ref, g, fs, ws = _mc_pass(ctx.fab, state.model, h, ctx.bins, n_sets,
+                                           ctx.loads, ctx.seed, it, ctx.beta, ctx.matched,
+                                           ctx.keep, ctx.executor)
+    if int(s[K.ST_BAD]):
+        warn.append(f"iteration {it}: {int(s[K.ST_BAD])} samples had a non-finite or "
+                    "overflowing weight and were dropped")
+    if not s[K.ST_W] > 0:
+        warn.append(f"iteration {it}: every sample had weight 0 (effective sample size "
+                    "collapsed to 0); stopped with the previous iterate")
+        return None
+    summ = _summarise(hsum, s, h)
+    p, err, over = _rescale(summ["mass"], summ["var_density"], summ["over"], summ["mean"], h)
+    # distance of the step: the fixed-point residual |T(x) - x|, L1
+    resid = p - state.x
+    d = float(np.abs(resid).sum() * h)
+    fl = float(math.sqrt(2.0 / math.pi) * np.sqrt(err ** 2 + state.err_x ** 2).sum() * h)
+    # the same residual on the coarse bins, in units of its Monte Carlo error
+    sig_c = np.sqrt(summ["var_coarse"] + state.var_cx)
+    rc = np.bincount(ctx.coarse_of, weights=resid * h, minlength=nc)
+    rc[-1] += over - state.over_x
+    zc = rc / np.maximum(sig_c, 1e-300)
+    chi2 = float(zc @ zc)
+    f2 = summ["f2"] / summ["mean"] ** 2
+    full = state.n_now >= ctx.samples
+    # drift over the last DRIFT_WINDOW plain full-size steps (Eq. (9.10)): the iterate against
+    # the one W steps earlier on the coarse bins, which sees a slowly contracting mode that the
+    # single-step residual cannot
+    cm = np.bincount(ctx.coarse_of, weights=p * h, minlength=nc)
+    cm[-1] += over
+    if full and state.chain_ok:
+        chain = (state.chain_cm, state.chain_var, state.f2_chain)
+    else:
+        chain = ((), (), ())
+    if full:
+        chain = ((chain[0] + (cm,))[-(W + 1):], (chain[1] + (summ["var_coarse"],))[-(W + 1):],
+                 (chain[2] + (f2,))[-(W + 1):])
+    drift, drift_ok = math.nan, False
+    if len(chain[0]) > W:
+        drift = _drift(list(chain[0]), list(chain[1]))
+        # below the quantile, or (tol > 0) a change per step within the absolute tol
+        per_step = float(np.abs(chain[0][-1] - chain[0][0]).sum()) / W
+        drift_ok = drift <= ctx.chi2_crit or per_step <= ctx.tol
+    hval, herr = _entropy(ctx.fab, ctx.matched, s, log_ref, ctx.beta, summ)
+    last = dict(p=p, err=err, over=over, summ=summ, g=g, f=fs, w=ws, h=hval, herr=herr,
+                nocone=s[K.ST_NOCONE] / s[K.ST_NSETS], singular=s[K.ST_SING] / s[K.ST_NSETS])
+    record = dict(d=d, floor=fl, ess=summ["ess"], n=n_sets * ctx.loads, mean=summ["mean"],
+                  f2=f2, chi2=chi2 / nc, drift=drift / nc)
+    streak = 0
+    if (full and d <= max(ctx.tol, FLOOR_FACTOR * fl) and chi2 <= ctx.chi2_crit
+            and summ["ess"] >= ESS_MIN and drift_ok):
+        streak = state.streak + 1
+        if streak >= PATIENCE:
+            return _Step(accelerated=False, **record), last, None
+    x_new, used, hist = _next_input(state, p, resid, zc, chi2, summ, ctx)
+    new_model = _model_from_hist(x_new, err, ctx.centres)
+    if new_model is None and used:
+        x_new, used = p, False
+        new_model = _model_from_hist(x_new, err, ctx.centres)
+    resolved = new_model is not None
+    if not resolved:
+        warn.append(f"iteration {it}: no histogram bin resolved to {RELIABLE:.0%}; "
+                    "Upsilon kept from the previous iterate")
+        new_model = state.model
+    n_now = state.n_now
+    if not full and d <= 2.0 * fl:
+        n_now = min(ctx.samples, n_now * RAMP_FACTOR)
+        hist = ((), (), ())  # new noise level: restart the Anderson history
+    nxt = _State(x=x_new, model=new_model, err_x=err, var_cx=summ["var_coarse"], over_x=over,
+                 n_now=n_now, hx=hist[0], hg=hist[1], hz=hist[2], chain_cm=chain[0],
+                 chain_var=chain[1], f2_chain=chain[2],
+                 chain_ok=full and not used and resolved, streak=streak)
+    return _Step(accelerated=used, **record), last, nxt
+
+
+def _next_input(state, p, resid, zc, chi2, summ, ctx):
+    """(x_new, accelerated, Anderson history): a plain step x <- T(x) = p, or an Anderson-
+    accelerated one while the step is resolved above its noise."""
+    if not (ctx.accelerate and summ["ess"] >= ESS_MIN and chi2 > ctx.chi2_crit):
+        return p, False, ((), (), ())
+    m = ANDERSON_M + 1
+    hx = (state.hx + (state.x,))[-m:]
+    hg = (state.hg + (resid,))[-m:]
+    hz = (state.hz + (zc,))[-m:]
+    if len(hx) >= 2:
+        cand = _anderson(list(hx), list(hg), list(hz))
+        if cand is not None:
+            return cand, True, (hx, hg, hz)
+        return p, False, ((state.x,), (resid,), (zc,))
+    return p, False, (hx, hg, hz)
+
+
+def _closing_warnings(status, steps, last, state, ctx, max_iter) -> list:
+    """The warnings of a finished solve: near-singular angle sets, collapsed iterations, no
+    convergence and a drift still under way."""
+    out = []
     if last is not None and last["singular"] > SINGULAR_WARN:
-        how = ("take part with their sampled weight (|det| cancels in 1/Z)" if matched else
+        how = ("take part with their sampled weight (|det| cancels in 1/Z)" if ctx.matched else
                "carry weight in proportion to |det| (the flat measure in w gives the family "
                "itself measure zero)")
-        warn.append(f"{last['singular']:.1%} of the angle sets lie within |det| < "
-                    f"{K.SINGULAR_DET:g} of a singular family (the naive 4x4 solve fails "
-                    f"there); they {how}")
+        out.append(f"{last['singular']:.1%} of the angle sets lie within |det| < "
+                   f"{K.SINGULAR_DET:g} of a singular family (the naive 4x4 solve fails "
+                   f"there); they {how}")
+    collapsed_at = [(i, st.ess) for i, st in enumerate(steps) if st.ess < ESS_MIN]
     if collapsed_at:
         worst = min(collapsed_at, key=lambda t: t[1])
-        warn.append(f"effective sample size fell below {ESS_MIN:g} in {len(collapsed_at)} "
-                    f"iteration(s) (lowest {worst[1]:.3g} at iteration {worst[0]})")
+        out.append(f"effective sample size fell below {ESS_MIN:g} in {len(collapsed_at)} "
+                   f"iteration(s) (lowest {worst[1]:.3g} at iteration {worst[0]})")
     if status is RecursionStatus.MAX_ITER:
-        warn.append(f"not converged after {max_iter} iterations")
-        if hist_drift and hist_drift[-1] * nc > chi2_crit:
-            msg = (f"the iterate still drifts: its change over the last {DRIFT_WINDOW} "
-                   f"full-size steps has chi^2/bin {hist_drift[-1]:.3g} on the coarse bins "
-                   f"(limit {chi2_crit / nc:.3g}): a slowly contracting mode, and "
-                   f"<f^2>/<f>^2 moved by {f2_chain[-1] - f2_chain[0]:+.2g} over those steps; "
-                   "raise max_iter")
-            warn.append(msg)
+        out.append(f"not converged after {max_iter} iterations")
+        nc, crit = ctx.nc, ctx.chi2_crit
+        if steps and steps[-1].drift * nc > crit:
+            f2c = state.f2_chain
+            out.append(f"the iterate still drifts: its change over the last {DRIFT_WINDOW} "
+                       f"full-size steps has chi^2/bin {steps[-1].drift:.3g} on the coarse "
+                       f"bins (limit {crit / nc:.3g}): a slowly contracting mode, and "
+                       f"<f^2>/<f>^2 moved by {f2c[-1] - f2c[0]:+.2g} over those steps; "
+                       "raise max_iter")
+    return out
+
+
+def _result(status, steps, last, state, ctx, warn, *, edges, theta_min, fw, init_label,
+            t0) -> RecursionResult:
+    """The RecursionResult of a finished solve, its histories collected from ``steps``."""
     if last is None:  # the very first step had no weight at all
-        p0 = x
         nanv = math.nan
-        last = dict(p=p0, err=np.zeros(bins), over=0.0, g=np.zeros((0, 6)),
+        last = dict(p=state.x, err=np.zeros(ctx.bins), over=0.0, g=np.zeros((0, 6)),
                     f=np.zeros((0, 4)), w=np.zeros(0), h=nanv, herr=nanv, nocone=nanv,
-                    singular=nanv,
-                    summ=dict(mean=nanv, mean_err=nanv, f2=nanv))
+                    singular=nanv, summ=dict(mean=nanv, mean_err=nanv, f2=nanv))
     summ = last["summ"]
     for name, arr in (("p", last["p"]), ("p_err", last["err"])):
         if not np.all(np.isfinite(arr)):
             raise FloatingPointError(f"recursion produced a non-finite {name}; please report")
     ratio = summ["f2"] / summ["mean"] ** 2 if summ["mean"] == summ["mean"] else math.nan
+    col = {k: [getattr(st, k) for st in steps] for k in _Step.__dataclass_fields__}
+    fab = ctx.fab
     return RecursionResult(
-        edges=edges, f=centres, p=last["p"], p_err=last["err"], p_overflow=last["over"],
+        edges=edges, f=ctx.centres, p=last["p"], p_err=last["err"], p_overflow=last["over"],
         mean=float(summ["mean"]), mean_err=float(summ["mean_err"]), f2_ratio=float(ratio),
         converged=status is RecursionStatus.CONVERGED, status=status.value,
-        recursion_status=status, iterations=len(hist_d),
-        distance=np.array(hist_d), floor=np.array(hist_floor), ess=np.array(hist_ess),
-        samples=np.array(hist_n, dtype=np.int64), mean_history=np.array(hist_mean),
-        f2_history=np.array(hist_f2), chi2=np.array(hist_chi2), drift=np.array(hist_drift),
-        accelerated=np.array(hist_acc, dtype=bool),
-        ess_collapsed=bool(collapsed_at), h=float(last["h"]), h_err=float(last["herr"]),
-        g=last["g"], forces=last["f"], weights=last["w"], fabric=fab.label,
-        n_grains=fab.n_grains, few_grains=bool(fab.kind == 1 and fab.n_grains < FEW_GRAINS),
-        theta_min=theta_min, beta=tuple(beta), fabric_weight=fw, init=init_label, seed=seed,
-        loads_per_set=loads, nocone_fraction=float(last["nocone"]),
+        recursion_status=status, iterations=len(steps),
+        distance=np.array(col["d"]), floor=np.array(col["floor"]), ess=np.array(col["ess"]),
+        samples=np.array(col["n"], dtype=np.int64), mean_history=np.array(col["mean"]),
+        f2_history=np.array(col["f2"]), chi2=np.array(col["chi2"]),
+        drift=np.array(col["drift"]), accelerated=np.array(col["accelerated"], dtype=bool),
+        ess_collapsed=any(st.ess < ESS_MIN for st in steps), h=float(last["h"]),
+        h_err=float(last["herr"]), g=last["g"], forces=last["f"], weights=last["w"],
+        fabric=fab.label, n_grains=fab.n_grains,
+        few_grains=bool(fab.kind == 1 and fab.n_grains < FEW_GRAINS), theta_min=theta_min,
+        beta=tuple(ctx.beta), fabric_weight=fw, init=init_label, seed=ctx.seed,
+        loads_per_set=ctx.loads, nocone_fraction=float(last["nocone"]),
         singular_fraction=float(last["singular"]),
         **{k: np.asarray(summ.get(k, np.full(K.NFAB, np.nan)), dtype=float) for k in FABRIC_KEYS},
         warnings=tuple(warn),

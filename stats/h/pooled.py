@@ -288,108 +288,167 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     """
     import time
 
-    import stats.h.grainspace as GS
-    import stats.h.sample as HS
-    from stats.h.kl import DEFAULT_K
-    from stats.h.upsilon import DEFAULT_K1D
-    from stats.resampling import jackknife_se
-
     t0 = time.perf_counter()
-    ax = _axis(axis)
-    nl = V.integer("n_layers", n_layers, minimum=1)
-    bulk = NS.bulk_arg(bulk)
-    V.choice("coords", coords, ("cone", "loads", "plain"))
-    V.choice("normalize", normalize, ("mean", "none"))
-    k = DEFAULT_K if k is None else V.integer("k", k, minimum=1)
-    k1d = DEFAULT_K1D if k1d is None else V.integer("k1d", k1d, minimum=1)
-    n_groups = V.integer("n_groups", n_groups, minimum=2)
-    min_grains = V.integer("min_grains", min_grains, minimum=7)
-    seed = V.integer("seed", seed, minimum=0)
-    workers = V.workers(workers)
-    V.choice("replicates", replicates, ("shared", "refit"))
-    V.choice("upsilon_population", upsilon_population, HS.UPSILON_POPULATIONS)
-    if gap_min is not None:
-        gap_min = GS._check_gap_min(gap_min)
+    opts = _options(axis, n_layers, bulk, coords, normalize, k, k1d, n_groups, min_grains,
+                    seed, workers, replicates, upsilon_population, gap_min)
     try:
         items = iter(items)
     except TypeError:
         raise V.InputError(f"items must be an iterable of packings, contact networks, "
                            f"ForceSolutions or (network, forces) pairs, got "
                            f"{type(items).__name__}") from None
+    pool = _pool(items, opts, progress)
+    if pool.n_pk == 0:
+        raise V.InputError("items must hold at least one packing")
+    G_used = min(opts["n_groups"], pool.n_pk) if pool.n_pk >= 2 else 0
+    notes = []
+    if G_used == 0:
+        notes.append("one packing: no replicates, so H_err (and the term errors) are NaN")
+    res, counts, excluded, n_fallback = _estimates(pool, opts, G_used)
+    nl = opts["nl"]
+    if excluded:
+        notes.append(f"{len(excluded)} of {nl} layers excluded (see excluded)")
+    h_rep = (np.array(res.pop("H_rep"), dtype=float).reshape(-1, G_used) if G_used else None)
+    arr = {key: np.asarray(v, dtype=np.int64 if key == "layer" else float)
+           for key, v in res.items()}
+    return LayerEntropy(AXES[opts["ax"]], pool.frac, pool.x_first, *counts, pool.layer_bulk,
+                        np.isin(np.arange(nl), arr["layer"]), arr["layer"], arr["H"],
+                        arr["H_err"], arr["r"], arr["r_err"], arr["u"], arr["u_err"],
+                        tuple(excluded), pool.n_pk, G_used, pool.dropped, float(pool.gap_min),
+                        opts["coords"], opts["k"], opts["k1d"], opts["bulk"], opts["normalize"],
+                        time.perf_counter() - t0, tuple(notes), opts["replicates"], n_fallback,
+                        opts["upsilon_population"], h_rep)
 
-    frac = (np.arange(nl) + 0.5) / nl
-    pool_f = [[] for _ in range(nl)]
-    pool_t = [[] for _ in range(nl)]
-    pool_g = [[] for _ in range(nl)]
-    fw_f = [[] for _ in range(nl)]
-    fw_g = [[] for _ in range(nl)]
-    rv_f = [[] for _ in range(nl)]
-    rv_g = [[] for _ in range(nl)]
-    dropped = {"force <= 0": 0, "gap <= gap_min": 0, "cone not spanning or singular": 0}
-    x_first = None
-    layer_bulk = None
-    n_pk = 0
+
+def _options(axis, n_layers, bulk, coords, normalize, k, k1d, n_groups, min_grains, seed,
+             workers, replicates, upsilon_population, gap_min) -> dict:
+    """The validated options of :func:`layer_entropy`, defaults resolved."""
+    import stats.h.grainspace as GS
+    import stats.h.sample as HS
+    from stats.h.kl import DEFAULT_K
+    from stats.h.upsilon import DEFAULT_K1D
+
+    out = dict(ax=_axis(axis), nl=V.integer("n_layers", n_layers, minimum=1),
+               bulk=NS.bulk_arg(bulk))
+    out["coords"] = V.choice("coords", coords, ("cone", "loads", "plain"))
+    out["normalize"] = V.choice("normalize", normalize, ("mean", "none"))
+    out["k"] = DEFAULT_K if k is None else V.integer("k", k, minimum=1)
+    out["k1d"] = DEFAULT_K1D if k1d is None else V.integer("k1d", k1d, minimum=1)
+    out["n_groups"] = V.integer("n_groups", n_groups, minimum=2)
+    out["min_grains"] = V.integer("min_grains", min_grains, minimum=7)
+    out["seed"] = V.integer("seed", seed, minimum=0)
+    out["workers"] = V.workers(workers)
+    out["replicates"] = V.choice("replicates", replicates, ("shared", "refit"))
+    out["upsilon_population"] = V.choice("upsilon_population", upsilon_population,
+                                         HS.UPSILON_POPULATIONS)
+    out["gap_min"] = None if gap_min is None else GS._check_gap_min(gap_min)
+    return out
+
+
+class _Pool:
+    """Per-layer lists of an ensemble's Z = 4 grains (forces, angles, packing index) and
+    hemisphere contact ends, filled packing by packing (:func:`_pool`)."""
+
+    def __init__(self, nl, gap_min):
+        self.frac = (np.arange(nl) + 0.5) / nl
+        self.f = [[] for _ in range(nl)]
+        self.t = [[] for _ in range(nl)]
+        self.g = [[] for _ in range(nl)]
+        self.fw_f = [[] for _ in range(nl)]
+        self.fw_g = [[] for _ in range(nl)]
+        self.rv_f = [[] for _ in range(nl)]
+        self.rv_g = [[] for _ in range(nl)]
+        self.dropped = {"force <= 0": 0, "gap <= gap_min": 0,
+                        "cone not spanning or singular": 0}
+        self.x_first = None
+        self.layer_bulk = None
+        self.n_pk = 0
+        self.gap_min = gap_min
+
+
+def _pool(items, opts, progress) -> _Pool:
+    """Read every packing once and pool its Z = 4 grains and contact ends layer by layer."""
+    ax, nl, bulk = opts["ax"], opts["nl"], opts["bulk"]
+    pool = _Pool(nl, opts["gap_min"])
     for gi, item in enumerate(items):
         net, fr = network_and_forces(item)
         f = NS.forces_arg(net, fr)
-        if normalize == "mean":
+        if opts["normalize"] == "mean":
             fb = f[net.backbone_contacts]
             scale = float(fb.mean()) if fb.size else 0.0
             if not scale > 0:
                 raise V.InputError(f"item {gi}: the mean backbone force is {scale!r}; cannot "
                                    f"normalise")
             f = f / scale
-        if gap_min is None:
-            gap_min = default_gap_min(net.radii)
+        if pool.gap_min is None:
+            pool.gap_min = default_gap_min(net.radii)
         L = float(net.box[ax])
-        ly = layer_loads(net, f, axis=AXES[ax], positions=frac * L, bulk=bulk)
-        if x_first is None:
-            x_first = ly.x.copy()
-            layer_bulk = ly.layer_bulk.copy()
+        ly = layer_loads(net, f, axis=AXES[ax], positions=pool.frac * L, bulk=bulk)
+        if pool.x_first is None:
+            pool.x_first = ly.x.copy()
+            pool.layer_bulk = ly.layer_bulk.copy()
         ng = NS.network_grains(net, f, bulk=bulk)
-        dropped["force <= 0"] += ng.n_nonpositive
-        ok = np.ones(ng.n, bool)
-        if ng.n:
-            gaps = ng.states.gaps
-            small = np.any(gaps <= gap_min, axis=1)
-            dropped["gap <= gap_min"] += int(small.sum())
-            ok &= ~small
-            if coords == "cone":
-                cb = G.cone_basis(ng.states.theta)
-                badc = (cb.status != 0) & ok
-                dropped["cone not spanning or singular"] += int(badc.sum())
-                ok &= cb.status == 0
-        hr, bounds = layer_rows(net.n, ng.grains[ok], np.flatnonzero(ok), ly, nl)
-        ends_layer = np.repeat(np.arange(nl), np.diff(ly.end_offsets))
-        esel = ly.end_bulk & (ly.end_force > 0)
-        eb = np.searchsorted(ends_layer, np.arange(nl + 1))
-        for j in range(nl):
-            rr = hr[bounds[j]:bounds[j + 1]]
-            if rr.size:
-                pool_f[j].append(ng.states.forces[rr])
-                pool_t[j].append(ng.states.theta[rr])
-                pool_g[j].append(np.full(rr.size, gi, np.int64))
-            s = slice(eb[j], eb[j + 1])
-            keep = esel[s]
-            fwd = ly.end_forward[s] & keep
-            rev = ~ly.end_forward[s] & keep
-            ff = ly.end_force[s]
-            fw_f[j].append(ff[fwd])
-            fw_g[j].append(np.full(int(fwd.sum()), gi, np.int64))
-            rv_f[j].append(ff[rev])
-            rv_g[j].append(np.full(int(rev.sum()), gi, np.int64))
-        n_pk += 1
+        ok = _usable_grains(ng, pool, opts["coords"])
+        _add_packing(pool, gi, net, ng, ok, ly, nl)
+        pool.n_pk += 1
         if progress is not None:
             progress(gi)
-    if n_pk == 0:
-        raise V.InputError("items must hold at least one packing")
+    return pool
 
-    G_used = min(n_groups, n_pk) if n_pk >= 2 else 0
-    notes = []
-    if G_used == 0:
-        notes.append("one packing: no replicates, so H_err (and the term errors) are NaN")
-    cat = lambda lst, w=None: (np.concatenate(lst) if lst else  # noqa: E731
-                               np.zeros((0,) if w is None else (0, w)))
+
+def _usable_grains(ng, pool, coords) -> np.ndarray:
+    """Grains whose gaps exceed gap_min (and whose cone spans, for cone coordinates); the
+    others are counted in ``pool.dropped``."""
+    pool.dropped["force <= 0"] += ng.n_nonpositive
+    ok = np.ones(ng.n, bool)
+    if ng.n:
+        gaps = ng.states.gaps
+        small = np.any(gaps <= pool.gap_min, axis=1)
+        pool.dropped["gap <= gap_min"] += int(small.sum())
+        ok &= ~small
+        if coords == "cone":
+            cb = G.cone_basis(ng.states.theta)
+            badc = (cb.status != 0) & ok
+            pool.dropped["cone not spanning or singular"] += int(badc.sum())
+            ok &= cb.status == 0
+    return ok
+
+
+def _add_packing(pool, gi, net, ng, ok, ly, nl) -> None:
+    """Append packing ``gi``'s grains and hemisphere contact ends to each layer's lists."""
+    hr, bounds = layer_rows(net.n, ng.grains[ok], np.flatnonzero(ok), ly, nl)
+    ends_layer = np.repeat(np.arange(nl), np.diff(ly.end_offsets))
+    esel = ly.end_bulk & (ly.end_force > 0)
+    eb = np.searchsorted(ends_layer, np.arange(nl + 1))
+    for j in range(nl):
+        rr = hr[bounds[j]:bounds[j + 1]]
+        if rr.size:
+            pool.f[j].append(ng.states.forces[rr])
+            pool.t[j].append(ng.states.theta[rr])
+            pool.g[j].append(np.full(rr.size, gi, np.int64))
+        s = slice(eb[j], eb[j + 1])
+        keep = esel[s]
+        fwd = ly.end_forward[s] & keep
+        rev = ~ly.end_forward[s] & keep
+        ff = ly.end_force[s]
+        pool.fw_f[j].append(ff[fwd])
+        pool.fw_g[j].append(np.full(int(fwd.sum()), gi, np.int64))
+        pool.rv_f[j].append(ff[rev])
+        pool.rv_g[j].append(np.full(int(rev.sum()), gi, np.int64))
+
+
+def _cat(lst, w=None):
+    """Concatenate a layer's list (an empty (0,) or (0, w) array for none)."""
+    return np.concatenate(lst) if lst else np.zeros((0,) if w is None else (0, w))
+
+
+def _estimates(pool, opts, G_used):
+    """H_j of every layer with enough grains: (results by column, (n_grains, n_forward,
+    n_reverse), the excluded layers with their reasons, the estimator's fallbacks)."""
+    import stats.h.sample as HS
+    from stats.resampling import jackknife_se
+
+    ax, nl, k1d = opts["ax"], opts["nl"], opts["k1d"]
     n_gr = np.zeros(nl, np.int64)
     n_fw = np.zeros(nl, np.int64)
     n_rv = np.zeros(nl, np.int64)
@@ -397,36 +456,36 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     excluded = []
     n_fallback = 0
     for j in range(nl):
-        f4 = cat(pool_f[j], 4)
-        t4 = cat(pool_t[j], 4)
-        g4 = cat(pool_g[j])
-        if upsilon_population == "all":
-            fs, fg = cat(fw_f[j]), cat(fw_g[j])
-            rs, rg = cat(rv_f[j]), cat(rv_g[j])
+        f4 = _cat(pool.f[j], 4)
+        t4 = _cat(pool.t[j], 4)
+        g4 = _cat(pool.g[j])
+        if opts["upsilon_population"] == "all":
+            fs, fg = _cat(pool.fw_f[j]), _cat(pool.fw_g[j])
+            rs, rg = _cat(pool.rv_f[j]), _cat(pool.rv_g[j])
             nf, nr = fs.size, rs.size
         else:  # the grains' own contacts, split as mean_log_upsilon splits them
             comp = np.cos(t4) if ax == 0 else np.sin(t4)
             nf = int(np.count_nonzero(comp > 0))
             nr = comp.size - nf
         n_gr[j], n_fw[j], n_rv[j] = f4.shape[0], nf, nr
-        if f4.shape[0] < min_grains:
+        if f4.shape[0] < opts["min_grains"]:
             excluded.append((j, f"{f4.shape[0]} Z = 4 grains pooled (< min_grains = "
-                                f"{min_grains})" if f4.shape[0] else "no Z = 4 grains"))
+                                f"{opts['min_grains']})" if f4.shape[0] else "no Z = 4 grains"))
             continue
         if min(nf, nr) <= k1d + 1:
             excluded.append((j, f"hemisphere samples of {nf} / {nr} forces (need more "
                                 f"than k1d + 1 = {k1d + 1})"))
             continue
         grp = g4 % G_used if G_used else None
-        opts = dict(groups=grp, n_groups=G_used or None, axis=AXES[ax], coords=coords,
-                    gap_min=gap_min, k=k, k1d=k1d, seed=seed + j, workers=workers,
-                    replicates=replicates)
-        if upsilon_population == "all":
-            opts.update(forward_sample=fs, reverse_sample=rs,
-                        forward_groups=fg % G_used if G_used else None,
-                        reverse_groups=rg % G_used if G_used else None)
+        kw = dict(groups=grp, n_groups=G_used or None, axis=AXES[ax], coords=opts["coords"],
+                  gap_min=pool.gap_min, k=opts["k"], k1d=k1d, seed=opts["seed"] + j,
+                  workers=opts["workers"], replicates=opts["replicates"])
+        if opts["upsilon_population"] == "all":
+            kw.update(forward_sample=fs, reverse_sample=rs,
+                      forward_groups=fg % G_used if G_used else None,
+                      reverse_groups=rg % G_used if G_used else None)
         try:
-            est = HS.sample_h(f4, t4, **opts)
+            est = HS.sample_h(f4, t4, **kw)
         except V.InputError as exc:
             excluded.append((j, f"estimate failed: {exc}"))
             continue
@@ -434,8 +493,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         if G_used:
             reps = est.replicates
             hrep = reps[:, 0] - reps[:, 1]
-            errs = (jackknife_se(hrep), jackknife_se(reps[:, 0]),
-                    jackknife_se(reps[:, 1]))
+            errs = (jackknife_se(hrep), jackknife_se(reps[:, 0]), jackknife_se(reps[:, 1]))
             res["H_rep"].append(hrep)
         else:
             errs = (math.nan,) * 3
@@ -446,14 +504,4 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         res["r_err"].append(errs[1])
         res["u"].append(est.e_log_upsilon)
         res["u_err"].append(errs[2])
-    if excluded:
-        notes.append(f"{len(excluded)} of {nl} layers excluded (see excluded)")
-    h_rep = (np.array(res.pop("H_rep"), dtype=float).reshape(-1, G_used) if G_used else None)
-    arr = {key: np.asarray(v, dtype=np.int64 if key == "layer" else float)
-           for key, v in res.items()}
-    return LayerEntropy(AXES[ax], frac, x_first, n_gr, n_fw, n_rv, layer_bulk,
-                        np.isin(np.arange(nl), arr["layer"]), arr["layer"], arr["H"],
-                        arr["H_err"], arr["r"], arr["r_err"], arr["u"], arr["u_err"],
-                        tuple(excluded), n_pk, G_used, dropped, float(gap_min), coords, k, k1d,
-                        bulk, normalize, time.perf_counter() - t0, tuple(notes), replicates,
-                        n_fallback, upsilon_population, h_rep)
+    return res, (n_gr, n_fw, n_rv), excluded, n_fallback
