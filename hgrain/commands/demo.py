@@ -44,17 +44,38 @@ def run(args) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    import entropy
-    import forces
     import packing
-    import stats
-    from packing.atomic import atomic_path
-    from packing.validation import InputError, choice
-    from stats import plot as splot
 
+    _check(args)
+    scene = packing.Scene(n=args.n, pressure=args.pressure, contact_law=args.contact_law)
+    out = args.out
+    os.makedirs(out, exist_ok=True)
+    t0 = time.perf_counter()
+    summary = {}
+    pks = _pack(args, scene, out, summary)
+    sols = _solve(pks, out, summary)
+    _statistics(sols, out, summary)
+    table = _recursion(args, sols, out, summary)
+    hc = _htheorem(sols, table, out, summary)
+    _figure(pks[0].plot(contacts=True).figure, out, "packing.png")
+    summary["seconds"] = time.perf_counter() - t0
+    _write_summary(summary, out)
+    cmp_iso = table.cell("isotropic", "sampled").comparison
+    cmp_own = table.cell("packings", "matched").comparison
+    print(f"hgrain demo: {len(pks)} packings N={scene.n} p={scene.pressure:g}; forces "
+          f"{sols[0].status}; KS(theory, Z=4) = {cmp_iso.ks:.3f} isotropic sampled, "
+          f"{cmp_own.ks:.3f} own fabric matched (floor {table.ks_floor:.3f}); dH/dx "
+          f"consistent with 0: {hc.bulk.consistent_with_zero}; report in {out}/ "
+          f"({summary['seconds']:.0f} s)")
+    print("\n".join(table.lines()))
+    return 0
+
+
+def _check(args) -> None:
+    """Refuse bad options before any work."""
+    import packing
     from entropy.htests.check import MIN_PACKINGS
+    from packing.validation import InputError, choice
 
     if args.count < MIN_PACKINGS:
         # refused before any work: the H check's jackknife needs this many packings
@@ -66,11 +87,20 @@ def run(args) -> int:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
     if args.integrator is not None:
         choice("--integrator", args.integrator, packing.INTEGRATORS)
-    scene = packing.Scene(n=args.n, pressure=args.pressure, contact_law=args.contact_law)
-    out = args.out
-    os.makedirs(out, exist_ok=True)
-    t0 = time.perf_counter()
-    summary = {}
+
+
+def _figure(fig, out, name) -> None:
+    """Save a figure into the report folder and close it."""
+    import matplotlib.pyplot as plt
+
+    save_figure(fig, os.path.join(out, name))
+    plt.close(fig)
+
+
+def _pack(args, scene, out, summary):
+    """[1/5] The ensemble, jammed into ``out/packings``; its converged members."""
+    import packing
+    from packing.validation import InputError
 
     log(f"[1/5] jamming {args.count} packings of N={scene.n} at p={scene.pressure:g}")
     ens = packing.ensemble(scene, range(1, args.count + 1), os.path.join(out, "packings"),
@@ -82,25 +112,33 @@ def run(args) -> int:
     if len(pks) < 2:
         raise InputError("fewer than 2 packings converged; nothing to analyse")
     summary["packings"] = [p.summary() for p in pks]
-    p0 = pks[0]
     log(f"      phi = {np.mean([p.phi for p in pks]):.5f}, excess = "
         f"{[p.excess for p in pks]}, rattlers = {[p.n_rattlers for p in pks]}")
+    return pks
+
+
+def _solve(pks, out, summary):
+    """[2/5] The contact forces of every packing from its geometry."""
+    import forces
+    from forces.plot import draw_force_chains
 
     log("[2/5] contact forces from geometry")
-    sols = []
-    for p in pks:
-        net = forces.contact_network(p)
-        sols.append(forces.solve_forces(net))
+    sols = [forces.solve_forces(forces.contact_network(p)) for p in pks]
     summary["forces"] = [dict(status=s.status, null_dim=s.null_dim, residual=s.residual,
                               condition=s.condition, n_tensile=s.n_tensile,
                               rel_diff_contact_law=s.rel_diff_contact_law) for s in sols]
     log(f"      status {[s.status for s in sols]}, max residual "
         f"{max(s.residual for s in sols):.1e}, condition <= {max(s.condition for s in sols):.1e}")
-    from forces.plot import draw_force_chains
+    _figure(draw_force_chains(sols[0].network, sols[0]).figure, out, "force_chains.png")
+    return sols
 
-    ax = draw_force_chains(sols[0].network, sols[0])
-    save_figure(ax.figure, os.path.join(out, "force_chains.png"))
-    plt.close(ax.figure)
+
+def _statistics(sols, out, summary) -> None:
+    """[3/5] P(f) of the backbone and of the Z = 4 grains, and the layer loads."""
+    import matplotlib.pyplot as plt
+
+    import stats
+    from stats import plot as splot
 
     log("[3/5] statistics: P(f), fabric, layer loads")
     allf = np.concatenate([s.backbone_forces / s.backbone_forces.mean() for s in sols])
@@ -116,51 +154,49 @@ def run(args) -> int:
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
     splot.force_distribution(dists, ax=axs[0], labels=["all backbone", "Z = 4 grains"])
     splot.layer_loads(ly, ax=axs[1])
-    save_figure(fig, os.path.join(out, "statistics.png"))
-    plt.close(fig)
+    _figure(fig, out, "statistics.png")
     log(f"      <f^2>/<f>^2 = {dists[0].ratio:.3f} (all), {dists[1].ratio:.3f} (Z = 4); "
         f"layer load max rel. deviation {ly.max_rel_dev:.1e}")
 
-    log("[4/5] recursion: fabric {isotropic, own} x weighting {sampled, matched} vs Z = 4")
+
+def _recursion(args, sols, out, summary):
+    """[4/5] The four theories against the Z = 4 grains (entropy.theory_table)."""
+    from entropy.plot import plot_table
     from entropy.table import theory_table
 
+    log("[4/5] recursion: fabric {isotropic, own} x weighting {sampled, matched} vs Z = 4")
     table = theory_table(sols, samples=args.samples, seed=1, progress=True)
-    iso = table.cell("isotropic", "sampled").result
-    summary["recursion"] = dict(table=table.summary(),
-                                isotropic=iso.summary(),
-                                own_fabric=table.cell("packings", "matched").result.summary())
-    from entropy.plot import plot_table
+    summary["recursion"] = dict(
+        table=table.summary(), isotropic=table.cell("isotropic", "sampled").result.summary(),
+        own_fabric=table.cell("packings", "matched").result.summary())
+    _figure(plot_table(table), out, "pf_theory_vs_packings.png")  # Z = 4 forces / their mean
+    return table
 
-    fig = plot_table(table)   # Z = 4 forces in units of the Z = 4 mean, as compare_pf
-    save_figure(fig, os.path.join(out, "pf_theory_vs_packings.png"))
-    plt.close(fig)
-    cmp_iso = table.cell("isotropic", "sampled").comparison
-    cmp_own = table.cell("packings", "matched").comparison
+
+def _htheorem(sols, table, out, summary):
+    """[5/5] H_j across layers and the dH/dx = 0 tests."""
+    import matplotlib.pyplot as plt
+
+    import entropy
+    from stats import plot as splot
 
     log("[5/5] H theorem: H_j across layers")
-    hc = entropy.check_htheorem(sols, recursion=iso)
+    hc = entropy.check_htheorem(sols, recursion=table.cell("isotropic", "sampled").result)
     summary["htheorem"] = hc.summary()
     fig, ax = plt.subplots(figsize=(6, 3.5))
     splot.layer_entropy(hc.layers, ax=ax)
-    save_figure(fig, os.path.join(out, "h_layers.png"))
-    plt.close(fig)
+    _figure(fig, out, "h_layers.png")
     b = hc.bulk
     log(f"      dH/dx = {b.slope:+.2e} [{b.slope_ci[0]:+.2e}, {b.slope_ci[1]:+.2e}], "
         f"constancy p = {b.pvalue:.2f}: consistent with 0: {b.consistent_with_zero}")
+    return hc
 
-    ax = p0.plot(contacts=True)
-    save_figure(ax.figure, os.path.join(out, "packing.png"))
-    plt.close(ax.figure)
-    summary["seconds"] = time.perf_counter() - t0
+
+def _write_summary(summary, out) -> None:
+    """``summary.json``, written atomically."""
     from hgrain.commands._common import _plain
+    from packing.atomic import atomic_path
 
     with atomic_path(os.path.join(out, "summary.json")) as tmp:
         with open(tmp, "w") as fh:
             json.dump(_plain(summary), fh, indent=2)
-    print(f"hgrain demo: {len(pks)} packings N={scene.n} p={scene.pressure:g}; forces "
-          f"{sols[0].status}; KS(theory, Z=4) = {cmp_iso.ks:.3f} isotropic sampled, "
-          f"{cmp_own.ks:.3f} own fabric matched (floor {table.ks_floor:.3f}); dH/dx "
-          f"consistent with 0: {b.consistent_with_zero}; report in {out}/ "
-          f"({summary['seconds']:.0f} s)")
-    print("\n".join(table.lines()))
-    return 0
