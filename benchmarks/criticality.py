@@ -120,7 +120,7 @@ def main(argv=None):
         jam_s = jam_seconds(out)
         t0 = time.perf_counter()
         samples, skipped = collect(pks)
-        st = stats.ensemble_state(samples)
+        st = stats.jamming.ensemble_state(samples)
         states.append(st)
         try:
             fit = stats.criticality(samples, n_boot=args.boot)

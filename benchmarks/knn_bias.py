@@ -71,14 +71,14 @@ def calibration(sizes, replicates, seed):
         R = max(20, min(replicates, (replicates * 250) // n))
         est = {}
         rng = np.random.default_rng(seed + n)
-        est[("normal 6-D", "-")] = (H_GAUSS6, [stats.kl_entropy(rng.standard_normal((n, 6))).h
+        est[("normal 6-D", "-")] = (H_GAUSS6, [stats.h.kl_entropy(rng.standard_normal((n, 6))).h
                                                for _ in range(R)])
         for gm in (EDGE, PACKING_GAP_MIN):
             rng = np.random.default_rng(seed + n + 1)
             vals = []
             for _ in range(R):
                 _, t1, gaps = _angles(rng, n)
-                vals.append(stats.state_entropy(rng.exponential(size=n), rng.exponential(size=n),
+                vals.append(stats.h.state_entropy(rng.exponential(size=n), rng.exponential(size=n),
                                                 t1, gaps, coords="loads",
                                                 gap_min=gm * (1 - 1e-12)).h)
             est[("two Exp(1) loads", gm)] = (H_TWO_EXP, vals)

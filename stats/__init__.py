@@ -1,10 +1,19 @@
-"""stats: force statistics, grain states and the per-layer H estimator (array level).
+"""stats: the statistics of packings (docs/physics.md §6–§8, §11).
 
-See docs/physics.md §6 and §8.  Everything here takes
-plain arrays (one row per Z = 4 grain, or flat arrays of forces / angles); the contact-network
-level selection of populations (Z = 4 grains, bulk, layers, hemispheres) builds on it in
-:mod:`stats.network_stats` and :mod:`stats.layers`; the H estimator is the subpackage
-:mod:`stats.h`, jamming criticality :mod:`stats.jamming` (drawing: :mod:`stats.plot`).
+Four levels, each a few names here:
+
+* arrays -- P(f) (:func:`force_distribution`), the fabric (:func:`angle_histogram`,
+  :func:`fabric_tensor`), grain states g = (w_x, w_y, θ₁..θ₄) and the cone of stable forces of
+  four contacts (:func:`grain_states`, :func:`cone_coordinates`, :func:`forces_from_state`);
+* networks -- populations of contacts and grains of a solved network (Z = 4 grains, bulk,
+  hemispheres: :func:`contact_populations`, :func:`network_grains`, :func:`p4theta`) and the
+  layers with their conserved load (:func:`layer_loads`);
+* H -- of one sample (:func:`sample_h`) and of the layers of an ensemble
+  (:func:`layer_entropy`); the estimator's parts are the subpackage :mod:`stats.h`;
+* jamming criticality -- :func:`criticality`, :func:`pressure_scaling`; the parts are
+  :mod:`stats.jamming`.
+
+Drawing is in :mod:`stats.plot`; error bars over packings are :func:`jackknife`.
 
 >>> import numpy as np, stats
 >>> th = np.array([[0.0, np.pi / 2, np.pi, 3 * np.pi / 2]])
@@ -23,15 +32,9 @@ from stats.grains import (CONE_STATUS, INVERSE_STATUS, ConeBasis, ConeCoordinate
                           cone_coordinates, forces_from_state, grain_states,
                           labelled_first_contact, mixture_gap_range, psi, sorted_gaps,
                           stable_state, steric_min_gap)
-from stats.h import (GrainCoordinates, GrainEntropy, HEstimate, KLEntropy, LayerEntropy,
-                     LogDensity1D, SampleH, Upsilon, default_gap_min, grain_coordinates,
-                     grain_entropy, kl_entropy, layer_entropy, layer_h, layer_h_jackknife,
-                     log_density_1d, log_unit_ball_volume, mean_log_upsilon, sample_h,
-                     state_entropy, z4_hemisphere_samples)
-from stats.jamming import (GAMMA, THETA_E, THETA_L, Bucklers, Criticality, EnsembleState, Gaps,
-                           PackingSample, PowerLawFit, PressureScaling, WindowFit, bucklers,
-                           contact_gaps, criticality, ensemble_state, packing_sample,
-                           power_law_fit, pressure_scaling, window_fit)
+from stats.h import LayerEntropy, SampleH, layer_entropy, sample_h
+from stats.jamming import (Criticality, PackingSample, PressureScaling, criticality,
+                           packing_sample, pressure_scaling)
 from stats.layers import Layers, cut_load, layer_loads
 from stats.network_stats import (ContactEnds, ContactPopulation, NetworkGrains, P4Theta,
                                  ZDistribution, bulk_mask, contact_angles, contact_ends,
@@ -40,26 +43,23 @@ from stats.network_stats import (ContactEnds, ContactPopulation, NetworkGrains, 
 from stats.resampling import Jackknife, jackknife
 
 __all__ = [
+    # array level: P(f), fabric, grain states and the cone of stable forces
     "AngleHistogram", "CONE_STATUS", "ConeBasis", "ConeCoordinates", "FabricTensor",
-    "ForceDistribution",
-    "ForcesFromState", "GrainCoordinates", "GrainEntropy", "GrainStates", "HEstimate",
-    "INVERSE_STATUS", "InputError", "Jackknife", "KLEntropy", "LabelledGrains", "LogDensity1D",
-    "Upsilon", "angle_histogram", "cone_basis", "cone_coordinates", "fabric_tensor",
-    "force_distribution", "forces_from_state", "grain_coordinates", "grain_entropy",
-    "grain_states", "jackknife", "kl_entropy", "labelled_first_contact", "layer_h",
-    "layer_h_jackknife", "log_density_1d", "log_unit_ball_volume", "mean_log_upsilon",
-    "mixture_gap_range", "psi", "sorted_gaps", "stable_state", "state_entropy",
-    "steric_min_gap", "SampleH", "sample_h", "z4_hemisphere_samples",
-    # network level (stats.network_stats, stats.layers)
+    "ForceDistribution", "ForcesFromState", "GrainStates", "INVERSE_STATUS", "InputError",
+    "LabelledGrains", "angle_histogram", "cone_basis", "cone_coordinates", "fabric_tensor",
+    "force_distribution", "forces_from_state", "grain_states", "labelled_first_contact",
+    "mixture_gap_range", "psi", "sorted_gaps", "stable_state", "steric_min_gap",
+    # network level (stats.network_stats, stats.layers, stats.correlation)
     "ContactEnds", "ContactPopulation", "CorrelationAccumulator", "ForceAngleCorrelation",
-    "LayerEntropy", "Layers",
-    "NetworkGrains", "P4Theta", "ZDistribution", "bulk_mask", "contact_angles", "contact_ends",
-    "contact_populations", "cut_load", "default_gap_min", "force_angle_correlation",
-    "grain_states_from_network", "layer_entropy", "layer_loads", "network_fabric", "network_grains",
-    "p4theta", "z_distribution",
-    # jamming criticality (stats.jamming)
-    "Bucklers", "Criticality", "EnsembleState", "GAMMA", "Gaps", "PackingSample",
-    "PowerLawFit", "PressureScaling", "THETA_E", "THETA_L", "WindowFit", "bucklers",
-    "contact_gaps", "criticality", "ensemble_state", "packing_sample", "power_law_fit",
-    "pressure_scaling", "window_fit",
+    "Layers", "NetworkGrains", "P4Theta", "ZDistribution", "bulk_mask", "contact_angles",
+    "contact_ends", "contact_populations", "cut_load", "force_angle_correlation",
+    "grain_states_from_network", "layer_loads", "network_fabric", "network_grains", "p4theta",
+    "z_distribution",
+    # H of a sample and of the layers of an ensemble (the estimator's parts: stats.h)
+    "LayerEntropy", "SampleH", "layer_entropy", "sample_h",
+    # jamming criticality (its parts: stats.jamming)
+    "Criticality", "PackingSample", "PressureScaling", "criticality", "packing_sample",
+    "pressure_scaling",
+    # error bars over packings
+    "Jackknife", "jackknife",
 ]

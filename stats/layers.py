@@ -1,57 +1,21 @@
-"""Layers, the conserved load and H per layer (docs/physics.md §7, §8;
-paper Sec. II A, Fig. conserve, and Sec. III, Eqs. pmAMC and Hdef).
+"""Layers and the conserved load (docs/physics.md §7, (7.1)–(7.6); paper Sec. II A).
 
-The layer of a line and its load
---------------------------------
-A layer j is the line X = x_j across the box, perpendicular to the translation axis (``axis="x"``:
-the line x = x_j, translation along +x; ``"y"``: y = y_j).  Write x for the coordinate along the
-axis.  Its grains S_j are the backbone disks the line intersects, |x_i − x_j| < r_i (periodic
-distance).  Its load is
-
-    W_j = Σ_{i ∈ S_j} Σ_{contacts c of i with a body k wholly on the +x side} f_c n_x(i → k),
-
-the x-components of the forces the grains of S_j exert on the bodies they touch that lie wholly on
-the +x side (x_k − r_k > x_j; walls: the wall at x = L is on the +x side, the one at 0 is not, and
-side walls parallel to the axis have n_x = 0 and add nothing).
-
-Exact conservation, precisely.  "Wholly on the +x side" is decided per periodic *image*, in the
-frame of the image of i that the line intersects: partner k counts when x_i + m L + r_x − r_k > x_j
-with r the branch vector of the contact (centre of i to the centre of the image of k).  Then W_j is
-the force that the set A = {images with x − r <= x_j} exerts on its complement B = {images with
-x − r > x_j} of the unwrapped periodic plane: a disk of A that is not in S_j lies wholly on the −x
-side and cannot touch B, and S–S contacts stay inside A.  Moving the line moves disks between A and
-B one at a time; a disk g moved from B to A changes the load by F(g→B) − F(A→g), which is its net
-force and vanishes by force balance.  So W_j is the same for every line, exactly, and in a periodic
-box its mean over the line position is (1/L) Σ_c f_c n_x (r_x + r_i − r_k) = σ_xx L_y (the r_i − r_k
-part is Σ_i r_i · (net force on i) = 0), σ the virial stress.  Equivalently, W_j is the signed sum
-of f_c n_x over the contacts whose *left-edge segment* (from x_i − r_i to x_i + r_x − r_k) crosses
-the line — :func:`cut_load` computes that, and the centre segments (x_i to x_i + r_x) give the same
-number, both being partitions of the plane into a left and a right set of disks.  Unlike the paper's
-wording ("grains not in S_j"), a partner decided by grain rather than by image would break the
-conservation in boxes shorter than about two diameters plus a contact, where a disk can touch an
-intersected disk through one image while another of its images is intersected; such boxes are
-refused (L must exceed 2 max r + max |r_x|).  With unbalanced forces (minimiser residual) W_j
-changes between two lines by at most Σ |net x-force| of the disks between them.
-
-With walls (translation along x and walls at x = 0, L_x): W_j is the load on the right wall,
-and σ_xx L_y as well at balance (the virial of wall contacts uses the centre–wall vector).
-
-Under gravity (walls, g along −y; docs/physics.md §7.1).  The same balance argument, applied to
-the set B of backbone disks wholly above a line y = y_j, gives the exact identity
-
-    W_j = T + Σ_{k ∈ backbone, y_k − r_k > y_j} m_k g,        m_k = π r_k²,
-
-T the load on the top wall: B is pushed up by A (W_j), down by the top wall and by its weight.
-A disk the line cuts is in A (in S_j), so its weight is not counted.  The centre-segment route
-(:func:`cut_load`) partitions by centre instead, and equals T + Σ_{y_k > y_j} m_k g.  Along x
-(lines x = x_j) gravity has no x component and W_j stays the right-wall load.  Rattlers carry no
-force in the solve, so their weight is in neither side.
+A layer j is the line x = x_j across the box, perpendicular to the translation axis (``axis="x"``;
+``"y"``: y = y_j).  Its grains S_j are the backbone disks the line intersects, (7.1), and its load
+W_j the x-force they exert on the bodies wholly beyond the line, decided per periodic image,
+(7.2).  At force balance W_j is the same for every line, exactly: σ_xx L_y in a periodic box, the
+right-wall load with walls, (7.3), and under gravity the top-wall load plus the weight of the
+backbone disks wholly above, (7.6); with a residual it changes between two lines by at most the
+net x-force of the disks between them, (7.4).  :func:`layer_loads` returns W_j with its expected
+value and deviation, and the hemisphere samples of each layer; :func:`cut_load` computes the same
+load independently from the contacts whose edge (or centre) segment crosses the line.  Boxes
+shorter than 2 max r + max |r_x| are refused (there the per-image rule cannot hold).
 
 Hemispheres: the contact ends of S_j grains with cos θ > 0 (sin θ > 0 along y) form the forward
-sample (P′_j), the others the reverse one (P_j) — the criterion of :func:`stats.mean_log_upsilon`,
-so every Z = 4 grain of the layer finds its own forces in its hemisphere samples.
+sample (P′_j), the others the reverse one (P_j) -- the criterion of
+:func:`stats.h.mean_log_upsilon`, so every Z = 4 grain of the layer finds its own forces in its
+hemisphere samples.
 """
-
 from __future__ import annotations
 
 import math

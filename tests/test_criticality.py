@@ -188,7 +188,7 @@ def test_buckler_on_a_hand_built_grain():
     assert np.all(f > 0)                            # a stable 3-contact disk
     full = np.zeros(net.i.size)
     full[cs] = f
-    bk = stats.bucklers(net, full)
+    bk = stats.jamming.bucklers(net, full)
     assert bk.disks.tolist() == [0]                 # not 4 (z = 4) nor 9 (a rattler)
     assert bk.localized.tolist() == [2]             # the contact at 265° (pair (0, 3))
     assert np.argmin(f) == 2                        # ... which carries the weakest force
@@ -200,7 +200,7 @@ def test_buckler_on_a_hand_built_grain():
     backbone = set(net.backbone_contacts.tolist())
     assert set(bk.extended.tolist()) == backbone - {2}
     assert s.min() == pytest.approx(math.sin(math.radians(5)), rel=1e-12)
-    every = stats.bucklers(net, rule="all")
+    every = stats.jamming.bucklers(net, rule="all")
     assert every.localized.tolist() == [0, 1, 2] and every.n_mismatch == -1
 
 
@@ -210,7 +210,7 @@ def test_bucklers_share_a_weak_contact_once():
     c0, c1 = (20.0, 20.0), (20.999, 20.0)
     centres = [c0, c1, *ring(c0, [88, 272]), *ring(c1, [92, 268])]
     net = hand_network(centres, [0.5] * 6, [(0, 1), (0, 2), (0, 3), (1, 4), (1, 5)])
-    bk = stats.bucklers(net)
+    bk = stats.jamming.bucklers(net)
     assert bk.disks.tolist() == [0, 1]
     assert bk.localized.tolist() == [0]
     assert bk.extended.tolist() == [1, 2, 3, 4]
@@ -218,7 +218,7 @@ def test_bucklers_share_a_weak_contact_once():
 
 def test_bucklers_of_a_packing_match_a_loop(solved_256_low):
     net, sol = solved_256_low
-    bk = stats.bucklers(net, sol.forces)
+    bk = stats.jamming.bucklers(net, sol.forces)
     assert bk.n_mismatch == 0          # Lami holds for the solved (balanced) forces
     weak = set()
     for d in np.flatnonzero(~net.rattler):
@@ -233,7 +233,7 @@ def test_bucklers_of_a_packing_match_a_loop(solved_256_low):
 # ---------------------------------------------------------------------------------- gaps --
 def test_gaps_match_brute_force(periodic_256):
     net = forces.contact_network(periodic_256)
-    gp = stats.contact_gaps(net, h_max=0.3)
+    gp = stats.jamming.contact_gaps(net, h_max=0.3)
     L = np.array(net.box)
     bb = net.backbone
     ref = []
@@ -253,11 +253,11 @@ def test_gaps_match_brute_force(periodic_256):
 def test_gaps_bad_input(periodic_256):
     net = forces.contact_network(periodic_256)
     with pytest.raises(stats.InputError, match="h_max must be <= 2"):
-        stats.contact_gaps(net, h_max=3.0)
+        stats.jamming.contact_gaps(net, h_max=3.0)
     with pytest.raises(stats.InputError, match="network must be a forces.ContactNetwork"):
-        stats.contact_gaps(periodic_256)
+        stats.jamming.contact_gaps(periodic_256)
     with pytest.raises(stats.InputError, match="rule must be one of"):
-        stats.bucklers(net, rule="strongest")
+        stats.jamming.bucklers(net, rule="strongest")
 
 
 # ------------------------------------------------------------------- ensembles and CLI -----
@@ -334,9 +334,10 @@ def test_criticality_bad_input(two_packings):
 
 # ------------------------------------------------------------------------ p and N scaling --
 def state(n, p, dz, phi):
-    return stats.EnsembleState(n=n, n_packings=10, n_skipped=0, pressure=p, pressure_sem=0.0,
-                               phi=phi, phi_sem=1e-4, dz=dz, dz_sem=0.01 * dz, excess=0.0,
-                               contact_law="harmonic", boundary="periodic")
+    return stats.jamming.EnsembleState(n=n, n_packings=10, n_skipped=0, pressure=p,
+                                       pressure_sem=0.0, phi=phi, phi_sem=1e-4, dz=dz,
+                                       dz_sem=0.01 * dz, excess=0.0, contact_law="harmonic",
+                                       boundary="periodic")
 
 
 def test_pressure_scaling_recovers_exact_laws():
@@ -357,7 +358,7 @@ def test_pressure_scaling_recovers_exact_laws():
 
 
 def test_ensemble_state_of_packings(periodic_256, periodic_256_low):
-    st = stats.ensemble_state([periodic_256, periodic_256_low])
+    st = stats.jamming.ensemble_state([periodic_256, periodic_256_low])
     ex = [periodic_256.excess, periodic_256_low.excess]
     nb = [periodic_256.n_backbone, periodic_256_low.n_backbone]
     assert st.dz == pytest.approx(np.mean([2 * e / b for e, b in zip(ex, nb)]))
@@ -365,7 +366,7 @@ def test_ensemble_state_of_packings(periodic_256, periodic_256_low):
     assert st.n == 256 and st.n_packings == 2
     small = packing.jam(packing.Scene(n=32, pressure=1e-3, seed=1))
     with pytest.raises(stats.InputError, match="one system size"):
-        stats.ensemble_state([periodic_256, small])
+        stats.jamming.ensemble_state([periodic_256, small])
     with pytest.raises(stats.InputError, match="share one contact law"):
         stats.pressure_scaling([state(256, 1e-3, 0.1, 0.84),
                                 dataclasses.replace(state(256, 1e-4, 0.03, 0.84),

@@ -214,18 +214,18 @@ def test_h_matches_array_level_estimator(ensemble_400):
     assert le.layer.size == z4.layer.size == 1, (le.excluded, z4.excluded)
     assert le.upsilon_population == "all" and z4.upsilon_population == "z4"
     lab, _, fw, _, rv, _ = _pooled_layer(ensemble_400, seed=5)
-    gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
+    gc = stats.h.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
     from stats.h import grainspace as GS
     from stats.h import kl as KL
 
     kl, mlj = GS._whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=KL.DEFAULT_K,
                                     norm="euclidean", whiten=True, workers=1)
-    ups = stats.mean_log_upsilon(lab.forces, lab.theta, fw, rv)
+    ups = stats.h.mean_log_upsilon(lab.forces, lab.theta, fw, rv)
     assert le.H[0] == pytest.approx(-(kl.h - mlj) - ups.mean, abs=1e-12)
     assert le.n_grains[0] == lab.forces.shape[0]
     # "z4": the same ρ term, Υ± from the grains' own contacts split by the sign of cos θ
     fwd = np.cos(lab.theta) > 0
-    ups4 = stats.mean_log_upsilon(lab.forces, lab.theta, lab.forces[fwd], lab.forces[~fwd])
+    ups4 = stats.h.mean_log_upsilon(lab.forces, lab.theta, lab.forces[fwd], lab.forces[~fwd])
     assert z4.e_log_rho[0] == le.e_log_rho[0]
     assert z4.H[0] == pytest.approx(-(kl.h - mlj) - ups4.mean, abs=1e-12)
     assert (z4.n_forward[0], z4.n_reverse[0]) == (int(fwd.sum()), int((~fwd).sum()))
@@ -306,7 +306,7 @@ def test_shared_replicates_equal_fresh_estimates_on_a_real_layer(ensemble_400):
     for a in ("H", "e_log_rho", "e_log_upsilon"):
         np.testing.assert_array_equal(getattr(le, a), getattr(ref, a))
     lab, g, fw, fwg, rv, rvg = _pooled_layer(ensemble_400, seed=5)
-    gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
+    gc = stats.h.grain_coordinates(lab.forces, lab.theta, gap_min=le.gap_min, labelled=True)
     pts, per, logdet_w, log_scale = GS._whitened_points(gc.y[:, :5], gc.y[:, 5],
                                                          gc.log_jacobian, k=4, whiten=True)
     reps = []

@@ -266,23 +266,24 @@ def test_sample_h_is_the_layer_estimator_on_its_own_contacts():
     f, th = cone_sample(rng, 300, "exp")
     s = stats.sample_h(f, th, gap_min=GAP_MIN, seed=4)
     lab = stats.labelled_first_contact(stats.grain_states(f, th), seed=4)
-    gc = stats.grain_coordinates(lab.forces, lab.theta, gap_min=GAP_MIN, labelled=True)
+    gc = stats.h.grain_coordinates(lab.forces, lab.theta, gap_min=GAP_MIN, labelled=True)
     kl, mlj = GS._whitened_entropy(gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=4,
                                     norm="euclidean", whiten=True, workers=1)
     fwd = np.cos(lab.theta) > 0
-    ups = stats.mean_log_upsilon(lab.forces, lab.theta, lab.forces[fwd], lab.forces[~fwd])
+    ups = stats.h.mean_log_upsilon(lab.forces, lab.theta, lab.forces[fwd], lab.forces[~fwd])
     assert s.e_log_rho == -(kl.h - mlj) and s.e_log_upsilon == ups.mean
     assert s.H == s.e_log_rho - s.e_log_upsilon and s.upsilon_population == "z4"
     assert s.n_forward + s.n_reverse == 4 * 300 and s.replicates is None
-    fs, rs, mask = stats.z4_hemisphere_samples(lab.forces, lab.theta)
+    fs, rs, mask = stats.h.z4_hemisphere_samples(lab.forces, lab.theta)
     assert np.array_equal(mask, fwd) and fs.size == s.n_forward and rs.size == s.n_reverse
     groups = np.arange(300) % 3
     g = stats.sample_h(f, th, gap_min=GAP_MIN, seed=4, groups=groups)
     assert g.H == s.H and g.replicates.shape == (3, 2)
     for d in range(3):
         keep = groups != d
-        ref = stats.mean_log_upsilon(lab.forces[keep], lab.theta[keep], lab.forces[keep][fwd[keep]],
-                                     lab.forces[keep][~fwd[keep]]).mean
+        ref = stats.h.mean_log_upsilon(lab.forces[keep], lab.theta[keep],
+                                       lab.forces[keep][fwd[keep]],
+                                       lab.forces[keep][~fwd[keep]]).mean
         assert g.replicates[d, 1] == pytest.approx(ref, abs=1e-12)
     with pytest.raises(InputError, match="both forward_sample and reverse_sample"):
         stats.sample_h(f, th, forward_sample=fs)

@@ -117,7 +117,7 @@ def pool_layers(items, *, axis="x", n_layers=None, bulk=None, gap_min=None, n_gr
     bulk : float, optional
         Bulk distance (small diameters); None keeps every grain.
     gap_min : float, optional
-        Default :func:`stats.default_gap_min` of the first packing's radii.
+        Default :func:`stats.h.default_gap_min` of the first packing's radii.
     n_groups : int
         Replicate groups (packings round-robin).
     spacing : float, optional
@@ -159,7 +159,7 @@ def pool_layers(items, *, axis="x", n_layers=None, bulk=None, gap_min=None, n_gr
     if n_layers is None:
         n_layers = max(3, int(L0 // spacing))
     if gap_min is None:
-        gap_min = stats.default_gap_min(net0.radii)
+        gap_min = stats.h.default_gap_min(net0.radii)
     G_used = max(1, min(n_groups, len(pairs)))
     frac = (np.arange(n_layers) + 0.5) / n_layers
     pf = [[] for _ in range(n_layers)]

@@ -241,7 +241,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         Only grains (and hemisphere-sample ends) more than ``bulk`` small diameters from every
         wall (default 4, the paper's choice; no effect in a periodic box).
     coords : {"cone", "loads", "plain"}
-        Coordinates of the 6-D k-NN estimate (:func:`stats.grain_entropy`).
+        Coordinates of the 6-D k-NN estimate (:func:`stats.h.grain_entropy`).
     gap_min : float, optional
         Fixed lower end of the gap simplex (radians) for every layer; default
         :func:`default_gap_min` of the first packing's radii.  Grains with a gap <= gap_min are
@@ -277,8 +277,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         grains, the population of ρ_j, so that P′_j and P_j are the hemisphere marginals of ρ_j,
         as the theory's P(f) is that of its (all Z = 4) grains (paper Eq. colleq) and as
         :func:`entropy.theory_entropy` estimates it.  ``"all"``: every bulk contact end of the
-        grains the line cuts, every Z (the only choice before this option; bitwise the same
-        results as then).  See :mod:`stats.h.sample` and docs/physics.md §8.
+        grains the line cuts, every Z.  See :mod:`stats.h.sample` and docs/physics.md §8.
     progress : callable, optional
         Called as ``progress(i)`` after packing i has been read.
 

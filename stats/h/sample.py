@@ -7,7 +7,7 @@ applies it to samples of the same size drawn from the recursion's ρ(g).  Its st
 
 1. a seeded random cyclic relabelling to the labelled-first-contact convention
    (:func:`stats.grains.labelled_first_contact`);
-2. the 6-D grain coordinates (:func:`stats.grain_coordinates`, ``coords``, ``gap_min``) and the
+2. the 6-D grain coordinates (:func:`stats.h.grain_coordinates`, ``coords``, ``gap_min``) and the
    Kozachenko–Leonenko estimate of E[log ρ] = −h with the exact Jacobian, whitened on the sample;
 3. E[log Υ±] from the 1-D k-NN densities of the forward (P′) and reverse (P) hemisphere samples at
    the grains' own forces, each left out of its own estimate.
@@ -21,8 +21,7 @@ The hemisphere samples (``upsilon_population``):
     P(f) = ∫ ρ δ(f − f(g)) is (paper Eq. colleq).  This is the only population a sample drawn
     from the theory has.
 ``"all"`` (samples given)
-    any other samples, e.g. all contact ends of the grains a line cuts (every Z, the layer's
-    definition of P′_j, P_j before this option existed).
+    any other samples, e.g. all contact ends of the grains a line cuts (every Z).
 
 With ``groups`` the delete-one-group replicates come from shared neighbour searches
 (:mod:`stats.h.replicates`), each equal to a fresh estimate on its points in the full sample's
@@ -111,8 +110,8 @@ def sample_h(forces, theta, *, forward_sample=None, reverse_sample=None, groups=
     axis : {"x", "y"}
         Translation axis (hemispheres: sign of n_axis).
     coords, gap_min, k, k1d
-        Estimator settings (:func:`stats.grain_coordinates`, :func:`stats.kl_entropy`,
-        :func:`stats.log_density_1d`).
+        Estimator settings (:func:`stats.h.grain_coordinates`, :func:`stats.h.kl_entropy`,
+        :func:`stats.h.log_density_1d`).
     seed : int
         Seed of the labelled-first-contact relabelling.
     workers : int

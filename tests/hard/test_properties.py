@@ -256,8 +256,8 @@ def test_layer_h_invariant_under_force_scaling(z4_layer, log_lam, coords):
     f, th, fw, rv = z4_layer
     assert f.shape[0] >= 60  # enough grains for the 6-D estimate
     lam = math.exp(log_lam)
-    h0 = stats.layer_h(f, th, fw, rv, coords=coords)
-    h1 = stats.layer_h(lam * f, th, lam * fw, lam * rv, coords=coords)
+    h0 = stats.h.layer_h(f, th, fw, rv, coords=coords)
+    h1 = stats.h.layer_h(lam * f, th, lam * fw, lam * rv, coords=coords)
     assert math.isfinite(h0.H)
     # exact identity up to rounding: the k-NN coordinates are standardised log loads / cone
     # coordinates (shift by log lam) and 1-D distances in log f are unchanged; rounding of
@@ -272,6 +272,6 @@ def test_layer_h_invariant_under_force_scaling(z4_layer, log_lam, coords):
 def test_layer_h_scaling_check_can_fail(z4_layer):
     """The same comparison detects a non-uniform change: scaling only the forward sample."""
     f, th, fw, rv = z4_layer
-    h0 = stats.layer_h(f, th, fw, rv)
-    h1 = stats.layer_h(f, th, 5.0 * fw, rv, contacts_in_samples="auto")
+    h0 = stats.h.layer_h(f, th, fw, rv)
+    h1 = stats.h.layer_h(f, th, 5.0 * fw, rv, contacts_in_samples="auto")
     assert abs(h1.H - h0.H) > 0.1
