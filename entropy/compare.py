@@ -277,7 +277,7 @@ def z4_groups(packings, *, bulk=4.0, strips=None):
     length (a few diameters) are nearly independent, which gives a noise floor for one large
     packing.  ``strips=None``: 1 for 4 or more packings, else enough to make 8 units."""
     import stats
-    from stats.h.pooled import network_and_forces
+    from forces import network_and_forces
 
     bulk = real("bulk", bulk, nonnegative=True)
     if strips is not None:  # checked before any force is solved

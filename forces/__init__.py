@@ -11,8 +11,8 @@ from forces._validate import InputError, NotRigidError
 from forces.network import ContactNetwork, contact_law_force, contact_network
 from forces.solution import ForceSolution, ForceStatus
 from forces.solve import (CartesianLoads, body_load, cartesian_loads, equilibrium_matrix,
-                          solve_forces)
+                          network_and_forces, solve_forces)
 
 __all__ = ["CartesianLoads", "ContactNetwork", "ForceSolution", "ForceStatus", "InputError",
-           "NotRigidError", "cartesian_loads", "body_load", "contact_law_force", "contact_network",
-           "equilibrium_matrix", "solve_forces"]
+           "NotRigidError", "body_load", "cartesian_loads", "contact_law_force", "contact_network",
+           "equilibrium_matrix", "network_and_forces", "solve_forces"]

@@ -37,7 +37,7 @@ import scipy.sparse.linalg as spla
 
 from forces import _validate as v
 from forces._bordered import COND_MAX, _Bordered, _floppy, _onenormest
-from forces.network import forces_for, network_arg
+from forces.network import ContactNetwork, forces_for, network_arg
 from forces.solution import ForceSolution, ForceStatus
 
 #: forces below −TENSILE_TOL·⟨|f|⟩ count as tensile (rounding noise of a zero force is smaller)
@@ -443,6 +443,46 @@ def _solution(net, sys_, f, f_ref, law_ok, p_target, *, method, cond, how, itera
         wall_loads=wall_loads, converged=converged, iterations=iterations, tol=tol,
         gravity=gravity, total_weight=total_weight, message=message,
         seconds=time.perf_counter() - t0, network=net)
+
+
+def network_and_forces(item):
+    """(network, forces) of one ensemble member: the one way in for "force solutions".
+
+    Parameters
+    ----------
+    item : packing.Packing, ContactNetwork, ForceSolution, (network, forces) pair, or path
+        A packing (or a path to a packing file) or a bare network gets its forces solved with
+        the defaults of :func:`solve_forces`; a solution brings its own network; a pair is
+        taken as it is (``forces`` anything :func:`solve_forces`' callers accept: a
+        ForceSolution, or an (m,) or (N_c,) array).
+
+    Returns
+    -------
+    (ContactNetwork, ForceSolution or array)
+
+    Raises
+    ------
+    InputError
+        Any other kind of item.
+    """
+    import os
+
+    from forces.network import contact_network
+    from packing.packing import Packing
+
+    if isinstance(item, tuple) and len(item) == 2:
+        return network_arg(item[0]), item[1]
+    if isinstance(item, ForceSolution):
+        return item.network, item
+    if isinstance(item, (str, bytes)) or hasattr(item, "__fspath__"):
+        item = Packing.load(os.fspath(item))
+    if isinstance(item, Packing):
+        item = contact_network(item)
+    if isinstance(item, ContactNetwork):
+        return item, solve_forces(item)
+    raise v.InputError(f"each item must be a packing.Packing, forces.ContactNetwork, "
+                       f"forces.ForceSolution or a (network, forces) pair, got "
+                       f"{type(item).__name__}")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -93,7 +93,7 @@ class LayerSample:
 
 def _pairs(items):
     """(network, forces) of every item: packings get their forces solved once."""
-    from stats.h.pooled import network_and_forces
+    from forces import network_and_forces
 
     return [network_and_forces(item) for item in items]
 

@@ -130,12 +130,9 @@ def _angles_of(path):
     if "format" in data and str(data["format"]) == FORMAT:
         import forces
         import stats
-        from packing import Packing
 
-        pk = Packing.load(path)
-        net = forces.contact_network(pk)
-        sol = forces.solve_forces(net)
-        ng = stats.network_grains(net, sol, z=4, bulk=4.0 if pk.boundary == "walls" else None)
+        net, sol = forces.network_and_forces(path)
+        ng = stats.network_grains(net, sol, z=4, bulk=4.0 if net.boundary == "walls" else None)
         return np.asarray(ng.states.theta, dtype=float)
     raise InputError(f"--fabric {path!r} is neither an hgrain packing nor an .npz with an "
                      f"'angles' (n, 4) array")

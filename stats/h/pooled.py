@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import forces as F
 from stats import _validate as V
 from stats import grains as G
 from stats import network_stats as NS
@@ -164,25 +165,6 @@ class LayerEntropy:
                     excluded=[dict(layer=int(i), reason=r) for i, r in self.excluded],
                     n_dropped=self.n_dropped, seconds=self.seconds, notes=list(self.notes),
                     upsilon_population=self.upsilon_population)
-
-
-def network_and_forces(item):
-    """(network, forces) from a Packing, a ContactNetwork, a ForceSolution or a (network, forces)
-    pair; a packing or bare network gets its forces solved (forces.solve_forces defaults)."""
-    import forces as F
-    from packing.packing import Packing
-
-    if isinstance(item, tuple) and len(item) == 2:
-        return NS.network_arg(item[0]), item[1]
-    if isinstance(item, F.ForceSolution):
-        return item.network, item
-    if isinstance(item, Packing):
-        item = F.contact_network(item)
-    if isinstance(item, F.ContactNetwork):
-        return item, F.solve_forces(item)
-    raise V.InputError(f"each item must be a packing.Packing, forces.ContactNetwork, "
-                       f"forces.ForceSolution or a (network, forces) pair, got "
-                       f"{type(item).__name__}")
 
 
 def layer_rows(n, grains, rows, ly, n_layers):
@@ -370,7 +352,7 @@ def _pool(items, opts, progress) -> _Pool:
     ax, nl, bulk = opts["ax"], opts["nl"], opts["bulk"]
     pool = _Pool(nl, opts["gap_min"])
     for gi, item in enumerate(items):
-        net, fr = network_and_forces(item)
+        net, fr = F.network_and_forces(item)
         f = NS.forces_arg(net, fr)
         if opts["normalize"] == "mean":
             fb = f[net.backbone_contacts]
