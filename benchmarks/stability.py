@@ -1,8 +1,8 @@
 """The Hessian verdict on ensembles of jams: what it changes against the contact count, and what
 it costs against N.
 
-``python -m benchmarks.stability [--count 200] [--n 1024] [--pressure 1e-6] [--walled 50]
-[--walled-n 256] [--walled-pressure 1e-5] [--cost 1024 4096 16384] [--workers 2]``
+``python -m benchmarks.stability [--count 200] [--first-seed 1] [--n 1024] [--pressure 1e-6]
+[--walled 50] [--walled-n 256] [--walled-pressure 1e-5] [--cost 1024 4096 16384] [--workers 2]``
 
 1. ``--count`` default periodic jams (seeds 1 …): the verdict of :func:`packing.jam` (the
    Hessian of the protocol's energy and the protocol's count, docs/physics.md §4.2) beside the
@@ -154,6 +154,7 @@ def cost(sizes, pressure):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=200)
+    ap.add_argument("--first-seed", type=int, default=1, help="seeds first-seed ... (study 1)")
     ap.add_argument("--n", type=int, default=1024)
     ap.add_argument("--pressure", type=float, default=1e-6)
     ap.add_argument("--walled", type=int, default=50)
@@ -167,9 +168,11 @@ def main(argv=None):
     print(header("hgrain stability verdict", n=args.n, count=args.count, walled=args.walled))
     got, walled, cost_rows = [], [], []
     if args.count:
-        got = study(f"1. N = {args.n}, periodic, p_t = {args.pressure:g}, seeds 1-{args.count}",
+        first = args.first_seed
+        got = study(f"1. N = {args.n}, periodic, p_t = {args.pressure:g}, seeds "
+                    f"{first}-{first + args.count - 1}",
                     [dict(n=args.n, pressure=args.pressure, seed=s)
-                     for s in range(1, args.count + 1)], args.workers)
+                     for s in range(first, first + args.count)], args.workers)
     if args.walled:
         walled = study(f"2. N = {args.walled_n}, walls (two pistons), p_t = "
                        f"{args.walled_pressure:g}, seeds 1-{args.walled}",
