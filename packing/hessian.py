@@ -49,6 +49,9 @@ CARRIER = 0.3
 DENSE_MAX = 400
 #: eigenpairs asked for first (doubled while every one found is soft)
 K_START = 8
+#: what :func:`stability` reads of a packing (a :class:`packing.Packing`)
+_PACKING_ATTRS = ("positions", "radii", "box", "boundary", "scene", "contact_law", "gravity",
+                  "pressure", "n")
 
 
 class StabilityStatus(enum.Enum):
@@ -178,9 +181,7 @@ def stability(packing) -> Stability:
     InputError
         ``packing`` is not a :class:`packing.Packing`.
     """
-    from packing.packing import Packing  # lazy: packing.packing builds on this module
-
-    if not isinstance(packing, Packing):
+    if not all(hasattr(packing, a) for a in _PACKING_ATTRS):
         raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
     t0 = time.perf_counter()
     p = packing
