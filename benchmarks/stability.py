@@ -31,11 +31,9 @@ from packing.law import contact_sigma, law_force
 JUDGED = (JamStatus.CONVERGED, JamStatus.NOT_RIGID, JamStatus.RESIDUAL)
 
 
-def count_verdict(p) -> bool:
-    """The verdict before the Hessian: the contact rule's rattlers, one stress row, and the
-    residual against the weakest contact of that backbone."""
-    c = packing.find_contacts(p.positions, p.radii, tuple(p.box), p.boundary,
-                              gravity=p.gravity)
+def count_verdict(p, c) -> bool:
+    """The verdict before the Hessian: the contact rule's rattlers (``c``, one stress row), and
+    the residual against the weakest contact of that backbone."""
     if c.n_backbone == 0 or c.excess < 0:
         return False
     f = law_force(c.overlap, contact_sigma(c.a, c.b, p.radii), p.contact_law)
@@ -51,7 +49,7 @@ def one(task):
     rule = packing.find_contacts(p.positions, p.radii, tuple(p.box), p.boundary,
                                  gravity=p.gravity)
     return dict(seed=scene.seed, status=p.jam_status.value, judged=p.jam_status in JUDGED,
-                new=p.converged, old=p.jam_status in JUDGED and count_verdict(p),
+                new=p.converged, old=p.jam_status in JUDGED and count_verdict(p, rule),
                 stability=st.status.value, lowest=st.lowest, n_negative=st.n_negative,
                 n_zero=st.n_zero, rattler_modes=st.n_rattler_modes,
                 excess_old=rule.excess, excess_new=p.excess, rule=p.contacts.rattler_rule,

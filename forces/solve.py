@@ -382,8 +382,8 @@ def _direct(sys_, method, f_ref, net):
     null_dim = sys_.null_dim(net.n_contacts)
     sstr = f"{null_dim} independent self-stress{'es' if null_dim != 1 else ''}"
     if method == "contact_law":
-        return f_ref, method, cond, "contact-law forces scaled to the target pressure (not " \
-            "re-balanced)"
+        return (f_ref, method, cond,
+                "contact-law forces scaled to the target pressure (not re-balanced)")
     if square and method == "nearest_law":  # unique solution: nearest = the solution
         return (f_ref + min_norm(rhs - A @ f_ref), method, cond,
                 "unique solution (LU of the square matrix), as a correction to f_law")

@@ -200,16 +200,23 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
         rattler = gravity_rattlers(n, a, b, normal)
     else:
         rattler, _ = K.rattler_mask(n, a, b, normal)
-    backbone = ~rattler[a] & ((b < 0) | ~rattler[np.maximum(b, 0)])
-    z = np.zeros(n, dtype=np.int64)
-    np.add.at(z, a[backbone], 1)
-    bb = b[backbone]
-    np.add.at(z, bb[bb >= 0], 1)
+    backbone, z = _backbone(a, b, rattler)
     for arr in (a, b, shift, normal, dist, overlap, rattler, z, backbone):
         arr.setflags(write=False)
     return Contacts(a=a, b=b, shift=shift, normal=normal, distance=dist, overlap=overlap,
                     rattler=rattler, z=z, backbone=backbone, periodic=periodic, gap_tol=gap_tol,
                     gravity=float(gravity), stress_rows=stress_rows)
+
+
+def _backbone(a, b, rattler):
+    """(backbone contact mask, coordination z per disk) of contacts (a, b) given the rattlers:
+    contacts between non-rattlers or a non-rattler and a wall."""
+    backbone = ~rattler[a] & ((b < 0) | ~rattler[np.maximum(b, 0)])
+    z = np.zeros(rattler.shape[0], dtype=np.int64)
+    np.add.at(z, a[backbone], 1)
+    bb = b[backbone]
+    np.add.at(z, bb[bb >= 0], 1)
+    return backbone, z
 
 
 def with_rattlers(contacts: Contacts, rattler, rule: str) -> Contacts:
@@ -226,11 +233,7 @@ def with_rattlers(contacts: Contacts, rattler, rule: str) -> Contacts:
     rattler = np.array(rattler, dtype=bool)
     if rattler.shape != c.rattler.shape:
         raise v.InputError(f"rattler must have shape {c.rattler.shape}, got {rattler.shape}")
-    backbone = ~rattler[c.a] & ((c.b < 0) | ~rattler[np.maximum(c.b, 0)])
-    z = np.zeros(rattler.shape[0], dtype=np.int64)
-    np.add.at(z, c.a[backbone], 1)
-    bb = c.b[backbone]
-    np.add.at(z, bb[bb >= 0], 1)
+    backbone, z = _backbone(c.a, c.b, rattler)
     for arr in (rattler, z, backbone):
         arr.setflags(write=False)
     return dataclasses.replace(c, rattler=rattler, z=z, backbone=backbone, rule=rule)

@@ -36,7 +36,7 @@ import numpy as np
 
 from packing import newton
 from packing.validation import InputError
-from packing.contacts import find_contacts, isostatic_count
+from packing.contacts import find_contacts, with_rattlers
 from packing.law import contact_sigma, force_exponents, law_force, net_forces
 
 #: a local mode softer than SOFT·λ_σ is a rattler's (its disks hold < SOFT of a mean load)
@@ -190,26 +190,27 @@ def stability(packing) -> Stability:
     periodic = p.boundary == "periodic"
     mode = energy_dofs(p.scene, p.boundary)
     rows = stress_rows(p.scene, p.boundary)
-    c = find_contacts(p.positions, rad, tuple(L), p.boundary, gravity=p.gravity)
+    c = find_contacts(p.positions, rad, tuple(L), p.boundary, gravity=p.gravity,
+                      stress_rows=rows)
     f, floor, load, held = load_bearing(p, c)
     base = dict(energy=_ENERGY[mode], box_dofs=mode, load_floor=floor,
                 rule_rattlers=int(np.count_nonzero(c.rattler)))
     if not held.any():
         return _result(StabilityStatus.NO_BACKBONE, "no contact carries a resolved force",
-                       c, ~held, rows, periodic, t0, eigenvalues=np.empty(0), lowest=math.nan,
+                       c, ~held, t0, eigenvalues=np.empty(0), lowest=math.nan,
                        n_negative=0, n_zero=0, n_rattler_modes=0, stress_scale=math.nan, **base)
     lam_sigma = _stress_scale(c, f, load)
     H, dof = _hessian(p, L, rad, periodic, mode, floor, c, load, held)
     try:
         vals, vecs = _lowest_modes(H, lam_sigma)
     except RuntimeError as exc:
-        return _result(StabilityStatus.UNSOLVED, f"eigensolver failed: {exc}", c, ~held, rows,
-                       periodic, t0, eigenvalues=np.empty(0), lowest=math.nan, n_negative=0,
+        return _result(StabilityStatus.UNSOLVED, f"eigensolver failed: {exc}", c, ~held, t0,
+                       eigenvalues=np.empty(0), lowest=math.nan, n_negative=0,
                        n_zero=0, n_rattler_modes=0, stress_scale=lam_sigma, **base)
     cls = _classify(H / lam_sigma, vals / lam_sigma, vecs, dof, p.n, periodic)
     rattler = ~held | cls["carriers"]
     status, message = _message(cls, p, rattler, c)
-    return _result(status, message, c, rattler, rows, periodic, t0,
+    return _result(status, message, c, rattler, t0,
                    eigenvalues=cls["vals"], lowest=cls["lowest"],
                    n_negative=cls["n_negative"], n_zero=cls["n_zero"],
                    n_rattler_modes=cls["n_rattler_modes"], stress_scale=lam_sigma, **base)
@@ -385,14 +386,11 @@ def _message(cls, p, rattler, c) -> tuple[StabilityStatus, str]:
     return StabilityStatus.STABLE, f"stable: lowest mode {cls['lowest']:.3g} x <f>/<d>{extra}"
 
 
-def _result(status, message, c, rattler, rows, periodic, t0, **kw) -> Stability:
-    """The Stability record with the counts over the backbone that ``rattler`` leaves."""
-    rattler = np.asarray(rattler, dtype=bool)
-    bb = ~rattler[c.a] & ((c.b < 0) | ~rattler[np.maximum(c.b, 0)]) & (c.overlap > 0)
-    nb = int(np.count_nonzero(~rattler))
-    nc = int(np.count_nonzero(bb))
-    iso = isostatic_count(nb, periodic, rows)
-    rattler.setflags(write=False)
-    return Stability(status=status, message=message, rattler=rattler, n_backbone=nb,
-                     n_contacts=nc, isostatic=iso, excess=nc - iso,
+def _result(status, message, c, rattler, t0, **kw) -> Stability:
+    """The Stability record with the counts over the backbone that ``rattler`` leaves
+    (:func:`packing.contacts.with_rattlers`, the protocol's count of ``c``)."""
+    cc = with_rattlers(c, rattler, "hessian")
+    return Stability(status=status, message=message, rattler=cc.rattler,
+                     n_backbone=cc.n_backbone, n_contacts=cc.n_contacts,
+                     isostatic=cc.isostatic_count, excess=cc.excess,
                      seconds=time.perf_counter() - t0, **kw)

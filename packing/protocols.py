@@ -345,25 +345,55 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         warnings.warn(msg, FloorWarning, stacklevel=2)
     t0 = time.perf_counter()
     rad = 0.5 * diam
+    s, L = _start(scene, diam, rng, positions, box)
+    periodic = scene.boundary == "periodic"
+    fire = fire_units(form_settings(integrator), ell, scene.contact_law)
+    stages = []
+    common = dict(periodic=periodic, scene=scene, ftol=ftol, ptol=ptol, stall=stall_steps,
+                  fire=fire, parallel=threads > 1 and parallel_available(), stages=stages)
+    run, total_steps, bisect_info = _minimise(s, L, rad, scene=scene, ptol=ptol, ell=ell,
+                                              max_steps=max_steps, newton=newton,
+                                              threads=threads, progress=progress, common=common)
+    out = run.out
+    residual = float(out[K.O_FMAX] / out[K.O_FBAR]) if out[K.O_FBAR] > 0 else math.inf
+    jam_status, status = _stop_status(run, scene, bisect_info, residual, ell)
+    walls = None
+    if not periodic:
+        walls = np.array([out[K.O_WL] / run.L[1], out[K.O_WR] / run.L[1],
+                          out[K.O_WB] / run.L[0], out[K.O_WT] / run.L[0]])
+    p = Packing._from_jam(
+        positions=run.s * run.L, radii=rad, box=(float(run.L[0]), float(run.L[1])),
+        scene=scene, pressure=float(out[K.O_P]), energy=float(out[K.O_U]), residual=residual,
+        jam_status=jam_status, status=status, steps=total_steps, seconds=0.0,
+        ftol=ftol, ptol=ptol, wall_loads=walls, bisection=bisect_info, stages=tuple(stages),
+    )
+    if jam_status is JamStatus.CONVERGED:  # tolerances met: is it a jammed packing?
+        jam_status, status = verdict(p, float(out[K.O_FBAR]))
+    return p._judged(jam_status, status, seconds=time.perf_counter() - t0)
+
+
+def _start(scene, diam, rng, positions, box):
+    """(s, L): reduced start positions and box, random at ``scene.phi_init`` (walls: centres
+    kept 2 % of the box from each wall) or the caller's *real* positions and box."""
     if positions is None:
         Lx, Ly = box_for(diam, scene.phi_init, scene.aspect)
-        L = np.array([Lx, Ly])
         s = rng.random((scene.n, 2))
         if scene.boundary == "walls":  # keep centres inside the container
             s = 0.02 + 0.96 * s
-    else:
-        L = v.array("box", box, shape=(2,), positive=True)
-        x = v.array("positions", positions, shape=(scene.n, 2))
-        s = x / L
-    periodic = scene.boundary == "periodic"
-    fire = fire_units(form_settings(integrator), ell, scene.contact_law)
+        return s, np.array([Lx, Ly])
+    L = v.array("box", box, shape=(2,), positive=True)
+    x = v.array("positions", positions, shape=(scene.n, 2))
+    return x / L, L
 
+
+def _minimise(s, L, rad, *, scene, ptol, ell, max_steps, newton, threads, progress, common):
+    """Run the scene's protocol (the pressure ladder, or bisection) with the thread count and
+    progress bar set for it: (run, total steps, bisection record or None)."""
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=None, desc=f"jam N={scene.n}", unit="step", leave=False)
-
     tally = {"base": 0, "last": 0}
 
     def cb(steps, ratio):  # steps restart at 0 in each stage of a ladder or bisection
@@ -374,37 +404,37 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
             bar.n = tally["base"] + steps
             bar.set_postfix_str(f"r={ratio:.2e}", refresh=True)
 
-    parallel = threads > 1 and parallel_available()
-    stages = []
-    common = dict(periodic=periodic, scene=scene, ftol=ftol, ptol=ptol, stall=stall_steps,
-                  fire=fire, progress_cb=cb, parallel=parallel, stages=stages)
+    common = dict(common, progress_cb=cb)
+    parallel = common["parallel"]
     saved_threads = numba.get_num_threads()
     if parallel:
         numba.set_num_threads(threads)
     try:
         if scene.protocol in ("enthalpy", "grow"):
-            mode = 2 if (scene.protocol == "enthalpy" and not periodic) else 1
+            mode = 2 if (scene.protocol == "enthalpy" and not common["periodic"]) else 1
             run, total_steps = _ladder(s, L, rad, scale_mode=mode, pressure=scene.pressure,
                                        max_steps=max_steps, common=common,
                                        newton=_NewtonPlan() if newton else None,
                                        start=ladder_start(ell, scene.contact_law))
-            bisect_info = None
-        else:
-            run, total_steps, bisect_info = _bisection(s, L, rad, scene=scene, ptol=ptol,
-                                                       max_steps=max_steps, common=common)
+            return run, total_steps, None
+        return _bisection(s, L, rad, scene=scene, ptol=ptol, max_steps=max_steps,
+                          common=common)
     finally:
         if parallel:
             numba.set_num_threads(saved_threads)
         if bar is not None:
             bar.close()
 
-    out = run.out
-    residual = float(out[K.O_FMAX] / out[K.O_FBAR]) if out[K.O_FBAR] > 0 else math.inf
+
+def _stop_status(run, scene, bisect_info, residual, ell):
+    """(JamStatus, message) of how the minimisation stopped, before the verdict: the kernel's
+    code, a failed bisection's reason, or a stall at the double-precision floor."""
     jam_status = _KERNEL_STATUS.get(run.status, JamStatus.OTHER)
     status = STATUS_TEXT.get(run.status, f"status {run.status}")
     if scene.protocol == "bisection" and bisect_info is not None and not bisect_info["ok"]:
         status = bisect_info["why"]
         jam_status = status_from_text(status, False)
+    out = run.out
     floor = double_precision_floor(run.L / ell, out[K.O_FBAR] * force_unit(ell, scene.contact_law))
     if jam_status is JamStatus.STAGNATED and residual < 100 * floor:
         jam_status = JamStatus.FLOOR
@@ -413,20 +443,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         status = (f"stagnated at the double-precision floor (max|F|/<f> = {residual:.2e}, "
                   f"{residual / floor:.2g}x the floor estimate ~{floor:.1e} for this box and "
                   f"pressure; raise ftol to about the residual reached, or the pressure)")
-    x = run.s * run.L
-    walls = None
-    if not periodic:
-        walls = np.array([out[K.O_WL] / run.L[1], out[K.O_WR] / run.L[1],
-                          out[K.O_WB] / run.L[0], out[K.O_WT] / run.L[0]])
-    p = Packing._from_jam(
-        positions=x, radii=rad, box=(float(run.L[0]), float(run.L[1])),
-        scene=scene, pressure=float(out[K.O_P]), energy=float(out[K.O_U]), residual=residual,
-        jam_status=jam_status, status=status, steps=total_steps, seconds=0.0,
-        ftol=ftol, ptol=ptol, wall_loads=walls, bisection=bisect_info, stages=tuple(stages),
-    )
-    if jam_status is JamStatus.CONVERGED:  # tolerances met: is it a jammed packing?
-        jam_status, status = verdict(p, float(out[K.O_FBAR]))
-    return p._judged(jam_status, status, seconds=time.perf_counter() - t0)
+    return jam_status, status
 
 
 #: the FIRE kernel's stopping codes as :class:`JamStatus`

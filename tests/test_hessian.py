@@ -129,7 +129,9 @@ def test_pinched_disks_are_unstable():
     assert st.status is StabilityStatus.UNSTABLE
     assert st.n_negative == 2 and "unstable" in st.message
     f, d = 0.01, 0.99  # harmonic law, σ = 1: f = δ; the pair distance 1 − δ
-    # the two negative eigenvalues are −f/d and −3f/d; λ_σ is ⟨f⟩/⟨d⟩ over pairs
+    # the two negative eigenvalues are −f/d and −3f/d; λ_σ is ⟨f⟩/⟨d⟩ over pairs.  The
+    # positions carry rounding ~1e-16 on forces ~1e-2, and a dense eigensolve adds ~1e-16 of
+    # k_n ~ 1: 1e-9 relative on eigenvalues ~1e-2 leaves five decades of margin
     np.testing.assert_allclose(np.sort(st.eigenvalues)[:2] * st.stress_scale,
                                [-3 * f / d, -f / d], rtol=1e-9)
 

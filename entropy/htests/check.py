@@ -228,7 +228,6 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     """
     import stats
     from entropy.htests.layers import _pairs, layer_theory, pool_layers  # lazy: it imports us back
-    from entropy.htests.walls import lines_of, wall_profile
 
     if not 0 < alpha < 1:
         raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
@@ -285,39 +284,12 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         raise InputError(f"only {keep.size} bulk layers with enough Z = 4 grains: use more or "
                          f"larger packings (see LayerEntropy.excluded)")
     btest = _constancy(le, keep, alpha)
-    wtest = None
-    wall = None
+    wtest = wall = None
     bx = bh = be = np.zeros(0)
     if not periodic:
-        # every grain, wall neighbours included; a line is a boundary layer when it lies
-        # within ``bulk`` of a wall
-        # one jackknife group per packing (up to WALL_GROUPS): the near-wall test estimates a
-        # covariance from the groups, and its power grows with their number
-        wall_opts = dict(layer_options)
-        wall_opts.setdefault("n_groups", max(2, min(len(stream), WALL_GROUPS)))
-        la = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=None, **wall_opts)
-        xa = la.x[la.layer]
-        edge = np.minimum(xa, L - xa) <= (bulk or 0.0)
-        bx, bh, be = xa[edge], la.H[edge], la.H_err[edge]
-        allk = spaced_layers(xa, spacing)
-        if allk.size >= 3:
-            wtest = _constancy(la, allk, alpha)
-        parts = []
-        for a in wall_axes:
-            if a == axis:
-                lw = la
-            else:
-                na = max(3, int(lengths[a] // spacing))
-                lw = stats.layer_entropy(stream, axis=a, n_layers=na, bulk=None, **wall_opts)
-            rk, dd = lines_of(lw, lengths[a])
-            parts.append((rk, dd, lw.H, lw.H_err, getattr(lw, "H_replicates", None)))
-        reps = [p[4] for p in parts]
-        # the jackknife replicates of every line (same packing groups on both axes) carry the
-        # correlation between lines of one packing into the profile's errors
-        reps = np.concatenate(reps) if all(r is not None for r in reps) else None
-        wall = wall_profile(*(np.concatenate([p[i] for p in parts]) for i in range(4)),
-                            near=near, alpha=alpha, n_packings=le.n_packings, axes=wall_axes,
-                            replicates=reps)
+        bx, bh, be, wtest, wall = _walls(stream, le, axis=axis, n_layers=n_layers, bulk=bulk,
+                                         spacing=spacing, lengths=lengths, wall_axes=wall_axes,
+                                         near=near, alpha=alpha, layer_options=layer_options)
     lt = None
     if theory:
         samples, _ = pool_layers(stream, axis=axis, n_layers=n_layers,
@@ -334,6 +306,43 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                   h_recursion_err=hre, n_packings=le.n_packings, spacing=spacing,
                   notes=tuple(notes), wall=wall, theory=lt, periodic=periodic,
                   gravity=gravity, load_change=load_change, load_change_err=load_change_err)
+
+
+def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, near, alpha,
+           layer_options):
+    """The walled ensemble's boundary layers (x, H, error), the constancy test over every
+    layer, and the wall profile with its near-wall test (:func:`entropy.wall_profile`)."""
+    import stats
+    from entropy.htests.walls import lines_of, wall_profile
+
+    L = lengths[axis]
+    # every grain, wall neighbours included; a line is a boundary layer when it lies within
+    # ``bulk`` of a wall.  One jackknife group per packing (up to WALL_GROUPS): the near-wall
+    # test estimates a covariance from the groups, and its power grows with their number
+    wall_opts = dict(layer_options)
+    wall_opts.setdefault("n_groups", max(2, min(len(stream), WALL_GROUPS)))
+    la = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=None, **wall_opts)
+    xa = la.x[la.layer]
+    edge = np.minimum(xa, L - xa) <= (bulk or 0.0)
+    allk = spaced_layers(xa, spacing)
+    wtest = _constancy(la, allk, alpha) if allk.size >= 3 else None
+    parts = []
+    for a in wall_axes:
+        if a == axis:
+            lw = la
+        else:
+            na = max(3, int(lengths[a] // spacing))
+            lw = stats.layer_entropy(stream, axis=a, n_layers=na, bulk=None, **wall_opts)
+        rk, dd = lines_of(lw, lengths[a])
+        parts.append((rk, dd, lw.H, lw.H_err, getattr(lw, "H_replicates", None)))
+    reps = [p[4] for p in parts]
+    # the jackknife replicates of every line (same packing groups on both axes) carry the
+    # correlation between lines of one packing into the profile's errors
+    reps = np.concatenate(reps) if all(r is not None for r in reps) else None
+    wall = wall_profile(*(np.concatenate([p[i] for p in parts]) for i in range(4)),
+                        near=near, alpha=alpha, n_packings=le.n_packings, axes=wall_axes,
+                        replicates=reps)
+    return xa[edge], la.H[edge], la.H_err[edge], wtest, wall
 
 
 def _constancy(le, rows, alpha):
