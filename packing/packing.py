@@ -403,6 +403,25 @@ class Packing:
 
         io.write_extxyz(self, path)
 
+    def to_lammps_data(self, path) -> str:
+        """Export to a LAMMPS data file, with the input script that reproduces the contact law
+        written beside it (:func:`packing.lammps.write_lammps_data`); returns the script's
+        path.  Raises :class:`InputError` for what LAMMPS cannot represent faithfully (walls
+        under a Hertz law, walls with many sizes)."""
+        from packing import lammps
+
+        return lammps.write_lammps_data(self, path)
+
+    @classmethod
+    def from_lammps(cls, path, *, type_radii=None, boundary=None, contact_law=None, frame=-1,
+                    warn=True) -> "Packing":
+        """Read a LAMMPS data file (``atom_style sphere`` or ``atomic``) or text dump; the
+        arguments and errors are those of :func:`packing.lammps.read_lammps`."""
+        from packing import lammps
+
+        return lammps.read_lammps(path, type_radii=type_radii, boundary=boundary,
+                                  contact_law=contact_law, frame=frame, warn=warn)
+
     def plot(self, ax=None, **kw):
         """Draw the disks (rattlers grey); see :func:`packing.plot.draw_packing`."""
         from packing import plot

@@ -68,6 +68,10 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="FILE", help="save a picture of the packing")
     p.add_argument("--gsd", metavar="FILE", help="also export GSD (needs the gsd extra)")
     p.add_argument("--xyz", metavar="FILE", help="also export extended XYZ")
+    p.add_argument("--lammps", metavar="FILE",
+                   help="also export a LAMMPS data file, with its input script (the contact "
+                        "law's pair style and coefficients) beside it as FILE's name with .in "
+                        "for its extension")
     p.set_defaults(func=run)
 
 
@@ -92,6 +96,14 @@ def run(args) -> int:
         check_output_path(args.plot, exts=(".png", ".pdf", ".svg"))
     if args.xyz:
         check_output_path(args.xyz, exts=(".xyz", ".extxyz"))
+    if args.lammps:
+        from packing import lammps
+
+        check_output_path(args.lammps, exts=())
+        if os.path.splitext(args.lammps)[1].lower() == ".in":
+            raise InputError(f"--lammps FILE must not end in .in (its input script is written "
+                             f"beside it with that extension), got {args.lammps!r}")
+        lammps.check_scene(scene)
     if args.gsd:
         check_output_path(args.gsd, exts=(".gsd",))
         try:
@@ -105,6 +117,8 @@ def run(args) -> int:
         p.to_gsd(args.gsd)
     if args.xyz:
         p.to_extxyz(args.xyz)
+    if args.lammps:
+        p.to_lammps_data(args.lammps)
     if args.plot:
         import matplotlib.pyplot as plt
 
