@@ -1,4 +1,5 @@
-"""forces: contact networks and contact forces solved from geometry (docs/physics.md §4, §5, §6).
+"""forces: contact networks, contact forces solved from geometry and their force network ensemble
+(docs/physics.md §4, §5, §6).
 
 >>> import packing, forces
 >>> p = packing.jam(packing.Scene(n=256, pressure=1e-6, seed=1))
@@ -8,11 +9,13 @@
 """
 
 from forces._validate import InputError, NotRigidError
+from forces.fne import EnsembleStatus, ForceNetworkEnsemble, force_network_ensemble
 from forces.network import ContactNetwork, contact_law_force, contact_network
 from forces.solution import ForceSolution, ForceStatus
 from forces.solve import (CartesianLoads, body_load, cartesian_loads, equilibrium_matrix,
                           network_and_forces, solve_forces)
 
-__all__ = ["CartesianLoads", "ContactNetwork", "ForceSolution", "ForceStatus", "InputError",
-           "NotRigidError", "body_load", "cartesian_loads", "contact_law_force", "contact_network",
-           "equilibrium_matrix", "network_and_forces", "solve_forces"]
+__all__ = ["CartesianLoads", "ContactNetwork", "EnsembleStatus", "ForceNetworkEnsemble",
+           "ForceSolution", "ForceStatus", "InputError", "NotRigidError", "body_load",
+           "cartesian_loads", "contact_law_force", "contact_network", "equilibrium_matrix",
+           "force_network_ensemble", "network_and_forces", "solve_forces"]

@@ -16,7 +16,7 @@ from packing.packing import Packing
 
 __all__ = ["InputError", "NotRigidError", "array", "choice", "integer", "real", "packing_arg",
            "gap_tol", "method", "pressure", "stress", "tolerance",
-           "law_arrays", "METHODS"]
+           "law_arrays", "count", "seed", "METHODS"]
 
 #: solve_forces methods (see forces.solve.solve_forces)
 METHODS = ("auto", "splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law")
@@ -126,3 +126,18 @@ def law_arrays(overlap, sigma):
         raise InputError(f"sigma must have the shape of overlap {ov.shape} (or be a scalar), "
                          f"got {sg.shape}")
     return ov, sg
+
+
+def count(name, value, *, zero=False):
+    """An integer > 0 (>= 0 with ``zero``): a number of samples or steps."""
+    value = integer(name, value)
+    if value < 0 or (value == 0 and not zero):
+        raise InputError(f"{name} must be {'>= 0' if zero else '> 0'}, got {value}")
+    return value
+
+
+def seed(value):
+    """A seed for ``numpy.random.default_rng``: an int >= 0 or a Generator (used as it is)."""
+    if isinstance(value, np.random.Generator):
+        return value
+    return integer("seed", value, minimum=0)
