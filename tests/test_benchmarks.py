@@ -18,7 +18,7 @@ import pytest
 
 from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces,
                         gravity_box, hcheck, isostatic, knn_bias, layers, newton, paper_case,
-                        peer_jaxmd, recursion, stability)
+                        peer_jaxmd, peer_lammps, recursion, stability)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -96,6 +96,16 @@ CASES = {
               seconds=120.0),
          dict(code="hgrain", protocol="bisection", seed=1, status="converged", seconds=4.94),
          dict(code="hgrain", protocol="enthalpy", seed=1, status="converged", seconds=1.24)]),
+    "peer_lammps": lambda p: peer_lammps.figure(
+        p, [[1024, "0.8404", 2000, 3, 85.5, 118.9, 33.9, 36.9, 2.5, 3.2]],
+        [dict(code="LAMMPS", protocol="bisection", seed=0, status="converged", seconds=16.2,
+              fmax_h=9.9e-13, dp_h=4.9e-5),
+         dict(code="LAMMPS", protocol="bisection", seed=1, status="time cap 300 s",
+              seconds=300.0, fmax_h=3e-9, dp_h=2e-3),
+         dict(code="hgrain", protocol="bisection", seed=0, status="converged", seconds=4.9,
+              fmax_h=5.9e-13, dp_h=3.8e-5),
+         dict(code="hgrain", protocol="enthalpy", seed=0, status="converged", seconds=1.2,
+              fmax_h=5.6e-13, dp_h=0.0)]),
     "floor": lambda p: floor.figure(
         p, [[256, 1e-10, 3, 3, "-", 2.1e-4, 2.4e-4, 0, 1, 61000, 2.0, "near", 2.1e-4, 7.8e-4],
             [256, 1e-11, 0, 3, "not_rigid 3", 2.1e-3, 2.4e-3, -3, -1, 90000, 3.0, "below", 2.1e-3,
@@ -271,7 +281,8 @@ def test_matplotlib_imported_lazily():
     code = ("import sys\n"
             "import benchmarks._report, benchmarks.fire, benchmarks.isostatic, "
             "benchmarks.forces, benchmarks.layers, benchmarks.hcheck, benchmarks.recursion, "
-            "benchmarks.ensemble, benchmarks.peer_jaxmd, benchmarks.accuracy, benchmarks.floor, "
+            "benchmarks.ensemble, benchmarks.peer_jaxmd, benchmarks.peer_lammps, "
+            "benchmarks.accuracy, benchmarks.floor, "
             "benchmarks.criticality, benchmarks.knn_bias, benchmarks.paper_case, "
             "benchmarks.gravity_box, benchmarks.newton\n"
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported at import time'\n")
