@@ -26,7 +26,7 @@ from benchmarks._report import (add_figure_option, guide, header, no_data, table
 
 def _row(p, threads=1):
     perr = abs(p.pressure - p.scene.pressure) / p.scene.pressure
-    return [p.n, p.scene.pressure, p.ftol, p.status[:24], p.steps, p.seconds,
+    return [p.n, p.scene.pressure, p.ftol, p.message[:24], p.steps, p.seconds,
             1e6 * p.seconds / max(p.steps, 1), p.residual, perr, p.excess, p.phi, threads]
 
 
@@ -223,7 +223,7 @@ def stages(args):
                                      st.dt_max, st.steps, st.seconds,
                                      1e6 * st.seconds / max(st.steps, 1), st.contacts,
                                      st.residual, st.status[:12]])
-                    totals.append([n, pt, seed, integ, p.status[:24], p.steps, p.seconds,
+                    totals.append([n, pt, seed, integ, p.message[:24], p.steps, p.seconds,
                                    p.residual, p.excess, p.phi])
                     print(f"  N={n}, p={pt:.0e}, seed {seed}, {integ}: {p.steps} steps, "
                           f"{p.seconds:.1f} s", flush=True)

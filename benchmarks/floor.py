@@ -73,7 +73,7 @@ def main(argv=None):
             if not got:
                 break
             ok = [p for _, p, _ in got if p.converged]
-            why = Counter(p.jam_status.value for _, p, _ in got if not p.converged)
+            why = Counter(p.status.value for _, p, _ in got if not p.converged)
             res = np.array([p.residual for _, p, _ in got])
             ex = [p.excess for _, p, _ in got]
             rows.append([n, pt, len(ok), len(got), ", ".join(f"{k} {c}" for k, c in

@@ -42,7 +42,7 @@ def cached_packing(cache, n, p, seed, log):
     t0 = time.perf_counter()
     pk = packing.jam(packing.Scene(n=n, pressure=p, seed=seed), progress=sys.stderr.isatty())
     pk.save(path)
-    log(f"  {time.perf_counter() - t0:.1f} s, {pk.status[:60]}")
+    log(f"  {time.perf_counter() - t0:.1f} s, {pk.message[:60]}")
     return pk
 
 
@@ -82,7 +82,7 @@ def packing_for(args, n, done, log):
 
 
 def _not_converged(pk):
-    return f"jam did not converge ({pk.status[:40]}, p={pk.pressure:.1e}, r={pk.residual:.1e})"
+    return f"jam did not converge ({pk.message[:40]}, p={pk.pressure:.1e}, r={pk.residual:.1e})"
 
 
 def best_of(fn, repeat):
@@ -159,7 +159,7 @@ def agreement(args, log):
             pk = cached_packing(args.cache, args.agree_n, p, seed, log)
             if not pk.converged:  # an unbalanced packing says nothing about the agreement
                 skipped += 1
-                log(f"  skipping N={args.agree_n} p={p:g} seed={seed}: {pk.status[:50]}")
+                log(f"  skipping N={args.agree_n} p={p:g} seed={seed}: {pk.message[:50]}")
                 continue
             net = forces.contact_network(pk)
             mn = forces.solve_forces(net, method="min_norm")

@@ -63,8 +63,8 @@ def measure(a):
                   forces=np.asarray(sol.forces[bc]))
     profile = np.stack([ly.x, ly.loads, ly.expected_loads], axis=1)
     info = dict(n=a.n, gravity=a.gravity, pressure=a.pressure, protocol=a.protocol,
-                status=pk.status, top=float(wl[3] * Lx), residual=sol.residual,
-                solve_status=sol.status, null_dim=sol.null_dim, max_rel_dev=ly.max_rel_dev,
+                status=pk.message, top=float(wl[3] * Lx), residual=sol.residual,
+                solve_status=sol.status.value, null_dim=sol.null_dim, max_rel_dev=ly.max_rel_dev,
                 load_change=float(ly.expected_loads.max() / ly.expected - 1.0),
                 t_jam=t_jam, t_solve=t_solve, box=(Lx, Ly), phi=pk.phi)
     return (counts, walls, loads), chains, profile, info

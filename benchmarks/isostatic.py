@@ -79,7 +79,7 @@ def main(argv=None):
         for proto in phis:
             p = packing.jam(packing.Scene(n=nb, pressure=1e-4, seed=s, protocol=proto))
             phis[proto].append(p.phi)
-            rows.append([s, proto, p.status[:20], p.steps, p.seconds, p.phi, p.pressure])
+            rows.append([s, proto, p.message[:20], p.steps, p.seconds, p.phi, p.pressure])
     print(f"\n3. bisection vs enthalpy, N = {nb}, p = 1e-4, same seeds")
     print(table(rows, [("seed", "{}"), ("protocol", "{}"), ("status", "{}"), ("steps", "{}"),
                        ("seconds", "{:.2f}"), ("phi", "{:.5f}"), ("p", "{:.4e}")]))

@@ -98,7 +98,7 @@ def main(argv=None):
                                    st["steps"], st["seconds"],
                                    "" if nwt is None else nwt[0], "" if nwt is None else nwt[1],
                                    None if nwt is None else nwt[2]])
-            state_rows.append([f"{n},{pt:.0e},{seed}", label, p.status[:30], p.steps, p.seconds,
+            state_rows.append([f"{n},{pt:.0e},{seed}", label, p.message[:30], p.steps, p.seconds,
                                p.residual, abs(p.pressure - pt) / pt, p.excess, p.phi])
         (pf, sf), (pn, sn) = runs["FIRE"], runs["Newton"]
         fig_rows.append([f"N={n}\np={pt:.0e}\nseed {seed}", [s["steps"] for s in sf],

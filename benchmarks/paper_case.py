@@ -55,7 +55,7 @@ def main(argv=None):
     if args.packing:
         pk = packing.Packing.load(args.packing)
         print(header("hgrain: the paper's walled case, theory against Z = 4 grains",
-                     packing=f"{args.packing}: N = {pk.n}, {pk.boundary}, {pk.status}"))
+                     packing=f"{args.packing}: N = {pk.n}, {pk.boundary}, {pk.message}"))
         if pk.boundary != "walls":
             ap.error(f"--packing must have walls, got boundary {pk.boundary!r}")
     else:
@@ -65,7 +65,7 @@ def main(argv=None):
                      scene=f"N = {args.n}, ratio {args.ratio}, walls, grow, "
                            f"p = {args.pressure:g}"))
         pk = packing.jam(scene, progress=True)
-        print(f"  jam: {pk.status}, {pk.steps} steps, {time.perf_counter() - t0:.0f} s",
+        print(f"  jam: {pk.message}, {pk.steps} steps, {time.perf_counter() - t0:.0f} s",
               flush=True)
     print(f"  phi = {pk.phi:.4f}, pressure = {pk.pressure:.3g}, "
           f"backbone z = {pk.z_backbone:.3f}, rattlers = {pk.n_rattlers}", flush=True)

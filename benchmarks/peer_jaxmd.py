@@ -411,7 +411,7 @@ def _hgrain_task(n, seed, protocol):
     stages = len(pk.bisection["history"]) if protocol == "bisection" and pk.bisection else None
     fmax_h, p_h, _, _ = _hgrain_eval(np.asarray(pk.positions), np.array(tuple(pk.box)),
                                      np.asarray(pk.radii))
-    return dict(code="hgrain", protocol=protocol, seed=seed, status=pk.status[:24],
+    return dict(code="hgrain", protocol=protocol, seed=seed, status=pk.message[:24],
                 seconds=pk.seconds, steps=pk.steps, stages=stages, fmax=pk.residual * fbar,
                 dp=abs(pk.pressure - P_T) / P_T, phi=pk.phi, compile_s=None,
                 fmax_h=fmax_h, p_h=p_h)

@@ -67,7 +67,7 @@ def main(argv=None):
           "full-size iteration, init exponential, seed 1")
     res = solve_recursion(samples=n_full, seed=1, init="exponential")
     total = int(res.samples.sum())
-    print(f"status {res.status}, {res.iterations} iterations, {res.seconds:.1f} s wall, "
+    print(f"status {res.status.value}, {res.iterations} iterations, {res.seconds:.1f} s wall, "
           f"{total:.3g} samples in all ({total / res.seconds:.3g} /s)")
     print(f"final L1 distance {res.distance[-1]:.3g}, floor {res.floor[-1]:.3g} "
           f"(ratio {res.distance[-1] / res.floor[-1]:.2f}), coarse chi2/bin {res.chi2[-1]:.2f}, "

@@ -48,12 +48,12 @@ def one(task):
     st = p.stability()
     rule = packing.find_contacts(p.positions, p.radii, tuple(p.box), p.boundary,
                                  gravity=p.gravity)
-    return dict(seed=scene.seed, status=p.jam_status.value, judged=p.jam_status in JUDGED,
-                new=p.converged, old=p.jam_status in JUDGED and count_verdict(p, rule),
+    return dict(seed=scene.seed, status=p.status.value, judged=p.status in JUDGED,
+                new=p.converged, old=p.status in JUDGED and count_verdict(p, rule),
                 stability=st.status.value, lowest=st.lowest, n_negative=st.n_negative,
                 n_zero=st.n_zero, rattler_modes=st.n_rattler_modes,
                 excess_old=rule.excess, excess_new=p.excess, rule=p.contacts.rattler_rule,
-                message=p.status, seconds=p.seconds, stab_seconds=st.seconds)
+                message=p.message, seconds=p.seconds, stab_seconds=st.seconds)
 
 
 def study(title, tasks, workers):
@@ -140,7 +140,7 @@ def cost(sizes, pressure):
         p = packing.jam(packing.Scene(n=n, pressure=pressure, seed=1), threads=2)
         t = time.perf_counter()
         st = packing.stability(p)
-        rows.append([n, p.jam_status.value, st.status.value, st.lowest,
+        rows.append([n, p.status.value, st.status.value, st.lowest,
                      time.perf_counter() - t, p.seconds])
         print(f"  N={n} done", flush=True)
     print(f"\n3. Cost of the stability verdict, p_t = {pressure:g}, seed 1")

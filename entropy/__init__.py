@@ -5,7 +5,7 @@ The recursion solver (the subpackage :mod:`entropy.recursion`):
 * :func:`solve_recursion` -- iterate Eqs. (conneqn) and (colleq) of the paper to a fixed point;
 * :func:`recursion_step` -- one Monte Carlo step from a given P(f);
 * :class:`RecursionResult`, :class:`RecursionStep` -- their frozen results;
-  :class:`RecursionStatus` -- how the iteration ended (``RecursionResult.recursion_status``).
+  :class:`RecursionStatus` -- how the iteration ended (``RecursionResult.status``).
 
 The H tests (the subpackage :mod:`entropy.htests`), H of the theory (:mod:`entropy.theory_h`)
 and the theory against packings (:mod:`entropy.compare`):

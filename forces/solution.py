@@ -15,8 +15,8 @@ if TYPE_CHECKING:  # annotations only: forces.network imports this module
 
 
 class ForceStatus(enum.Enum):
-    """What kind of system a force solve had (``ForceSolution.force_status``;
-    ``ForceSolution.status`` is its text, the enum's value).  A hypostatic backbone is not a
+    """What kind of system a force solve had (``ForceSolution.status``;
+    ``ForceSolution.message`` says what was solved and how).  A hypostatic backbone is not a
     status: it raises :class:`~forces.NotRigidError` (docs/physics.md §5)."""
 
     #: N_c = M: the equilibrium matrix is square, the forces follow from geometry alone
@@ -34,11 +34,9 @@ class ForceSolution:
     forces : ndarray, shape (m,)
         Force magnitude of every contact of the network (index c as in the network); 0 on
         contacts of rattlers, which carry no force in a balanced rigid backbone.
-    status : {"isostatic", "hyperstatic"}
-        The text of ``force_status`` ("hypostatic" networks raise
+    status : ForceStatus
+        ``ISOSTATIC`` or ``HYPERSTATIC`` (hypostatic networks raise
         :class:`~forces.NotRigidError` instead).
-    force_status : ForceStatus
-        The same as data: compare this, not the text.
     method : {"splu", "min_norm", "nearest_law", "lsmr", "lsqr", "contact_law"}
         How ``forces`` were obtained: LU of the square equilibrium matrix; the minimum-norm
         solution (semi-normal equations on the balance rows, scale rows bordered off); the
@@ -102,8 +100,7 @@ class ForceSolution:
     """
 
     forces: np.ndarray
-    status: str
-    force_status: ForceStatus
+    status: ForceStatus
     method: str
     null_dim: int
     n_equations: int
@@ -140,7 +137,7 @@ class ForceSolution:
         return dict(
             n=net.n, boundary=net.boundary, n_backbone=net.n_backbone,
             n_rattlers=net.n_rattlers, n_contacts=net.n_contacts,
-            isostatic_count=net.isostatic_count, excess=net.excess, status=self.status,
+            isostatic_count=net.isostatic_count, excess=net.excess, status=self.status.value,
             method=self.method, null_dim=self.null_dim, n_equations=self.n_equations,
             residual=self.residual, residual_rms=self.residual_rms,
             scale_residual=self.scale_residual, condition=self.condition,

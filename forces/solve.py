@@ -403,8 +403,7 @@ def _solution(net, sys_, f, f_ref, law_ok, p_target, *, method, cond, how, itera
     """The ForceSolution of backbone forces ``f``, with its diagnostics."""
     nc, m_rows = net.n_contacts, sys_.m_rows
     square = nc == m_rows
-    force_status = ForceStatus.ISOSTATIC if square else ForceStatus.HYPERSTATIC
-    status = force_status.value
+    status = ForceStatus.ISOSTATIC if square else ForceStatus.HYPERSTATIC
     full = np.zeros(net.i.shape[0])
     full[net.backbone_contacts] = f
     fbar = float(np.mean(np.abs(f))) if nc else 0.0
@@ -426,7 +425,7 @@ def _solution(net, sys_, f, f_ref, law_ok, p_target, *, method, cond, how, itera
         wall_loads /= np.array([net.box[1], net.box[1], net.box[0], net.box[0]])
     gravity = float(net.gravity)
     total_weight = float(np.sum(sys_.w_all))
-    message = f"{status}: {nc} contacts, {m_rows} equations ({sys_.counted}); {how}"
+    message = f"{status.value}: {nc} contacts, {m_rows} equations ({sys_.counted}); {how}"
     if gravity > 0:
         message += (f"; gravity g = {gravity:g} along -y, backbone weight {total_weight:.6g} in "
                     f"the balance rows")
@@ -435,7 +434,7 @@ def _solution(net, sys_, f, f_ref, law_ok, p_target, *, method, cond, how, itera
     if wall_loads is not None:
         wall_loads.setflags(write=False)
     return ForceSolution(
-        forces=full, status=status, force_status=force_status, method=method,
+        forces=full, status=status, method=method,
         null_dim=sys_.null_dim(nc), n_equations=m_rows, n_unknowns=nc, residual=residual,
         residual_rms=residual_rms, row_residual=res, scale_residual=scale_residual,
         condition=cond, n_tensile=n_tensile, min_force=float(f.min()) if nc else math.nan,

@@ -9,7 +9,7 @@ from packing.validation import InputError
 from packing.contacts import Contacts, Psi6, find_contacts, isostatic_count, psi6
 from packing.convergence import FloorWarning, JamStatus
 from packing.ensembles import EnsembleResult, ensemble
-from packing.io import iter_packings
+from packing.io import iter_items, iter_packings
 from packing.law import CONTACT_LAWS, BalanceStatus, LawBalance, LawWarning
 from packing.fire import INTEGRATORS
 from packing.protocols import jam
@@ -20,4 +20,4 @@ from packing.hessian import Stability, StabilityStatus, stability
 __all__ = ["CONTACT_LAWS", "INTEGRATORS", "BalanceStatus", "Box", "Contacts", "EnsembleResult",
            "FloorWarning", "InputError", "JamStage", "JamStatus", "LawBalance", "LawWarning",
            "Packing", "Psi6", "Scene", "Stability", "StabilityStatus", "ensemble", "find_contacts",
-           "isostatic_count", "iter_packings", "jam", "psi6", "stability"]
+           "isostatic_count", "iter_items", "iter_packings", "jam", "psi6", "stability"]

@@ -31,7 +31,8 @@ A packing is called converged only when it is a jammed packing (docs/physics.md 
     packing's own rule, :mod:`packing.rattlers` (a disk is held when a non-negative set of its
     contact forces balances its weight), through ``p.contacts``.
 
-The status is a :class:`JamStatus` beside a human message (``Packing.status``).
+The status is a :class:`JamStatus` (``Packing.status``) beside its message in words
+(``Packing.message``).
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ class FloorWarning(RuntimeWarning):
 
 
 class JamStatus(enum.Enum):
-    """How a jam ended (``Packing.jam_status``; ``Packing.status`` is the human message).
+    """How a jam ended (``Packing.status``; ``Packing.message`` says it in words).
 
     Only ``CONVERGED`` is a jammed packing (``Packing.converged``).  The values are what packing
     files store (``jam_status`` in their metadata).

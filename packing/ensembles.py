@@ -22,7 +22,7 @@ Design decisions
   else: choose another folder); it is never overwritten.  The manifest, when present, must describe
   the same ensemble (scene apart from the seed, ``ftol``, ``ptol``).
 * **Failures.**  A packing that does not converge is still written (``converged=False``, its
-  ``jam_status`` and ``status`` inside the file: a step cap, a stall, or a jam that met its
+  status and message inside the file: a step cap, a stall, or a jam that met its
   tolerances but is not a jammed packing, e.g. not rigid below the double-precision floor's
   pressure, :mod:`packing.convergence`), marked ``failed`` in the manifest and reported in
   :attr:`EnsembleResult.failed`; it does not count as made.  The same seed with the same code and
@@ -259,8 +259,8 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     -----
     The manifest (``manifest.json``, JSON) holds ``scene`` (without its seed), ``tolerances``,
     ``seeds`` (all seeds requested so far), ``members`` (per seed: file, state ``made`` or
-    ``failed``, status, jam_status, steps, residual, pressure, jam seconds, worker, hgrain
-    version, time) and
+    ``failed``, status (the message), jam_status (the :class:`JamStatus` value), steps,
+    residual, pressure, jam seconds, worker, hgrain version, time) and
     ``errors`` (per seed, the last exception), and ``runs`` (per call: start, end, seconds,
     executor, workers, counts, whether interrupted, versions, max_steps, stall_steps).  It is
     rewritten atomically after each completed packing.
@@ -373,7 +373,7 @@ def _inventory(man, scene, seeds, out_dir, ftol, ptol, retry_failed):
             todo.append(s)
         else:
             failed.append(Failure(seed=s, kind="not converged", file=path, retried=False,
-                                  reason=f"not converged in an earlier run ({p.status}); "
+                                  reason=f"not converged in an earlier run ({p.message}); "
                                          f"retry with retry_failed=True / --retry-failed"))
     return skipped, failed, todo
 
@@ -477,4 +477,4 @@ def _collect(fut, seed, out_dir, man, made, failed, versions) -> None:
     if packing.converged:
         made.append(seed)
     else:
-        failed.append(Failure(seed=seed, kind="not converged", reason=packing.status, file=path))
+        failed.append(Failure(seed=seed, kind="not converged", reason=packing.message, file=path))

@@ -23,7 +23,7 @@ import numpy as np
 from packing import validation as v
 from packing.atomic import atomic_path
 from packing.validation import frozen as _frozen
-from packing.convergence import JamStatus, mean_contact_force, verdict
+from packing.convergence import JamStatus, mean_contact_force, status_from_text, verdict
 from packing.law import CONTACT_LAWS, DEFAULT_LAW, FORMAT1_NAMES
 from packing.packing import Box, Packing
 from packing.scene import Scene
@@ -200,24 +200,26 @@ def load_packing(path):
     converged = meta.get("converged", False)
     if not isinstance(converged, bool):
         raise v.InputError(f"converged in {path!r} must be true or false, got {converged!r}")
-    jam_status = _jam_status(meta, converged, path)
+    message = str(meta.get("status", ""))
+    status = _jam_status(meta, converged, path)
+    if status is None:
+        status = status_from_text(message, converged)
     wl = meta.get("wall_loads")
     if wl is not None:
         wl = v.array(f"wall_loads in {path!r}", _numbers(wl, "wall_loads", path), shape=(4,))
     p = Packing(
         positions=_frozen(x), radii=_frozen(r), box=Box(float(L[0]), float(L[1])),
         boundary=boundary, scene=scene, contact_law=law, pressure=num("pressure"),
-        energy=num("energy"), residual=num("residual"), converged=converged,
-        status=str(meta.get("status", "")), steps=num("steps", 0, int),
-        seconds=num("seconds", 0.0), ftol=num("ftol"), ptol=num("ptol"),
-        wall_loads=None if wl is None else _frozen(wl), jam_status=jam_status,
+        energy=num("energy"), residual=num("residual"), status=status, message=message,
+        steps=num("steps", 0, int), seconds=num("seconds", 0.0), ftol=num("ftol"),
+        ptol=num("ptol"), wall_loads=None if wl is None else _frozen(wl),
     )
     if "jam_status" not in meta and p.converged:
         # written before the status enum, when meeting the tolerances was enough: judge the
         # packing as jam does now (residual against the weakest contact, rigid backbone)
-        js, status = verdict(p, mean_contact_force(p))
-        if js is not JamStatus.CONVERGED:
-            p = p._judged(js, status)
+        status, message = verdict(p, mean_contact_force(p))
+        if status is not JamStatus.CONVERGED:
+            p = p._judged(status, message)
     return p
 
 
@@ -237,8 +239,9 @@ def format1_scene(rec: dict) -> dict:
 
 
 def _jam_status(meta, converged, path):
-    """The ``jam_status`` record: one of the JamStatus values, consistent with ``converged``;
-    None for files written before it existed (derived from ``converged`` and ``status``)."""
+    """The file's ``jam_status`` record as a JamStatus, consistent with ``converged``; None for
+    files written before it existed (the caller derives it from ``converged`` and the
+    message)."""
     if "jam_status" not in meta:
         return None
     raw = meta["jam_status"]
@@ -363,6 +366,63 @@ def iter_packings(paths, *, converged_only: bool = False) -> Iterator:
         raise v.InputError(f"converged_only must be True or False, got {converged_only!r}")
     files = _expand(paths)
     return _stream(files, converged_only)
+
+
+def _is_path(x) -> bool:
+    return isinstance(x, (str, bytes)) or hasattr(x, "__fspath__")
+
+
+def iter_items(items) -> Iterator:
+    """The one reader of an ensemble argument: paths become packings, objects pass on.
+
+    Parameters
+    ----------
+    items : str, path, or iterable
+        A packing file or a folder of them, or an iterable whose elements are paths (each a
+        file or a folder, read as :func:`iter_packings` reads them) or objects (packings,
+        networks, force solutions, (network, forces) pairs, …), passed on unchanged for the
+        caller's converter (e.g. :func:`forces.network_and_forces`).  Paths in a list or tuple
+        are checked when this function is called; a generator is read lazily.
+
+    Yields
+    ------
+    object
+        Each element in order, a path's packings in the order :func:`iter_packings` gives.
+
+    Raises
+    ------
+    InputError
+        ``items`` is not iterable, holds nothing, or a path is missing or holds no packing.
+    """
+    if _is_path(items):
+        items = [items]
+    if isinstance(items, (list, tuple)):
+        if len(items) == 0:
+            raise v.InputError("packings must hold at least one packing, got none")
+        for x in items:
+            if _is_path(x):
+                _expand(x)  # fail now on a missing path or an empty folder
+        return _items(items)
+    try:
+        it = iter(items)
+    except TypeError:
+        raise v.InputError(f"packings must be files, folders or an iterable of packings, got "
+                           f"{type(items).__name__}") from None
+    return _items(it)
+
+
+def _items(items):
+    seen = False
+    for x in items:
+        if _is_path(x):
+            for p in iter_packings(x):
+                seen = True
+                yield p
+        else:
+            seen = True
+            yield x
+    if not seen:
+        raise v.InputError("packings must hold at least one packing, got none")
 
 
 def _stream(files, converged_only):

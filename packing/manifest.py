@@ -18,6 +18,7 @@ import os
 import platform
 
 from packing import validation as v
+from packing.convergence import JamStatus
 from packing.io import format1_scene
 from packing.scene import Scene
 
@@ -139,7 +140,7 @@ def _remove_stale_temporaries(out_dir: str, seeds) -> None:
 
 def _member_record(p, name, *, seconds, where, versions) -> dict:
     return dict(file=name, state="made" if p.converged else "failed",
-                converged=bool(p.converged), status=p.status, jam_status=p.jam_status.value,
+                converged=bool(p.converged), status=p.message, jam_status=p.status.value,
                 steps=int(p.steps),
                 residual=_finite(p.residual), pressure=_finite(p.pressure), seconds=seconds,
                 worker=where, hgrain=None if versions is None else versions["hgrain"],
@@ -149,7 +150,7 @@ def _member_record(p, name, *, seconds, where, versions) -> dict:
 def _stability(p):
     """The Hessian's numbers of a member (``Stability.summary`` less its wall time), or None
     when it was not judged (non-finite state)."""
-    if p.jam_status.value == "nonfinite":
+    if p.status is JamStatus.NONFINITE:
         return None
     rec = p.stability().summary()
     rec.pop("seconds")

@@ -12,7 +12,7 @@ import numpy as np
 from packing import validation as v
 from packing.validation import frozen as _frozen
 from packing.contacts import Contacts, find_contacts, psi6, with_rattlers
-from packing.convergence import JamStatus, status_from_text
+from packing.convergence import JamStatus
 from packing.law import DEFAULT_LAW, LawBalance, LawWarning, check_law, contact_sigma, \
     force_balance, law_force
 from packing.scene import Scene
@@ -108,14 +108,13 @@ class Packing:
         Total contact (and gravitational) energy.
     residual : float
         max_i |F_i| / ⟨f⟩ at the end of the minimisation.
-    converged : bool
-        Whether it is a jammed packing: ``jam_status is JamStatus.CONVERGED`` (the force and
-        pressure tolerances met, the residual well below the weakest backbone contact force and
-        the backbone rigid; :mod:`packing.convergence`).  Always equal to that test.
-    status : str
-        The human message: ``converged`` or why not, with the numbers (``not rigid: 5 contacts
-        short of the isostatic count …``, ``stagnated at the double-precision floor …``, ``step
-        cap reached``, …).
+    status : JamStatus
+        How the jam ended (:class:`~packing.JamStatus`; ``IMPORTED`` for packings made
+        elsewhere).  Only ``CONVERGED`` is a jammed packing (:attr:`converged`).
+    message : str
+        The status in words, with its numbers: ``converged`` or why not (``not rigid: 5
+        contacts short of the isostatic count …``, ``stagnated at the double-precision floor
+        …``, ``step cap reached``, …).
     steps : int
         FIRE steps taken (all stages).
     seconds : float
@@ -124,9 +123,6 @@ class Packing:
         Tolerances it was jammed with (NaN for imported packings).
     wall_loads : ndarray, shape (4,) or None
         Load per length on the left, right, bottom and top walls.
-    jam_status : JamStatus
-        How the jam ended, as an enum (``status`` says it in words).  Derived from ``converged``
-        and ``status`` when not given (packings made elsewhere: ``IMPORTED``).
     stages : tuple of JamStage
         Each FIRE minimisation of the jam in order (the pressure ladder's stages, or the
         bisection's steps): where the steps and the seconds went.  Not stored in files (their
@@ -142,29 +138,30 @@ class Packing:
     pressure: float = math.nan
     energy: float = math.nan
     residual: float = math.nan
-    converged: bool = False
-    status: str = "imported"
+    status: JamStatus = JamStatus.IMPORTED
+    message: str = "imported"
     steps: int = 0
     seconds: float = 0.0
     ftol: float = math.nan
     ptol: float = math.nan
     wall_loads: np.ndarray | None = None
     bisection: dict | None = dataclasses.field(default=None, repr=False)
-    jam_status: JamStatus | None = None
     stages: tuple = dataclasses.field(default=(), repr=False)
 
     def __post_init__(self):
-        js = self.jam_status
-        if js is None:
-            js = status_from_text(str(self.status), bool(self.converged))
-        elif not isinstance(js, JamStatus):
-            raise v.InputError(f"jam_status must be a packing.JamStatus, got {js!r}")
-        object.__setattr__(self, "jam_status", js)
-        object.__setattr__(self, "converged", js is JamStatus.CONVERGED)
+        if not isinstance(self.status, JamStatus):
+            raise v.InputError(f"status must be a packing.JamStatus, got {self.status!r}")
 
-    def _judged(self, jam_status, status, *, seconds=None) -> "Packing":
+    @property
+    def converged(self) -> bool:
+        """Whether it is a jammed packing: ``status is JamStatus.CONVERGED`` (the force and
+        pressure tolerances met, the residual well below the weakest backbone contact force
+        and the backbone rigid; :mod:`packing.convergence`)."""
+        return self.status is JamStatus.CONVERGED
+
+    def _judged(self, status, message, *, seconds=None) -> "Packing":
         """This packing with another verdict (the contacts already found are kept)."""
-        kw = dict(jam_status=jam_status, status=status, converged=False)
+        kw = dict(status=status, message=message)
         if seconds is not None:
             kw["seconds"] = seconds
         q = dataclasses.replace(self, **kw)
@@ -364,8 +361,8 @@ class Packing:
         return dict(
             n=self.n, boundary=self.boundary, phi=self.phi, pressure=self.pressure,
             target_pressure=None if self.scene is None else self.scene.pressure,
-            converged=bool(self.converged), status=self.status,
-            jam_status=self.jam_status.value, steps=int(self.steps),
+            converged=bool(self.converged), status=self.status.value,
+            message=self.message, steps=int(self.steps),
             residual=self.residual, energy=self.energy, n_contacts=self.n_contacts,
             n_backbone=self.n_backbone, n_rattlers=self.n_rattlers,
             rattler_fraction=self.n_rattlers / self.n, excess=self.excess,
@@ -373,7 +370,7 @@ class Packing:
             wall_loads=None if self.wall_loads is None else [float(w) for w in self.wall_loads],
             seconds=self.seconds,
             stages=[dataclasses.asdict(s) for s in self.stages],
-            stability=(None if self.jam_status is JamStatus.NONFINITE
+            stability=(None if self.status is JamStatus.NONFINITE
                        else self.stability().summary()),
         )
 
@@ -437,7 +434,7 @@ class Packing:
         return dict(
             boundary=self.boundary, contact_law=self.contact_law, pressure=self.pressure,
             energy=self.energy, residual=self.residual, converged=bool(self.converged),
-            status=self.status, jam_status=self.jam_status.value, steps=int(self.steps),
+            status=self.message, jam_status=self.status.value, steps=int(self.steps),
             ftol=self.ftol, ptol=self.ptol,
             wall_loads=None if self.wall_loads is None else [float(w) for w in self.wall_loads],
             scene=None if self.scene is None else json.loads(self.scene.to_json()),

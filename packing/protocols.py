@@ -293,8 +293,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     Returns
     -------
     Packing
-        With ``converged``, ``jam_status`` (:class:`~packing.JamStatus`), ``status`` (the
-        message), ``steps``, ``residual`` (max|F|/⟨f⟩), ``seconds`` and ``stages`` (each FIRE
+        With ``status`` (:class:`~packing.JamStatus`), ``message`` (the status in words),
+        ``converged``, ``steps``, ``residual`` (max|F|/⟨f⟩), ``seconds`` and ``stages`` (each FIRE
         minimisation's steps, seconds and end state, :class:`~packing.JamStage`).
         ``converged`` means a jammed packing (:mod:`packing.convergence`, docs/physics.md
         (3.6)): ftol and ptol met, max|F| <= 0.1 × the weakest backbone contact force
@@ -356,7 +356,7 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
                                               threads=threads, progress=progress, common=common)
     out = run.out
     residual = float(out[K.O_FMAX] / out[K.O_FBAR]) if out[K.O_FBAR] > 0 else math.inf
-    jam_status, status = _stop_status(run, scene, bisect_info, residual, ell)
+    status, message = _stop_status(run, scene, bisect_info, residual, ell)
     walls = None
     if not periodic:
         walls = np.array([out[K.O_WL] / run.L[1], out[K.O_WR] / run.L[1],
@@ -364,12 +364,12 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     p = Packing._from_jam(
         positions=run.s * run.L, radii=rad, box=(float(run.L[0]), float(run.L[1])),
         scene=scene, pressure=float(out[K.O_P]), energy=float(out[K.O_U]), residual=residual,
-        jam_status=jam_status, status=status, steps=total_steps, seconds=0.0,
+        status=status, message=message, steps=total_steps, seconds=0.0,
         ftol=ftol, ptol=ptol, wall_loads=walls, bisection=bisect_info, stages=tuple(stages),
     )
-    if jam_status is JamStatus.CONVERGED:  # tolerances met: is it a jammed packing?
-        jam_status, status = verdict(p, float(out[K.O_FBAR]))
-    return p._judged(jam_status, status, seconds=time.perf_counter() - t0)
+    if status is JamStatus.CONVERGED:  # tolerances met: is it a jammed packing?
+        status, message = verdict(p, float(out[K.O_FBAR]))
+    return p._judged(status, message, seconds=time.perf_counter() - t0)
 
 
 def _start(scene, diam, rng, positions, box):
@@ -429,21 +429,21 @@ def _minimise(s, L, rad, *, scene, ptol, ell, max_steps, newton, threads, progre
 def _stop_status(run, scene, bisect_info, residual, ell):
     """(JamStatus, message) of how the minimisation stopped, before the verdict: the kernel's
     code, a failed bisection's reason, or a stall at the double-precision floor."""
-    jam_status = _KERNEL_STATUS.get(run.status, JamStatus.OTHER)
-    status = STATUS_TEXT.get(run.status, f"status {run.status}")
+    status = _KERNEL_STATUS.get(run.status, JamStatus.OTHER)
+    message = STATUS_TEXT.get(run.status, f"status {run.status}")
     if scene.protocol == "bisection" and bisect_info is not None and not bisect_info["ok"]:
-        status = bisect_info["why"]
-        jam_status = status_from_text(status, False)
+        message = bisect_info["why"]
+        status = status_from_text(message, False)
     out = run.out
     floor = double_precision_floor(run.L / ell, out[K.O_FBAR] * force_unit(ell, scene.contact_law))
-    if jam_status is JamStatus.STAGNATED and residual < 100 * floor:
-        jam_status = JamStatus.FLOOR
+    if status is JamStatus.STAGNATED and residual < 100 * floor:
+        status = JamStatus.FLOOR
         # the floor is an estimate good to a factor of a few (docs/physics.md §3): anything
         # within 100x of it counts, and the message says how far above it the run stopped
-        status = (f"stagnated at the double-precision floor (max|F|/<f> = {residual:.2e}, "
-                  f"{residual / floor:.2g}x the floor estimate ~{floor:.1e} for this box and "
-                  f"pressure; raise ftol to about the residual reached, or the pressure)")
-    return jam_status, status
+        message = (f"stagnated at the double-precision floor (max|F|/<f> = {residual:.2e}, "
+                   f"{residual / floor:.2g}x the floor estimate ~{floor:.1e} for this box and "
+                   f"pressure; raise ftol to about the residual reached, or the pressure)")
+    return status, message
 
 
 #: the FIRE kernel's stopping codes as :class:`JamStatus`

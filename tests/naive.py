@@ -332,6 +332,37 @@ def balance_matrix(backbone, contacts, i, j, normal):
     return B
 
 
+def fne_polytope_sample(A, b, n, rng, tol=1e-12):
+    """n independent uniform draws (n, N_c) from the polytope {f : A f = b, f ≥ 0} of dimension
+    k = 1 or 2 (A dense, M × N_c, full row rank), by exact geometry and rejection.
+
+    The null space Z of A (SVD, scipy's ``null_space``) and the least-squares solution f₀ write
+    the polytope as {x ∈ ℝ^k : f₀ + Z x ≥ 0}.  Its vertices are the feasible points where k of
+    the lines f₀_c + Z_c x = 0 meet (each line alone for k = 1, every pair for k = 2); x is
+    drawn uniformly in their bounding box and kept where every force is ≥ 0.
+    """
+    Z = null_space(A)
+    k = Z.shape[1]
+    assert k in (1, 2), k
+    f0 = np.linalg.lstsq(A, b, rcond=None)[0]
+    scale = np.abs(f0).max()
+    vertices = []
+    for rows in itertools.combinations(range(Z.shape[0]), k):
+        M = Z[list(rows)]
+        if abs(np.linalg.det(M)) < 1e-12:
+            continue
+        x = np.linalg.solve(M, -f0[list(rows)])
+        if np.all(f0 + Z @ x >= -tol * scale):
+            vertices.append(x)
+    vertices = np.array(vertices)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    out = []
+    while sum(len(o) for o in out) < n:
+        x = lo + (hi - lo) * rng.random((4 * n, k))
+        f = f0 + x @ Z.T
+        out.append(f[np.all(f >= 0, axis=1)])
+    return np.concatenate(out)[:n]
+
 def harmonic_hessian(positions, radii, box):
     """Dense Hessian (2n, 2n) of U = Σ ½ (δ/σ)² (the default law) over the overlapping pairs of
     a periodic packing, plain loops: K = n nᵀ/σ² − δ/(σ² r) (I − n nᵀ) per contact."""
@@ -356,3 +387,48 @@ def harmonic_hessian(positions, radii, box):
             H[a, b] -= K
             H[b, a] -= K
     return H
+
+
+def load_pit(theta, forces, logp_fn, mu, beta=(0.0, 0.0), nt=6001, ns=1201):
+    """The Rosenblatt transform (u_T, u_s) of one grain's loads under ρ(T, s | θ) ∝
+    T Υ(T c(s)) e^{−T β·u(s)} by Simpson's rule on fine uniform grids (T to T_obs + 50/μ,
+    μ the slowest decay of the integrand along T).
+
+    The rays come from :func:`extreme_rays` (scaled to unit force sum); ray 1 is the one that
+    leaves out the first or the third contact of ``theta`` (ccw order from its first column),
+    ray 2 the one that leaves out the second or the fourth.  ``logp_fn`` maps forces to log P.
+    """
+    from scipy.integrate import simpson
+
+    theta = np.asarray(theta, float)
+    rays = [r / r.sum() for r in extreme_rays(theta[None, :])[0]]
+    r1 = next(r for r in rays if abs(r[0]) < 1e-9 or abs(r[2]) < 1e-9)
+    r2 = next(r for r in rays if abs(r[1]) < 1e-9 or abs(r[3]) < 1e-9)
+    ab = np.linalg.lstsq(np.stack([r1, r2], axis=1), np.asarray(forces, float), rcond=None)[0]
+    t_obs = float(ab.sum())
+    s_obs = float(ab[0] / t_obs)
+    c, s = np.abs(np.cos(theta)), np.abs(np.sin(theta))
+    bu1 = beta[0] * 0.5 * (r1 @ c) + beta[1] * 0.5 * (r1 @ s)
+    bu2 = beta[0] * 0.5 * (r2 @ c) + beta[1] * 0.5 * (r2 @ s)
+
+    def log_f(t, sv):
+        t, sv = np.meshgrid(t, sv, indexing="ij")
+        out = -t * (sv * bu1 + (1 - sv) * bu2)
+        for i in range(4):
+            out += 0.5 * logp_fn(t * (sv * r1[i] + (1 - sv) * r2[i]))
+        return out
+
+    def g_of_t(t):  # ∫ ds over [0, 1] at each t, in chunks
+        sv = np.linspace(0.0, 1.0, ns)
+        return np.concatenate([simpson(np.exp(log_f(t[k:k + 500], sv)), x=sv, axis=1)
+                               for k in range(0, t.size, 500)])
+
+    t_lo = np.linspace(0.0, t_obs, nt)
+    t_hi = np.linspace(t_obs, t_obs + 50.0 / mu, 4 * nt + 1)
+    lo = simpson(t_lo * g_of_t(t_lo), x=t_lo)
+    hi = simpson(t_hi * g_of_t(t_hi), x=t_hi)
+    s_lo = np.linspace(0.0, s_obs, ns)
+    s_hi = np.linspace(s_obs, 1.0, ns)
+    c0 = simpson(np.exp(log_f(np.array([t_obs]), s_lo))[0], x=s_lo)
+    c1 = simpson(np.exp(log_f(np.array([t_obs]), s_hi))[0], x=s_hi)
+    return lo / (lo + hi), c0 / (c0 + c1), t_obs, s_obs

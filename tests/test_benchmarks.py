@@ -19,6 +19,7 @@ import pytest
 from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces,
                         gravity_box, hcheck, isostatic, knn_bias, layers, newton, paper_case,
                         peer_jaxmd, peer_lammps, recursion, stability)
+from packing import JamStatus
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -202,7 +203,8 @@ def _fake_jam(scene, ftol=1e-9, **_):
     steps = int(30 * scene.n ** 0.75)
     excess = int(scene.n * scene.pressure ** 0.5 + 0.5 * (scene.seed or 0))
     return types.SimpleNamespace(
-        n=scene.n, scene=scene, ftol=ftol, status="converged", converged=True, steps=steps,
+        n=scene.n, scene=scene, ftol=ftol, status=JamStatus.CONVERGED, message="converged",
+        converged=True, steps=steps,
         seconds=2e-8 * steps * scene.n, residual=0.9 * ftol, pressure=scene.pressure * (1 + 1e-12),
         excess=excess, phi=0.842 + 1e-4 * (scene.seed or 0), n_rattlers=scene.n // 20,
         z_backbone=4.0 + 2 * excess / scene.n,

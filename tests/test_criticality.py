@@ -326,7 +326,7 @@ def test_cli_bad_input(tmp_path, capsys):
 def test_criticality_bad_input(two_packings):
     with pytest.raises(stats.InputError, match="h_hi must be <= h_max"):
         stats.criticality(two_packings, h_hi=0.8, h_max=0.5)
-    with pytest.raises(stats.InputError, match="packings must not be empty"):
+    with pytest.raises(stats.InputError, match="packings must hold at least one packing"):
         stats.criticality([])
     with pytest.raises(stats.InputError, match="extended: too few samples"):
         stats.criticality(two_packings, f_hi=0.01, n_boot=0)

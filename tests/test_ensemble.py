@@ -53,7 +53,7 @@ def _reference(scene, seeds, folder, **opts):
     steps = {}
     for s in seeds:
         p = packing.jam(scene.replace(seed=s), **opts)
-        assert p.converged, (s, p.status)
+        assert p.converged, (s, p.message)
         p.save(os.path.join(folder, member_filename(s)))
         steps[s] = p.steps
     return _bytes(folder, seeds), steps
@@ -282,7 +282,7 @@ def test_unconverged_members_are_written_reported_and_retried_only_on_request(re
         for f in r.failed:
             assert f.kind == "not converged" and f.reason == "step cap reached" and f.retried
             p = packing.Packing.load(f.file)
-            assert not p.converged and p.status == "step cap reached"
+            assert not p.converged and p.message == "step cap reached"
         man = json.loads((out / MANIFEST).read_text())
         assert {s for s, m in man["members"].items() if m["state"] == "failed"} \
             == {str(s) for s in fail}
@@ -322,12 +322,12 @@ def test_members_below_the_floor_count_as_failed_and_retry(tmp_path):
     for s in seeds:
         p = packing.Packing.load(out / member_filename(s))
         m = man["members"][str(s)]
-        assert m["jam_status"] == p.jam_status.value and m["status"] == p.status
+        assert m["jam_status"] == p.status.value and m["status"] == p.message
         assert (m["state"] == "made") == p.converged == (s in r.made)
         if not p.converged:
             f = next(f for f in r.failed if f.seed == s)
-            assert f.kind == "not converged" and f.reason == p.status
-            assert p.jam_status in (packing.JamStatus.NOT_RIGID, packing.JamStatus.RESIDUAL)
+            assert f.kind == "not converged" and f.reason == p.message
+            assert p.status in (packing.JamStatus.NOT_RIGID, packing.JamStatus.RESIDUAL)
     assert man["runs"][-1]["failed"] == len(bad)
     kept = _bytes(out, bad)
     with warnings.catch_warnings(), cf.ThreadPoolExecutor(1) as pool:

@@ -28,7 +28,7 @@ from tests import naive
 # -- helpers -------------------------------------------------------------------------------
 def jam(n, p, seed, integrator=None, **kw):
     pk = packing.jam(Scene(n=n, pressure=p, seed=seed, **kw), integrator=integrator)
-    assert pk.converged, pk.status
+    assert pk.converged, pk.message
     return pk
 
 
@@ -140,8 +140,7 @@ def test_triangular_crystal_under_pressure():
     # rounding only: the forces are O(1) combinations of the exact entries, κ₁ ~ 1e2 (below)
     for method in ("min_norm", "lsmr", "nearest_law", "contact_law"):
         sol = forces.solve_forces(net, method=method, pressure=p)
-        assert sol.status == "hyperstatic" and sol.null_dim == N + 1
-        assert sol.force_status is forces.ForceStatus.HYPERSTATIC
+        assert sol.status is forces.ForceStatus.HYPERSTATIC and sol.null_dim == N + 1
         f = sol.backbone_forces
         np.testing.assert_allclose(f, want, rtol=1e-9, err_msg=method)
         np.testing.assert_allclose(sol.stress, p * np.eye(2), atol=1e-9 * p)
@@ -187,7 +186,7 @@ def test_square_lattice_walls_anisotropic_stress():
     assert net.n_contacts == 2 * n * n + 2 * n and net.n_rattlers == 0
     sxx, syy = 2e-3, 5e-4
     sol = forces.solve_forces(net, stress=[[sxx, 0.0], [0.0, syy]])
-    assert sol.method == "min_norm" and sol.status == "hyperstatic"
+    assert sol.method == "min_norm" and sol.status is forces.ForceStatus.HYPERSTATIC
     assert sol.null_dim == 2 * n - 2
     bc = net.backbone_contacts
     along_x = np.abs(net.normal[bc, 0]) > 0.5
@@ -226,7 +225,7 @@ def test_triangle_in_box_isostatic():
     assert net.n_contacts == 7 and net.n_rattlers == 0
     p = 1e-3
     sol = forces.solve_forces(net, pressure=p)
-    assert sol.status == "isostatic" and sol.method == "splu" and sol.null_dim == 0
+    assert sol.status is forces.ForceStatus.ISOSTATIC and sol.method == "splu" and sol.null_dim == 0
     phi = math.atan2(dy, dx)
     f = p * Lx * Ly / (r * (2 + math.cos(phi) + 2 * math.sin(phi)))
     want = {}
@@ -259,7 +258,7 @@ def test_disk_between_walls_zero_force_contact():
     assert net.n_backbone == 1 and net.n_contacts == 3
     p = 2e-4
     sol = forces.solve_forces(net, pressure=p)
-    assert sol.status == "isostatic"
+    assert sol.status is forces.ForceStatus.ISOSTATIC
     by_wall = {int(net.j[c]): sol.forces[c] for c in net.backbone_contacts}
     assert by_wall[-1] == pytest.approx(2 * p * Ly, rel=1e-12)
     assert by_wall[-2] == pytest.approx(2 * p * Ly, rel=1e-12)
@@ -356,10 +355,9 @@ def test_tiled_isostatic_packing_is_hypostatic(soft):
 def check_packing_solution(pk, net, sol, *, residual=1e-10):
     # count: isostatic, or hyperstatic by exactly the excess the packing reports
     assert sol.null_dim == pk.excess == net.excess
-    assert sol.status == ("isostatic" if pk.excess == 0 else "hyperstatic")
-    # the status as data: the enum beside the text, decided by the same count N_c − M
+    # the status, decided by the same count N_c − M
     want = forces.ForceStatus.ISOSTATIC if pk.excess == 0 else forces.ForceStatus.HYPERSTATIC
-    assert sol.force_status is want and sol.status == want.value
+    assert sol.status is want
     # balance residual in units of the mean force; LU is backward stable, so the residual is
     # ~ε·‖A‖‖f‖/⟨f⟩ ~ 1e-15 whatever the condition; 1e-10 is the requirement
     assert sol.residual < residual
@@ -391,7 +389,7 @@ def test_soft_packings(soft, k):
     np.testing.assert_allclose(sol.stress, net.virial_stress(), atol=bound * np.abs(
         net.virial_stress()).max() + 1e-20)
     # the dense route: the same equations solved by numpy give the same forces
-    if sol.status == "isostatic":
+    if sol.status is forces.ForceStatus.ISOSTATIC:
         A = reduced_matrix(net)
         b = np.zeros(A.shape[0])
         b[-1] = net.pressure
@@ -541,7 +539,7 @@ def test_nearly_collinear_nearly_rattling_disk(soft, beta):
     th = 0.3
     net = _with_directions(net0, k, cs, [th, th + math.pi - beta, th + math.pi + beta])
     sol = forces.solve_forces(net, pressure=1e-6)
-    assert sol.status == "isostatic"
+    assert sol.status is forces.ForceStatus.ISOSTATIC
     base = forces.solve_forces(net0, pressure=1e-6).condition
     # κ ∝ 1/β: at least a tenth of (base/β)·1e-2 and at most 100 times base/β
     assert 0.1 * 1e-2 * base / beta < sol.condition < 100 * base / beta
@@ -565,7 +563,7 @@ def test_nearly_collinear_disk_hyperstatic(ladder, beta):
     th = 1.1
     net = _with_directions(net0, k, cs, [th, th + math.pi - beta, th + math.pi + beta])
     sol = forces.solve_forces(net, method="min_norm", pressure=1e-4)
-    assert sol.status == "hyperstatic" and sol.null_dim == net0.excess
+    assert sol.status is forces.ForceStatus.HYPERSTATIC and sol.null_dim == net0.excess
     A = reduced_matrix(net)
     b = np.zeros(A.shape[0])
     b[-1] = 1e-4

@@ -19,7 +19,7 @@ import pytest
 import forces
 import packing
 import stats
-from forces import NotRigidError
+from forces import ForceStatus, NotRigidError
 from packing import InputError, Packing, Scene
 from tests import naive
 
@@ -46,7 +46,7 @@ def contact_of(net, a, b):
 def gravity_box():
     """96 disks in a walled box under gravity (weight ~ the piston load), converged."""
     pk = packing.jam(Scene(n=96, pressure=1e-4, seed=4, boundary="walls", gravity=1e-5))
-    assert pk.converged, pk.status
+    assert pk.converged, pk.message
     return pk
 
 
@@ -101,7 +101,7 @@ def test_gravity_free_counts_unchanged(walls_128):
 def test_pocket_stack_exact_forces_isostatic():
     net, hand, _ = stack()
     sol = forces.solve_forces(net, pressure=P)
-    assert sol.status == "isostatic" and sol.method == "splu" and sol.null_dim == 0
+    assert sol.status is ForceStatus.ISOSTATIC and sol.method == "splu" and sol.null_dim == 0
     f = sol.forces
     want = {contact_of(net, 0, 2): hand["pocket"], contact_of(net, 1, 2): hand["pocket"],
             contact_of(net, 0, -3): hand["floor"], contact_of(net, 1, -3): hand["floor"],
@@ -126,7 +126,7 @@ def test_pocket_stack_hyperstatic_matches_dense_min_norm():
     net, _, _ = stack(height=pos[2, 1] + rad[2])
     assert net.n_contacts == 8 and net.excess == 1
     sol = forces.solve_forces(net, pressure=P, method="min_norm")
-    assert sol.status == "hyperstatic" and sol.null_dim == 1
+    assert sol.status is ForceStatus.HYPERSTATIC and sol.null_dim == 1
     bc = net.backbone_contacts
     ref, A, b = naive.dense_solve(net.positions, net.radii, net.box, net.i[bc], net.j[bc],
                                   net.normal[bc], net.distance[bc], G, P)
@@ -153,7 +153,7 @@ def test_jammed_gravity_packing_solves(gravity_box):
     pk = gravity_box
     net = forces.contact_network(pk)
     sol = forces.solve_forces(net)
-    assert sol.status == "hyperstatic" and sol.method == "nearest_law"
+    assert sol.status is ForceStatus.HYPERSTATIC and sol.method == "nearest_law"
     assert sol.residual < 1e-12 and sol.n_tensile == 0 and sol.gravity == 1e-5
     # the contact-law forces balance the weights the solve uses to the minimiser's residual:
     # were the weights off (diameter for radius, missing π), the nearest balanced forces would
@@ -264,7 +264,7 @@ def gravity_ensemble():
     for seed in range(5):
         pk = packing.jam(Scene(n=256, pressure=1e-4, seed=seed, boundary="walls", gravity=1e-5,
                                protocol="grow"))
-        assert pk.converged, pk.status
+        assert pk.converged, pk.message
         out.append(pk)
     return out
 
@@ -345,7 +345,7 @@ def test_isostatic_nearest_law_is_the_unique_solution():
     assert net.n_contacts == 7 and net.excess == 0 and net.mean_force > 0
     lu = forces.solve_forces(net, pressure=P)
     nl = forces.solve_forces(net, pressure=P, method="nearest_law")
-    assert lu.status == nl.status == "isostatic" and nl.method == "nearest_law"
+    assert lu.status is nl.status is ForceStatus.ISOSTATIC and nl.method == "nearest_law"
     np.testing.assert_allclose(nl.forces, lu.forces, rtol=0, atol=1e-13 * np.abs(lu.forces).max())
     assert nl.residual < 1e-13
     # and it is not the contact-law forces (they do not carry the weight): the diagnostic says so
@@ -386,7 +386,7 @@ def test_cli_htheorem_along_gravity(tmp_path, capsys):
     for seed in range(6):
         pk = packing.jam(Scene(n=1024, pressure=1e-4, seed=seed, boundary="walls",
                                gravity=3e-6, protocol="grow"))
-        assert pk.converged, pk.status
+        assert pk.converged, pk.message
         files.append(str(tmp_path / f"g{seed}.npz"))
         pk.save(files[-1])
     assert main(["htheorem", *files, "--axis", "y", "--recursion-samples", "0"]) == 0

@@ -64,7 +64,7 @@ def _reference_spectrum(p, st):
 @pytest.mark.parametrize("case", ["periodic", "walls", "gravity"])
 def test_spectrum_matches_the_dense_reference(small_jams, case):
     p = small_jams[case]
-    assert p.converged, p.status
+    assert p.converged, p.message
     st = p.stability()
     assert st.status is StabilityStatus.STABLE, st.message
     ref = _reference_spectrum(p, st)
@@ -200,7 +200,7 @@ def test_seed_1049_is_remade_and_converges():
     p = packing.jam(packing.Scene(n=4096, pressure=1e-6, seed=1049))
     q = packing.Packing.load(os.path.join(DATA, "jam_4096_seed1049.npz"))
     np.testing.assert_array_equal(p.positions, q.positions)
-    assert p.jam_status is JamStatus.CONVERGED, p.status
+    assert p.status is JamStatus.CONVERGED, p.status
 
 
 def test_pack_json_carries_the_stability(tmp_path, capsys):

@@ -311,7 +311,7 @@ def test_jam_newton_other_scenes(kw, seed, monkeypatch):
     sc = packing.Scene(n=512, pressure=1e-4, seed=seed, **kw)
     f = packing.jam(sc)
     n = packing.jam(sc, newton=True)
-    assert f.converged and n.converged, (f.status, n.status)
+    assert f.converged and n.converged, (f.message, n.message)
     assert seen, "no polish was tried on this seed (precondition of the test)"
     assert seen[-1].converged, seen[-1].message
     assert n.n_contacts == f.n_contacts and n.excess == f.excess

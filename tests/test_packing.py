@@ -29,7 +29,7 @@ def kernel_forces(p, alpha=2.0, gravity=0.0, scaled=False):
 
 def test_periodic_converged_state_matches_plain_numpy(periodic_256):
     p = periodic_256
-    assert p.converged, p.status
+    assert p.converged, p.message
     U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box))
     # mean contact force from the plain reference: f = δ/σ² (the default law, docs/physics.md
     # Eq. 2.2) over overlapping pairs
@@ -56,7 +56,7 @@ def test_packing_fraction_near_literature(periodic_256):
 
 def test_isostatic_near_jamming(periodic_256_low):
     p = periodic_256_low
-    assert p.converged, p.status
+    assert p.converged, p.message
     # near jamming (p N^2 ~ 0.07 < 1) the backbone is isostatic or nearly: excess grows like
     # N p^(1/2) ~ 256 * 1e-3 ~ 0.3 contacts, so 0, 1 or 2 are the plausible outcomes
     assert 0 <= p.excess <= 2
@@ -74,7 +74,7 @@ def test_rattlers_match_plain_rule(periodic_256_low):
 
 def test_walls_each_load_equals_target(walls_128):
     p = walls_128
-    assert p.converged, p.status
+    assert p.converged, p.message
     # each piston wall (right, top) is driven to p_t; the fixed walls (left, bottom) carry the
     # same load by force balance of the disks; both within ptol = 1e-4 (plus the force residual)
     np.testing.assert_allclose(p.wall_loads, 1e-4, rtol=2e-4)
@@ -87,7 +87,7 @@ def test_gravity_bottom_wall_carries_the_weight():
     g = 1e-4
     p = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=3, boundary="walls", gravity=g),
                     ftol=1e-7)
-    assert p.converged, p.status
+    assert p.converged, p.message
     weight = np.sum(np.pi * p.radii ** 2) * g
     left, right, bottom, top = p.wall_loads
     # top piston at p_t; bottom = top + weight per length (vertical force balance)
@@ -99,7 +99,7 @@ def test_gravity_bottom_wall_carries_the_weight():
 def test_grow_keeps_container_shape():
     sc = packing.Scene(n=96, pressure=1e-4, seed=4, boundary="walls", protocol="grow", aspect=1.5)
     p = packing.jam(sc, ftol=1e-7)
-    assert p.converged, p.status
+    assert p.converged, p.message
     np.testing.assert_allclose(p.box.Lx / p.box.Ly, 1.5, rtol=1e-12)
     # only the mean wall load is fixed (p_t); the x and y loads can differ
     left, right, bottom, top = p.wall_loads
@@ -110,7 +110,7 @@ def test_grow_keeps_container_shape():
 def test_bisection_reaches_target(law):
     sc = packing.Scene(n=64, pressure=1e-3, seed=5, protocol="bisection", contact_law=law)
     p = packing.jam(sc, ftol=1e-7, ptol=1e-3)
-    assert p.converged, p.status
+    assert p.converged, p.message
     alpha = sc.law_exponent
     U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box), alpha=alpha,
                                   scaled=law.endswith("_scaled"))
@@ -119,7 +119,7 @@ def test_bisection_reaches_target(law):
 
 def test_hertz_forces_follow_the_law():
     p = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=6, contact_law="hertz"), ftol=1e-8)
-    assert p.converged, p.status
+    assert p.converged, p.message
     U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box), alpha=2.5)
     np.testing.assert_allclose(p.pressure, np.trace(W) / (2 * p.box.area), rtol=1e-12)
     np.testing.assert_allclose(p.pressure, 1e-3, rtol=1e-4)
@@ -317,21 +317,21 @@ def not_rigid_64():
 
 
 def test_jam_status_enum_beside_the_message(periodic_256, not_rigid_64, tmp_path):
-    assert periodic_256.jam_status is packing.JamStatus.CONVERGED and periodic_256.converged
+    assert periodic_256.status is packing.JamStatus.CONVERGED and periodic_256.converged
     p = not_rigid_64
-    assert p.jam_status is packing.JamStatus.NOT_RIGID and not p.converged
-    assert p.status.startswith("not rigid") and p.excess < 0
-    assert p.summary()["jam_status"] == "not_rigid"
+    assert p.status is packing.JamStatus.NOT_RIGID and not p.converged
+    assert p.message.startswith("not rigid") and p.excess < 0
+    assert p.summary()["status"] == "not_rigid"
     # file round trip keeps the enum and the message
     for q, name in ((periodic_256, "good.npz"), (p, "bad.npz")):
         q.save(tmp_path / name)
         r = packing.Packing.load(tmp_path / name)
-        assert r.jam_status is q.jam_status and r.status == q.status
+        assert r.status is q.status and r.message == q.message
         assert r.converged == q.converged
     # a packing made elsewhere is "imported", never converged
     x = packing.Packing.from_arrays(periodic_256.positions, periodic_256.radii,
                                     tuple(periodic_256.box))
-    assert x.jam_status is packing.JamStatus.IMPORTED and not x.converged
+    assert x.status is packing.JamStatus.IMPORTED and not x.converged
 
 
 def test_files_without_the_enum_still_load(periodic_256, not_rigid_64, tmp_path):
@@ -339,21 +339,21 @@ def test_files_without_the_enum_still_load(periodic_256, not_rigid_64, tmp_path)
     # other statuses are derived from the message
     periodic_256.save(tmp_path / "good.npz")
     _rewrite_meta(tmp_path / "good.npz", tmp_path / "old-good.npz", jam_status=None)
-    assert packing.Packing.load(tmp_path / "old-good.npz").jam_status is packing.JamStatus.CONVERGED
+    assert packing.Packing.load(tmp_path / "old-good.npz").status is packing.JamStatus.CONVERGED
     # an old file that called a non-rigid packing converged (the bug) loads as not converged
     not_rigid_64.save(tmp_path / "bad.npz")
     _rewrite_meta(tmp_path / "bad.npz", tmp_path / "old-bad.npz", jam_status=None,
                   converged=True, status="converged")
     q = packing.Packing.load(tmp_path / "old-bad.npz")
-    assert not q.converged and q.jam_status is packing.JamStatus.NOT_RIGID
-    assert q.status == not_rigid_64.status
+    assert not q.converged and q.status is packing.JamStatus.NOT_RIGID
+    assert q.message == not_rigid_64.message
     for status, want in (("step cap reached", "STEP_CAP"), ("stagnated", "STAGNATED"),
                          ("stagnated at the double-precision floor (max|F|/<f> = 1e-9)", "FLOOR"),
                          ("bisection did not bracket p_t in 400 stages", "BISECTION"),
                          ("something else", "OTHER")):
         _rewrite_meta(tmp_path / "bad.npz", tmp_path / "old.npz", jam_status=None,
                       converged=False, status=status)
-        assert packing.Packing.load(tmp_path / "old.npz").jam_status.name == want
+        assert packing.Packing.load(tmp_path / "old.npz").status.name == want
 
 
 def test_bad_jam_status_in_a_file_is_refused(periodic_256, tmp_path):

@@ -55,7 +55,7 @@ def test_scaled_law_gives_bitwise_the_packing_of_before(scene, steps, want):
     # the packings of before were made by FIRE's Euler form, then the only one
     p = packing.jam(scene, ptol=1e-2 if scene.protocol == "bisection" else 1e-4,
                     integrator="euler")
-    assert p.converged, p.status
+    assert p.converged, p.message
     assert p.steps == steps
     assert digest(p) == want
 
@@ -178,7 +178,7 @@ def test_balance_of_a_jammed_packing_is_its_residual(law):
 
 def test_gravity_packing_is_balanced_with_its_weights():
     p = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=4, boundary="walls", gravity=1e-4))
-    assert p.converged, p.status
+    assert p.converged, p.message
     assert p.law_balance.status is BalanceStatus.BALANCED
     # the same geometry without its weights is off balance: the weight is ~g·π/4 ≈ 1e-4 per
     # small disk against <f> ~ 1e-3
@@ -245,7 +245,7 @@ def test_predicted_mean_force_matches_measured_packings(scene):
     # wall contacts have branch length h ≈ r, half a pair's, and the disks next to a wall pack
     # less densely (measured 1.34 p at N = 128), so there only predicted <= measured < 1.25 x
     p = packing.jam(scene)
-    assert p.converged, p.status
+    assert p.converged, p.message
     got = mean_contact_force(p)
     want = predicted_mean_force(scene, p.pressure)
     if scene.boundary == "periodic":

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.slow
 
 def test_ten_seeds_n1024_at_1e_minus_6():
     got = [packing.jam(packing.Scene(n=1024, pressure=1e-6, seed=s)) for s in range(1, 11)]
-    assert all(p.converged for p in got), [p.status for p in got]
+    assert all(p.converged for p in got), [p.message for p in got]
     phi = np.array([p.phi for p in got])
     # O'Hern et al. 2003: phi_J -> 0.842 for N -> inf; finite N jams a little lower with a
     # seed-to-seed spread of a few 1e-3 (docs/literature.md: 0.839-0.842 at N = 1024 from another
@@ -47,7 +47,7 @@ def test_bisection_and_enthalpy_agree_on_phi():
     for s in range(1, 9):
         e.append(packing.jam(packing.Scene(n=256, pressure=1e-4, seed=s)).phi)
         q = packing.jam(packing.Scene(n=256, pressure=1e-4, seed=s, protocol="bisection"))
-        assert q.converged, q.status
+        assert q.converged, q.message
         b.append(q.phi)
     d = np.array(b) - np.array(e)
     sem = d.std(ddof=1) / math.sqrt(d.size)

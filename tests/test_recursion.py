@@ -232,8 +232,8 @@ def test_fixed_point_independent_of_initial_p():
     results = {init: solve_recursion(samples=300_000, init=init, seed=11, max_iter=40)
                for init in ("exponential", "flat", "peak")}
     for r in results.values():
-        assert r.converged, (r.init, r.status, r.chi2)
-        assert r.recursion_status is RecursionStatus.CONVERGED
+        assert r.converged, (r.init, r.message, r.chi2)
+        assert r.status is RecursionStatus.CONVERGED
         assert r.distance[-1] <= R.FLOOR_FACTOR * r.floor[-1]
         assert abs(r.mean - 1) < 0.01 and np.all(np.isfinite(r.p))
         assert abs((r.p * r.f).sum() * H - 1) < 0.01  # the scale is fixed: <f> = 1
@@ -331,7 +331,7 @@ def test_drift_at_max_iter_is_reported():
     so (not only "not converged")."""
     r = solve_recursion(samples=300_000, init="peak", seed=3, accelerate=False, ramp=False,
                         max_iter=24)
-    assert r.recursion_status is RecursionStatus.MAX_ITER and not r.converged
+    assert r.status is RecursionStatus.MAX_ITER and not r.converged
     assert np.isnan(r.drift[:R.DRIFT_WINDOW]).all() and np.isfinite(r.drift[-1])
     assert any("still drifts" in w for w in r.warnings), r.warnings
 
@@ -517,16 +517,22 @@ def test_save_load_roundtrip(tmp_path):
     write_npz(tmp_path / "v2.npz", old)
     q2 = RecursionResult.load(tmp_path / "v2.npz")
     assert q2.drift.shape == (r.iterations,) and np.isnan(q2.drift).all()
-    assert np.array_equal(q2.p, r.p) and q2.recursion_status is r.recursion_status
+    assert np.array_equal(q2.p, r.p) and q2.status is r.status
     (tmp_path / "v2.npz").unlink()
     # the status enum: two iterations cannot meet PATIENCE = 2 at full size after a ramp, so the
     # run stops at max_iter; the file stores the text and the enum comes back from it
-    assert r.recursion_status is RecursionStatus.MAX_ITER and r.status == "max_iter"
-    assert not r.converged and q.recursion_status is r.recursion_status
-    with pytest.raises(InputError, match="disagrees"):
-        dataclasses.replace(r, recursion_status=RecursionStatus.CONVERGED)
-    with pytest.raises(InputError, match="status must be one of"):
-        dataclasses.replace(r, status="done", recursion_status=None)
+    assert r.status is RecursionStatus.MAX_ITER and r.message.startswith("max_iter")
+    assert not r.converged and q.status is r.status
+    with pytest.raises(InputError, match="status must be an entropy.RecursionStatus"):
+        dataclasses.replace(r, status="done")
+    # a file whose status disagrees with its converged record, or is not a status, is refused
+    with np.load(path) as zf:
+        z = {k: zf[k] for k in zf.files}
+    for status, match in (("converged", "inconsistent: status 'converged' but converged=False"),
+                          ("done", "status in .* must be one of")):
+        write_npz(tmp_path / "bad.npz", dict(z, status=np.array(status)))
+        with pytest.raises(InputError, match=match):
+            RecursionResult.load(tmp_path / "bad.npz")
 
 
 def test_cli_json_out_and_fabric_file(tmp_path, capsys):

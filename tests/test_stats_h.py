@@ -41,7 +41,7 @@ from packing.validation import InputError  # noqa: E402
 from stats import grains as G  # noqa: E402
 from stats.h import grainspace as GS  # noqa: E402
 from stats.h import kl as KL  # noqa: E402
-from stats.h import layer as HL  # noqa: E402
+from stats.h import sample as HS  # noqa: E402
 from stats.h import replicates as REP  # noqa: E402
 from stats import resampling as RS  # noqa: E402
 from stats.h import upsilon as UPS  # noqa: E402
@@ -289,14 +289,19 @@ def test_h_invariant_under_uniform_force_scaling(lam):
     standardised, and 1-D neighbour distances in log f do not change."""
     rng = np.random.default_rng(23)
     f, th, fwd_s, rev_s = _layer(rng, 3000)
-    h1 = HL.layer_h(f, th, fwd_s, rev_s)
-    h2 = HL.layer_h(lam * f, th, lam * fwd_s, lam * rev_s)
+    h1 = HS.sample_h(f, th, forward_sample=fwd_s, reverse_sample=rev_s)
+    h2 = HS.sample_h(lam * f, th, forward_sample=lam * fwd_s, reverse_sample=lam * rev_s)
     assert h2.H == pytest.approx(h1.H, abs=1e-9)
     assert h2.e_log_rho - h1.e_log_rho == pytest.approx(-2 * math.log(lam), abs=1e-9)
     assert h2.e_log_upsilon - h1.e_log_upsilon == pytest.approx(-2 * math.log(lam), abs=1e-9)
-    # a non-uniform change (only the forward hemisphere sample rescaled) does change H
-    h3 = HL.layer_h(f, th, lam * fwd_s, rev_s, contacts_in_samples="auto")
-    assert abs(h3.H - h1.H) > 0.1
+    # the same with the grains' own hemispheres as the samples ("z4")
+    z1, z2 = HS.sample_h(f, th), HS.sample_h(lam * f, th)
+    assert z2.H == pytest.approx(z1.H, abs=1e-9)
+    # a non-uniform change (only the forward contacts, n_x > 0, rescaled) does change H; it
+    # unbalances the grains, so their loads, not their cone coordinates, are the coordinates
+    z1 = HS.sample_h(f, th, coords="loads")
+    z3 = HS.sample_h(np.where(np.cos(th) > 0, lam * f, f), th, coords="loads")
+    assert abs(z3.H - z1.H) > 0.1
 
 
 def test_h_against_independent_truth(cone_truth):
@@ -311,7 +316,7 @@ def test_h_against_independent_truth(cone_truth):
     centres = 0.5 * (edges[1:] + edges[:-1])
     logp_u = np.log(np.maximum(counts, 1) / (u.size * np.diff(edges)))
     f, th, fwd_s, rev_s = _layer(rng, 20000, extra=0)
-    est = HL.layer_h(f, th, fwd_s, rev_s, gap_min=GAP_MIN)
+    est = HS.sample_h(f, th, forward_sample=fwd_s, reverse_sample=rev_s, gap_min=GAP_MIN)
     lf = np.log(f)
     true_ups = float(np.mean(0.5 * np.sum(np.interp(lf, centres, logp_u) - lf, axis=1)))
     # Υ part: 1-D k-NN bias <= 0.004 per contact, 2 contacts' worth -> 0.03
@@ -321,15 +326,13 @@ def test_h_against_independent_truth(cone_truth):
     assert est.H == pytest.approx(-cone_truth - true_ups, abs=0.15 + 0.03)
 
 
-def test_layer_h_mask_and_validation():
+def test_sample_h_validation():
     rng = np.random.default_rng(25)
     f, th, fwd_s, rev_s = _layer(rng, 600)
-    keep = np.arange(600) % 2 == 0
-    a = HL.layer_h(f, th, fwd_s, rev_s, mask=keep)
-    b = HL.layer_h(f[keep], th[keep], fwd_s, rev_s)
-    assert a.H == b.H and a.n_grains == 300
     with pytest.raises(InputError, match="axis"):
-        HL.layer_h(f, th, fwd_s, rev_s, axis="z")
+        HS.sample_h(f, th, forward_sample=fwd_s, reverse_sample=rev_s, axis="z")
+    with pytest.raises(InputError, match="give both forward_sample and reverse_sample"):
+        HS.sample_h(f, th, forward_sample=fwd_s)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -355,7 +358,7 @@ def test_jackknife_of_the_mean_is_the_standard_error(rows):
     assert jk.bias_corrected == pytest.approx(x.mean(), rel=1e-9, abs=1e-9)   # mean: unbiased
 
 
-def test_layer_h_jackknife_over_packings():
+def test_sample_h_jackknife_over_packings():
     rng = np.random.default_rng(26)
     parts = [_layer(rng, 1500, extra=300) for _ in range(4)]
     f = np.concatenate([p[0] for p in parts])
@@ -365,9 +368,12 @@ def test_layer_h_jackknife_over_packings():
     rev = np.concatenate([p[3] for p in parts])
     fg = np.concatenate([np.full(p[2].size, i) for i, p in enumerate(parts)])
     rg = np.concatenate([np.full(p[3].size, i) for i, p in enumerate(parts)])
-    jk = HL.layer_h_jackknife(f, th, groups, fwd, fg, rev, rg)
-    assert jk.estimate == HL.layer_h(f, th, fwd, rev).H
-    assert jk.n_groups == 4 and 0 < jk.se < 0.5
+    kw = dict(forward_sample=fwd, reverse_sample=rev)
+    s = HS.sample_h(f, th, groups=groups, forward_groups=fg, reverse_groups=rg, **kw)
+    assert s.H == HS.sample_h(f, th, **kw).H
+    assert s.replicates.shape == (4, 2)
+    # the delete-one-packing error: finite, and small against H's spread between estimators
+    assert 0 < RS.jackknife_se(s.H_replicates) < 0.5
     with pytest.raises(InputError, match="at least 2"):
         RS.jackknife(lambda d: 0.0, [1])
 

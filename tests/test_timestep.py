@@ -68,7 +68,7 @@ def test_the_verlet_form_jams_every_kind_of_scene(name):
     # rattlers, the isostatic count) -- converged is True only if all of it holds
     sc = CASES[name]
     a = jam(sc, integrator="verlet")
-    assert a.converged, (name, a.status)
+    assert a.converged, (name, a.message)
     assert abs(a.pressure - sc.pressure) <= 1e-4 * sc.pressure or sc.protocol == "grow"
     assert all(st.dt_max > 0 for st in a.stages)
     b = jam(sc, integrator="verlet")                      # same seed, same bits

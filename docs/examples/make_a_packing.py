@@ -18,11 +18,11 @@ from packing.plot import draw_packing  # noqa: E402
 out = sys.argv[1] if len(sys.argv) > 1 else "make_a_packing.png"
 p = packing.jam(packing.Scene(n=256, pressure=1e-5, seed=3))
 st = p.stability()
-print(f"{p.status}: phi = {p.phi:.4f}, excess = {p.excess}, {p.n_rattlers} rattlers")
+print(f"{p.message}: phi = {p.phi:.4f}, excess = {p.excess}, {p.n_rattlers} rattlers")
 print(f"Hessian ({st.energy}): {st.message}")
 net = forces.contact_network(p)
 sol = forces.solve_forces(net)
-print(f"forces: {sol.status}, balance residual {sol.residual:.1e}")
+print(f"forces: {sol.status.value}, balance residual {sol.residual:.1e}")
 
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 4.5))
 draw_packing(p, ax=ax1, title="disks (rattlers grey)")

@@ -60,6 +60,7 @@ import math
 
 import numpy as np
 
+from packing import iter_items
 from packing.validation import InputError, array, integer, real
 from entropy.htests.constancy import constancy_test
 from entropy.htests.familywise import chi2_test, max_z_test
@@ -109,8 +110,9 @@ def pool_layers(items, *, axis="x", n_layers=None, bulk=None, gap_min=None, n_gr
 
     Parameters
     ----------
-    items : iterable
-        Packings, networks, ForceSolutions or (network, forces) pairs.
+    items : path or iterable
+        Packing files or folders, packings, networks, ForceSolutions or (network, forces) pairs
+        (:func:`packing.iter_items`).
     axis : {"x", "y"}
     n_layers : int, optional
         Default one line per ``spacing`` (no grain in two lines).
@@ -147,12 +149,7 @@ def pool_layers(items, *, axis="x", n_layers=None, bulk=None, gap_min=None, n_gr
         gap_min = real("gap_min", gap_min, nonnegative=True)
     if bulk is not None:
         bulk = real("bulk", bulk, nonnegative=True)
-    if isinstance(items, (str, bytes)) or not hasattr(items, "__iter__"):
-        raise InputError(f"items must be an iterable of packings, networks, ForceSolutions or "
-                         f"(network, forces) pairs, got {type(items).__name__}")
-    pairs = _pairs(items)
-    if not pairs:
-        raise InputError("pool_layers needs at least one packing")
+    pairs = _pairs(iter_items(items))
     net0 = pairs[0][0]
     L0 = float(net0.box[ax])
     spacing = float(2.0 * np.max(net0.radii)) if spacing is None else spacing

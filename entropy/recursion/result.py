@@ -85,8 +85,8 @@ class RecursionStep:
 
 
 class RecursionStatus(enum.Enum):
-    """How :func:`entropy.solve_recursion` ended (``RecursionResult.recursion_status``;
-    ``RecursionResult.status`` holds its value as text, which is what result files store).
+    """How :func:`entropy.solve_recursion` ended (``RecursionResult.status``;
+    ``RecursionResult.message`` says it in words).  Result files store its value as text.
 
     Only ``CONVERGED`` is a converged result (``RecursionResult.converged``).
     """
@@ -119,10 +119,10 @@ class RecursionResult:
     mean, mean_err : <f> produced by the last step from an input with <f> = 1 (1 at a fixed point
         of the unscaled map; the drift the scale fixing removes).
     f2_ratio : <f^2>/<f>^2 of the solution.
-    converged : the distance reached max(tol, 1.5 floor) on ``PATIENCE`` consecutive iterations at
-        the full sample size; always ``recursion_status is RecursionStatus.CONVERGED``.
-    status : the human message, "converged", "max_iter" or "ess_zero" (the value of
-        ``recursion_status``).
+    status : :class:`RecursionStatus`, how the iteration ended; ``converged`` is ``status is
+        RecursionStatus.CONVERGED`` (the distance reached max(tol, 1.5 floor) with chi^2 and the
+        drift below their quantiles on ``PATIENCE`` consecutive iterations at the full sample
+        size), ``message`` says it in words.
     iterations : steps taken.
     distance : (iterations,) L1 distance int |P_{n+1} - P_n| df between successive iterates.
     floor : (iterations,) expected L1 distance from Monte Carlo noise alone,
@@ -157,8 +157,6 @@ class RecursionResult:
         not flat: Z depends on the gaps and on the set's orientation to the lab axes through
         |det| and Upsilon, which shows in <cos 4 theta> and the gap spread.
     warnings : tuple of human-readable warnings.  seconds : wall time.
-    recursion_status : :class:`RecursionStatus`, how the iteration ended, as an enum (derived
-        from ``status`` when not given, e.g. for files, which store the text).
     """
 
     edges: np.ndarray
@@ -169,8 +167,7 @@ class RecursionResult:
     mean: float
     mean_err: float
     f2_ratio: float
-    converged: bool
-    status: str
+    status: RecursionStatus
     iterations: int
     distance: np.ndarray
     floor: np.ndarray
@@ -204,23 +201,29 @@ class RecursionResult:
     fabric_sampled_err: np.ndarray
     warnings: tuple = ()
     seconds: float = 0.0
-    recursion_status: RecursionStatus | None = None
 
     def __post_init__(self):
-        rs = self.recursion_status
-        if rs is None:
-            try:
-                rs = RecursionStatus(str(self.status))
-            except ValueError:
-                raise V.InputError(f"status must be one of "
-                                   f"{[m.value for m in RecursionStatus]}, got "
-                                   f"{self.status!r}") from None
-            object.__setattr__(self, "recursion_status", rs)
-        elif not isinstance(rs, RecursionStatus):
-            raise V.InputError(f"recursion_status must be an entropy.RecursionStatus, got {rs!r}")
-        if rs.value != self.status or bool(self.converged) != (rs is RecursionStatus.CONVERGED):
-            raise V.InputError(f"recursion_status {rs.value!r} disagrees with status "
-                               f"{self.status!r} / converged={self.converged!r}")
+        if not isinstance(self.status, RecursionStatus):
+            raise V.InputError(f"status must be an entropy.RecursionStatus, got "
+                               f"{self.status!r}")
+
+    @property
+    def converged(self) -> bool:
+        """Whether the iteration reached its fixed point (``status is CONVERGED``)."""
+        return self.status is RecursionStatus.CONVERGED
+
+    @property
+    def message(self) -> str:
+        """The status in words, with the last iteration's numbers."""
+        n = self.iterations
+        if self.status is RecursionStatus.CONVERGED:
+            return f"converged in {n} iterations"
+        if self.status is RecursionStatus.ESS_ZERO:
+            return (f"stopped after {n} iterations: every sample of an iteration had weight 0 "
+                    f"(the previous iterate is kept)")
+        last = (f"; last distance {self.distance[-1]:.3g} against the floor "
+                f"{self.floor[-1]:.3g}" if n else "")
+        return f"max_iter: {n} iterations ran without meeting the convergence tests{last}"
 
     P_AT = (0.0, 0.5, 1.0, 2.0, 3.0)
 
@@ -231,7 +234,8 @@ class RecursionResult:
     def summary(self) -> dict:
         """Plain dict for JSON output."""
         return {
-            "converged": self.converged, "status": self.status, "iterations": self.iterations,
+            "converged": self.converged, "status": self.status.value, "message": self.message,
+            "iterations": self.iterations,
             "final_distance": float(self.distance[-1]) if self.iterations else None,
             "final_floor": float(self.floor[-1]) if self.iterations else None,
             "final_drift": (float(self.drift[-1]) if self.iterations
@@ -261,11 +265,12 @@ class RecursionResult:
 
         data = {"format": np.array(RESULT_FORMAT),
                 "version": np.array(RESULT_VERSION, dtype=np.int64)}
+        data["converged"] = np.asarray(self.converged)
         for fld in dataclasses.fields(self):
-            if fld.name == "recursion_status":
-                continue  # stored as its text, ``status``
             v = getattr(self, fld.name)
-            if fld.name == "warnings":
+            if fld.name == "status":
+                v = v.value
+            elif fld.name == "warnings":
                 v = np.array(list(v), dtype=str)
             data[fld.name] = np.asarray(v)
         write_npz(path, data)
@@ -280,8 +285,6 @@ class RecursionResult:
         kw = {}
         try:
             for fld in dataclasses.fields(cls):
-                if fld.name == "recursion_status":
-                    continue  # derived from ``status``
                 if fld.name.startswith("fabric_s") and fld.name not in z and int(ver) < 2:
                     kw[fld.name] = np.full(len(FABRIC_MOMENTS), np.nan)
                     continue
@@ -293,6 +296,8 @@ class RecursionResult:
                 v = z[fld.name]
                 if fld.name == "warnings":
                     v = tuple(str(x) for x in v)
+                elif fld.name == "status":
+                    v = _status(z, path)
                 elif fld.name == "beta":
                     v = tuple(float(x) for x in v)
                 elif v.ndim == 0:
@@ -317,3 +322,17 @@ class RecursionResult:
             raise V.InputError(f"{path!r} holds inconsistent bins (edges {kw['edges'].size}, "
                                f"p {kw['p'].size})")
         return cls(**kw)
+
+
+def _status(z, path) -> RecursionStatus:
+    """The file's status text as a RecursionStatus, consistent with its ``converged`` record."""
+    raw = str(z["status"])
+    try:
+        status = RecursionStatus(raw)
+    except ValueError:
+        raise V.InputError(f"status in {path!r} must be one of "
+                           f"{[m.value for m in RecursionStatus]}, got {raw!r}") from None
+    if "converged" in z and bool(z["converged"]) != (status is RecursionStatus.CONVERGED):
+        raise V.InputError(f"{path!r} is inconsistent: status {raw!r} but converged="
+                           f"{bool(z['converged'])}")
+    return status

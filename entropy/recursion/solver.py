@@ -565,8 +565,7 @@ def _result(status, steps, last, state, ctx, warn, *, edges, theta_min, fw, init
     return RecursionResult(
         edges=edges, f=ctx.centres, p=last["p"], p_err=last["err"], p_overflow=last["over"],
         mean=float(summ["mean"]), mean_err=float(summ["mean_err"]), f2_ratio=float(ratio),
-        converged=status is RecursionStatus.CONVERGED, status=status.value,
-        recursion_status=status, iterations=len(steps),
+        status=status, iterations=len(steps),
         distance=np.array(col["d"]), floor=np.array(col["floor"]), ess=np.array(col["ess"]),
         samples=np.array(col["n"], dtype=np.int64), mean_history=np.array(col["mean"]),
         f2_history=np.array(col["f2"]), chi2=np.array(col["chi2"]),

@@ -63,7 +63,7 @@ def run(args) -> int:
     cmp_iso = table.cell("isotropic", "sampled").comparison
     cmp_own = table.cell("packings", "matched").comparison
     print(f"hgrain demo: {len(pks)} packings N={scene.n} p={scene.pressure:g}; forces "
-          f"{sols[0].status}; KS(theory, Z=4) = {cmp_iso.ks:.3f} isotropic sampled, "
+          f"{sols[0].status.value}; KS(theory, Z=4) = {cmp_iso.ks:.3f} isotropic sampled, "
           f"{cmp_own.ks:.3f} own fabric matched (floor {table.ks_floor:.3f}); dH/dx "
           f"consistent with 0: {hc.bulk.consistent_with_zero}; report in {out}/ "
           f"({summary['seconds']:.0f} s)")
@@ -124,10 +124,10 @@ def _solve(pks, out, summary):
 
     log("[2/5] contact forces from geometry")
     sols = [forces.solve_forces(forces.contact_network(p)) for p in pks]
-    summary["forces"] = [dict(status=s.status, null_dim=s.null_dim, residual=s.residual,
+    summary["forces"] = [dict(status=s.status.value, null_dim=s.null_dim, residual=s.residual,
                               condition=s.condition, n_tensile=s.n_tensile,
                               rel_diff_contact_law=s.rel_diff_contact_law) for s in sols]
-    log(f"      status {[s.status for s in sols]}, max residual "
+    log(f"      status {[s.status.value for s in sols]}, max residual "
         f"{max(s.residual for s in sols):.1e}, condition <= {max(s.condition for s in sols):.1e}")
     _figure(draw_force_chains(sols[0].network, sols[0]).figure, out, "force_chains.png")
     return sols

@@ -59,7 +59,7 @@ def run(args) -> int:
         emit = print
         emit(f"{args.file}: {net.n} disks, {net.n_backbone} in the backbone, "
              f"{net.n_rattlers} rattlers, {net.n_contacts} contacts (excess {net.excess})")
-        emit(f"status {sol.status} (null space {sol.null_dim}), method {sol.method}")
+        emit(f"status {sol.status.value} (null space {sol.null_dim}), method {sol.method}")
         emit(f"balance residual max {sol.residual:.2e}, rms {sol.residual_rms:.2e} (of <f>); "
              f"condition ~{sol.condition:.3g}; tensile {sol.n_tensile}")
         s = sol.stress

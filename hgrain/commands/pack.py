@@ -130,7 +130,7 @@ def run(args) -> int:
         emit_json(s)
     else:
         verdict = ("converged" if p.converged
-                   else f"NOT converged ({p.jam_status.value}): {p.status}")
+                   else f"NOT converged ({p.status.value}): {p.message}")
         print(f"{verdict}: N={p.n} "
               f"phi={p.phi:.5f} p={p.pressure:.4e} steps={p.steps} residual={p.residual:.2e} "
               f"N_c={p.n_contacts} N'={p.n_backbone} rattlers={p.n_rattlers} "
@@ -141,7 +141,7 @@ def run(args) -> int:
             print("  stages: " + "; ".join(f"p={st.pressure:.0e} {st.steps} steps "
                                            f"{st.seconds:.1f} s" for st in p.stages))
     if not p.converged:
-        log(f"hgrain pack: warning: not converged ({p.jam_status.value}); the file was written "
+        log(f"hgrain pack: warning: not converged ({p.status.value}); the file was written "
             f"with converged=False")
         return 1
     return 0

@@ -77,7 +77,7 @@ def run(args) -> int:
                                                   bulk=args.bulk)
         corr_acc.add(net, sol.forces / mean_f)
         n_pk += 1
-        log(f"[{n_pk}] {getattr(pk, 'status', '')[:40]} N={net.n}")
+        log(f"[{n_pk}] {getattr(pk, 'message', '')[:40]} N={net.n}")
     if n_pk == 0:
         raise InputError("no converged packing among the files")
     corr = corr_acc.result()

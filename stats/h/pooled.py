@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import forces as F
+from packing import iter_items
 from stats import _validate as V
 from stats import grains as G
 from stats import network_stats as NS
@@ -212,9 +213,10 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
 
     Parameters
     ----------
-    items : iterable
-        Packings, contact networks (forces solved here), ForceSolutions or (network, forces)
-        pairs; consumed one at a time (memory: one network plus the pooled layer data).
+    items : path or iterable
+        Packing files or folders, packings, contact networks (forces solved here),
+        ForceSolutions or (network, forces) pairs (:func:`packing.iter_items`); consumed one at
+        a time (memory: one network plus the pooled layer data).
     axis : {"x", "y"}
         Translation axis.
     n_layers : int
@@ -272,15 +274,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
     t0 = time.perf_counter()
     opts = _options(axis, n_layers, bulk, coords, normalize, k, k1d, n_groups, min_grains,
                     seed, workers, replicates, upsilon_population, gap_min)
-    try:
-        items = iter(items)
-    except TypeError:
-        raise V.InputError(f"items must be an iterable of packings, contact networks, "
-                           f"ForceSolutions or (network, forces) pairs, got "
-                           f"{type(items).__name__}") from None
-    pool = _pool(items, opts, progress)
-    if pool.n_pk == 0:
-        raise V.InputError("items must hold at least one packing")
+    pool = _pool(iter_items(items), opts, progress)
     G_used = min(opts["n_groups"], pool.n_pk) if pool.n_pk >= 2 else 0
     notes = []
     if G_used == 0:

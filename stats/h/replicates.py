@@ -5,8 +5,8 @@
   and every delete-one-group replicate from one shared neighbour search (one k + extra tree query;
   one sort per hemisphere), each replicate equal to a fresh estimate on its points.
 
-The jackknife itself is in :mod:`stats.resampling` and :func:`layer_h_jackknife` in
-:mod:`stats.h.layer`.
+The jackknife itself is in :mod:`stats.resampling`; :func:`stats.h.sample_h` returns the
+replicates of H.
 """
 
 from __future__ import annotations

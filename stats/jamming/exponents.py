@@ -44,28 +44,15 @@ GAMMA = 0.41269
 
 # --------------------------------------------------------------------------- ensembles ----
 def _packings(packings):
-    """Packings (or :class:`PackingSample` objects) from paths, or an iterable of either."""
-    from packing import Packing, iter_packings
+    """Packings or :class:`PackingSample` objects, from paths (:func:`packing.iter_items`) or
+    an iterable of them."""
+    from packing import Packing, iter_items
 
-    if isinstance(packings, (str, bytes)) or hasattr(packings, "__fspath__"):
-        return iter_packings(packings)
-    try:
-        items = list(packings)
-    except TypeError:
-        raise V.InputError(f"packings must be files, folders or packings, got "
-                           f"{type(packings).__name__}") from None
-    if not items:
-        raise V.InputError("packings must not be empty")
-    kinds = {Packing: 0, PackingSample: 0}
-    for p in items:
-        for k in kinds:
-            kinds[k] += isinstance(p, k)
-    if any(kinds.values()):
-        if max(kinds.values()) != len(items):
-            raise V.InputError("packings must be all paths, all Packing or all PackingSample "
-                               "objects, not a mixture")
-        return iter(items)
-    return iter_packings(items)
+    for p in iter_items(packings):
+        if not isinstance(p, (Packing, PackingSample)):
+            raise V.InputError(f"each item must be a packing file or folder, a packing.Packing "
+                               f"or a stats.jamming.PackingSample, got {type(p).__name__}")
+        yield p
 
 
 @dataclasses.dataclass(frozen=True)

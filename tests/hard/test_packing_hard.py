@@ -27,10 +27,10 @@ def check_honest(p, ftol):
     (plain numpy), with the residual well below its weakest backbone contact force and a rigid
     backbone; one that is not says why."""
     assert np.all(np.isfinite(p.positions)) and np.isfinite(p.pressure)
-    assert p.converged == (p.jam_status is JamStatus.CONVERGED)
+    assert p.converged == (p.status is JamStatus.CONVERGED)
     rig = rigidity(p)
     if not p.converged:
-        assert p.status != "converged" and p.status  # says why
+        assert p.message != "converged" and p.message  # says why
         return
     k_s = 1.0 if p.contact_law.endswith("_scaled") else 0.0  # docs/physics.md Eq. 2.6
     U, F, W = naive.energy_forces(p.positions, p.radii, tuple(p.box), p.boundary,
@@ -59,7 +59,7 @@ def test_tiny_periodic_boxes(n):
     # large disks of N = 2, nearly their own); explicit image shifts make this exact
     p = packing.jam(packing.Scene(n=n, pressure=1e-3, seed=n))
     check_honest(p, p.ftol)
-    assert p.converged, p.status
+    assert p.converged, p.message
 
 
 def test_two_disks_in_walls():
@@ -70,7 +70,7 @@ def test_two_disks_in_walls():
 def test_pressure_1e_minus_7():
     p = packing.jam(packing.Scene(n=256, pressure=1e-7, seed=31))
     check_honest(p, p.ftol)
-    assert p.converged, p.status
+    assert p.converged, p.message
     # p N^2 ~ 7e-3 << 1: isostatic up to a stray contact or two
     assert 0 <= p.excess <= 2
 
@@ -80,7 +80,7 @@ def test_wide_polydispersity():
     p = packing.jam(packing.Scene(n=128, pressure=1e-4, seed=32, dispersity="polydisperse",
                                   spread=2.0))
     check_honest(p, p.ftol)
-    assert p.converged, p.status
+    assert p.converged, p.message
 
 
 def test_huge_initial_overlaps():
@@ -88,7 +88,7 @@ def test_huge_initial_overlaps():
     # the first steps from flinging disks across the box
     p = packing.jam(packing.Scene(n=128, pressure=1e-4, seed=33, phi_init=1.6))
     check_honest(p, p.ftol)
-    assert p.converged, p.status
+    assert p.converged, p.message
     assert 0.80 < p.phi < 0.87
 
 
@@ -130,7 +130,7 @@ def test_triangular_crystal_is_hyperstatic_by_n_plus_one():
 
 def test_step_cap_is_reported():
     p = packing.jam(packing.Scene(n=64, pressure=1e-4, seed=35), max_steps=300)
-    assert not p.converged and p.status == "step cap reached" and p.steps == 300
+    assert not p.converged and p.message == "step cap reached" and p.steps == 300
     assert np.isfinite(p.residual)
 
 
@@ -142,7 +142,7 @@ def test_double_precision_floor_is_detected():
         p = packing.jam(packing.Scene(n=64, pressure=1e-4, seed=36), ftol=1e-15,
                         stall_steps=3000, max_steps=10**6)
     assert not p.converged
-    assert p.status.startswith("stagnated at the double-precision floor"), p.status
+    assert p.message.startswith("stagnated at the double-precision floor"), p.message
     assert p.steps < 10**6
 
 
@@ -153,13 +153,13 @@ def check_below_floor(p):
     check_honest(p, p.ftol)
     assert not (p.converged and (p.excess < 0 or rigidity(p)["excess"] < 0))
     assert not (p.converged and not p.stability().stable)
-    if p.jam_status is JamStatus.NOT_RIGID:
+    if p.status is JamStatus.NOT_RIGID:
         # the count or the Hessian (packing.hessian) names what failed, with its numbers
-        assert p.status.startswith("not rigid") and any(
-            why in p.status for why in ("short of the isostatic count", "no backbone",
+        assert p.message.startswith("not rigid") and any(
+            why in p.message for why in ("short of the isostatic count", "no backbone",
                                         "negative mode(s), lowest", "zero mode(s)"))
-    if p.jam_status is JamStatus.RESIDUAL:
-        assert "x the weakest backbone contact force" in p.status
+    if p.status is JamStatus.RESIDUAL:
+        assert "x the weakest backbone contact force" in p.message
 
 
 def test_n100_p1e_12_is_not_called_converged():
@@ -170,12 +170,12 @@ def test_n100_p1e_12_is_not_called_converged():
     # form, which made the case; the Verlet form lands 2 short, the same verdict): both said
     p = jam_quiet(packing.Scene(n=100, pressure=1e-12, seed=0), integrator="euler")
     check_below_floor(p)
-    assert not p.converged and p.jam_status is JamStatus.NOT_RIGID
+    assert not p.converged and p.status is JamStatus.NOT_RIGID
     # a rattler of the contact rule touches the backbone, so the Hessian decides the rattlers
     # (12, the rule 11): 6 contacts short over its backbone (5 over the rule's), and unstable
     assert p.contacts.rattler_rule == "hessian" and p.n_rattlers == 12
-    assert p.excess == -6 and "6 contact(s) short" in p.status and "unstable" in p.status
-    assert "residual not resolved" in p.status
+    assert p.excess == -6 and "6 contact(s) short" in p.message and "unstable" in p.message
+    assert "residual not resolved" in p.message
 
 
 def test_n256_p1e_11_fast_equivalent_of_the_n1024_case():
@@ -193,7 +193,7 @@ def test_n1024_p1e_10_seed_2_is_not_called_converged():
     # by check_below_floor), so the regression case keeps its own law
     p = jam_quiet(packing.Scene(n=1024, pressure=1e-10, seed=2, contact_law="harmonic_scaled"))
     check_below_floor(p)
-    assert not p.converged, p.status
+    assert not p.converged, p.message
 
 
 def test_walls_below_the_floor():
@@ -247,7 +247,7 @@ def test_gravity_packing_is_judged_with_its_weight():
     # backbone holds nearly every disk and is rigid
     p = packing.jam(packing.Scene(n=64, pressure=1e-4, seed=2, boundary="walls", gravity=1e-4))
     check_honest(p, p.ftol)
-    assert p.converged, p.status
+    assert p.converged, p.message
     rig = rigidity(p)
     zero_load = packing.find_contacts(p.positions, p.radii, tuple(p.box), p.boundary)
     assert zero_load.n_backbone < 10 and rig["n_backbone"] >= 60 and rig["excess"] >= 0

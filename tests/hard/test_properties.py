@@ -252,12 +252,13 @@ def z4_layer(periodic_256, periodic_256_low):
 
 @FEW
 @given(log_lam=st.floats(-6.0, 6.0), coords=st.sampled_from(["cone", "loads"]))
-def test_layer_h_invariant_under_force_scaling(z4_layer, log_lam, coords):
+def test_sample_h_invariant_under_force_scaling(z4_layer, log_lam, coords):
     f, th, fw, rv = z4_layer
     assert f.shape[0] >= 60  # enough grains for the 6-D estimate
     lam = math.exp(log_lam)
-    h0 = stats.h.layer_h(f, th, fw, rv, coords=coords)
-    h1 = stats.h.layer_h(lam * f, th, lam * fw, lam * rv, coords=coords)
+    h0 = stats.sample_h(f, th, forward_sample=fw, reverse_sample=rv, coords=coords)
+    h1 = stats.sample_h(lam * f, th, forward_sample=lam * fw, reverse_sample=lam * rv,
+                        coords=coords)
     assert math.isfinite(h0.H)
     # exact identity up to rounding: the k-NN coordinates are standardised log loads / cone
     # coordinates (shift by log lam) and 1-D distances in log f are unchanged; rounding of
@@ -269,9 +270,10 @@ def test_layer_h_invariant_under_force_scaling(z4_layer, log_lam, coords):
     assert h1.e_log_upsilon - h0.e_log_upsilon == pytest.approx(-2 * log_lam, abs=1e-9)
 
 
-def test_layer_h_scaling_check_can_fail(z4_layer):
-    """The same comparison detects a non-uniform change: scaling only the forward sample."""
-    f, th, fw, rv = z4_layer
-    h0 = stats.h.layer_h(f, th, fw, rv)
-    h1 = stats.h.layer_h(f, th, 5.0 * fw, rv, contacts_in_samples="auto")
+def test_sample_h_scaling_check_can_fail(z4_layer):
+    """The same comparison detects a non-uniform change: scaling only the forward contacts
+    (which unbalances the grains, so the loads are the coordinates)."""
+    f, th, _, _ = z4_layer
+    h0 = stats.sample_h(f, th, coords="loads")
+    h1 = stats.sample_h(np.where(np.cos(th) > 0, 5.0 * f, f), th, coords="loads")
     assert abs(h1.H - h0.H) > 0.1
