@@ -493,6 +493,27 @@ def test_iter_packings_files_and_folders_sorted_without_manifest(reference, tmp_
     assert [p.scene.seed for p in packing.iter_packings(single)] == [1]
 
 
+def test_iter_items_reads_paths_and_passes_objects_in_order(reference, tmp_path):
+    ref, _ = reference
+    out = tmp_path / "ens"
+    out.mkdir()
+    for s in (4, 2):
+        (out / member_filename(s)).write_bytes(ref[s])
+    single = tmp_path / "single.npz"
+    single.write_bytes(ref[6])
+    obj = packing.Packing.load(single)
+    pair = ("network", "forces")  # passed on unread: the caller's converter judges it
+    got = list(packing.iter_items([single, out, obj, pair]))
+    assert [p.scene.seed for p in got[:4]] == [6, 2, 4, 6]
+    assert got[3] is obj and got[4] is pair and len(got) == 5
+    # one path, a folder, and a generator read lazily
+    assert [p.scene.seed for p in packing.iter_items(out)] == [2, 4]
+    assert [p.scene.seed for p in packing.iter_items(x for x in [out, single])] == [2, 4, 6]
+    # a missing path in a list fails at the call, before anything is read
+    with pytest.raises(packing.InputError, match="'nope.npz' does not exist"):
+        packing.iter_items([single, "nope.npz"])
+
+
 def test_iter_packings_holds_one_packing_at_a_time(reference, tmp_path):
     ref, _ = reference
     for s in SEEDS:
