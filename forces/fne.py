@@ -295,10 +295,15 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
     start, depth = _interior(sys_, f_star, basis)
     fbar = float(np.mean(np.abs(f_star)))
     if not depth > INTERIOR_TOL * fbar:
-        msg = (f"no interior: the largest smallest force of a balanced network is "
-               f"{depth / fbar:.3g} <f> (every balanced network at this pressure has a contact at "
-               f"zero force{' or a tensile one' if depth < 0 else ''}); null space {k}, "
-               f"{net.n_contacts} contacts")
+        what = "pressure" if s is None else "stress"
+        if depth < -INTERIOR_TOL * fbar:
+            msg = (f"no interior: every balanced network at the imposed {what} needs a tensile "
+                   f"force (the best one's smallest force is {depth / fbar:.3g} <f>)")
+        else:
+            msg = (f"no interior: every balanced compressive network at the imposed {what} has "
+                   f"a contact at zero force (the polytope is flat: largest smallest force "
+                   f"{depth / fbar:.3g} <f>)")
+        msg += f"; null space {k}, {net.n_contacts} contacts"
         return _empty(EnsembleStatus.NO_INTERIOR, msg, f_star, k, t0, **common)
     t_setup = time.perf_counter() - t0
     chain = _walk(start, f_star, basis, rng, directions, n_samples, thin, burn_in)
