@@ -218,13 +218,16 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
         Force networks recorded (default 1000).
     thin : int, optional
         Steps between recorded samples (default k, one sweep: every basis direction once on
-        average).  On the 16 × 16 triangular lattice (k = 257) one force decorrelates in
-        τ ≈ 50 sweeps; the recorded samples are correlated (see ``tau``), which costs storage,
-        not correctness: averages over them are still unbiased.
+        average).  One force decorrelates in τ ≈ 70 sweeps on the 16 × 16 triangular lattice
+        (k = 257), ≈ 30 on a jammed N = 1024 packing at p = 1e-4 (k = 23): the recorded
+        samples are correlated (see ``tau``), which costs storage, not correctness: averages
+        over them are still unbiased.
     burn_in : int, optional
-        Steps before the first sample (default ``BURN_IN_SWEEPS`` · k = 500 sweeps, ten times
-        the τ of one force on the 16 × 16 triangular lattice, whose chain forgets the start by
-        then; τ in sweeps grows slowly with k, about as k^½).
+        Steps before the first sample (default ``BURN_IN_SWEEPS`` · k = 500 sweeps: seven times
+        the τ of one force on the 16 × 16 triangular lattice, and 25 times the ≈ 20 sweeps its
+        ⟨f²⟩/⟨f⟩² takes to reach its ensemble value from the start).  τ in sweeps grows about
+        linearly with k (≈ 23 at k = 65, ≈ 70 at k = 257): for k much above 257 give a
+        burn-in of several τ.
     pressure : float, optional
         Target virial pressure p > 0 (ε per small diameter).  Default: the network's own
         contact-law virial pressure, as in :func:`forces.solve_forces`.
@@ -261,11 +264,12 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
 
     Notes
     -----
-    Cost: the basis is the last k columns of the full QR factorisation of Aᵀ (dense,
-    O(N_c² M) time and O(N_c²) memory: fine up to a few thousand contacts, e.g. N = 1024
-    disks); the start is one linear program (HiGHS) over the N_c forces; a step is O(N_c) with
-    ``basis`` directions.  Hit-and-run mixes slowly in high dimension: one force decorrelates in
-    about τ ≈ 20–50 sweeps of k steps on triangular lattices of k = 65–257.
+    Cost: the basis takes k sparse solves with the factors of BBᵀ and a QR of an N_c × k matrix
+    (O(N_c k²) time, O(N_c k) memory: small for jammed packings, whose k is a few percent of
+    N_c; for the 32 × 32 triangular lattice, k = 1025, it is the larger part of the setup); the
+    start is one linear program (HiGHS) over the N_c forces; a step is O(N_c) with ``basis``
+    directions and O(N_c k) with ``sphere``.  Hit-and-run mixes slowly in high dimension (τ
+    above), so a sweep of k steps per sample is O(N_c k).
     """
     t0 = time.perf_counter()
     net = network_arg(network)
