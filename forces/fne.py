@@ -32,6 +32,7 @@ from forces import _validate as v
 from forces._bordered import _Bordered
 from forces.network import ContactNetwork, network_arg
 from forces.solve import _system, _targets, solve_forces
+from packing.validation import frozen as _ro
 
 #: directions of the hit-and-run steps (:func:`force_network_ensemble`)
 DIRECTIONS = ("basis", "sphere")
@@ -299,15 +300,7 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
     start, depth = _interior(sys_, f_star, basis)
     fbar = float(np.mean(np.abs(f_star)))
     if not depth > INTERIOR_TOL * fbar:
-        what = "pressure" if s is None else "stress"
-        if depth < -INTERIOR_TOL * fbar:
-            msg = (f"no interior: every balanced network at the imposed {what} needs a tensile "
-                   f"force (the best one's smallest force is {depth / fbar:.3g} <f>)")
-        else:
-            msg = (f"no interior: every balanced compressive network at the imposed {what} has "
-                   f"a contact at zero force (the polytope is flat: largest smallest force "
-                   f"{depth / fbar:.3g} <f>)")
-        msg += f"; null space {k}, {net.n_contacts} contacts"
+        msg = _no_interior(depth / fbar, "pressure" if s is None else "stress", k, net)
         return _empty(EnsembleStatus.NO_INTERIOR, msg, f_star, k, t0, **common)
     t_setup = time.perf_counter() - t0
     chain = _walk(start, f_star, basis, rng, directions, n_samples, thin, burn_in)
@@ -332,10 +325,15 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
 
 
 # -- the pieces ------------------------------------------------------------------------------
-def _ro(a):
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
+def _no_interior(depth, what, k, net):
+    """The message of a polytope without interior, ``depth`` its largest smallest force / ⟨f⟩."""
+    if depth < -INTERIOR_TOL:
+        why = (f"every balanced network at the imposed {what} needs a tensile force (the best "
+               f"one's smallest force is {depth:.3g} <f>)")
+    else:
+        why = (f"every balanced compressive network at the imposed {what} has a contact at zero "
+               f"force (the polytope is flat: largest smallest force {depth:.3g} <f>)")
+    return f"no interior: {why}; null space {k}, {net.n_contacts} contacts"
 
 
 def _empty(status, message, f_star, k, t0, **common):
