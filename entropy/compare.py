@@ -76,6 +76,10 @@ class PfComparison:
     n_forces, n_grains : int
     n_packings : int
         Independent units compared: packings, or strips of packings (see :func:`z4_groups`).
+    replicates : ndarray, shape (n_packings, 3)
+        (KS, L1, tail mass of the packings) without unit k, k = 0..n_packings−1: the
+        jackknife's replicates, kept so that two comparisons of the same data can be
+        differenced unit by unit (:func:`paired_difference`); shape (0, 3) for one unit.
     """
 
     edges: np.ndarray
@@ -105,6 +109,8 @@ class PfComparison:
     n_forces: int
     n_grains: int
     n_packings: int
+    replicates: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)),
+                                               repr=False)
 
     def summary(self) -> dict:
         return dict(ks=self.ks, ks_err=self.ks_err, ks_floor=self.ks_floor, l1=self.l1,
@@ -189,7 +195,7 @@ def _half_split(groups, edges, tail):
 
 
 def compare_forces(edges, p_theory, groups, *, p_theory_err=None, p_overflow=0.0, f=None,
-                   tail=TAIL, n_grains=None) -> PfComparison:
+                   tail=TAIL, n_grains=None, refit=None) -> PfComparison:
     """Compare a theory P(f) (a density on bins, units of ⟨f⟩) with groups of forces.
 
     Parameters
@@ -204,6 +210,11 @@ def compare_forces(edges, p_theory, groups, *, p_theory_err=None, p_overflow=0.0
         threshold of the tail mass, units of ⟨f⟩.
     n_grains : int, optional
         Z = 4 grains behind the forces (reported only).
+    refit : callable, optional
+        For a curve fitted to these forces (a baseline, :mod:`entropy.baselines`): called with
+        the pooled forces of each delete-one-unit replicate (units of their mean), it returns
+        that replicate's ``(p_theory, p_overflow)``, so the fit's own variance is in the
+        errors.  Default: every replicate is compared with ``p_theory``.
 
     Returns
     -------
@@ -242,16 +253,18 @@ def compare_forces(edges, p_theory, groups, *, p_theory_err=None, p_overflow=0.0
     t_th = _tail_theory(edges, p_th, p_overflow, tail)
     t_pk = float(np.mean(fu > tail))
     m = len(groups_u)
+    reps = np.zeros((0, 3))
     if m >= 2:
         reps = []
         for k in range(m):
             rest = _pooled(groups_u[:k] + groups_u[k + 1:])
-            reps.append(_distances(rest, edges, p_th)[:2] + (float(np.mean(rest > tail)),))
+            p_k = p_th if refit is None else np.asarray(refit(rest)[0], dtype=float)
+            reps.append(_distances(rest, edges, p_k)[:2] + (float(np.mean(rest > tail)),))
         reps = np.array(reps)
-        jk = np.sqrt((m - 1) / m * np.sum((reps - reps.mean(axis=0)) ** 2, axis=0))
-        ks_err, l1_err, t_err = (float(x) for x in jk)
+        ks_err, l1_err, t_err = (float(x) for x in _jackknife_se(reps))
     else:
         ks_err = l1_err = t_err = math.nan
+    reps.setflags(write=False)
     ks_half, l1_half, t_half, n_splits = _half_split(groups_u, edges, tail)
     th_noise = float(math.sqrt(2.0 / math.pi) * np.sum(p_err * h))
     noise = float(math.sqrt(2.0 / math.pi) * np.sum(err * h))
@@ -263,7 +276,109 @@ def compare_forces(edges, p_theory, groups, *, p_theory_err=None, p_overflow=0.0
         tail_floor=0.5 * t_half, n_splits=n_splits, tail=float(tail), tail_theory=t_th,
         tail_packing=t_pk, tail_packing_err=t_err, tail_diff=t_pk - t_th,
         n_forces=int(fu.size), n_grains=int(n_grains if n_grains is not None else 0),
-        n_packings=m)
+        n_packings=m, replicates=reps)
+
+
+def _jackknife_se(reps) -> np.ndarray:
+    """Delete-one-unit jackknife errors of the columns of ``reps`` (m, c)."""
+    m = reps.shape[0]
+    return np.sqrt((m - 1) / m * np.sum((reps - reps.mean(axis=0)) ** 2, axis=0))
+
+
+#: the distances :func:`paired_difference` can difference, with their replicate column
+METRICS = {"ks": 0, "l1": 1}
+
+
+@dataclasses.dataclass(frozen=True)
+class PairedDifference:
+    """d = D_a − D_b of two P(f) comparisons of the same forces (:func:`paired_difference`).
+
+    Attributes
+    ----------
+    metric : {"ks", "l1"}
+    a, b : float
+        The two distances D_a, D_b.
+    diff, err : float
+        d = D_a − D_b and its delete-one-unit jackknife error, the same unit left out of both.
+    t : float
+        d / err.
+    dof : int
+        Units − 1 (the Student t the p-value uses).
+    pvalue : float
+        Two-sided p of d = 0.
+    level : float
+        The level of ``verdict``.
+    verdict : str
+        ``"a closer"``, ``"b closer"`` (p < level) or ``"not resolved"``.
+    """
+
+    metric: str
+    a: float
+    b: float
+    diff: float
+    err: float
+    t: float
+    dof: int
+    pvalue: float
+    level: float
+    verdict: str
+
+    def summary(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def paired_difference(a: PfComparison, b: PfComparison, *, metric="ks",
+                      level=0.01) -> PairedDifference:
+    """Whether curve a or curve b is closer to the same packings' forces, as a tested statement.
+
+    Both comparisons must be of the same forces in the same units (e.g. two cells of
+    :func:`entropy.theory_table`, or a cell and a baseline).  The error of d = D_a − D_b is the
+    delete-one-unit jackknife of the paired replicates d₍ₖ₎ = D_a,₍ₖ₎ − D_b,₍ₖ₎: the forces of
+    one unit move both distances together, so the pairing removes their common part, which the
+    errors of D_a and D_b taken apart would count twice (docs/physics.md §11).  The p-value is
+    two-sided, from Student's t with (units − 1) degrees of freedom.
+
+    Parameters
+    ----------
+    a, b : PfComparison
+    metric : {"ks", "l1"}
+    level : float
+        Level of the verdict, in (0, 1); default 0.01.
+
+    Returns
+    -------
+    PairedDifference
+
+    Raises
+    ------
+    InputError
+        Not comparisons, not of the same forces, or fewer than 2 units.
+    """
+    from scipy import stats as sps
+
+    for name, c in (("a", a), ("b", b)):
+        if not isinstance(c, PfComparison):
+            raise InputError(f"{name} must be an entropy.PfComparison, got {type(c).__name__}")
+    if metric not in METRICS:
+        raise InputError(f"metric must be one of {sorted(METRICS)}, got {metric!r}")
+    level = real("level", level, positive=True, maximum=1.0)
+    if a.forces.shape != b.forces.shape or not np.array_equal(a.forces, b.forces) \
+            or a.n_packings != b.n_packings:
+        raise InputError("a and b must compare the same forces (the same packings, bulk and "
+                         "units)")
+    m = a.n_packings
+    if m < 2 or a.replicates.shape[0] != m or b.replicates.shape[0] != m:
+        raise InputError(f"a paired difference needs at least 2 independent units with their "
+                         f"replicates, got {m}")
+    col = METRICS[metric]
+    da, db = float(getattr(a, metric)), float(getattr(b, metric))
+    d = da - db
+    err = float(_jackknife_se((a.replicates[:, col] - b.replicates[:, col])[:, None])[0])
+    t = d / err if err > 0 else (0.0 if d == 0 else math.copysign(math.inf, d))
+    p = float(2.0 * sps.t.sf(abs(t), m - 1)) if math.isfinite(t) else 0.0
+    verdict = "not resolved" if not p < level else ("a closer" if d < 0 else "b closer")
+    return PairedDifference(metric=metric, a=da, b=db, diff=d, err=err, t=float(t), dof=m - 1,
+                            pvalue=p, level=float(level), verdict=verdict)
 
 
 def z4_groups(packings, *, bulk=4.0, strips=None):

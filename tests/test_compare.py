@@ -116,10 +116,25 @@ def test_theory_table_structure(small_table):
     assert np.allclose(pm, t.packing_fabric_moments, atol=5 * np.max(
         t.cell("packings", "sampled").result.fabric_sampled_err))
     lines = t.lines()
-    assert len(lines) == 4 + 4 + 1 and "noise floor" in lines[1]
+    assert "noise floor" in lines[1] and lines[8].lstrip().startswith("Gamma")
+    # every cell is tested against the Gamma baseline on the same units, and says so in words
+    for c in t.cells:
+        d = c.vs_baseline
+        assert d.a == c.comparison.ks and d.b == t.baseline.ks and d.dof == 7
+        assert c.fits == (d.verdict == "a closer" and -d.diff > t.ks_floor)
+        assert c.verdict.startswith("fits" if c.fits else "does not fit")
+        assert any(ln.strip() == f"{c.fabric} {c.weighting}: {c.verdict}" for ln in lines)
+    assert len(t.pairs) == 6 and t.baseline.n_packings == 8
+    assert t.gap_law["n"] > 0 and 0 < t.gap_law["min"] < math.pi / 2
+    # the isotropic fabric's gap spread in closed form: theta_min + (2 pi - 4 theta_min) Beta(1,
+    # 3), variance (2 pi / 3)^2 * 3/80 = pi^2/60 at theta_min = pi/3 (5 batch-mean errors)
+    iso = t.cell("isotropic", "matched").result
+    assert abs(iso.fabric_sampled[3] - math.pi ** 2 / 60) < 5 * iso.fabric_sampled_err[3]
     s = json.loads(json.dumps(t.summary()))
-    assert len(s["cells"]) == 4 and {"ks", "ks_floor", "tail_diff", "fabric_moments"} <= set(
-        s["cells"][0])
+    assert len(s["cells"]) == 4 and {"ks", "ks_floor", "tail_diff", "fabric_moments", "fits",
+                                     "verdict", "vs_baseline"} <= set(s["cells"][0])
+    assert s["baseline"]["name"] == "gamma" and len(s["pairs"]) == 6
+    assert s["pairs"][0]["cell_a"] == ["isotropic", "sampled"]
     with pytest.raises(InputError, match="sets fabric_weight itself"):
         theory_table([], fabric_weight="matched")
 

@@ -119,10 +119,10 @@ class RecursionResult:
     mean, mean_err : <f> produced by the last step from an input with <f> = 1 (1 at a fixed point
         of the unscaled map; the drift the scale fixing removes).
     f2_ratio : <f^2>/<f>^2 of the solution.
-    status : :class:`RecursionStatus`, how the iteration ended; ``converged`` is ``status is
-        RecursionStatus.CONVERGED`` (the distance reached max(tol, 1.5 floor) with chi^2 and the
-        drift below their quantiles on ``PATIENCE`` consecutive iterations at the full sample
-        size), ``message`` says it in words.
+    status : :class:`RecursionStatus`, how the iteration ended; ``converged`` says whether it
+        is ``CONVERGED`` (the distance reached max(tol, 1.5 floor) with chi^2 and the drift
+        below their quantiles on ``PATIENCE`` consecutive iterations at the full sample size),
+        ``message`` says it in words.
     iterations : steps taken.
     distance : (iterations,) L1 distance int |P_{n+1} - P_n| df between successive iterates.
     floor : (iterations,) expected L1 distance from Monte Carlo noise alone,
