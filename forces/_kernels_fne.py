@@ -79,13 +79,20 @@ def walk_basis(f, basis, which, u, chord):
 
 
 @njit
-def walk_directions(f, directions, u, chord):
-    """Hit-and-run steps along given directions (rows of ``directions``, float64 (s, N_c), each
-    in the null space; any length).  ``f``, ``u``, ``chord`` and the return value as in
-    :func:`walk_basis`, the chord length in units of each row's norm times that norm."""
+def walk_sphere(f, basis, g, u, chord):
+    """Hit-and-run steps along isotropic directions of the null space: step s moves along
+    d = Σ_j g[s, j] basis[j] (g float64 (s, k), standard normal: d is uniform in direction).
+    ``f``, ``basis``, ``u``, ``chord`` and the return value as in :func:`walk_basis`; the chord
+    length is in force units (|d| times the chord in units of d)."""
+    k, nc = basis.shape
+    d = np.empty(nc)
     stalled = 0
-    for s in range(directions.shape[0]):
-        d = directions[s]
+    for s in range(g.shape[0]):
+        d[:] = 0.0
+        for j in range(k):
+            gj = g[s, j]
+            for c in range(nc):
+                d[c] += gj * basis[j, c]
         lo, hi = _chord(f, d)
         width = _move(f, d, lo, hi, u[s])
         if width < 0.0:
@@ -94,3 +101,48 @@ def walk_directions(f, directions, u, chord):
         else:
             chord[s] = width * np.sqrt(np.sum(d * d))
     return stalled
+
+
+@njit
+def project(f, f_star, basis, out):
+    """out = f_* + Zᵀ Z (f − f_*) (basis = Z, float64 (k, N_c), orthonormal rows): the point of
+    f_* + span(rows) nearest f, by plain loops in a fixed order."""
+    k, nc = basis.shape
+    for c in range(nc):
+        out[c] = f_star[c]
+    for j in range(k):
+        y = 0.0
+        for c in range(nc):
+            y += basis[j, c] * (f[c] - f_star[c])
+        for c in range(nc):
+            out[c] += y * basis[j, c]
+
+
+@njit
+def orthonormalize(rows):
+    """Gram–Schmidt twice (classical, row by row, in place) on ``rows`` float64 (k, n): the rows
+    become orthonormal and span what they spanned.  Returns the smallest ratio, over the rows,
+    of a row's norm after its projection on the earlier rows to its norm before (0 for a row in
+    the span of the earlier ones: a rank check)."""
+    k, n = rows.shape
+    worst = np.inf
+    coef = np.empty(k)
+    for i in range(k):
+        before = np.sqrt(np.sum(rows[i] * rows[i]))
+        for _ in range(2):
+            for j in range(i):
+                acc = 0.0
+                for c in range(n):
+                    acc += rows[j, c] * rows[i, c]
+                coef[j] = acc
+            for j in range(i):
+                for c in range(n):
+                    rows[i, c] -= coef[j] * rows[j, c]
+        after = np.sqrt(np.sum(rows[i] * rows[i]))
+        ratio = after / before if before > 0.0 else 0.0
+        if ratio < worst:
+            worst = ratio
+        if after > 0.0:
+            for c in range(n):
+                rows[i, c] /= after
+    return worst

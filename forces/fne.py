@@ -42,7 +42,7 @@ BURN_IN_SWEEPS = 500
 INTERIOR_TOL = 1e-9
 #: seed of the Gaussian columns the null-space basis is made from (not the chain's seed)
 _BASIS_SEED = 20240607
-#: steps drawn at once for ``directions="sphere"`` (a (block, k) @ (k, N_c) product)
+#: steps drawn at once for ``directions="sphere"`` (a (block, k) array of Gaussian numbers)
 _BLOCK = 256
 
 
@@ -244,8 +244,8 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
         so ``basis`` is k times cheaper.
     seed : int or numpy.random.Generator
         Seed of ``numpy.random.default_rng`` (default 0), or a Generator to draw from.  The same
-        seed and network give the same samples on one machine and linear-algebra library (the
-        basis is a LAPACK QR).
+        seed and network give bitwise the same samples whatever the number of threads (the
+        dense steps are serial loops; the sparse factors are SuperLU's).
 
     Returns
     -------
@@ -365,8 +365,10 @@ class _Rows:
         fbar = np.mean(np.abs(F), axis=1)
         fbar = np.where(fbar > 0, fbar, 1.0)
         res = np.abs(self.B @ F.T - self.w[:, None]).max(axis=0) / fbar
-        p_err = np.abs(F @ self.virial - self.p) / self.p
-        s_err = np.abs(F @ self.S.T - self.target).max(axis=1) / np.abs(self.target).max()
+        # sums in numpy's fixed pairwise order, not BLAS: the same bits with any thread count
+        p_err = np.abs((F * self.virial).sum(axis=1) - self.p) / self.p
+        rows = (F[:, None, :] * self.S[None, :, :]).sum(axis=2)
+        s_err = np.abs(rows - self.target).max(axis=1) / np.abs(self.target).max()
         return res, p_err, s_err
 
 
@@ -376,32 +378,37 @@ def _null_basis(sys_, net, k):
 
     With Π_B the projector on the null space of the balance rows (``_Bordered``: SuperLU on
     BBᵀ, refined to rounding), Q = Π_B Sᵀ and G = S Q, the projector on the null space of A
-    is Π_A = Π_B − Q G⁻¹ Qᵀ.  Π_A applied to k Gaussian columns (a fixed stream: the basis
-    does not depend on the chain's seed) spans that null space; their QR factor Z is
-    orthonormal, and Z ← qr(Π_A Z) once more brings A Z to rounding.  Cost: k sparse solves and
-    O(N_c k²) for the QR, against O(N_c² M) for a dense factorisation of A."""
+    is Π_A = Π_B − Q G⁻¹ Qᵀ.  Π_A applied to k Gaussian vectors (a fixed stream: the basis
+    does not depend on the chain's seed) spans that null space; Gram–Schmidt makes them
+    orthonormal, and one more pass of Π_A and Gram–Schmidt brings A Z to rounding.  Each vector
+    is projected on its own and the dense steps are the plain loops of ``_kernels_fne``, so the
+    basis is bitwise the same whatever the number of BLAS threads.  Cost: 2k sparse solves and
+    O(N_c k²), against O(N_c² M) for a dense factorisation of A."""
     bord = _Bordered(sys_.keep, sys_.S, net, sys_.m_rows)
 
-    def project(V):
-        V = bord.project(V)
-        return V - bord.Q @ np.linalg.solve(bord.G, bord.Q.T @ V)
+    def project(vec):
+        vec = bord.project(vec)
+        x = np.linalg.solve(bord.G, (bord.Q * vec[:, None]).sum(axis=0))
+        return vec - (bord.Q * x).sum(axis=1)
 
-    Z = np.random.default_rng(_BASIS_SEED).standard_normal((net.n_contacts, k))
+    rows = np.random.default_rng(_BASIS_SEED).standard_normal((k, net.n_contacts))
     for _ in range(2):
-        Z, R = np.linalg.qr(project(Z))
-        diag = np.abs(np.diag(R))
-        if not diag.min() > 1e-10 * diag.max():
+        rows = np.ascontiguousarray([project(r) for r in rows])
+        worst = K.orthonormalize(rows)
+        if not worst > 1e-10:
             raise v.NotRigidError(
                 f"the null space of the equilibrium matrix has dimension below N_c - M = {k} "
-                f"(QR pivot ratio {diag.min() / diag.max():.3g}): the backbone of "
-                f"{net.n_backbone} disks and {net.n_contacts} contacts is not rigid",
-                n_contacts=net.n_contacts, n_equations=sys_.m_rows)
-    return np.ascontiguousarray(Z.T)
+                f"(Gram-Schmidt norm ratio {worst:.3g}): the backbone of {net.n_backbone} disks "
+                f"and {net.n_contacts} contacts is not rigid", n_contacts=net.n_contacts,
+                n_equations=sys_.m_rows)
+    return rows
 
 
 def _project(f, f_star, basis):
     """f_* + Z Zᵀ (f − f_*): the point of A f = b nearest f (f_* solves it to rounding)."""
-    return f_star + (f - f_star) @ basis.T @ basis
+    out = np.empty_like(f_star)
+    K.project(np.ascontiguousarray(f, dtype=float), f_star, basis, out)
+    return out
 
 
 def _interior(sys_, f_star, basis):
@@ -454,8 +461,8 @@ def _walk(start, f_star, basis, rng, directions, n_samples, thin, burn_in):
                 which = rng.integers(0, k, size=m)
                 stalled = K.walk_basis(f, basis, which, rng.random(m), chord)
             else:
-                d = np.ascontiguousarray(rng.standard_normal((m, k)) @ basis)
-                stalled = K.walk_directions(f, d, rng.random(m), chord)
+                g = rng.standard_normal((m, k))
+                stalled = K.walk_sphere(f, basis, g, rng.random(m), chord)
             ok = chord >= 0
             chain.moves += int(np.count_nonzero(ok))
             chain.chord_sum += float(chord[ok].sum())

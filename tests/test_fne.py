@@ -9,7 +9,12 @@ loop over the contacts (not through ``equilibrium_matrix``).
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -182,6 +187,28 @@ def test_same_seed_same_samples():
     assert not np.array_equal(a.samples, c.samples)
     g = forces.force_network_ensemble(net, samples=50, seed=np.random.default_rng(7))
     assert g.seed is None and np.array_equal(g.samples, a.samples)
+
+
+def test_same_samples_with_one_blas_thread():
+    # The dense steps are serial loops (tests of the basis, the projections, the steps), so a
+    # child with one BLAS thread gives the bytes of this process, whatever its thread count.
+    code = textwrap.dedent("""
+        import hashlib, sys
+        import numpy as np
+        import forces
+        from tests.test_fne import lattice
+        for d in ("basis", "sphere"):
+            res = forces.force_network_ensemble(lattice(6), samples=30, directions=d, seed=5)
+            print(hashlib.sha256(np.ascontiguousarray(res.samples).tobytes()).hexdigest())
+    """)
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    child = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True,
+                           text=True, check=True).stdout.split()
+    here = [hashlib.sha256(np.ascontiguousarray(forces.force_network_ensemble(
+        lattice(6), samples=30, directions=d, seed=5).samples).tobytes()).hexdigest()
+        for d in ("basis", "sphere")]
+    assert child == here
 
 
 # -- the exact polytope of tiny networks ------------------------------------------------------
