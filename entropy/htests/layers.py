@@ -23,10 +23,11 @@ j (or slab of adjacent layers):
    1 − (1 − p₁)^m (:func:`entropy.htests.familywise.max_z_test`; the normal's tail: 20 %).  Both at
    ``alpha`` or above: consistent with the theorem.
 
-Alongside, ``offset`` (the weighted mean of D_j) and a constancy test of D_j (slope and χ² about
-that mean): a layer-independent offset is what an estimator difference between the two sides, or
-a stress the isotropic-β solution does not carry, would leave, while a D_j that follows the
-profile of H_j says the fabric does not explain the change of H.
+Alongside, ``offset`` (the weighted mean of D_j): a layer-independent offset is what an
+estimator difference between the two sides, or a stress the isotropic-β solution does not carry,
+would leave.  Whether D_j follows the profile of H_j is read from the per-layer z_j; no slope
+test of D_j is made, since it would have to take the σ_j as known, which raises false alarms
+(:mod:`entropy.htests.constancy`).
 
 Calibration.  The two sides of D_j are not independent: the theory is solved on the layer's own
 angle sets, so the part of H_j's sampling fluctuation that comes from the fabric is shared, and
@@ -47,7 +48,11 @@ angle sets themselves cancels in D_j: what is tested is the loads given the angl
 ρ_j -- which is what the theorem adds to the fabric.  A failure says some layer's ρ_j is not the
 equilibrium form for its fabric (or that the recursion, the paper's mean-field closure
 Υ = Π √P, misses correlations the packings have); a pass at the packings' error bars says the
-theorem holds to that precision, layer by layer, whatever H_j itself does along x.  Layers one
+theorem holds to that precision, layer by layer, whatever H_j itself does along x -- but only to
+second order: with the fabric shared and Υ built from each density's own marginal,
+H[ρ] − H[ρ*] = KL(ρ‖ρ*) − 2 KL(P_ρ‖P*) (docs/physics.md §10), quadratic in the deviation of ρ_j
+from the theory and of either sign, so D_j ≈ 0 does not confirm the closure where a first-order
+test (the P(f) comparison, :mod:`entropy.closure`) rejects it.  Layers one
 largest diameter apart share no grains, so with one recursion per layer (``slab=1``) the D_j are
 independent; with slabs the layers of a slab share a solution, whose Monte Carlo noise is small
 against σ(H_j) but then correlated.
@@ -62,7 +67,6 @@ import numpy as np
 
 from packing import iter_items
 from packing.validation import InputError, array, integer, real
-from entropy.htests.constancy import constancy_test
 from entropy.htests.familywise import chi2_test, max_z_test
 
 ALPHA = 0.01
@@ -236,9 +240,6 @@ class LayerTheory:
         Both p-values >= ``alpha``.
     offset, offset_err : float
         Weighted mean of D_j and its error.
-    diff_constancy, h_constancy : entropy.htests.check.ConstancyTest or None
-        Slope and χ² tests of D_j and of H_j along x (None with fewer than 3 layers or no
-        positions): whether H_j changes, and whether D_j follows it.
     excluded : tuple of (int, str)
         Layers left out and why.
     recursion_converged : ndarray of bool, shape (n_slabs,)
@@ -278,8 +279,6 @@ class LayerTheory:
     consistent: bool
     offset: float
     offset_err: float
-    diff_constancy: object
-    h_constancy: object
     excluded: tuple
     recursion_converged: np.ndarray
     alpha: float
@@ -292,12 +291,6 @@ class LayerTheory:
     sum_z2: float = math.nan
 
     def summary(self) -> dict:
-        def ct(t):
-            if t is None:
-                return None
-            return dict(slope=t.slope, slope_err=t.slope_err, chi2=t.chi2, dof=t.dof,
-                        pvalue=t.pvalue, constant=t.constant,
-                        consistent_with_zero=t.consistent_with_zero)
         return dict(
             x=self.x.tolist(), n=self.n.tolist(), H=self.h.tolist(), H_err=self.h_err.tolist(),
             H_theory=self.h_theory.tolist(), H_theory_err=self.h_theory_err.tolist(),
@@ -305,8 +298,7 @@ class LayerTheory:
             slab=self.slab.tolist(), chi2=self.chi2, dof=self.dof, pvalue=self.pvalue,
             sum_z2=self.sum_z2, max_abs_z=self.max_abs_z, max_z_pvalue=self.max_z_pvalue,
             consistent=self.consistent, alpha=self.alpha, offset=self.offset,
-            offset_err=self.offset_err, diff_constancy=ct(self.diff_constancy),
-            H_constancy=ct(self.h_constancy),
+            offset_err=self.offset_err,
             excluded=[dict(layer=int(i), reason=r) for i, r in self.excluded],
             recursion_converged=self.recursion_converged.tolist(), settings=dict(self.settings),
             calibration=self.calibration, calibration_err=self.calibration_err,
@@ -456,7 +448,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
         Seeds of the recursions and their extra steps (seed + slab), and of the theory draws
         and the measured side's relabelling (seed + layer index).
     positions : array_like, optional
-        Layer positions for the constancy tests (default the samples' ``x``).
+        Layer positions reported as ``x`` (default the samples' ``x``).
     calibrate : bool
         Also measure the spread of D_j by split halves (module docstring, "Calibration"): two
         more solutions per slab, on the fabrics of the even and the odd replicate groups; the
@@ -548,10 +540,6 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
     off = float(np.sum(w * d) / w.sum())
     off_err = math.sqrt(1.0 / w.sum())
     xj = xs[j]
-    dct = hct = None
-    if m >= 3 and np.all(np.isfinite(xj)) and np.ptp(xj) > 0:
-        dct = constancy_test(xj, d, de, alpha=alpha)
-        hct = constancy_test(xj, h, he, alpha=alpha)
     settings = dict(slab=slab, recursion_samples=int(recursion_samples),
                     max_iter=int(max_iter), replicates=int(replicates),
                     min_grains=int(min_grains), seed=int(seed), calibrate=bool(calibrate),
@@ -561,7 +549,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
                        slab=np.asarray(rows["slab"], np.int64), chi2=chi2, dof=m, pvalue=p,
                        max_abs_z=zmax, max_z_pvalue=pmax,
                        consistent=bool(p >= alpha and pmax >= alpha), offset=off,
-                       offset_err=off_err, diff_constancy=dct, h_constancy=hct,
+                       offset_err=off_err,
                        excluded=tuple(excluded), recursion_converged=np.array(converged),
                        alpha=float(alpha), settings=settings, calibration=cal,
                        calibration_err=cal_err, n_theory=np.asarray(rows["nt"], np.int64),

@@ -97,13 +97,11 @@ def _print_theory(t) -> None:
         print("  errors are conservative (both sides share the layer's angle sets; "
               "--calibrate measures them)")
     print(f"  offset (weighted mean) = {t.offset:+.3f} +- {t.offset_err:.3f}")
-    if t.h_constancy is not None:
-        print(f"  H_j along x: chi2 p = {t.h_constancy.pvalue:.3g}, slope "
-              f"{t.h_constancy.slope:+.2e} +- {t.h_constancy.slope_err:.1e}; difference: "
-              f"chi2 p = {t.diff_constancy.pvalue:.3g}, slope {t.diff_constancy.slope:+.2e} "
-              f"+- {t.diff_constancy.slope_err:.1e}")
     print(f"  every layer at its fabric's theory within error: "
           f"{'yes' if t.consistent else 'NO'}")
+    print("  (D_j is second order in how far rho_j is from the theory: H - H* = KL(rho||rho*) "
+          "- 2 KL(P||P*), of either sign; a pass does not confirm the closure, the P(f) table "
+          "and the closure test are first order)")
 
 
 def run(args) -> int:
