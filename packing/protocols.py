@@ -162,10 +162,10 @@ _parallel_state = {"pid": None, "layer": None, "warned": False}
 def parallel_available() -> bool:
     """Can this process run the parallel FIRE passes?  Probes numba's threading layer once.
 
-    False (with one warning) under the ``workqueue`` layer, whose parallel regions cost ~100 µs
-    each (measured; a FIRE step has five), and in a process forked from one that had started
-    GNU OpenMP threads, where a parallel region would abort the process.  Serial results are
-    bitwise the same, so falling back changes only the time.
+    False (with one warning) under the ``workqueue`` layer, whose parallel regions cost more
+    than the FIRE passes they split (a step has five), and in a process forked from one that
+    had started GNU OpenMP threads, where a parallel region would abort the process.  Serial
+    results are bitwise the same, so falling back changes only the time.
     """
     import os
     import warnings

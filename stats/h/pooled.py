@@ -3,9 +3,8 @@
 
 :func:`layer_entropy` cuts every packing with the same lines (:func:`stats.layers.layer_loads`),
 pools each line's Z = 4 bulk grains over the packings and estimates H_j of the pool by
-:func:`stats.sample_h`; :class:`LayerEntropy` holds the result.  Formerly part of
-:mod:`stats.layers`; the names are the package's
-(``stats.layer_entropy``, ``stats.LayerEntropy``).
+:func:`stats.sample_h`; :class:`LayerEntropy` holds the result (both also as
+``stats.layer_entropy``, ``stats.LayerEntropy``).
 """
 
 from __future__ import annotations
@@ -253,7 +252,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         once (:func:`stats.h.replicates.mean_log_upsilon_replicates`).  Every value equals a fresh
         estimate on the replicate's points in that metric, and the full-sample values are those of
         ``"refit"``.  ``"refit"``: each replicate re-whitens its own sample and queries afresh
-        (G + 1 full estimates per layer, about 7x slower at 100 packings); its replicates differ
+        (G + 1 full estimates per layer instead of one); its replicates differ
         from ``"shared"`` only through the replicate's whitening, a second-order change of the
         error bars.
     upsilon_population : {"z4", "all"}
