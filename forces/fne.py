@@ -220,9 +220,9 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
     thin : int, optional
         Steps between recorded samples (default k, one sweep: every basis direction once on
         average).  One force decorrelates in τ ≈ 70 sweeps on the 16 × 16 triangular lattice
-        (k = 257), ≈ 30 on a jammed N = 1024 packing at p = 1e-4 (k = 23): the recorded
-        samples are correlated (see ``tau``), which costs storage, not correctness: averages
-        over them are still unbiased.
+        (k = 257), ≈ 20 on jammed packings at p = 1e-4 (N = 256 and 1024, k = 5 and 23): the
+        recorded samples are correlated (see ``tau``), which costs storage, not correctness:
+        averages over them are still unbiased.
     burn_in : int, optional
         Steps before the first sample (default ``BURN_IN_SWEEPS`` · k = 500 sweeps: seven times
         the τ of one force on the 16 × 16 triangular lattice, and 25 times the ≈ 20 sweeps its
@@ -265,9 +265,9 @@ def force_network_ensemble(network, *, samples=1000, thin=None, burn_in=None, pr
 
     Notes
     -----
-    Cost: the basis takes k sparse solves with the factors of BBᵀ and a QR of an N_c × k matrix
-    (O(N_c k²) time, O(N_c k) memory: small for jammed packings, whose k is a few percent of
-    N_c; for the 32 × 32 triangular lattice, k = 1025, it is the larger part of the setup); the
+    Cost: the basis takes 2k sparse solves with the factors of BBᵀ and Gram–Schmidt on k
+    vectors of N_c (O(N_c k²) time, O(N_c k) memory: small for jammed packings, whose k is a few
+    percent of N_c; seconds for the 32 × 32 triangular lattice, k = 1025, N_c = 3072); the
     start is one linear program (HiGHS) over the N_c forces; a step is O(N_c) with ``basis``
     directions and O(N_c k) with ``sphere``.  Hit-and-run mixes slowly in high dimension (τ
     above), so a sweep of k steps per sample is O(N_c k).
