@@ -20,14 +20,15 @@ and the theory against packings (:mod:`entropy.compare`):
   data's noise floor and the tail mass (:func:`compare_forces` for plain force groups);
 * :func:`paired_difference` -- whether one curve is closer to the same forces than another,
   tested unit by unit (:mod:`entropy.compare`);
-* :func:`gamma_comparison`, :func:`tail_fit` -- the baselines a theory must beat: the
-  moment-matched Gamma law and the tail shape exp(-c f^a) (:mod:`entropy.baselines`);
+* :func:`gamma_comparison`, :func:`fne_comparison`, :func:`tail_fit` -- the baselines a theory
+  must beat: the moment-matched Gamma law, the force network ensemble on the packings' own
+  networks, and the tail shape exp(-c f^a) (:mod:`entropy.baselines`);
 * :func:`theory_table` -- the 2 x 2 of fabric {isotropic, the packings' own} x weighting
   {sampled, matched} against the packings and the baseline (:mod:`entropy.table`).
 """
 
-from entropy.baselines import (TailFit, gamma_comparison, gamma_density, gamma_shape,
-                               tail_fit, tail_fit_density)
+from entropy.baselines import (FneBaseline, TailFit, fne_comparison, gamma_comparison,
+                               gamma_density, gamma_shape, tail_fit, tail_fit_density)
 from entropy.compare import (PairedDifference, PfComparison, compare_forces, compare_pf,
                              paired_difference)
 from entropy.htests import (ConstancyTest, HCheck, LayerSample, LayerTheory, WallProfile,
@@ -45,4 +46,5 @@ __all__ = ["solve_recursion", "recursion_step", "RecursionResult", "RecursionSte
            "theory_entropy", "TheoryEntropy", "h_difference", "HDifference",
            "wall_profile", "WallProfile", "layer_theory", "LayerTheory", "LayerSample",
            "pool_layers", "paired_difference", "PairedDifference", "gamma_comparison",
-           "gamma_density", "gamma_shape", "tail_fit", "tail_fit_density", "TailFit"]
+           "gamma_density", "gamma_shape", "tail_fit", "tail_fit_density", "TailFit",
+           "fne_comparison", "FneBaseline"]

@@ -210,3 +210,116 @@ def tail_fit_density(edges, p, *, f0=TAIL_FROM) -> TailFit:
         raise InputError(f"the density has fewer than 3 occupied bins beyond {f0:g} <f>")
     a, c = _fit(x[keep], w[keep], f0)
     return TailFit(a=a, c=c, a_err=math.nan, f0=f0, n=float(w[keep].sum()))
+
+
+# -- the force network ensemble -----------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class FneBaseline:
+    """P(f) of the force network ensemble on the packings' own contact networks
+    (:func:`fne_comparison`).
+
+    Attributes
+    ----------
+    comparison : PfComparison or None
+        The ensemble's Z = 4 P(f) against the packings' (None where no packing has freedom).
+    message : str
+        One line: how many packings were sampled, their null-space dimensions, or why none was.
+    null_dims : tuple of int
+        Null-space dimension k of each packing's network (0: isostatic).
+    n_sampled : int
+        Packings whose ensemble was sampled (the others, isostatic, contribute their solved
+        forces: their ensemble is that one point).
+    samples : int
+        Force networks drawn per sampled packing.
+    """
+
+    comparison: PfComparison | None
+    message: str
+    null_dims: tuple
+    n_sampled: int
+    samples: int
+
+    def summary(self) -> dict:
+        return dict(message=self.message, null_dims=list(self.null_dims),
+                    n_sampled=self.n_sampled, samples=self.samples,
+                    comparison=None if self.comparison is None else self.comparison.summary())
+
+
+def fne_comparison(packings, edges, groups, *, samples=200, bulk=4.0, tail=TAIL, seed=0,
+                   n_grains=None) -> FneBaseline:
+    """The force network ensemble's P(f) of Z = 4 grains against the packings' own.
+
+    Each packing's backbone forces are sampled uniformly on {balanced, compressive, at the
+    packing's pressure} (:func:`forces.force_network_ensemble`, docs/physics.md §5.2); the
+    Z = 4 grains' forces of every sample are pooled (each packing with ``samples`` networks, an
+    isostatic one with its single solved network repeated), put in units of their mean and
+    histogrammed on ``edges``, and compared with ``groups`` (:func:`entropy.compare.z4_groups`
+    of the same packings) as a theory would be.  The ensemble knows the packings' contact
+    geometry, not only the moments of P(f): a theory closer than it describes the forces better
+    than geometry plus a flat measure.
+
+    Parameters
+    ----------
+    packings : path or iterable
+        The packings (:func:`packing.iter_items`; networks or solutions too).
+    edges : array_like, shape (nb + 1,)
+        Bins in units of ⟨f⟩.
+    groups : sequence of array_like
+        The packings' Z = 4 forces per independent unit.
+    samples : int
+        Force networks per packing (default 200).
+    bulk : float
+        With walls, grains more than ``bulk`` small diameters from every wall.
+    tail : float
+        Tail threshold, units of ⟨f⟩.
+    seed : int
+        Seed of the first packing's sampler (seed + k for the k-th).
+
+    Returns
+    -------
+    FneBaseline
+        With ``comparison`` None and the message "no hyperstatic freedom: …" where every
+        network is isostatic (the ensemble is then the solved forces, nothing to sample).
+    """
+    import forces
+    import stats
+    from packing import iter_items
+    from packing.validation import integer
+
+    samples = integer("samples", samples, minimum=1)
+    seed = integer("seed", seed, minimum=0)
+    bulk = real("bulk", bulk, nonnegative=True)
+    pooled, dims, n_sampled = [], [], 0
+    for k, item in enumerate(iter_items(packings)):
+        net, sol = forces.network_and_forces(item)
+        keep = bulk if net.boundary == "walls" else None
+        ens = forces.force_network_ensemble(net, samples=samples, seed=seed + k)
+        dims.append(int(ens.null_dim))
+        if ens.sampled:
+            n_sampled += 1
+            for row in ens.samples:
+                pooled.append(np.asarray(stats.network_grains(net, row, z=4, bulk=keep)
+                                         .states.forces, dtype=float).ravel())
+        else:
+            f = np.asarray(stats.network_grains(net, sol, z=4, bulk=keep).states.forces,
+                           dtype=float).ravel()
+            pooled.extend([f] * samples)
+    if n_sampled == 0:
+        return FneBaseline(None, f"no hyperstatic freedom: all {len(dims)} networks are "
+                           f"isostatic, so the force network ensemble is the solved forces",
+                           tuple(dims), 0, samples)
+    f = np.concatenate(pooled)
+    f = f / f.mean()
+    e = array("edges", edges, shape=(None,), nonnegative=True)
+    counts, _ = np.histogram(f, bins=e)
+    dens = counts / (f.size * np.diff(e))
+    err = np.sqrt(counts) / (f.size * np.diff(e))
+    over = float(np.mean(f > e[-1]))
+    cmp = compare_forces(e, dens, groups, p_theory_err=err, p_overflow=over, tail=tail,
+                         n_grains=n_grains)
+    msg = (f"sampled {n_sampled} of {len(dims)} networks ({samples} each; null space "
+           f"{min(d for d in dims if d)}-{max(dims)})")
+    if n_sampled < len(dims):
+        msg += ", the rest isostatic (their solved forces)"
+    return FneBaseline(cmp, msg, tuple(dims), n_sampled, samples)

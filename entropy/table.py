@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
-from entropy.baselines import (TailFit, gamma_comparison, gamma_shape, tail_fit,
-                              tail_fit_density)
+from entropy.baselines import (FneBaseline, TailFit, fne_comparison, gamma_comparison,
+                               gamma_shape, tail_fit, tail_fit_density)
 from entropy.compare import (TAIL, PairedDifference, PfComparison, compare_forces,
                              paired_difference, z4_groups)
 from entropy.recursion.solver import RecursionResult, solve_recursion
@@ -54,8 +54,11 @@ class TableCell:
     comparison : PfComparison
     vs_baseline : PairedDifference
         KS of this cell minus KS of the moment-matched Gamma law, paired over units.
+    vs_fne : PairedDifference or None
+        The same against the force network ensemble (None where the table has none).
     fits : bool
-        Closer than the baseline with p < ``LEVEL`` and by more than the KS noise floor.
+        Closer than every baseline of the table with p < ``LEVEL`` and by more than the KS
+        noise floor.
     tail : TailFit or None
         exp(−c f^a) fitted to the solution's P(f) beyond ⟨f⟩ (None where too few bins).
     """
@@ -65,6 +68,7 @@ class TableCell:
     result: RecursionResult
     comparison: PfComparison
     vs_baseline: PairedDifference | None = None
+    vs_fne: PairedDifference | None = None
     fits: bool = False
     tail: TailFit | None = None
 
@@ -75,8 +79,13 @@ class TableCell:
         if d is None:
             return "not tested against the baseline (fewer than 2 units)"
         nums = f"KS - KS(Gamma) = {d.diff:+.4f} +- {d.err:.4f}, p = {d.pvalue:.3g}"
+        e = self.vs_fne
+        if e is not None:
+            nums += f"; KS - KS(FNE) = {e.diff:+.4f} +- {e.err:.4f}, p = {e.pvalue:.3g}"
         if self.fits:
-            return f"fits: closer to the packings than the Gamma baseline ({nums})"
+            return f"fits: closer to the packings than every baseline ({nums})"
+        if e is not None and d.verdict == "a closer" and -d.diff > self.comparison.ks_floor:
+            return f"does not fit: closer than the Gamma baseline, not than the FNE ({nums})"
         if d.verdict == "b closer":
             return f"does not fit: the Gamma baseline is closer ({nums})"
         if d.verdict == "a closer":
@@ -89,6 +98,7 @@ class TableCell:
         return dict(fabric=self.fabric, weighting=self.weighting, converged=r.converged,
                     fits=self.fits, verdict=self.verdict,
                     vs_baseline=None if self.vs_baseline is None else self.vs_baseline.summary(),
+                    vs_fne=None if self.vs_fne is None else self.vs_fne.summary(),
                     tail_fit=None if self.tail is None else self.tail.summary(),
                     iterations=r.iterations, f2_ratio=r.f2_ratio,
                     singular_fraction=r.singular_fraction,
@@ -115,6 +125,8 @@ class TheoryTable:
         KS of each pair of cells (a before b in ``cells`` order), paired over units.
     tail : TailFit or None
         exp(−c f^a) fitted to the packings' forces beyond ⟨f⟩, with its jackknife error.
+    fne : FneBaseline or None
+        The force network ensemble on the packings' own networks (``fne_samples`` > 0).
     gap_law : dict
         The packings' gaps between consecutive contact angles of the Z = 4 grains (with a
         stable cone): ``variance`` ⟨(Δ − π/2)²⟩ (rad²), ``below_pi_3`` the share below π/3 (which
@@ -138,6 +150,7 @@ class TheoryTable:
     gamma_shape: float
     pairs: tuple
     tail: TailFit | None
+    fne: FneBaseline | None
     gap_law: dict
     ks_floor: float
     l1_floor: float
@@ -167,6 +180,7 @@ class TheoryTable:
                                 cell_b=list(_names(self.cells[j])),
                                 **d.summary()) for (i, j), d in zip(_PAIRS, self.pairs)],
                     tail_fit=None if self.tail is None else self.tail.summary(),
+                    fne=None if self.fne is None else self.fne.summary(),
                     gap_law=dict(self.gap_law), ks_floor=self.ks_floor,
                     l1_floor=self.l1_floor, tail_floor=self.tail_floor,
                     packing_fabric_moments=dict(zip(FABRIC_MOMENTS,
@@ -197,6 +211,13 @@ class TheoryTable:
         out.append(f"  {'Gamma':<10} {'k = %.2f' % self.gamma_shape:<9} {b.ks:7.4f} +- "
                    f"{b.ks_err:.4f} {b.l1:7.4f} +- {b.l1_err:.4f} {b.tail_theory:12.4f} "
                    f"{b.tail_diff:+10.4f}   (the baseline: the data's mean and width only)")
+        if self.fne is not None and self.fne.comparison is not None:
+            q = self.fne.comparison
+            out.append(f"  {'FNE':<10} {'flat':<9} {q.ks:7.4f} +- {q.ks_err:.4f} {q.l1:7.4f} +- "
+                       f"{q.l1_err:.4f} {q.tail_theory:12.4f} {q.tail_diff:+10.4f}   (the "
+                       f"packings' own networks, uniform measure: {self.fne.message})")
+        elif self.fne is not None:
+            out.append(f"  FNE: {self.fne.message}")
         g, t = self.gap_law, self.tail
         pk_a = "-" if t is None else f"{t.a:.2f} +- {t.a_err:.2f}"
         out.append(f"  packings: tail a = {pk_a}, <cos 4 theta> "
@@ -253,7 +274,8 @@ def _fabric_moments(angles):
 
 
 def theory_table(packings, *, samples=4_000_000, seed=0, max_iter=40, bulk=4.0, tail=TAIL,
-                 strips=None, executor=None, progress=False, **solve_kw) -> TheoryTable:
+                 strips=None, fne_samples=0, executor=None, progress=False,
+                 **solve_kw) -> TheoryTable:
     """Solve the recursion four ways and compare each with the packings' Z = 4 forces.
 
     Parameters
@@ -271,6 +293,10 @@ def theory_table(packings, *, samples=4_000_000, seed=0, max_iter=40, bulk=4.0, 
     strips : int or None
         independent units for the floors: each packing cut into this many strips along x
         (:func:`entropy.compare.z4_groups`; default 1 for >= 4 packings, else 8 units in all).
+    fne_samples : int
+        With > 0, also the force network ensemble on each packing's own network, this many
+        force networks per packing (:func:`entropy.baselines.fne_comparison`), as a second
+        baseline; default 0 (none).
 
     Returns
     -------
@@ -284,6 +310,11 @@ def theory_table(packings, *, samples=4_000_000, seed=0, max_iter=40, bulk=4.0, 
             raise InputError(f"theory_table sets {key} itself (all four combinations)")
     tail = real("tail", tail, positive=True)
     seed = integer("seed", seed, minimum=0)
+    fne_samples = integer("fne_samples", fne_samples, minimum=0)
+    if fne_samples:
+        from packing import iter_items
+
+        packings = list(iter_items(packings))  # read twice: the theory's forces, the FNE
     fs, angs, n_grains = z4_groups(packings, bulk=bulk, strips=strips)
     if not any(a.size for a in angs):
         raise InputError("the packings have no Z = 4 grains to take a fabric from")
@@ -298,11 +329,17 @@ def theory_table(packings, *, samples=4_000_000, seed=0, max_iter=40, bulk=4.0, 
         solved.append((fab, wt, res, cmp))
     c0 = solved[0][3]
     base = gamma_comparison(c0.edges, fs, tail=tail, n_grains=n_grains)
-    cells = tuple(_cell(fab, wt, res, cmp, base) for fab, wt, res, cmp in solved)
+    fne = None
+    if fne_samples:
+        fne = fne_comparison(packings, c0.edges, fs, samples=fne_samples, bulk=bulk, tail=tail,
+                             seed=seed, n_grains=n_grains)
+    cells = tuple(_cell(fab, wt, res, cmp, base, None if fne is None else fne.comparison)
+                  for fab, wt, res, cmp in solved)
     pairs = tuple(paired_difference(cells[i].comparison, cells[j].comparison, level=LEVEL)
                   for i, j in _PAIRS) if c0.n_packings >= 2 else ()
     return TheoryTable(cells=cells, baseline=base, gamma_shape=gamma_shape(np.concatenate(fs)),
                        pairs=pairs, tail=_tail_or_none(tail_fit, [g for g in fs if g.size]),
+                       fne=fne,
                        gap_law=gap_law(rows), ks_floor=c0.ks_floor, l1_floor=0.5 * c0.l1_half,
                        tail_floor=c0.tail_floor, packing_fabric_moments=_fabric_moments(rows),
                        n_packings=c0.n_packings, n_grains=n_grains, n_forces=c0.n_forces,
@@ -317,12 +354,15 @@ def _tail_or_none(fit, *args):
         return None
 
 
-def _cell(fab, wt, res, cmp, base) -> TableCell:
-    """A cell with its paired test against the baseline and the tail of its solution."""
-    d = None
+def _cell(fab, wt, res, cmp, base, fne) -> TableCell:
+    """A cell with its paired tests against the baselines and the tail of its solution."""
+    d = e = None
     fits = False
     if cmp.n_packings >= 2:
         d = paired_difference(cmp, base, level=LEVEL)
         fits = d.verdict == "a closer" and -d.diff > cmp.ks_floor
-    return TableCell(fab, wt, res, cmp, vs_baseline=d, fits=fits,
+        if fne is not None:
+            e = paired_difference(cmp, fne, level=LEVEL)
+            fits = fits and e.verdict == "a closer" and -e.diff > cmp.ks_floor
+    return TableCell(fab, wt, res, cmp, vs_baseline=d, vs_fne=e, fits=fits,
                      tail=_tail_or_none(tail_fit_density, res.edges, res.p))

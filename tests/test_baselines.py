@@ -146,3 +146,39 @@ def test_paired_difference_refuses_different_data():
         paired_difference(one, one)
     with pytest.raises(InputError, match="a must be an entropy.PfComparison"):
         paired_difference(3, a)
+
+
+# -- the force network ensemble as a baseline ----------------------------------------------------
+
+def test_fne_baseline_says_when_there_is_no_freedom():
+    """Isostatic networks (N = 64, p = 1e-5, excess 0): the ensemble is the solved forces, the
+    baseline says so in one line and returns no comparison."""
+    import packing
+    from entropy.compare import z4_groups
+    from entropy.baselines import fne_comparison
+
+    ps = [packing.jam(packing.Scene(n=64, pressure=1e-5, seed=s)) for s in (0, 1)]
+    assert all(p.converged and p.excess == 0 for p in ps)
+    fs, _, _ = z4_groups(ps)
+    b = fne_comparison(ps, EDGES, fs, samples=5)
+    assert b.comparison is None and b.n_sampled == 0 and b.null_dims == (0, 0)
+    assert b.message.startswith("no hyperstatic freedom: all 2 networks are isostatic")
+
+
+def test_fne_baseline_on_hyperstatic_packings(periodic_256):
+    """Hyperstatic networks (N = 256, p = 1e-4, excess 5 and 6): the ensemble is sampled on the
+    packings' own geometry, so its P(f) is closer to theirs than a curve that knows only the
+    mean and width (measured KS 0.017 against the Gamma law's 0.046, 8 strips)."""
+    import packing
+    from entropy.compare import z4_groups
+    from entropy.baselines import fne_comparison
+
+    ps = [periodic_256, packing.jam(packing.Scene(n=256, pressure=1e-4, seed=21))]
+    fs, _, n = z4_groups(ps)
+    b = fne_comparison(ps, EDGES, fs, samples=50, seed=3)
+    assert b.n_sampled == 2 and b.null_dims == tuple(p.excess for p in ps)
+    g = gamma_comparison(EDGES, fs)
+    assert b.comparison.ks < g.ks and b.comparison.n_forces == g.n_forces
+    # the same seed gives the same baseline
+    again = fne_comparison(ps, EDGES, fs, samples=50, seed=3)
+    assert again.comparison.ks == b.comparison.ks

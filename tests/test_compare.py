@@ -151,6 +151,9 @@ def test_cli_recursion_table(tmp_path, capsys, periodic_256, periodic_256_low):
     rc = main(["recursion", "--fabric", str(tmp_path), "--samples", "20000", "--max-iter", "2"])
     out = capsys.readouterr().out
     assert "noise floor" in out and out.count("matched") >= 2
+    assert main(["recursion", "--fabric", str(tmp_path), "--fne", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--fne must be >= 0, got -1" in err
 
 
 def test_strips_of_one_packing(periodic_256, periodic_256_low):
@@ -171,3 +174,19 @@ def test_strips_of_one_packing(periodic_256, periodic_256_low):
     assert c4.ks_floor > 0
     with pytest.raises(InputError, match="strips must be an integer >= 1"):
         z4_groups([periodic_256], strips=0)
+
+
+def test_theory_table_with_the_force_network_ensemble(periodic_256):
+    """fne_samples > 0 adds the ensemble on the packings' own network as a second baseline:
+    every cell is tested against it too, and fits only where it beats both."""
+    t = theory_table([periodic_256], samples=20_000, max_iter=2, seed=2, fne_samples=10)
+    assert t.fne.n_sampled == 1 and t.fne.comparison.n_packings == 8
+    assert any(ln.lstrip().startswith("FNE") for ln in t.lines())
+    for c in t.cells:
+        assert c.vs_fne.b == t.fne.comparison.ks and c.vs_fne.a == c.comparison.ks
+        if c.fits:
+            assert c.vs_fne.verdict == "a closer" and c.vs_baseline.verdict == "a closer"
+    s = json.loads(json.dumps(t.summary()))
+    assert s["fne"]["n_sampled"] == 1 and s["cells"][0]["vs_fne"]["metric"] == "ks"
+    with pytest.raises(InputError, match="fne_samples must be >= 0"):
+        theory_table([periodic_256], fne_samples=-1)

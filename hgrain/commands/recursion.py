@@ -41,6 +41,10 @@ def register(subparsers):
                         "is weighted by 1/Z(theta), so the solution has the sampled fabric "
                         "(default for files)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--fne", type=int, default=0, metavar="K",
+                   help="with packings: also the force network ensemble on each packing's own "
+                        "network, K force networks per packing, as a second baseline "
+                        "(default 0: none)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     p.add_argument("--out", metavar="F", help="write the full result as .npz")
     p.add_argument("--plot", metavar="F", help="write the semilog P(f) figure")
@@ -78,9 +82,11 @@ def _run_table(args) -> int:
     if args.out:
         raise InputError("--out writes one recursion result; with packings (four solutions) "
                          "use --json")
+    if args.fne < 0:
+        raise InputError(f"--fne must be >= 0, got {args.fne}")
     tab = theory_table(args.fabric, samples=args.samples, seed=args.seed, max_iter=args.max_iter,
                        tol=args.tol, init=args.init, theta_min=args.theta_min,
-                       beta=tuple(args.beta), progress=True)
+                       beta=tuple(args.beta), fne_samples=args.fne, progress=True)
     if args.plot:
         from entropy.plot import plot_table
 
@@ -148,6 +154,11 @@ def run(args) -> int:
         check_output_path(args.plot, exts=(".png", ".pdf", ".svg"))
     if args.fabric_weight is None and _packing_items(args.fabric):
         return _run_table(args)
+    if args.fne:
+        from packing.validation import InputError
+
+        raise InputError(f"--fne {args.fne}: the force network ensemble is a row of the table "
+                         f"of packings (--fabric DIR without --fabric-weight)")
     fabric = _load_fabric(args.fabric)
     res = solve_recursion(fabric, samples=args.samples, tol=args.tol, max_iter=args.max_iter,
                           init=args.init, seed=args.seed, theta_min=args.theta_min,

@@ -425,6 +425,8 @@ LIB_CASES = [
     ("gamma_shape negative", lambda c: entropy.gamma_shape([1.0, -0.5]), r"forces must be > 0, got -0\.5 at index 1", None),
     ("gamma_density shape 0", lambda c: entropy.gamma_density([0, 1, 2], 0.0), r"shape must be > 0, got 0\.0", None),
     ("gamma_comparison no forces", lambda c: entropy.gamma_comparison([0, 1, 2], [[1.0, 1.0]]), r"no spread", None),
+    ("fne_comparison samples", lambda c: entropy.fne_comparison([c["p"]], [0, 1, 2], [[1.0, 2.0]], samples=0), r"samples must be >= 1, got 0", None),
+    ("fne_comparison empty", lambda c: entropy.fne_comparison([], [0, 1, 2], [[1.0, 2.0]]), r"packings must hold at least one packing", None),
     ("tail_fit f0", lambda c: entropy.tail_fit([1.0, 2.0], f0=-1.0), r"f0 must be > 0, got -1\.0", None),
     ("tail_fit few", lambda c: entropy.tail_fit([1.0, 2.0, 3.0]), r"a tail fit needs at least 20 forces beyond 1 <f>, got 1", None),
     ("tail_fit_density shape", lambda c: entropy.tail_fit_density([0, 1, 2], [1.0]), r"p must have shape", None),
