@@ -152,7 +152,7 @@ def test_a_real_change_of_h_is_found():
     (dict(x=[0, 1], h=[1, 1], h_err=[1, 1]), "at least 3 layers"),
     (dict(x=[0, 1, 2], h=[1, np.nan, 1], h_err=[1, 1, 1]), "h must be finite"),
     (dict(x=[0, 1, 2], h=[1, 1, 1], h_err=[1, 0, 1]), "h_err must be > 0, got 0.0 at index 1"),
-    (dict(x=[0, 1, 2], h=[1, 1, 1]), "needs h_err or replicates"),
+    (dict(x=[0, 1, 2], h=[1, 1, 1]), "needs h_err, replicates or splits"),
     (dict(x=[0, 1, 2], h=[1, 1, 1], h_err=[1, 1, 1], n=[5, 5, 5]), "n \\(the weights\\) goes"),
     (dict(x=[0, 1, 2], h=[1, 1, 1], replicates=np.ones((2, 4))), r"shape \(m, G\) with m = 3"),
     (dict(x=[0, 1, 2], h=[1, 1, 1], replicates=np.ones((3, 2))), "at least 3 groups, got 2"),

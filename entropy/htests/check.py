@@ -5,10 +5,13 @@ large packing sits at the minimum of H for its own fabric and stress, ρ_j being
 form of paper Eq. (conneqn).  Three tests are built on the measured H_j; what each can show:
 
 * **Periodic: dH/dx = 0** (this module, the statistics in :mod:`entropy.htests.constancy`).  A
-  weighted least-squares slope dH/dx with its confidence interval (jackknife over the packing
-  groups, Student's t), and a χ² test of H_j against their weighted mean with one variance per
-  grain pooled over the layers (a slope alone misses a U shape or a step); both must pass for
-  ``consistent_with_zero``.  On an ensemble of periodic
+  weighted least-squares slope dH/dx with its confidence interval (Student's t), and a χ² test
+  of H_j against their weighted mean with one variance per grain pooled over the layers (a
+  slope alone misses a U shape or a step); both must pass for ``consistent_with_zero``.  The
+  errors come from split halves of the packings (``errors="split"``, the default: H_j estimated
+  afresh on both halves of random splits) or from the delete-one-packing jackknife
+  (``errors="jackknife"``), which overstates the variance of the k-NN H_j and so loses power
+  (docs/physics.md §10).  On an ensemble of periodic
   packings the expected H_j is the *same at every x by translation symmetry*, whatever the
   theorem says: a pass there shows only that the error bars are calibrated, never that the
   theorem holds.  It fails on a built change of preparation along x (two differently prepared
@@ -48,7 +51,8 @@ import numpy as np
 from entropy._inputs import first_and_rest as _first_and_rest
 from entropy.htests.constancy import ConstancyTest, constancy_test
 from entropy.recursion.solver import RecursionResult
-from packing.validation import InputError
+from stats.h.pooled import SPLITS_REFUSED
+from packing.validation import InputError, choice, integer
 
 #: significance level of both tests (see the module docstring)
 ALPHA = 0.01
@@ -56,6 +60,12 @@ ALPHA = 0.01
 #: degrees of freedom, and with 4 its 99 % t quantile is already 4.6 (entropy.htests.constancy; the
 #: pooled chi^2 would hold its level with 3, tests/test_constancy.py)
 MIN_PACKINGS = 5
+#: random splits of the packings into halves behind the default errors (``errors="split"``):
+#: with 10 packings their variance has ν = 7.6 degrees of freedom per layer (9 with all 126
+#: splits), and each split costs two estimates per layer on half the grains
+SPLITS = 32
+#: the ways ``check_htheorem`` finds the errors of the dH/dx tests
+ERRORS = ("split", "jackknife")
 #: most jackknife groups of the wall profile's layers (one per packing up to this): its Hotelling
 #: test on 3 near-wall ranks has power 0.83 against a 3.5-sigma wall line with 20 groups and
 #: 0.68 with 10 (tests/test_htests.py)
@@ -102,10 +112,14 @@ class HCheck:
     Attributes
     ----------
     layers : stats.LayerEntropy
-        H_j of every layer with its jackknife error, pooled over the packings.
+        H_j of every layer with its jackknife error, pooled over the packings (and, with
+        ``errors="split"``, the H_j of both halves of every split).
     bulk : ConstancyTest
-        The dH/dx = 0 test on the bulk layers (more than ``bulk_distance`` from every wall).
-        Periodic: it can only show calibrated error bars (``SCOPE``).
+        The dH/dx = 0 test on the bulk layers (more than ``bulk_distance`` from every wall),
+        with the errors ``errors``; ``bulk.method``, ``bulk.variance_ratio`` (the split halves'
+        variance over the jackknife's) and its ``variance_ratio_dof``, ``bulk.slope_dof`` and
+        ``bulk.variance_dof`` say how they were found.  Periodic: it can only show calibrated
+        error bars (``SCOPE``).
     boundary_x, boundary_h, boundary_err : ndarray
         The layers next to walls (empty for periodic packings), shown separately.
     with_boundary : ConstancyTest or None
@@ -147,6 +161,8 @@ class HCheck:
     #: gravity, where W_j is conserved)
     load_change: float = math.nan
     load_change_err: float = math.nan
+    #: how the errors of the dH/dx tests were found: "split" or "jackknife"
+    errors: str = "split"
 
     @property
     def consistent_with_zero(self) -> bool:
@@ -157,6 +173,8 @@ class HCheck:
         out = dict(
             slope=b.slope, slope_err=b.slope_err, slope_ci=list(b.slope_ci),
             slope_dof=b.slope_dof, errors=b.method, n_groups=b.n_groups,
+            n_splits=b.n_splits, split_dof=b.split_dof, kappa=b.kappa,
+            variance_ratio=b.variance_ratio, variance_ratio_dof=b.variance_ratio_dof,
             constancy_chi2=b.chi2, constancy_dof=b.dof, constancy_pvalue=b.pvalue,
             constancy_variance_dof=b.variance_dof, common_share=b.common_share,
             neighbor_corr=b.neighbor_corr,
@@ -190,7 +208,8 @@ def _other(axis):
 
 def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                    recursion=None, alpha=ALPHA, wall_axes=None, near=4.0, theory=False,
-                   theory_options=None, **layer_options) -> HCheck:
+                   theory_options=None, errors="split", splits=SPLITS,
+                   **layer_options) -> HCheck:
     """H_j across layers of an ensemble and the H-theorem tests (module docstring).
 
     Parameters
@@ -223,8 +242,30 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     theory_options : dict, optional
         Passed to :func:`entropy.htests.layers.layer_theory` (slab, recursion_samples,
         replicates, min_grains, seed).
+    errors : {"split", "jackknife"}
+        How the dH/dx tests (the bulk test and ``with_boundary``) find their errors.
+        ``"split"`` (default): H_j estimated afresh on both halves of ``splits`` random splits
+        of the packings (docs/physics.md (10.7)–(10.9)); on periodic ensembles of 10 packings
+        both tests keep their level and the slope test finds a built composition gradient
+        about 2.6 times as often as with the jackknife at 1 % (BENCHMARKS.md).
+        ``"jackknife"``: the delete-one-packing jackknife (10.1)–(10.2), which overstates the
+        variance of the k-NN H_j (conservative).  The per-layer ``layers.H_err``, the wall
+        profile and the theory comparison keep the jackknife either way.
+    splits : int
+        Random splits into halves with ``errors="split"`` (>= 1; every distinct split when the
+        packings have fewer; 2 estimates per layer each).
     **layer_options
         Passed to :func:`stats.layer_entropy` (coords, gap_min, k, n_groups, …).
+
+    Returns
+    -------
+    HCheck
+
+    Raises
+    ------
+    InputError
+        Bad options, fewer than ``MIN_PACKINGS`` packings, fewer than 3 bulk layers with
+        enough grains (in every split half too, with ``errors="split"``).
     """
     import stats
     from entropy.htests.layers import _pairs, layer_theory, pool_layers  # lazy: it imports us back
@@ -236,6 +277,10 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                          f"{type(recursion).__name__}")
     if axis not in ("x", "y"):
         raise InputError(f"axis must be 'x' or 'y', got {axis!r}")
+    choice("errors", errors, ERRORS)
+    splits = integer("splits", splits, minimum=1)
+    if "splits" in layer_options:
+        raise InputError("give the splits as check_htheorem(splits=...), not as a layer option")
     wall_axes = (axis,) if wall_axes is None else tuple(wall_axes)
     for a in wall_axes:
         if a not in ("x", "y"):
@@ -260,7 +305,16 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     periodic = getattr(first, "boundary", "periodic") == "periodic"
     if not periodic or theory:
         stream = _pairs(stream)  # several passes: solve the forces once
-    le = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk, **layer_options)
+    nsplit = splits if errors == "split" else 0
+    try:
+        le = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk,
+                                 splits=nsplit, **layer_options)
+    except InputError as exc:
+        if nsplit and str(exc).startswith(SPLITS_REFUSED):
+            raise InputError(f"the H check needs at least {MIN_PACKINGS} packings, "
+                             f"{str(exc)[len(SPLITS_REFUSED):].strip(' ,')}: split halves of "
+                             f"fewer hold too few grains for the split errors") from None
+        raise
     notes = list(le.notes)
     gravity, load_change, load_change_err = 0.0, math.nan, math.nan
     if not periodic:
@@ -276,20 +330,29 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                          f"packings (groups), got {le.n_groups}: with fewer, the errors are too "
                          f"uncertain for the chi^2 test")
     x = le.x[le.layer]
-    inbulk = le.bulk[le.layer]
+    inbulk = le.bulk[le.layer] & _splittable(le)
     keep = np.flatnonzero(inbulk)
     sub = spaced_layers(x[keep], spacing, period=L if periodic else None)
     keep = keep[sub]
     if keep.size < 3:
         raise InputError(f"only {keep.size} bulk layers with enough Z = 4 grains: use more or "
-                         f"larger packings (see LayerEntropy.excluded)")
+                         f"larger packings (see LayerEntropy.excluded"
+                         f"{' and split_excluded' if nsplit else ''})")
+    if le.split_excluded:
+        notes.append(f"{len(le.split_excluded)} layers whose split halves hold too few grains "
+                     f"left out of the dH/dx tests (LayerEntropy.split_excluded)")
     btest = _constancy(le, keep, alpha)
+    if errors == "split":
+        notes.append(f"dH/dx errors from {btest.n_splits} splits of the {le.n_packings} "
+                     f"packings into halves (nu = {btest.split_dof:.3g} per layer); their "
+                     f"variance is {btest.variance_ratio:.2f} of the jackknife's")
     wtest = wall = None
     bx = bh = be = np.zeros(0)
     if not periodic:
         bx, bh, be, wtest, wall = _walls(stream, le, axis=axis, n_layers=n_layers, bulk=bulk,
                                          spacing=spacing, lengths=lengths, wall_axes=wall_axes,
-                                         near=near, alpha=alpha, layer_options=layer_options)
+                                         near=near, alpha=alpha, layer_options=layer_options,
+                                         splits=nsplit)
     lt = None
     if theory:
         samples, _ = pool_layers(stream, axis=axis, n_layers=n_layers,
@@ -305,11 +368,12 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                   boundary_err=be, with_boundary=wtest, h_recursion=hr,
                   h_recursion_err=hre, n_packings=le.n_packings, spacing=spacing,
                   notes=tuple(notes), wall=wall, theory=lt, periodic=periodic,
-                  gravity=gravity, load_change=load_change, load_change_err=load_change_err)
+                  gravity=gravity, load_change=load_change, load_change_err=load_change_err,
+                  errors=errors)
 
 
 def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, near, alpha,
-           layer_options):
+           layer_options, splits=0):
     """The walled ensemble's boundary layers (x, H, error), the constancy test over every
     layer, and the wall profile with its near-wall test (:func:`entropy.wall_profile`)."""
     import stats
@@ -321,10 +385,12 @@ def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, nea
     # test estimates a covariance from the groups, and its power grows with their number
     wall_opts = dict(layer_options)
     wall_opts.setdefault("n_groups", max(2, min(len(stream), WALL_GROUPS)))
-    la = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=None, **wall_opts)
+    la = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=None, splits=splits,
+                             **wall_opts)
     xa = la.x[la.layer]
     edge = np.minimum(xa, L - xa) <= (bulk or 0.0)
-    allk = spaced_layers(xa, spacing)
+    ok = np.flatnonzero(_splittable(la))
+    allk = ok[spaced_layers(xa[ok], spacing)]
     wtest = _constancy(la, allk, alpha) if allk.size >= 3 else None
     parts = []
     for a in wall_axes:
@@ -345,12 +411,23 @@ def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, nea
     return xa[edge], la.H[edge], la.H_err[edge], wtest, wall
 
 
+def _splittable(le):
+    """(n_valid,) bool: layers with split halves (all True without splits)."""
+    if le.H_splits is None:
+        return np.ones(le.layer.size, bool)
+    return np.all(np.isfinite(le.H_splits), axis=(1, 2))
+
+
 def _constancy(le, rows, alpha):
-    """(10.1)–(10.2) on the included layers ``rows`` of a LayerEntropy: errors from its
-    jackknife replicates, weights from its grains per layer (entropy.htests.constancy)."""
+    """(10.1)–(10.2) on the included layers ``rows`` of a LayerEntropy: errors from its split
+    halves (10.7)–(10.9) where it has them, else from its jackknife replicates; weights from its
+    grains per layer (entropy.htests.constancy)."""
     x = le.x[le.layer][rows]
     n = le.n_grains[le.layer][rows]
     reps = None if le.H_replicates is None else le.H_replicates[rows]
+    if le.H_splits is not None:
+        return constancy_test(x, le.H[rows], replicates=reps, splits=le.H_splits[rows],
+                              n_packings=le.n_packings, n=n, alpha=alpha)
     return constancy_test(x, le.H[rows], le.H_err[rows], replicates=reps,
                           n=None if reps is None else n, alpha=alpha)
 

@@ -45,6 +45,12 @@ def register(sub) -> None:
                         "the packings (three recursions per layer) and test with it; without "
                         "it the errors are conservative (the two sides share the layer's angle "
                         "sets)")
+    p.add_argument("--errors", default="split",
+                   help="errors of the dH/dx tests: split (default; H_j estimated afresh on both "
+                        "halves of random splits of the packings) or jackknife (delete one "
+                        "packing; overstates the variance of the k-NN H_j, so it loses power)")
+    p.add_argument("--splits", type=int, default=None,
+                   help="--errors split: random splits into halves (default 32)")
     p.add_argument("--recursion-samples", type=int, default=1_000_000,
                    help="samples per iteration of the isotropic recursion for H_recursion "
                         "(0: skip; default 1e6)")
@@ -106,10 +112,15 @@ def _print_theory(t) -> None:
 
 def run(args) -> int:
     from entropy import check_htheorem, solve_recursion
-    from entropy.htests.check import SCOPE
+    from entropy.htests.check import ERRORS, SCOPE, SPLITS
     from packing.validation import InputError, choice
 
     choice("--axis", args.axis, ("x", "y"))
+    choice("--errors", args.errors, ERRORS)
+    if args.splits is not None and args.errors != "split":
+        raise InputError(f"--splits goes with --errors split, got --errors {args.errors}")
+    if args.splits is not None and args.splits < 1:
+        raise InputError(f"--splits must be >= 1, got {args.splits}")
     if args.recursion_samples < 0:
         raise InputError(f"--recursion-samples must be >= 0, got {args.recursion_samples}")
     for name in ("slab", "replicates"):
@@ -129,7 +140,8 @@ def run(args) -> int:
     wall_axes = ("x", "y") if args.both_axes else None
     hc = check_htheorem(args.files, axis=args.axis, n_layers=args.layers, bulk=args.bulk,
                         recursion=rec, wall_axes=wall_axes, near=args.near,
-                        theory=args.theory,
+                        theory=args.theory, errors=args.errors,
+                        splits=SPLITS if args.splits is None else args.splits,
                         theory_options=dict(slab=args.slab, replicates=args.replicates,
                                             recursion_samples=args.theory_samples,
                                             calibrate=args.calibrate))
@@ -156,9 +168,13 @@ def run(args) -> int:
     print(f"H theorem check: {hc.n_packings} packings, {b.x.size} bulk layers along {args.axis}")
     print(f"  dH/dx = {b.slope:+.3e} +- {b.slope_err:.2e} nats/diameter, "
           f"{100 * (1 - b.alpha):.0f}% CI [{b.slope_ci[0]:+.3e}, {b.slope_ci[1]:+.3e}] "
-          f"(errors: {b.method}, t on {b.slope_dof:g} dof)")
+          f"(errors: {b.method}, t on {b.slope_dof:.3g} dof)")
+    if b.method == "split":
+        print(f"  errors from {b.n_splits} splits into halves (nu = {b.split_dof:.3g} per "
+              f"layer; layer correlation factor kappa = {b.kappa:.2f}); split variance / "
+              f"jackknife variance = {b.variance_ratio:.2f} on {b.variance_ratio_dof:.3g} dof")
     print(f"  constancy: chi2 = {b.chi2:.1f} on {b.dof} dof, p = {b.pvalue:.3f} (pooled "
-          f"variance on {b.variance_dof:g} dof); shared by a packing's layers: "
+          f"variance on {b.variance_dof:.3g} dof); shared by a packing's layers: "
           f"{b.common_share:.2f} of the variance; neighbour correlation {b.neighbor_corr:+.3f}")
     print(f"  mean H = {b.mean:.3f} +- {b.mean_err:.3f} nats; isotropic recursion H = "
           f"{hc.h_recursion:.3f}")

@@ -21,6 +21,9 @@ from stats import grains as G
 from stats import network_stats as NS
 from stats.layers import AXES, _axis, layer_loads
 
+#: the start of the refusal of ``splits`` with fewer than 4 packings
+SPLITS_REFUSED = "splits need at least 4 packings (2 in each half),"
+
 
 @dataclass(frozen=True)
 class LayerEntropy:
@@ -88,6 +91,15 @@ class LayerEntropy:
     H_replicates : ndarray, shape (n_valid, n_groups), or None
         H_j without jackknife group g (None without groups): the replicates behind ``H_err``,
         kept for statistics over several layers (:meth:`pooled`).
+    H_splits : ndarray, shape (n_valid, n_splits, 2), or None
+        With ``splits``: H_j of half A and of half B of every split, each estimated afresh on
+        its own packings (None without splits).
+    split_signs : ndarray of int8, shape (n_splits, n_packings), or None
+        The splits, the same for every layer: +1 for the packings of half A, −1 for half B, 0
+        for the packing left out (odd ensembles) (:func:`stats.resampling.half_splits`).
+    split_excluded : tuple of (int, str)
+        (layer index, reason) of the included layers that could not be split (a half with too
+        few grains): their rows of ``H_splits`` are NaN.
     """
 
     axis: str
@@ -121,6 +133,14 @@ class LayerEntropy:
     n_fallback: int = 0
     upsilon_population: str = "z4"
     H_replicates: np.ndarray | None = field(default=None, repr=False)
+    H_splits: np.ndarray | None = field(default=None, repr=False)
+    split_signs: np.ndarray | None = field(default=None, repr=False)
+    split_excluded: tuple = ()
+
+    @property
+    def n_splits(self) -> int:
+        """Splits of the packings into halves behind ``H_splits`` (0 without)."""
+        return 0 if self.split_signs is None else int(self.split_signs.shape[0])
 
     @property
     def x_included(self) -> np.ndarray:
@@ -164,7 +184,7 @@ class LayerEntropy:
                     n_grains=self.n_grains[self.layer].tolist(),
                     excluded=[dict(layer=int(i), reason=r) for i, r in self.excluded],
                     n_dropped=self.n_dropped, seconds=self.seconds, notes=list(self.notes),
-                    upsilon_population=self.upsilon_population)
+                    upsilon_population=self.upsilon_population, n_splits=self.n_splits)
 
 
 def layer_rows(n, grains, rows, ly, n_layers):
@@ -206,7 +226,7 @@ def default_gap_min(radii, *, factor=0.95) -> float:
 
 def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_min=None,
                   k=None, k1d=None, n_groups=10, min_grains=30, normalize="mean", seed=0,
-                  workers=1, replicates="shared", upsilon_population="z4",
+                  workers=1, replicates="shared", upsilon_population="z4", splits=0,
                   progress=None) -> LayerEntropy:
     """H_j with jackknife error bars from an ensemble of packings pooled layer by layer.
 
@@ -261,28 +281,53 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
         as the theory's P(f) is that of its (all Z = 4) grains (paper Eq. colleq) and as
         :func:`entropy.theory_entropy` estimates it.  ``"all"``: every bulk contact end of the
         grains the line cuts, every Z.  See :mod:`stats.h.sample` and docs/physics.md §8.
+    splits : int
+        Also estimate H_j afresh on both halves of this many distinct random splits of the
+        packings into two halves of ⌊P/2⌋ (:func:`stats.resampling.half_splits`, drawn with
+        ``seed``; every split when there are fewer): ``H_splits``, from which
+        :func:`entropy.htests.constancy.constancy_test` forms the split-half variance
+        (docs/physics.md §10).  2 × ``splits`` more estimates per layer, each on half the
+        grains.  0 (default): none.  A layer whose half holds fewer than ``min_grains``/2 Z = 4
+        grains keeps its H_j but gets NaN halves (``split_excluded`` says which).
     progress : callable, optional
         Called as ``progress(i)`` after packing i has been read.
 
     Returns
     -------
     LayerEntropy
+
+    Raises
+    ------
+    InputError
+        A bad option, an unreadable item, or ``splits`` with fewer than 4 packings (a half
+        needs 2).
     """
     import time
+
+    from stats.resampling import half_splits
 
     t0 = time.perf_counter()
     opts = _options(axis, n_layers, bulk, coords, normalize, k, k1d, n_groups, min_grains,
                     seed, workers, replicates, upsilon_population, gap_min)
+    n_splits = V.integer("splits", splits, minimum=0)
     pool = _pool(iter_items(items), opts, progress)
     G_used = min(opts["n_groups"], pool.n_pk) if pool.n_pk >= 2 else 0
     notes = []
     if G_used == 0:
         notes.append("one packing: no replicates, so H_err (and the term errors) are NaN")
-    res, counts, excluded, n_fallback = _estimates(pool, opts, G_used)
+    signs = None
+    if n_splits:
+        if pool.n_pk < 4:
+            raise V.InputError(f"{SPLITS_REFUSED} got {pool.n_pk}")
+        signs = half_splits(pool.n_pk, n_splits, seed=opts["seed"])
+    res, counts, excluded, n_fallback, split_excluded = _estimates(pool, opts, G_used, signs)
     nl = opts["nl"]
     if excluded:
         notes.append(f"{len(excluded)} of {nl} layers excluded (see excluded)")
     h_rep = (np.array(res.pop("H_rep"), dtype=float).reshape(-1, G_used) if G_used else None)
+    h_split = res.pop("H_split")
+    h_split = (np.array(h_split, dtype=float).reshape(-1, signs.shape[0], 2)
+               if signs is not None else None)
     arr = {key: np.asarray(v, dtype=np.int64 if key == "layer" else float)
            for key, v in res.items()}
     return LayerEntropy(AXES[opts["ax"]], pool.frac, pool.x_first, *counts, pool.layer_bulk,
@@ -291,7 +336,7 @@ def layer_entropy(items, *, axis="x", n_layers=20, bulk=4.0, coords="cone", gap_
                         tuple(excluded), pool.n_pk, G_used, pool.dropped, float(pool.gap_min),
                         opts["coords"], opts["k"], opts["k1d"], opts["bulk"], opts["normalize"],
                         time.perf_counter() - t0, tuple(notes), opts["replicates"], n_fallback,
-                        opts["upsilon_population"], h_rep)
+                        opts["upsilon_population"], h_rep, h_split, signs, split_excluded)
 
 
 def _options(axis, n_layers, bulk, coords, normalize, k, k1d, n_groups, min_grains, seed,
@@ -416,9 +461,10 @@ def _cat(lst, w=None):
     return np.concatenate(lst) if lst else np.zeros((0,) if w is None else (0, w))
 
 
-def _estimates(pool, opts, G_used):
+def _estimates(pool, opts, G_used, signs=None):
     """H_j of every layer with enough grains: (results by column, (n_grains, n_forward,
-    n_reverse), the excluded layers with their reasons, the estimator's fallbacks)."""
+    n_reverse), the excluded layers with their reasons, the estimator's fallbacks); with
+    ``signs`` (splits × packings) also H_j of both halves of every split."""
     import stats.h.sample as HS
     from stats.resampling import jackknife_se
 
@@ -426,8 +472,10 @@ def _estimates(pool, opts, G_used):
     n_gr = np.zeros(nl, np.int64)
     n_fw = np.zeros(nl, np.int64)
     n_rv = np.zeros(nl, np.int64)
-    res = {key: [] for key in ("layer", "H", "H_err", "r", "r_err", "u", "u_err", "H_rep")}
+    res = {key: [] for key in ("layer", "H", "H_err", "r", "r_err", "u", "u_err", "H_rep",
+                               "H_split")}
     excluded = []
+    split_excluded = []
     n_fallback = 0
     for j in range(nl):
         f4 = _cat(pool.f[j], 4)
@@ -460,9 +508,18 @@ def _estimates(pool, opts, G_used):
                       reverse_groups=rg % G_used if G_used else None)
         try:
             est = HS.sample_h(f4, t4, **kw)
+            halves = (None if signs is None else
+                      _split_estimates(signs, f4, t4, g4, kw, opts["min_grains"],
+                                       (fs, fg, rs, rg)
+                                       if opts["upsilon_population"] == "all" else None))
         except V.InputError as exc:
             excluded.append((j, f"estimate failed: {exc}"))
             continue
+        if isinstance(halves, str):
+            split_excluded.append((j, halves))
+            halves = np.full((signs.shape[0], 2), math.nan)
+        if halves is not None:
+            res["H_split"].append(halves)
         n_fallback += est.n_fallback
         if G_used:
             reps = est.replicates
@@ -478,4 +535,26 @@ def _estimates(pool, opts, G_used):
         res["r_err"].append(errs[1])
         res["u"].append(est.e_log_upsilon)
         res["u_err"].append(errs[2])
-    return res, (n_gr, n_fw, n_rv), excluded, n_fallback
+    return res, (n_gr, n_fw, n_rv), excluded, n_fallback, tuple(split_excluded)
+
+
+def _split_estimates(signs, f4, t4, g4, kw, min_grains, samples):
+    """(n_splits, 2) H of half A and half B of every split (:func:`stats.h.sample.split_h`,
+    the grains and, ``samples`` = (forward, their packings, reverse, their packings), the
+    hemisphere samples of each half's packings); or the reason the layer cannot be split (a
+    half with too few grains; other failures raise, and the layer is excluded)."""
+    import stats.h.sample as HS
+
+    sides = signs[:, g4]
+    need = max(7, min_grains // 2)
+    fewest = int(min((sides == 1).sum(axis=1).min(), (sides == -1).sum(axis=1).min()))
+    if fewest < need:
+        return f"a split half holds {fewest} Z = 4 grains (< min_grains/2 = {need})"
+    kw = {key: v for key, v in kw.items()
+          if key not in ("groups", "n_groups", "forward_groups", "reverse_groups",
+                         "forward_sample", "reverse_sample")}
+    if samples is not None:
+        fs, fg, rs, rg = samples
+        kw.update(forward_sample=fs, reverse_sample=rs, forward_sides=signs[:, fg],
+                  reverse_sides=signs[:, rg])
+    return HS.split_h(f4, t4, sides, **kw)

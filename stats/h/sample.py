@@ -39,7 +39,7 @@ from stats import grains as G
 import stats.h.grainspace as GS
 import stats.h.replicates as R
 import stats.h.upsilon as U
-from stats.h.kl import DEFAULT_K, DEFAULT_NORM
+from stats.h.kl import DEFAULT_K, DEFAULT_NORM, kl_entropy
 
 UPSILON_POPULATIONS = ("z4", "all")
 REPLICATE_MODES = ("shared", "refit")
@@ -178,19 +178,126 @@ def sample_h(forces, theta, *, forward_sample=None, reverse_sample=None, groups=
                    int(nfb), population)
 
 
+def split_h(forces, theta, sides, *, forward_sample=None, reverse_sample=None,
+            forward_sides=None, reverse_sides=None, axis="x", coords="cone", gap_min=0.0,
+            k=DEFAULT_K, k1d=U.DEFAULT_K1D, seed=0, workers=1, replicates="shared") -> np.ndarray:
+    """H of both halves of every split of a sample, by the estimator of :func:`sample_h`.
+
+    The halves of a split are disjoint sets of packings (:func:`stats.resampling.half_splits`);
+    each half's H is a fresh estimate on its own grains, at its own size, so that two halves of
+    one size carry the same n-dependent bias of the k-NN estimate and it cancels in their
+    difference (docs/physics.md §10).  The relabelling is drawn once, with ``seed``, as
+    :func:`sample_h` draws it for the full sample.
+
+    Parameters
+    ----------
+    forces, theta : array_like, shape (n, 4)
+        The sample's grains (as in :func:`sample_h`).
+    sides : array_like of int, shape (R, n)
+        For each split, +1 for the grains of half A, −1 for half B, 0 for grains in neither.
+    forward_sample, reverse_sample : array_like, optional
+        Given hemisphere samples (``"all"`` population), with ``forward_sides``,
+        ``reverse_sides`` of shapes (R, m₊), (R, m₋): the half of every entry.  Omitted: the
+        grains' own forces (``"z4"``).
+    axis, coords, gap_min, k, k1d, seed, workers
+        As in :func:`sample_h`.
+    replicates : {"shared", "refit"}
+        ``"shared"`` (default): the coordinates are whitened once, on the full sample, and each
+        half is estimated in that fixed metric (as the jackknife replicates are); ``"refit"``:
+        each half is whitened on its own grains (exactly :func:`sample_h` on the half).
+
+    Returns
+    -------
+    ndarray, shape (R, 2)
+        H (nats) of half A and of half B of every split.
+
+    Raises
+    ------
+    InputError
+        Bad arrays, ``sides`` of the wrong shape or values, or a half with max(k, 6) grains or
+        fewer.
+    """
+    f4, t4 = V.grain_arrays(forces, theta)
+    V.choice("axis", axis, ("x", "y"))
+    V.choice("coords", coords, ("cone", "loads", "plain"))
+    V.choice("replicates", replicates, REPLICATE_MODES)
+    k = V.integer("k", k, minimum=1)
+    k1d = V.integer("k1d", k1d, minimum=1)
+    n = f4.shape[0]
+    sd = _sides("sides", sides, n)
+    if (forward_sample is None) != (reverse_sample is None):
+        raise V.InputError("give both forward_sample and reverse_sample, or neither (then the "
+                           "grains' own forces are the samples)")
+    lab = G.labelled_first_contact(G.grain_states(f4, t4), seed=seed)
+    if forward_sample is None:
+        fs, rs, fwd = U.z4_hemisphere_samples(lab.forces, lab.theta, axis=axis)
+        sb = np.broadcast_to(sd[:, :, None], (sd.shape[0], n, 4))
+        sf, sr = sb[:, fwd], sb[:, ~fwd]
+    else:
+        fs = V.array("forward_sample", forward_sample, shape=(None,))
+        rs = V.array("reverse_sample", reverse_sample, shape=(None,))
+        if forward_sides is None or reverse_sides is None:
+            raise V.InputError("forward_sides and reverse_sides are needed with samples")
+        sf = _sides("forward_sides", forward_sides, fs.size, sd.shape[0])
+        sr = _sides("reverse_sides", reverse_sides, rs.size, sd.shape[0])
+    gc = GS.grain_coordinates(lab.forces, lab.theta, coords=coords, gap_min=gap_min,
+                              labelled=True)
+    metric = None
+    if replicates == "shared":
+        pts, periods, logdet_w, log_scale = GS._whitened_points(
+            gc.y[:, :5], gc.y[:, 5], gc.log_jacobian, k=k, whiten=True)
+        metric = (pts, periods, logdet_w + log_scale)
+    out = np.empty((sd.shape[0], 2))
+    for r in range(sd.shape[0]):
+        for col, sign in enumerate((1, -1)):
+            rho, ups = _terms_on(gc, lab, fs, rs, sd[r] == sign, sf[r] == sign, sr[r] == sign,
+                                 axis, k, k1d, workers, metric=metric)
+            out[r, col] = rho - ups
+    return out
+
+
+def _sides(name, value, n, rows=None):
+    """(R, n) int8 of +1 / −1 / 0, validated."""
+    sd = np.asarray(value)
+    if (sd.ndim != 2 or sd.shape[1] != n or (rows is not None and sd.shape[0] != rows)
+            or not np.issubdtype(sd.dtype, np.integer)):
+        want = f"({'R' if rows is None else rows}, {n})"
+        raise V.InputError(f"{name} must be integers of shape {want}, got shape {sd.shape} "
+                           f"dtype {sd.dtype}")
+    bad = ~np.isin(sd, (-1, 0, 1))
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise V.InputError(f"{name} must hold +1, -1 or 0, got {sd[idx]} at index {idx}")
+    return sd.astype(np.int8)
+
+
 def _terms(gc, lab, fs, rs, grp, fg, rg, drop, axis, k, k1d, workers):
     """(E[log ρ], E[log Υ±]) on everything (drop None) or without group ``drop``, fresh."""
-    keep = np.ones(gc.y.shape[0], bool) if drop is None else grp != drop
+    if drop is None:
+        return _terms_on(gc, lab, fs, rs, None, None, None, axis, k, k1d, workers)
+    return _terms_on(gc, lab, fs, rs, grp != drop, fg != drop, rg != drop, axis, k, k1d, workers)
+
+
+def _terms_on(gc, lab, fs, rs, keep, keep_f, keep_r, axis, k, k1d, workers, metric=None):
+    """(E[log ρ], E[log Υ±]) of the grains ``keep`` (None: all) with the hemisphere sample
+    entries ``keep_f``, ``keep_r``: whitened afresh on those grains, or in the fixed ``metric``
+    (points, periods, constant log Jacobian) of the full sample."""
+    if keep is None:
+        keep = np.ones(gc.y.shape[0], bool)
+        keep_f = keep_r = slice(None)
     if keep.sum() <= max(k, 6):
         raise V.InputError(f"forces must hold more than max(k, 6) = {max(k, 6)} grains in every "
                            f"replicate, got {int(keep.sum())}")
-    kl, mlj = GS._whitened_entropy(gc.y[keep, :5], gc.y[keep, 5], gc.log_jacobian[keep], k=k,
-                                   norm=DEFAULT_NORM, whiten=True, workers=workers)
+    if metric is None:
+        kl, mlj = GS._whitened_entropy(gc.y[keep, :5], gc.y[keep, 5], gc.log_jacobian[keep],
+                                       k=k, norm=DEFAULT_NORM, whiten=True, workers=workers)
+    else:
+        pts, periods, const = metric
+        kl = kl_entropy(pts[keep], k=k, norm=DEFAULT_NORM, periods=periods, workers=workers)
+        mlj = float(np.mean(gc.log_jacobian[keep])) + const
     e_rho = -(kl.h - mlj)
-    fsk = fs if drop is None else fs[fg != drop]
-    rsk = rs if drop is None else rs[rg != drop]
-    ups = U.mean_log_upsilon(lab.forces[keep], lab.theta[keep], fsk, rsk, axis=axis,
-                             contacts_in_samples=True, k=k1d)
+    ups = U.mean_log_upsilon(lab.forces[keep], lab.theta[keep], fs[keep_f], rs[keep_r],
+                             axis=axis, contacts_in_samples=True, k=k1d)
     return e_rho, ups.mean
 
 
