@@ -15,7 +15,7 @@ H = E[log ρ] − E[log Υ±] of a sample of Z = 4 grains, estimated by nearest 
   distances, rejected with an InputError);
 * :mod:`stats.h.sample` -- :func:`sample_h`, the one estimator of H of a sample, with the Υ
   population chosen (the grains' own hemispheres or given samples) and its delete-one-packing
-  replicates;
+  replicates; :func:`split_h`, the same estimator on both halves of splits of the packings;
 * :mod:`stats.h.pooled` -- :func:`layer_entropy`, H_j of the layers of an ensemble of packings.
 
 The jackknife itself is :mod:`stats.resampling`.  All entropies are in nats.
@@ -27,7 +27,7 @@ from stats.h.kl import KLEntropy, kl_entropy, log_unit_ball_volume
 from stats.h.pooled import LayerEntropy, default_gap_min, layer_entropy
 from stats.h.replicates import (KLReplicates, UpsilonReplicates, kl_entropy_replicates,
                                 mean_log_upsilon_replicates)
-from stats.h.sample import SampleH, sample_h
+from stats.h.sample import SampleH, sample_h, split_h
 from stats.h.upsilon import (LogDensity1D, Upsilon, log_density_1d, mean_log_upsilon,
                              z4_hemisphere_samples)
 
@@ -35,5 +35,5 @@ __all__ = ["GrainCoordinates", "GrainEntropy", "KLEntropy", "KLReplicates",
            "LayerEntropy", "LogDensity1D", "SampleH", "Upsilon", "UpsilonReplicates",
            "default_gap_min", "grain_coordinates", "grain_entropy", "kl_entropy",
            "kl_entropy_replicates", "layer_entropy", "log_density_1d", "log_unit_ball_volume",
-           "mean_log_upsilon", "mean_log_upsilon_replicates", "sample_h", "state_entropy",
-           "z4_hemisphere_samples"]
+           "mean_log_upsilon", "mean_log_upsilon_replicates", "sample_h", "split_h",
+           "state_entropy", "z4_hemisphere_samples"]
