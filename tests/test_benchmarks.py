@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces,
-                        gravity_box, hcheck, isostatic, knn_bias, layers, newton, paper_case,
-                        peer_jaxmd, peer_lammps, recursion, stability)
+                        gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers, newton,
+                        paper_case, peer_jaxmd, peer_lammps, recursion, stability)
 from packing import JamStatus
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -79,6 +79,15 @@ CASES = {
             [10, 53, 0.097, 0.012, 1.1e-3, 5.8e-4, 0.89, True, 1.8],
             [20, 53, 0.070, 0.010, 2.0e-3, 4.0e-4, 0.01, False, 3.5]],
         n=4096, pressure=1e-4),
+    "hcalibration": lambda p: hcalibration.figure(
+        p, [[10, "jackknife", 60, "0.000 ± 0.017", "0.000 ± 0.017", "0.000 ± 0.017",
+             "0.000 ± 0.017", "0.000 ± 0.017"],
+            [10, "split", 60, "0.017 ± 0.017", "0.000 ± 0.017", "0.033 ± 0.023",
+             "0.000 ± 0.017", "0.000 ± 0.017"]],
+        [[10, "jackknife", 30, "0.867 ± 0.062", "0.400 ± 0.089", "0.200 ± 0.073",
+          "0.000 ± 0.033", "0.400 ± 0.089"],
+         [10, "split", 30, "0.900 ± 0.055", "0.900 ± 0.055", "0.600 ± 0.089",
+          "0.367 ± 0.088", "0.900 ± 0.055"]]),
     "recursion": lambda p: recursion.figure(
         p, [[250_000, 0.02, 1.1e-2, 1.3e-2, 3.8e-2, 1e-3, 3.6e-3],
             [1_000_000, 0.05, 5.5e-3, 6.4e-3, 1.9e-2, 5e-4, 1.8e-3],
@@ -282,6 +291,7 @@ def test_isostatic_main_draws_table_1(fake_jam, tmp_path, capsys):
 def test_matplotlib_imported_lazily():
     code = ("import sys\n"
             "import benchmarks._report, benchmarks.fire, benchmarks.isostatic, "
+            "benchmarks.hcalibration, "
             "benchmarks.forces, benchmarks.layers, benchmarks.hcheck, benchmarks.recursion, "
             "benchmarks.ensemble, benchmarks.peer_jaxmd, benchmarks.peer_lammps, "
             "benchmarks.accuracy, benchmarks.floor, "
