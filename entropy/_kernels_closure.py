@@ -32,10 +32,10 @@ import numpy as np
 from entropy.recursion._kernels_cone import TWO_PI, _set_geometry
 from packing.jit import njit
 
-S_START = 16          # intervals of the first grid in s (the marginal of T)
+S_START = 8           # intervals of the first grid in s (the marginal of T)
 S_MAX = 1024          # ... and of the finest
 S_TOL = 2e-5          # the grid is halved until u_T changes by no more than this
-T_STOP = 1e-8         # a piece adding less than this share of the total ends an infinite range
+T_STOP = 1e-7         # a piece adding less than this share of the total ends an infinite range
 BALANCE_TOL = 1e-6    # |f - (a r1 + b r2)| / sum f above this: the forces are not in the cone
 SERIES = 1e-3         # |x| below this: a piece's integral from its series in x
 

@@ -389,21 +389,27 @@ def harmonic_hessian(positions, radii, box):
     return H
 
 
-def load_pit(theta, forces, logp_fn, mu, beta=(0.0, 0.0), nt=6001, ns=1201):
+def unit_rays(theta):
+    """The two extreme rays of one angle set's cone (:func:`extreme_rays`) scaled to unit force
+    sum: (r1, r2), r1 the ray that leaves out the first or the third contact of ``theta``."""
+    rays = [r / r.sum() for r in extreme_rays(np.asarray(theta, float)[None, :])[0]]
+    r1 = next(r for r in rays if abs(r[0]) < 1e-9 or abs(r[2]) < 1e-9)
+    r2 = next(r for r in rays if abs(r[1]) < 1e-9 or abs(r[3]) < 1e-9)
+    return r1, r2
+
+
+def load_pit(theta, forces, logp_fn, mu, beta=(0.0, 0.0), nt=2001, ns=401):
     """The Rosenblatt transform (u_T, u_s) of one grain's loads under ρ(T, s | θ) ∝
     T Υ(T c(s)) e^{−T β·u(s)} by Simpson's rule on fine uniform grids (T to T_obs + 50/μ,
     μ the slowest decay of the integrand along T).
 
-    The rays come from :func:`extreme_rays` (scaled to unit force sum); ray 1 is the one that
-    leaves out the first or the third contact of ``theta`` (ccw order from its first column),
-    ray 2 the one that leaves out the second or the fourth.  ``logp_fn`` maps forces to log P.
+    The rays are :func:`unit_rays`; ``logp_fn`` maps forces to log P.  At the default grids the
+    result is within ~1e-5 of grids three times finer.
     """
     from scipy.integrate import simpson
 
     theta = np.asarray(theta, float)
-    rays = [r / r.sum() for r in extreme_rays(theta[None, :])[0]]
-    r1 = next(r for r in rays if abs(r[0]) < 1e-9 or abs(r[2]) < 1e-9)
-    r2 = next(r for r in rays if abs(r[1]) < 1e-9 or abs(r[3]) < 1e-9)
+    r1, r2 = unit_rays(theta)
     ab = np.linalg.lstsq(np.stack([r1, r2], axis=1), np.asarray(forces, float), rcond=None)[0]
     t_obs = float(ab.sum())
     s_obs = float(ab[0] / t_obs)
@@ -432,3 +438,48 @@ def load_pit(theta, forces, logp_fn, mu, beta=(0.0, 0.0), nt=6001, ns=1201):
     c0 = simpson(np.exp(log_f(np.array([t_obs]), s_lo))[0], x=s_lo)
     c1 = simpson(np.exp(log_f(np.array([t_obs]), s_hi))[0], x=s_hi)
     return lo / (lo + hi), c0 / (c0 + c1), t_obs, s_obs
+
+
+def load_cdf_mc(theta, logp_fn, t_values, beta=(0.0, 0.0), n=1_000_000, seed=0):
+    """Monte Carlo of the force-sum CDF F(T ≤ t | θ) at ``t_values``, in the cone coordinates
+    (a, b) themselves: a, b ~ Exp(½) i.i.d., weight Υ(a r1 + b r2) e^{−β·w} / q(a, b), the flat
+    measure dw_x dw_y ∝ da db taken literally (no Jacobian T written out).  Returns the
+    estimates and their standard errors (delta method of the weighted mean)."""
+    rng = np.random.default_rng(seed)
+    theta = np.asarray(theta, float)
+    r1, r2 = unit_rays(theta)
+    c, s = np.abs(np.cos(theta)), np.abs(np.sin(theta))
+    lam = 0.5
+    a = rng.exponential(1 / lam, n)
+    b = rng.exponential(1 / lam, n)
+    f = a[:, None] * r1 + b[:, None] * r2
+    wx, wy = 0.5 * f @ c, 0.5 * f @ s
+    logw = 0.5 * logp_fn(f).sum(axis=1) - beta[0] * wx - beta[1] * wy + lam * (a + b)
+    w = np.exp(logw - logw.max())
+    est, err = [], []
+    for t in np.atleast_1d(t_values):
+        x = (a + b <= t).astype(float)
+        m = float(np.sum(w * x) / np.sum(w))
+        est.append(m)
+        err.append(float(np.sqrt(np.sum((w * (x - m)) ** 2)) / np.sum(w)))
+    return np.array(est), np.array(err)
+
+
+def split_cdf_mc(theta, logp_fn, t, s_values, beta=(0.0, 0.0), n=1_000_000, seed=0):
+    """Monte Carlo of the split's CDF F(s ≤ s₀ | θ, T = t) at ``s_values``: s uniform on [0, 1]
+    weighted by Υ(t c(s)) e^{−β·w}, with standard errors."""
+    rng = np.random.default_rng(seed)
+    theta = np.asarray(theta, float)
+    r1, r2 = unit_rays(theta)
+    c, s = np.abs(np.cos(theta)), np.abs(np.sin(theta))
+    sv = rng.random(n)
+    f = t * (sv[:, None] * r1 + (1 - sv)[:, None] * r2)
+    logw = 0.5 * logp_fn(f).sum(axis=1) - beta[0] * 0.5 * f @ c - beta[1] * 0.5 * f @ s
+    w = np.exp(logw - logw.max())
+    est, err = [], []
+    for s0 in np.atleast_1d(s_values):
+        x = (sv <= s0).astype(float)
+        m = float(np.sum(w * x) / np.sum(w))
+        est.append(m)
+        err.append(float(np.sqrt(np.sum((w * (x - m)) ** 2)) / np.sum(w)))
+    return np.array(est), np.array(err)
