@@ -15,6 +15,12 @@ packings than the baseline with p < ``level`` and by more than the KS noise floo
 says so per cell in words.  Cells are ranked against each other only by the same paired test.
 The tail shape exp(−c f^a) beyond ⟨f⟩ and the law of the gaps between a grain's contact angles
 (which sets the width of the matched solutions) are reported beside them.
+
+Why.  The matched solution on the packings' own fabric is also put through the closure's
+first-order test (:mod:`entropy.closure`): the PIT of every grain's loads given its angles, once
+with the fixed point's P in Υ (the whole theory) and once with the packings' own P (the
+conditional form ρ(w | θ) alone), so that a misfit is attributed to the conditional form or to
+the self-consistency of its Z = 4 marginal.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import numpy as np
 
 from entropy.baselines import (FneBaseline, TailFit, fne_comparison, gamma_comparison,
                                gamma_shape, tail_fit, tail_fit_density)
+from entropy.closure import closure_test_groups
 from entropy.compare import (TAIL, PairedDifference, PfComparison, compare_forces,
                              paired_difference, z4_groups)
 from entropy.recursion.solver import RecursionResult, solve_recursion
@@ -127,6 +134,9 @@ class TheoryTable:
         exp(−c f^a) fitted to the packings' forces beyond ⟨f⟩, with its jackknife error.
     fne : FneBaseline or None
         The force network ensemble on the packings' own networks (``fne_samples`` > 0).
+    closure : tuple of ClosureTest
+        The closure test of the (packings, matched) cell: with its fixed point's P in Υ, then
+        with the packings' own P (() with ``closure=False``).
     gap_law : dict
         The packings' gaps between consecutive contact angles of the Z = 4 grains (with a
         stable cone): ``variance`` ⟨(Δ − π/2)²⟩ (rad²), ``below_pi_3`` the share below π/3 (which
@@ -151,6 +161,7 @@ class TheoryTable:
     pairs: tuple
     tail: TailFit | None
     fne: FneBaseline | None
+    closure: tuple
     gap_law: dict
     ks_floor: float
     l1_floor: float
@@ -181,6 +192,11 @@ class TheoryTable:
                                 **d.summary()) for (i, j), d in zip(_PAIRS, self.pairs)],
                     tail_fit=None if self.tail is None else self.tail.summary(),
                     fne=None if self.fne is None else self.fne.summary(),
+                    closure=[dict(p_source=c.p_source, verdict=c.verdict.value,
+                                  message=c.message, p_value=c.p_value,
+                                  force_sum=c.force_sum.summary(), split=c.split.summary(),
+                                  n_grains=c.n_grains, n_dropped=c.n_dropped)
+                             for c in self.closure],
                     gap_law=dict(self.gap_law), ks_floor=self.ks_floor,
                     l1_floor=self.l1_floor, tail_floor=self.tail_floor,
                     packing_fabric_moments=dict(zip(FABRIC_MOMENTS,
@@ -235,6 +251,8 @@ class TheoryTable:
                 out.append(f"  {' '.join(_names(first))} is closer than "
                            f"{' '.join(_names(second))} (KS difference {abs(d.diff):.4f} +- "
                            f"{d.err:.4f}, p = {d.pvalue:.3g})")
+        for c in self.closure:
+            out.append(f"  closure test (packings matched): {c.message}")
         unresolved = sum(d.verdict == "not resolved" for d in self.pairs)
         if unresolved:
             out.append(f"  {unresolved} of the {len(self.pairs)} pairs of cells are not "
@@ -274,7 +292,7 @@ def _fabric_moments(angles):
 
 
 def theory_table(packings, *, samples=4_000_000, seed=0, max_iter=40, bulk=4.0, tail=TAIL,
-                 strips=None, fne_samples=0, executor=None, progress=False,
+                 strips=None, fne_samples=0, closure=True, executor=None, progress=False,
                  **solve_kw) -> TheoryTable:
     """Solve the recursion four ways and compare each with the packings' Z = 4 forces.
 
@@ -297,6 +315,9 @@ def theory_table(packings, *, samples=4_000_000, seed=0, max_iter=40, bulk=4.0, 
         With > 0, also the force network ensemble on each packing's own network, this many
         force networks per packing (:func:`entropy.baselines.fne_comparison`), as a second
         baseline; default 0 (none).
+    closure : bool
+        Put the (packings, matched) cell through the closure's first-order test, with both
+        P's in Υ (:func:`entropy.closure.closure_test_groups`; default True).
 
     Returns
     -------
@@ -335,11 +356,16 @@ def theory_table(packings, *, samples=4_000_000, seed=0, max_iter=40, bulk=4.0, 
                              seed=seed, n_grains=n_grains)
     cells = tuple(_cell(fab, wt, res, cmp, base, None if fne is None else fne.comparison)
                   for fab, wt, res, cmp in solved)
+    tests = ()
+    if closure:
+        own = cells[3].result  # (packings, matched): the theory on the packings' own fabric
+        tests = tuple(closure_test_groups(fs, angs, own, p=src, level=LEVEL)
+                      for src in ("fixed_point", "packings"))
     pairs = tuple(paired_difference(cells[i].comparison, cells[j].comparison, level=LEVEL)
                   for i, j in _PAIRS) if c0.n_packings >= 2 else ()
     return TheoryTable(cells=cells, baseline=base, gamma_shape=gamma_shape(np.concatenate(fs)),
                        pairs=pairs, tail=_tail_or_none(tail_fit, [g for g in fs if g.size]),
-                       fne=fne,
+                       fne=fne, closure=tests,
                        gap_law=gap_law(rows), ks_floor=c0.ks_floor, l1_floor=0.5 * c0.l1_half,
                        tail_floor=c0.tail_floor, packing_fabric_moments=_fabric_moments(rows),
                        n_packings=c0.n_packings, n_grains=n_grains, n_forces=c0.n_forces,

@@ -134,6 +134,11 @@ def test_theory_table_structure(small_table):
     assert len(s["cells"]) == 4 and {"ks", "ks_floor", "tail_diff", "fabric_moments", "fits",
                                      "verdict", "vs_baseline"} <= set(s["cells"][0])
     assert s["baseline"]["name"] == "gamma" and len(s["pairs"]) == 6
+    # the own-fabric matched cell through the closure test, with both P's in Upsilon
+    assert [c.p_source for c in t.closure] == ["fixed_point", "packings"]
+    assert all(c.n_packings == 8 and c.n_grains > 0 for c in t.closure)
+    assert [c["p_source"] for c in s["closure"]] == ["fixed_point", "packings"]
+    assert sum("closure test (packings matched)" in ln for ln in lines) == 2
     assert s["pairs"][0]["cell_a"] == ["isotropic", "sampled"]
     with pytest.raises(InputError, match="sets fabric_weight itself"):
         theory_table([], fabric_weight="matched")
