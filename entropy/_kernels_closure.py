@@ -19,10 +19,10 @@ parameter, so the exponent is piecewise linear in it, with a break wherever some
 bin centre.  :func:`_line_integral` walks those breaks (four sorted arithmetic sequences,
 merged) and integrates each piece in closed form: exact on the model, whatever the noise of the
 histogram behind it.  The conditional of s is one such line (T = T_obs).  The marginal of T is
-exact along T for each of S_PANELS x GL_NODES Gauss-Legendre nodes in s; integrated over T the
-integrand is continuously differentiable in s, where Gauss-Legendre converges fast.  An
-infinite range ends once a piece beyond the split adds less than T_STOP of the total while the
-integrand falls, with the rest taken at its last decay rate.
+exact along T at each node in s, with Simpson's rule across s (nodes crowded towards both ends,
+grids halved until u_T settles: :func:`_marginal_t`).  An infinite range ends once a piece
+beyond the split adds less than T_STOP of the total while the integrand falls, with the rest
+taken at its last decay rate.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from packing.jit import njit
 
 S_START = 8           # intervals of the first grid in s (the marginal of T)
 S_MAX = 1024          # ... and of the finest
-S_TOL = 2e-5          # the grid is halved until u_T changes by no more than this
+S_TOL = 2e-5          # the grid is halved until u_T changes by at most this, twice running
 T_STOP = 1e-7         # a piece adding less than this share of the total ends an infinite range
 BALANCE_TOL = 1e-6    # |f - (a r1 + b r2)| / sum f above this: the forces are not in the cone
 SERIES = 1e-3         # |x| below this: a piece's integral from its series in x
@@ -175,29 +175,35 @@ def _marginal_t(t, r1, r2, bu1, bu2, logp, inv_h, k_lin, tail_a, tail_s, log_ref
                 a_i, b_i, nxt):
     """(int_0^t, int_t^inf) of the marginal density of T (unnormalised), the nodes in s of the
     finest grid, and whether u_T settled: exact along T at each node in s (the line
-    f_i = T c_i(s)), Simpson's rule in s on grids of S_START, 2 S_START, ... intervals (each
-    reusing the nodes of the one before) until u_T changes by at most S_TOL."""
+    f_i = T c_i(s)), Simpson's rule in x, s = (1 - cos(pi x)) / 2, on grids of S_START,
+    2 S_START, ... intervals (each reusing the nodes of the one before) until u_T has changed by
+    at most S_TOL on two successive halvings.  The map crowds the nodes towards s = 0 and 1,
+    where one force of the grain goes to zero and Upsilon follows P near f = 0 (a power of s
+    where P(0) = 0)."""
     lo_t = 0.0          # trapezoid sums of the grid before
     hi_t = 0.0
     lo = 0.0            # Simpson's estimates
     hi = 0.0
     u_prev = np.nan
+    change_prev = np.inf
     n_int = S_START
     level = 0
     while True:
         step = 1.0 / n_int
         add_lo = 0.0
         add_hi = 0.0
-        # the first grid takes every node (ends with weight 1/2), a finer one its new midpoints
-        for jn in range(0 if level == 0 else 1, n_int + 1, 1 if level == 0 else 2):
-            sv = jn * step
+        # the first grid takes every inner node, a finer one its new midpoints (the ends have
+        # weight ds/dx = 0)
+        for jn in range(1, n_int, 1 if level == 0 else 2):
+            x = jn * step
+            sv = 0.5 * (1.0 - np.cos(np.pi * x))
+            wj = 0.5 * np.pi * np.sin(np.pi * x)
             for i in range(4):
                 f0[i] = 0.0
                 df[i] = sv * r1[i] + (1.0 - sv) * r2[i]
             lj, hj = _line_integral(f0, df, sv * bu1 + (1.0 - sv) * bu2, 1, 0.0, t, np.inf,
                                     logp, inv_h, k_lin, tail_a, tail_s, log_ref, seg, a_i,
                                     b_i, nxt)
-            wj = 0.5 if (level == 0 and (jn == 0 or jn == n_int)) else 1.0
             add_lo += wj * lj
             add_hi += wj * hj
         if level == 0:
@@ -211,11 +217,13 @@ def _marginal_t(t, r1, r2, bu1, bu2, logp, inv_h, k_lin, tail_a, tail_s, log_ref
             lo_t = lo_new
             hi_t = hi_new
             u_new = lo / (lo + hi)
-            if level >= 2 and abs(u_new - u_prev) <= S_TOL:
+            change = abs(u_new - u_prev)
+            if level >= 3 and change <= S_TOL and change_prev <= S_TOL:
                 return lo, hi, n_int + 1, True
             if n_int >= S_MAX:
                 return lo, hi, n_int + 1, False
             u_prev = u_new
+            change_prev = change
         level += 1
         n_int *= 2
 

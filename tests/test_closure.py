@@ -113,9 +113,9 @@ def _grains(rng, k):
 def test_quadrature_matches_a_fine_grid(beta):
     """Both CDFs against Simpson's rule on 2001 x 401 (and 8001 x 401 beyond T_obs) nodes of
     the same piecewise-linear log P, on the noisiest P a user meets (1.2e4 forces on 600 bins:
-    the exponent has a kink at every bin centre each force crosses).  Measured: |Δu_T| <= 2e-6,
-    |Δu_s| <= 3e-7, against 1e-4 required; the reference itself is within 4e-6 of grids three
-    times finer."""
+    the exponent has a kink at every bin centre each force crosses, and P(0) = 0).  Measured:
+    |Δu| <= 7e-6 against 1e-4 required, about the reference's own error (it is within 4e-6 of
+    grids three times finer; u_s is exact on the model)."""
     rng = np.random.default_rng(7)
     edges, p, err = _noisy_p(rng)
     model, logp = _model_fn(p, err, 0.5 * (edges[1:] + edges[:-1]))
@@ -134,7 +134,7 @@ def test_quadrature_matches_a_fine_grid(beta):
 @pytest.mark.slow
 def test_quadrature_matches_a_fine_grid_on_many_grains():
     """Twenty grains, three P's (2e3, 1.2e4 and 1e6 forces on 600 bins), one with β: the
-    largest difference is within 1e-4 (measured: <= 2e-5)."""
+    largest difference is within 1e-4 (measured: 1.1e-5)."""
     rng = np.random.default_rng(11)
     worst = 0.0
     for n, beta in ((2000, (0.0, 0.0)), (12_000, (0.3, 0.3)), (1_000_000, (0.0, 0.0))):
