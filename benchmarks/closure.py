@@ -3,7 +3,7 @@ angles under the own-fabric matched solution, with the fixed-point P and with th
 P in Υ.
 
 ``python -m benchmarks.closure [--count 6] [--first-seed 1] [--n 1024] [--pressure 1e-6]
-[--samples 2000000] [--seed 4] [--ensemble DIR] [--workers 1]``
+[--samples 2000000] [--seed 4] [--ensemble DIR] [--workers 1] [--fig docs/bench_closure.png]``
 
 1. ``--count`` periodic packings (seeds ``--first-seed`` …, jammed into a temporary folder, or
    the packings of ``--ensemble DIR``), their Z = 4 grains and forces from geometry
@@ -18,6 +18,9 @@ P in Υ.
    on 1, 2, 3, 4 and 8 of the recursion's bins (0.025 ⟨f⟩ each), Poisson errors, the
    recursion's model of log P; the row marked * is the Freedman–Diaconis width that
    ``p="packings"`` takes.
+
+Figure: the decile shares of u_T and u_s with their jackknife errors, for both P's, against the
+uniform 0.1.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import time
 
 import numpy as np
 
-from benchmarks._report import header, table
+from benchmarks._report import add_figure_option, header, table, write_figure
 
 
 def main(argv=None):
@@ -48,6 +51,7 @@ def main(argv=None):
     ap.add_argument("--ensemble", default=None,
                     help="use the packings of this folder instead of jamming new ones")
     ap.add_argument("--workers", type=int, default=1, help="jam processes (default 1)")
+    add_figure_option(ap, "closure")
     args = ap.parse_args(argv)
     if args.count < 2 and not args.ensemble:
         ap.error(f"--count must be >= 2 (the packings are the units of the errors), got "
@@ -76,18 +80,21 @@ def main(argv=None):
     print(f"  recursion, own fabric, matched: converged {res.converged}, {res.iterations} "
           f"iterations, <f^2>/<f>^2 = {res.f2_ratio:.4f} ({time.perf_counter() - t0:.0f} s)",
           flush=True)
-    out = []
+    out, shares = [], []
     for p in ("fixed_point", "packings"):
         t0 = time.perf_counter()
         ct = entropy.closure_test_groups(fs, angs, res, p=p)
         out.append(_row(p, ct, time.perf_counter() - t0))
+        shares.append((p, ct.force_sum.deciles, ct.force_sum.deciles_err, ct.split.deciles,
+                       ct.split.deciles_err))
         print(f"  {p}: {ct.message}", flush=True)
     print()
     print(table(out, COLUMNS))
     print()
     print("the packings' own P against the width of its bins (x 0.025 <f>):")
     print(table(_bin_sweep(fs, angs, res), SWEEP_COLUMNS))
-    print(f"\n  total {time.perf_counter() - t_start:.0f} s")
+    print(f"\n  total {time.perf_counter() - t_start:.0f} s", flush=True)
+    figure(args.fig, shares, n_grains=out[0][1], n_units=out[0][2])
 
 
 COLUMNS = [("P in Upsilon", "{}"), ("grains", "{}"), ("units", "{}"),
@@ -139,6 +146,41 @@ def _bin_sweep(fs, angs, res):
         out.append([f"{k}{' *' if k == k_fd else ''}", hk, model.tail_s, ratio, t.outer,
                     t.outer_err, s.outer, s.outer_err])
     return out
+
+
+def figure(path, shares, *, n_grains, n_units):
+    """Write the decile shares of u_T and u_s of each P against the uniform 0.1.
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    shares : list of (str, array_like, array_like, array_like, array_like)
+        ``(P source, deciles of u_T, their errors, deciles of u_s, their errors)``, ten each.
+    n_grains, n_units : int
+        Grains tested and independent units (for the title).
+    """
+    return write_figure(path, _draw, shares, n_grains, n_units)
+
+
+def _draw(plt, shares, n_grains, n_units):
+    fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.6), sharey=True)
+    x = np.arange(10) * 0.1 + 0.05
+    for ax, k, name in ((axes[0], 1, "force sum, u_T"), (axes[1], 3, "split, u_s")):
+        for j, row in enumerate(shares):
+            off = (j - 0.5 * (len(shares) - 1)) * 0.02
+            ax.errorbar(x + off, np.asarray(row[k], float), yerr=np.asarray(row[k + 1], float),
+                        fmt="o-", ms=3, lw=1, capsize=2, label=f"{row[0]} P in Upsilon")
+        ax.axhline(0.1, color="0.4", ls="--", lw=1, label="uniform")
+        ax.set_xlabel(f"{name} (decile)")
+        ax.set_xlim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("share of grains")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"closure PIT: {n_grains} Z = 4 grains, {n_units} packings (errors: jackknife)",
+                 fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 if __name__ == "__main__":

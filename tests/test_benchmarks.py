@@ -16,7 +16,7 @@ import types
 import numpy as np
 import pytest
 
-from benchmarks import (_report, accuracy, criticality, ensemble, fire, floor, forces,
+from benchmarks import (_report, accuracy, closure, criticality, ensemble, fire, floor, forces,
                         gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers, newton,
                         paper_case, peer_jaxmd, peer_lammps, recursion, stability)
 from packing import JamStatus
@@ -154,6 +154,11 @@ CASES = {
         np.array([[0.3, 0.8, 0.8], [1.2, 0.0, 0.0], [2.0, 0.0, 0.0]]),
         dict(n=3, gravity=1e-3, pressure=1e-3, protocol="grow", top=0.0, max_rel_dev=1e-15,
              load_change=0.8)),
+    "closure": lambda p: closure.figure(
+        p, [("fixed_point", np.full(10, 0.1), np.full(10, 0.01), np.full(10, 0.1),
+             np.full(10, 0.01)),
+            ("packings", np.linspace(0.08, 0.12, 10), np.full(10, 0.01), np.full(10, 0.1),
+             np.full(10, 0.01))], n_grains=2428, n_units=6),
     "accuracy": lambda p: accuracy.figure(
         p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
         [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),
