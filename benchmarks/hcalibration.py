@@ -135,7 +135,8 @@ def evaluate(pks, splits, seed, time_jackknife=False):
     w = n / n.mean()
     num = float(np.sum(w * (b.h - b.mean) ** 2))
     out = dict(m=int(b.x.size), spread=num / (b.x.size - 1), layers=lay, seconds=seconds,
-               seconds_jackknife=seconds_jk, ratio=b.variance_ratio, slope=b.slope)
+               seconds_jackknife=seconds_jk, ratio=b.variance_ratio, slope=b.slope,
+               unsplit=len(le.split_excluded))
     for name, t in (("jackknife", jk), ("split", b)):
         out[name] = dict(t=abs(t.slope) / t.slope_err, dof=t.slope_dof, p=t.pvalue,
                          s2=num / t.chi2, slope_err=t.slope_err)
@@ -159,7 +160,8 @@ def rejections(res, alpha):
 
 def rotated_slopes(res):
     """Slope-test rejections at 5 % and 1 % over the m − 1 nontrivial circular shifts of the
-    layer order, per method: (rejections (2,), trials)."""
+    layer order, per method, with the sums of b² and of the stated se_b² over them:
+    ({method: (rejections (2,), Σ se_b²)}, Σ b², trials)."""
     from scipy import stats as sps
 
     from entropy.htests.constancy import constancy_test
@@ -168,6 +170,8 @@ def rotated_slopes(res):
     order = np.argsort(lay["x"])
     m = order.size
     counts = {name: np.zeros(2) for name in METHODS}
+    var = {name: 0.0 for name in METHODS}
+    b2 = 0.0
     for k in range(1, m):
         idx = np.roll(order, k)
         x = lay["x"][order]
@@ -175,10 +179,12 @@ def rotated_slopes(res):
         tests = dict(jackknife=constancy_test(x, h, replicates=lay["reps"][idx], n=n),
                      split=constancy_test(x, h, splits=lay["splits"][idx],
                                           n_packings=lay["n_packings"], n=n))
+        b2 += tests["split"].slope ** 2
         for name, t in tests.items():
             z = abs(t.slope) / t.slope_err
             counts[name] += [z > sps.t.ppf(1 - a / 2, t.slope_dof) for a in LEVELS]
-    return counts, m - 1
+            var[name] += t.slope_err ** 2
+    return {name: (counts[name], var[name]) for name in METHODS}, b2, m - 1
 
 
 def rate(k, n):
@@ -249,35 +255,43 @@ def main(argv=None):
 
 def report(null, grad):
     """Print tables 1-4 from the evaluated ensembles; return their rows."""
-    var_rows = []
+    var_rows, rotations = [], {}
     for size, res in null.items():
         spread = np.array([r["spread"] for r in res])
         se = spread.std(ddof=1) / math.sqrt(spread.size) if spread.size > 1 else math.nan
+        rot = rotations[size] = [rotated_slopes(r) for r in res]
+        b2 = sum(b for _, b, _ in rot)
         var_rows.append([size, len(res), spread.mean(), se,
                          np.mean([r["split"]["s2"] for r in res]) / spread.mean(),
                          np.mean([r["jackknife"]["s2"] for r in res]) / spread.mean(),
-                         np.mean([r["ratio"] for r in res]), res[0]["m"]])
-    print("\n1. variance per grain of H_j on the null ensembles: stated by each method against "
-          "the spread of H_j about their mean")
+                         np.mean([r["ratio"] for r in res]),
+                         sum(c["split"][1] for c, _, _ in rot) / b2,
+                         sum(c["jackknife"][1] for c, _, _ in rot) / b2,
+                         np.mean([r["m"] for r in res]), np.mean([r["unsplit"] for r in res])])
+    print("\n1. variance on the null ensembles, stated by each method against its truth: per "
+          "grain of H_j, against the spread of H_j about their mean; of the slope, against the "
+          "mean b^2 over every circular shift of the layer order")
     print(table(var_rows, [("packings", "{}"), ("ensembles", "{}"), ("spread s2", "{:.4f}"),
                            ("+-", "{:.4f}"), ("split / spread", "{:.3f}"),
                            ("jackknife / spread", "{:.3f}"), ("split / jackknife", "{:.3f}"),
-                           ("layers", "{}")]))
+                           ("slope: split / b^2", "{:.3f}"), ("jackknife / b^2", "{:.3f}"),
+                           ("layers tested", "{:.1f}"), ("not split", "{:.1f}")]))
     null_rows = []
     for size, res in null.items():
-        rot = [rotated_slopes(r) for r in res]
-        trials = sum(t for _, t in rot)
+        rot = rotations[size]
+        trials = sum(t for _, _, t in rot)
         for name in METHODS:
             rj = [[rejections(r, a)[name] for r in res] for a in LEVELS]
             k = {a: np.sum(rj[i], axis=0) for i, a in enumerate(LEVELS)}
-            krot = sum(c[name] for c, _ in rot)
+            krot = sum(c[name][0] for c, _, _ in rot)
             null_rows.append([size, name, len(res)] +
                              [rate(k[a][0], len(res)) for a in LEVELS] +
                              [rate(k[a][1], len(res)) for a in LEVELS] +
                              [rate(k[LEVELS[0]][2], len(res))] +
                              [rate(krot[i], trials) for i in range(2)])
     print("\n2. false alarms on the null ensembles (rate ± binomial standard error; rotated: "
-          "the slope test on every circular shift of the layer order)")
+          "the slope test on every circular shift of the layer order, whose trials are not "
+          "independent, so that error is a lower bound)")
     cols = [("packings", "{}"), ("errors", "{}"), ("ensembles", "{}"), ("slope 5%", "{}"),
             ("slope 1%", "{}"), ("chi2 5%", "{}"), ("chi2 1%", "{}"), ("verdict 1%", "{}"),
             ("rotated slope 5%", "{}"), ("rotated slope 1%", "{}")]
@@ -346,7 +360,8 @@ def _draw(plt, null_rows, power_rows):
         for k, row in enumerate(rows):
             vals = [_value(c) for c in row[3:8]]
             pos = np.arange(len(labels)) + (k - (len(rows) - 1) / 2) * width
-            ax.bar(pos, [v for v, _ in vals], width, yerr=[s for _, s in vals], capsize=2,
+            low = [min(v, e) for v, e in vals]     # a rate is never below 0
+            ax.bar(pos, [v for v, _ in vals], width, yerr=[low, [e for _, e in vals]], capsize=2,
                    label=f"{row[1]}, {row[0]} packings")
         if ax is ax_n:
             for i, lev in enumerate(levels):

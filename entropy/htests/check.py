@@ -161,7 +161,9 @@ class HCheck:
     #: gravity, where W_j is conserved)
     load_change: float = math.nan
     load_change_err: float = math.nan
-    #: how the errors of the dH/dx tests were found: "split" or "jackknife"
+    #: how the errors of the dH/dx tests were found: "split" or "jackknife" (the jackknife also
+    #: when ``errors="split"`` was asked for but fewer than 3 bulk layers could be split; the
+    #: notes then say so)
     errors: str = "split"
 
     @property
@@ -245,12 +247,16 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     errors : {"split", "jackknife"}
         How the dH/dx tests (the bulk test and ``with_boundary``) find their errors.
         ``"split"`` (default): H_j estimated afresh on both halves of ``splits`` random splits
-        of the packings (docs/physics.md (10.7)–(10.9)); on periodic ensembles of 10 packings
-        both tests keep their level and the slope test finds a built composition gradient
-        about 2.6 times as often as with the jackknife at 1 % (BENCHMARKS.md).
+        of the packings (docs/physics.md (10.7)–(10.9)); on periodic ensembles of 5, 6, 8
+        and 10 packings both tests stay at or below their level, and at 1 % the check finds a built
+        composition gradient in 90 % of ensembles of 10 packings, against 40 % with the
+        jackknife (BENCHMARKS.md).
         ``"jackknife"``: the delete-one-packing jackknife (10.1)–(10.2), which overstates the
-        variance of the k-NN H_j (conservative).  The per-layer ``layers.H_err``, the wall
-        profile and the theory comparison keep the jackknife either way.
+        variance of the k-NN H_j (conservative).  With ``"split"``, layers whose halves hold
+        fewer than ``min_grains``/2 grains are left out of the tests; where fewer than 3 bulk
+        layers remain, the tests take the jackknife errors (``HCheck.errors`` and the notes say
+        so).  The per-layer ``layers.H_err``, the wall profile and the theory comparison keep
+        the jackknife either way.
     splits : int
         Random splits into halves with ``errors="split"`` (>= 1; every distinct split when the
         packings have fewer; 2 estimates per layer each).
@@ -265,7 +271,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
     ------
     InputError
         Bad options, fewer than ``MIN_PACKINGS`` packings, fewer than 3 bulk layers with
-        enough grains (in every split half too, with ``errors="split"``).
+        enough grains.
     """
     import stats
     from entropy.htests.layers import _pairs, layer_theory, pool_layers  # lazy: it imports us back
@@ -330,19 +336,27 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                          f"packings (groups), got {le.n_groups}: with fewer, the errors are too "
                          f"uncertain for the chi^2 test")
     x = le.x[le.layer]
-    inbulk = le.bulk[le.layer] & _splittable(le)
-    keep = np.flatnonzero(inbulk)
-    sub = spaced_layers(x[keep], spacing, period=L if periodic else None)
-    keep = keep[sub]
+    inbulk = le.bulk[le.layer]
+    period = L if periodic else None
+    keep = _tested(x, inbulk, spacing, period)
+    used = errors
+    if nsplit:
+        split_keep = _tested(x, inbulk & _splittable(le), spacing, period)
+        if split_keep.size >= 3:
+            keep = split_keep
+        elif keep.size >= 3:
+            used = "jackknife"
+            notes.append(f"only {split_keep.size} bulk layers have split halves with enough "
+                         f"grains (LayerEntropy.split_excluded): the dH/dx tests take the "
+                         f"jackknife errors")
     if keep.size < 3:
         raise InputError(f"only {keep.size} bulk layers with enough Z = 4 grains: use more or "
-                         f"larger packings (see LayerEntropy.excluded"
-                         f"{' and split_excluded' if nsplit else ''})")
-    if le.split_excluded:
+                         f"larger packings (see LayerEntropy.excluded)")
+    if used == "split" and le.split_excluded:
         notes.append(f"{len(le.split_excluded)} layers whose split halves hold too few grains "
                      f"left out of the dH/dx tests (LayerEntropy.split_excluded)")
-    btest = _constancy(le, keep, alpha)
-    if errors == "split":
+    btest = _constancy(le, keep, alpha, splits=used == "split")
+    if used == "split":
         notes.append(f"dH/dx errors from {btest.n_splits} splits of the {le.n_packings} "
                      f"packings into halves (nu = {btest.split_dof:.3g} per layer); their "
                      f"variance is {btest.variance_ratio:.2f} of the jackknife's")
@@ -369,7 +383,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                   h_recursion_err=hre, n_packings=le.n_packings, spacing=spacing,
                   notes=tuple(notes), wall=wall, theory=lt, periodic=periodic,
                   gravity=gravity, load_change=load_change, load_change_err=load_change_err,
-                  errors=errors)
+                  errors=used)
 
 
 def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, near, alpha,
@@ -389,9 +403,11 @@ def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, nea
                              **wall_opts)
     xa = la.x[la.layer]
     edge = np.minimum(xa, L - xa) <= (bulk or 0.0)
-    ok = np.flatnonzero(_splittable(la))
-    allk = ok[spaced_layers(xa[ok], spacing)]
-    wtest = _constancy(la, allk, alpha) if allk.size >= 3 else None
+    allk = _tested(xa, _splittable(la), spacing, None)
+    split = allk.size >= 3
+    if not split:
+        allk = _tested(xa, np.ones(xa.size, bool), spacing, None)
+    wtest = _constancy(la, allk, alpha, splits=split) if allk.size >= 3 else None
     parts = []
     for a in wall_axes:
         if a == axis:
@@ -411,6 +427,13 @@ def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, nea
     return xa[edge], la.H[edge], la.H_err[edge], wtest, wall
 
 
+def _tested(x, usable, spacing, period):
+    """Indices of the layers ``usable`` (bool over the included layers) at least ``spacing``
+    apart (:func:`spaced_layers`)."""
+    rows = np.flatnonzero(usable)
+    return rows[spaced_layers(x[rows], spacing, period=period)]
+
+
 def _splittable(le):
     """(n_valid,) bool: layers with split halves (all True without splits)."""
     if le.H_splits is None:
@@ -418,14 +441,14 @@ def _splittable(le):
     return np.all(np.isfinite(le.H_splits), axis=(1, 2))
 
 
-def _constancy(le, rows, alpha):
+def _constancy(le, rows, alpha, splits=True):
     """(10.1)–(10.2) on the included layers ``rows`` of a LayerEntropy: errors from its split
-    halves (10.7)–(10.9) where it has them, else from its jackknife replicates; weights from its
-    grains per layer (entropy.htests.constancy)."""
+    halves (10.7)–(10.9) where it has them and ``splits``, else from its jackknife replicates;
+    weights from its grains per layer (entropy.htests.constancy)."""
     x = le.x[le.layer][rows]
     n = le.n_grains[le.layer][rows]
     reps = None if le.H_replicates is None else le.H_replicates[rows]
-    if le.H_splits is not None:
+    if splits and le.H_splits is not None:
         return constancy_test(x, le.H[rows], replicates=reps, splits=le.H_splits[rows],
                               n_packings=le.n_packings, n=n, alpha=alpha)
     return constancy_test(x, le.H[rows], le.H_err[rows], replicates=reps,

@@ -12,8 +12,9 @@ Three ways to know the errors; :func:`entropy.check_htheorem` uses the first by 
   :func:`stats.resampling.split_variance_dof`.  The slope's variance is s²/Σ w (x − x̄)²
   times κ, the factor by which the correlation of the residual contrasts of layers up to
   :data:`LAGS` apart changes it (10.8), with Student's t on m ν/(1 + 2 LAGS) degrees of freedom.
-  Measured on ensembles of periodic packings (BENCHMARKS.md): the delete-one-packing jackknife
-  overstates the per-layer variance of the k-NN H_j by about 1.45, the split halves by 1.06.
+  Measured on periodic ensembles of 5-10 packings (BENCHMARKS.md): the delete-one-packing
+  jackknife overstates the per-layer variance of the k-NN H_j 1.28-1.43 times, the split halves
+  1.05-1.15 times.
 * **From the jackknife replicates** (``replicates=``, the H_j of every layer without packing
   group g, shape (m, G)).  The slope's error is the jackknife over the groups of the slope
   itself, and its interval uses Student's t on G − 1 degrees of freedom; the χ² uses one variance
@@ -40,7 +41,7 @@ import math
 import numpy as np
 from scipy import stats as sps
 
-from packing.validation import InputError, array
+from packing.validation import InputError, array, integer
 
 #: significance level of both tests
 ALPHA = 0.01
@@ -226,7 +227,6 @@ def constancy_test(x, h, h_err=None, *, replicates=None, splits=None, n_packings
 
 def _split_contrasts(splits, n_packings, m):
     """(contrasts (m, R) whose products average to the covariance of H_j (10.7), R, ν)."""
-    from packing.validation import integer
     from stats.resampling import n_half_splits, split_variance_dof
 
     sp = np.asarray(splits, dtype=float)
