@@ -36,7 +36,6 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -252,12 +251,10 @@ class ClosureTest:
 # ------------------------------------------------------------------------------------------------
 
 def _threads():
-    if THREADS is not None:
-        return int(THREADS)
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    """Threads of the PIT kernel: THREADS if set, else the CPUs this process may use."""
+    from packing.executors import usable_cores
+
+    return int(THREADS) if THREADS is not None else usable_cores()
 
 
 def _upsilon_model(edges, p, p_err):

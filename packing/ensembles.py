@@ -70,7 +70,7 @@ from packing.manifest import (MANIFEST, MANIFEST_FORMAT, MANIFEST_VERSION,
                               member_filename, _versions, _now, _scene_record,
                               _read_manifest, _check_member, _remove_stale_temporaries,
                               _member_record)
-from packing.executors import (_QUEUE_PER_WORKER, _jam_member, _stop_local_pool, _usable_cores,
+from packing.executors import (_QUEUE_PER_WORKER, _jam_member, _stop_local_pool, usable_cores,
                                local_executor, worker_environment)
 
 _JAM_DEFAULTS = dict(ptol=1e-4, max_steps=5_000_000, stall_steps=None)
@@ -284,7 +284,7 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     versions = _versions()
     skipped, failed, todo = _inventory(man, scene, seeds, out_dir, ftol, ptol, retry_failed)
     own = executor is None
-    n_workers = min(workers or _usable_cores(), max(1, len(todo))) if own else None
+    n_workers = min(workers or usable_cores(), max(1, len(todo))) if own else None
     run = dict(started=_now(), executor=("ProcessPoolExecutor (spawn)" if own
                                          else type(executor).__name__),
                workers=n_workers, requested=len(seeds), to_jam=len(todo),
@@ -293,7 +293,7 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     if own:
         run["pool_restarts"] = 0
         run["threads"] = dict(NUMBA_NUM_THREADS=1,
-                              other=max(1, _usable_cores() // max(1, n_workers)))
+                              other=max(1, usable_cores() // max(1, n_workers)))
     man["runs"].append(run)
     book = _Book(man, run, manifest_path, skipped, failed, versions, t0)
     book.write()

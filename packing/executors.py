@@ -45,7 +45,8 @@ def _warm_up():
     return os.getpid()
 
 
-def _usable_cores() -> int:
+def usable_cores() -> int:
+    """The CPUs this process may run on (its affinity where the system reports one), >= 1."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
@@ -80,7 +81,7 @@ def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
     import multiprocessing
 
     if workers is None:
-        workers = _usable_cores()
+        workers = usable_cores()
     v.integer("workers", workers, minimum=1)
     return cf.ProcessPoolExecutor(max_workers=workers,
                                   mp_context=multiprocessing.get_context("spawn"))
@@ -88,7 +89,7 @@ def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
 
 def worker_environment(workers: int):
     """Context manager: the environment under which :func:`local_executor` workers start."""
-    return _worker_environment(max(1, _usable_cores() // max(1, workers)))
+    return _worker_environment(max(1, usable_cores() // max(1, workers)))
 
 
 def _stop_local_pool(pool: cf.ProcessPoolExecutor) -> None:

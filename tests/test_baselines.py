@@ -47,8 +47,9 @@ def test_gamma_shape_and_density():
 
 
 def test_gamma_comparison_sits_at_the_floor_on_gamma_forces():
-    """Forces from a Gamma law: the fitted baseline is as close as the exact curve, at the
-    noise floor (KS of the fit within 2 floors; a fit off by a few % in k is not)."""
+    """Forces from a Gamma law: the fitted baseline sits at the noise floor.  Against the exact
+    curve KS averages 0.94 of its floor with a per-seed scatter of about 0.3
+    (tests/test_compare.py), and the fit can only come closer, so 2.5 floors is about 5 sd."""
     rng = np.random.default_rng(1)
     groups = _groups(rng, 8, 2000)
     c = gamma_comparison(EDGES, groups)

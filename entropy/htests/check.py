@@ -273,88 +273,24 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         Bad options, fewer than ``MIN_PACKINGS`` packings, fewer than 3 bulk layers with
         enough grains.
     """
-    import stats
-    from entropy.htests.layers import _pairs, layer_theory, pool_layers  # lazy: it imports us back
+    from entropy.htests.layers import layer_theory, pool_layers  # lazy: it imports us back
 
-    if not 0 < alpha < 1:
-        raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
-    if recursion is not None and not isinstance(recursion, RecursionResult):
-        raise InputError(f"recursion must be an entropy.RecursionResult or None, got "
-                         f"{type(recursion).__name__}")
-    if axis not in ("x", "y"):
-        raise InputError(f"axis must be 'x' or 'y', got {axis!r}")
-    choice("errors", errors, ERRORS)
-    splits = integer("splits", splits, minimum=1)
-    if "splits" in layer_options:
-        raise InputError("give the splits as check_htheorem(splits=...), not as a layer option")
-    wall_axes = (axis,) if wall_axes is None else tuple(wall_axes)
-    for a in wall_axes:
-        if a not in ("x", "y"):
-            raise InputError(f"wall_axes must hold 'x' or 'y', got {a!r}")
-    if len(set(wall_axes)) != len(wall_axes) or not wall_axes:
-        raise InputError(f"wall_axes must name each axis at most once, got {wall_axes!r}")
+    splits, wall_axes = _check_options(alpha, recursion, axis, errors, splits, layer_options,
+                                       wall_axes)
     theory_options = dict(theory_options or {})
-    first, stream = _first_and_rest(packings)
-    if isinstance(first, tuple):  # (network, forces)
-        first = first[0]
-    if not hasattr(first, "radii") and hasattr(first, "network"):  # a ForceSolution
-        first = first.network
-    radii = np.asarray(first.radii)
-    box = tuple(first.box)
-    lengths = {"x": float(box[0]), "y": float(box[1])}
+    stream, periodic, lengths, spacing, n_layers = _geometry(packings, axis, spacing, n_layers,
+                                                             several_passes=theory)
     L = lengths[axis]
-    spacing = float(2.0 * radii.max()) if spacing is None else float(spacing)
-    if not spacing > 0:
-        raise InputError(f"spacing must be > 0, got {spacing!r}")
-    if n_layers is None:
-        n_layers = max(3, int(L // spacing))
-    periodic = getattr(first, "boundary", "periodic") == "periodic"
-    if not periodic or theory:
-        stream = _pairs(stream)  # several passes: solve the forces once
     nsplit = splits if errors == "split" else 0
-    try:
-        le = stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk,
-                                 splits=nsplit, **layer_options)
-    except InputError as exc:
-        if nsplit and str(exc).startswith(SPLITS_REFUSED):
-            raise InputError(f"the H check needs at least {MIN_PACKINGS} packings, "
-                             f"{str(exc)[len(SPLITS_REFUSED):].strip(' ,')}: split halves of "
-                             f"fewer hold too few grains for the split errors") from None
-        raise
+    le = _layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk, splits=nsplit,
+                        layer_options=layer_options)
     notes = list(le.notes)
-    gravity, load_change, load_change_err = 0.0, math.nan, math.nan
-    if not periodic:
-        gravity = max(float(getattr(net, "gravity", 0.0)) for net, _ in stream)
-    if gravity > 0:
-        load_change, load_change_err = _load_change(stream, axis, n_layers)
-        ends = "top line to the bottom one" if axis == "y" else "right line to the left one"
-        notes.append(f"gravity g = {gravity:g} along -y: the load W_j changes by "
-                     f"{load_change:+.4g} +- {load_change_err:.2g} of the {ends.split()[0]} "
-                     f"line's load from the {ends} ({SCOPE['gravity']})")
+    gravity, load_change, load_change_err = _gravity(stream, periodic, axis, n_layers, notes)
     if le.n_groups < MIN_PACKINGS:
         raise InputError(f"the H check needs jackknife error bars from at least {MIN_PACKINGS} "
                          f"packings (groups), got {le.n_groups}: with fewer, the errors are too "
                          f"uncertain for the chi^2 test")
-    x = le.x[le.layer]
-    inbulk = le.bulk[le.layer]
-    period = L if periodic else None
-    keep = _tested(x, inbulk, spacing, period)
-    used = errors
-    if nsplit:
-        split_keep = _tested(x, inbulk & _splittable(le), spacing, period)
-        if split_keep.size >= 3:
-            keep = split_keep
-        elif keep.size >= 3:
-            used = "jackknife"
-            notes.append(f"only {split_keep.size} bulk layers have split halves with enough "
-                         f"grains (LayerEntropy.split_excluded): the dH/dx tests take the "
-                         f"jackknife errors")
-    if keep.size < 3:
-        raise InputError(f"only {keep.size} bulk layers with enough Z = 4 grains: use more or "
-                         f"larger packings (see LayerEntropy.excluded)")
-    if used == "split" and le.split_excluded:
-        notes.append(f"{len(le.split_excluded)} layers whose split halves hold too few grains "
-                     f"left out of the dH/dx tests (LayerEntropy.split_excluded)")
+    keep, used = _tested_layers(le, errors, nsplit, spacing, L if periodic else None, notes)
     btest = _constancy(le, keep, alpha, splits=used == "split")
     if used == "split":
         notes.append(f"dH/dx errors from {btest.n_splits} splits of the {le.n_packings} "
@@ -384,6 +320,108 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
                   notes=tuple(notes), wall=wall, theory=lt, periodic=periodic,
                   gravity=gravity, load_change=load_change, load_change_err=load_change_err,
                   errors=used)
+
+
+def _check_options(alpha, recursion, axis, errors, splits, layer_options, wall_axes):
+    """The checked (splits, wall_axes) of :func:`check_htheorem`; InputError on bad options."""
+    if not 0 < alpha < 1:
+        raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
+    if recursion is not None and not isinstance(recursion, RecursionResult):
+        raise InputError(f"recursion must be an entropy.RecursionResult or None, got "
+                         f"{type(recursion).__name__}")
+    if axis not in ("x", "y"):
+        raise InputError(f"axis must be 'x' or 'y', got {axis!r}")
+    choice("errors", errors, ERRORS)
+    splits = integer("splits", splits, minimum=1)
+    if "splits" in layer_options:
+        raise InputError("give the splits as check_htheorem(splits=...), not as a layer option")
+    wall_axes = (axis,) if wall_axes is None else tuple(wall_axes)
+    for a in wall_axes:
+        if a not in ("x", "y"):
+            raise InputError(f"wall_axes must hold 'x' or 'y', got {a!r}")
+    if len(set(wall_axes)) != len(wall_axes) or not wall_axes:
+        raise InputError(f"wall_axes must name each axis at most once, got {wall_axes!r}")
+    return splits, wall_axes
+
+
+def _geometry(packings, axis, spacing, n_layers, *, several_passes):
+    """(stream, periodic, box lengths, spacing, n_layers) of the ensemble, from its first item;
+    the stream is solved once into (network, forces) pairs where it is read more than once."""
+    from entropy.htests.layers import _pairs  # lazy: it imports us back
+
+    first, stream = _first_and_rest(packings)
+    if isinstance(first, tuple):  # (network, forces)
+        first = first[0]
+    if not hasattr(first, "radii") and hasattr(first, "network"):  # a ForceSolution
+        first = first.network
+    radii = np.asarray(first.radii)
+    box = tuple(first.box)
+    lengths = {"x": float(box[0]), "y": float(box[1])}
+    spacing = float(2.0 * radii.max()) if spacing is None else float(spacing)
+    if not spacing > 0:
+        raise InputError(f"spacing must be > 0, got {spacing!r}")
+    if n_layers is None:
+        n_layers = max(3, int(lengths[axis] // spacing))
+    periodic = getattr(first, "boundary", "periodic") == "periodic"
+    if not periodic or several_passes:
+        stream = _pairs(stream)  # several passes: solve the forces once
+    return stream, periodic, lengths, spacing, n_layers
+
+
+def _layer_entropy(stream, *, axis, n_layers, bulk, splits, layer_options):
+    """stats.layer_entropy of the stream, its refusal of too few packings for splits said in the
+    H check's words."""
+    import stats
+
+    try:
+        return stats.layer_entropy(stream, axis=axis, n_layers=n_layers, bulk=bulk,
+                                   splits=splits, **layer_options)
+    except InputError as exc:
+        if splits and str(exc).startswith(SPLITS_REFUSED):
+            raise InputError(f"the H check needs at least {MIN_PACKINGS} packings, "
+                             f"{str(exc)[len(SPLITS_REFUSED):].strip(' ,')}: split halves of "
+                             f"fewer hold too few grains for the split errors") from None
+        raise
+
+
+def _gravity(stream, periodic, axis, n_layers, notes):
+    """(g, load change, its error) of a walled ensemble under gravity, with its note."""
+    gravity, load_change, load_change_err = 0.0, math.nan, math.nan
+    if not periodic:
+        gravity = max(float(getattr(net, "gravity", 0.0)) for net, _ in stream)
+    if gravity > 0:
+        load_change, load_change_err = _load_change(stream, axis, n_layers)
+        ends = "top line to the bottom one" if axis == "y" else "right line to the left one"
+        notes.append(f"gravity g = {gravity:g} along -y: the load W_j changes by "
+                     f"{load_change:+.4g} +- {load_change_err:.2g} of the {ends.split()[0]} "
+                     f"line's load from the {ends} ({SCOPE['gravity']})")
+    return gravity, load_change, load_change_err
+
+
+def _tested_layers(le, errors, nsplit, spacing, period, notes):
+    """(indices of the bulk layers the dH/dx tests take, the errors they use): split halves
+    where at least 3 layers can be split, else the jackknife (with a note)."""
+    x = le.x[le.layer]
+    inbulk = le.bulk[le.layer]
+    keep = _tested(x, inbulk, spacing, period)
+    used = errors
+    if nsplit:
+        split_keep = _tested(x, inbulk & _splittable(le), spacing, period)
+        if split_keep.size >= 3:
+            keep = split_keep
+        elif keep.size >= 3:
+            used = "jackknife"
+            notes.append(f"only {split_keep.size} bulk layers have split halves with enough "
+                         f"grains (LayerEntropy.split_excluded): the dH/dx tests take the "
+                         f"jackknife errors")
+    if keep.size < 3:
+        raise InputError(f"only {keep.size} bulk layers with enough Z = 4 grains: use more or "
+                         f"larger packings (see LayerEntropy.excluded)")
+    if used == "split" and le.split_excluded:
+        notes.append(f"{len(le.split_excluded)} layers whose split halves hold too few grains "
+                     f"left out of the dH/dx tests (LayerEntropy.split_excluded)")
+    return keep, used
+
 
 
 def _walls(stream, le, *, axis, n_layers, bulk, spacing, lengths, wall_axes, near, alpha,

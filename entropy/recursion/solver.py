@@ -69,7 +69,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 
 import numpy as np
@@ -114,12 +113,9 @@ FABRIC_WEIGHTS = ("sampled", "matched")
 
 def _threads():
     """Threads for a step without executor: THREADS if set, else the CPUs this process may use."""
-    if THREADS is not None:
-        return int(THREADS)
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    from packing.executors import usable_cores
+
+    return int(THREADS) if THREADS is not None else usable_cores()
 
 
 def _mc_pass(*args):
