@@ -3,7 +3,8 @@ angles under the own-fabric matched solution, with the fixed-point P and with th
 P in Υ.
 
 ``python -m benchmarks.closure [--count 6] [--first-seed 1] [--n 1024] [--pressure 1e-6]
-[--samples 2000000] [--seed 4] [--ensemble DIR] [--workers 1] [--fig docs/bench_closure.png]``
+[--samples 2000000] [--seed 4] [--ensemble DIR] [--workers 1] [--sweep-units K]
+[--fig docs/bench_closure.png]``
 
 1. ``--count`` periodic packings (seeds ``--first-seed`` …, jammed into a temporary folder, or
    the packings of ``--ensemble DIR``), their Z = 4 grains and forces from geometry
@@ -14,10 +15,11 @@ P in Υ.
    ``p="packings"`` (the conditional form alone): the outer-decile shares of u_T and u_s over
    their uniform value with jackknife errors over the packings, the design-corrected decile
    tests and the verdict at 1 % (docs/physics.md §11, "The closure's first-order test").
-4. The packings' own P against the width of its bins: the same test with the pooled histogram
+4. The packings' own P against how it is represented: the same test with the pooled histogram
    on 1, 2, 3, 4 and 8 of the recursion's bins (0.025 ⟨f⟩ each), Poisson errors, the
-   recursion's model of log P; the row marked * is the Freedman–Diaconis width that
-   ``p="packings"`` takes.
+   recursion's model of log P; the row marked * is the log-spline fit that ``p="packings"``
+   takes (:func:`entropy.packings_p`).  ``--sweep-units K`` runs it on the first K units only (the
+   histogram and the PITs of those units; 0 skips the sweep).
 
 Figure: the decile shares of u_T and u_s with their jackknife errors, for both P's, against the
 uniform 0.1.
@@ -51,6 +53,8 @@ def main(argv=None):
     ap.add_argument("--ensemble", default=None,
                     help="use the packings of this folder instead of jamming new ones")
     ap.add_argument("--workers", type=int, default=1, help="jam processes (default 1)")
+    ap.add_argument("--sweep-units", type=int, default=None,
+                    help="units (packings) of the bin-width sweep (default all; 0: no sweep)")
     add_figure_option(ap, "closure")
     args = ap.parse_args(argv)
     if args.count < 2 and not args.ensemble:
@@ -91,8 +95,13 @@ def main(argv=None):
     print()
     print(table(out, COLUMNS))
     print()
-    print("the packings' own P against the width of its bins (x 0.025 <f>):")
-    print(table(_bin_sweep(fs, angs, res), SWEEP_COLUMNS))
+    k = len(fs) if args.sweep_units is None else max(0, min(args.sweep_units, len(fs)))
+    if k:
+        t0 = time.perf_counter()
+        print(f"the packings' own P against its representation (histogram bins x 0.025 <f>, "
+              f"or the fit), {k} units:")
+        print(table(_bin_sweep(fs[:k], angs[:k], res), SWEEP_COLUMNS))
+        print(f"  ({time.perf_counter() - t0:.0f} s)")
     print(f"\n  total {time.perf_counter() - t_start:.0f} s", flush=True)
     figure(args.fig, shares, n_grains=out[0][1], n_units=out[0][2])
 
@@ -116,7 +125,8 @@ def _row(p, ct, seconds):
 
 
 def _bin_sweep(fs, angs, res):
-    """The closure test with the packings' own P on bins of k recursion bins, k = 1 .. 8."""
+    """The closure test with the packings' own P as histograms of k recursion bins, k = 1 .. 8,
+    and as the log-spline fit that ``p="packings"`` takes (the row marked *)."""
     import entropy
     from entropy.recursion._pmodel import _model_from_hist
 
@@ -125,16 +135,19 @@ def _bin_sweep(fs, angs, res):
     forces = pooled / pooled.mean()
     theta = np.concatenate(angs)
     unit = np.concatenate([np.full(f.shape[0], k) for k, f in enumerate(f4)])
-    fd_edges, _, _ = entropy.packings_p(forces.ravel(), res.edges)
     h = float(res.edges[1] - res.edges[0])
-    k_fd = int(round((fd_edges[1] - fd_edges[0]) / h))
     out = []
-    for k in sorted({1, 2, 3, 4, 8, k_fd}):
-        edges = res.edges[::k]
-        hk = float(edges[1] - edges[0])
-        counts, _ = np.histogram(forces.ravel(), bins=edges)
-        dens = counts / (forces.size * hk)
-        err = np.sqrt(counts) / (forces.size * hk)
+    for k in (1, 2, 3, 4, 8, None):
+        if k is None:
+            edges, dens, err = entropy.packings_p(forces.ravel(), res.edges)
+            label, hk = "fit *", h
+        else:
+            edges = res.edges[::k]
+            hk = float(edges[1] - edges[0])
+            counts, _ = np.histogram(forces.ravel(), bins=edges)
+            dens = counts / (forces.size * hk)
+            err = np.sqrt(counts) / (forces.size * hk)
+            label = str(k)
         centres = 0.5 * (edges[1:] + edges[:-1])
         model = _model_from_hist(dens, err, centres)
         pm = np.exp(model.logp)
@@ -143,8 +156,8 @@ def _bin_sweep(fs, angs, res):
         ok = pit.ok
         t = entropy.pit_uniformity(pit.u_t[ok], unit[ok])
         s = entropy.pit_uniformity(pit.u_s[ok], unit[ok])
-        out.append([f"{k}{' *' if k == k_fd else ''}", hk, model.tail_s, ratio, t.outer,
-                    t.outer_err, s.outer, s.outer_err])
+        out.append([label, hk, model.tail_s, ratio, t.outer, t.outer_err, s.outer,
+                    s.outer_err])
     return out
 
 

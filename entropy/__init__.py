@@ -28,13 +28,15 @@ and the theory against packings (:mod:`entropy.compare`):
 * :func:`closure_test` -- the closure's first-order test: the PIT of each Z = 4 grain's loads
   given its angles under the theory's rho(w | theta), with the fixed-point P or the packings'
   own P in Upsilon, and its uniformity over the packings (:mod:`entropy.closure`;
-  :func:`closure_test_groups` for grains already grouped, :func:`load_pit` per grain).
+  :func:`closure_test_groups` for grains already grouped, :func:`closure_test_layers` layer
+  by layer, :func:`load_pit` per grain).
 """
 
 from entropy.baselines import (FneBaseline, TailFit, fne_comparison, gamma_comparison,
                                gamma_density, gamma_shape, tail_fit, tail_fit_density)
-from entropy.closure import (ClosureTest, ClosureVerdict, LoadPit, PitUniformity, closure_test,
-                              closure_test_groups, load_pit, packings_p, pit_uniformity)
+from entropy.closure import (ClosureTest, ClosureVerdict, LayerClosure, LoadPit, PitUniformity,
+                              closure_test, closure_test_groups, closure_test_layers, load_pit,
+                              packings_p, pit_uniformity)
 from entropy.compare import (PairedDifference, PfComparison, compare_forces, compare_pf,
                              paired_difference)
 from entropy.htests import (ConstancyTest, HCheck, LayerSample, LayerTheory, WallProfile,
@@ -54,5 +56,6 @@ __all__ = ["solve_recursion", "recursion_step", "RecursionResult", "RecursionSte
            "pool_layers", "paired_difference", "PairedDifference", "gamma_comparison",
            "gamma_density", "gamma_shape", "tail_fit", "tail_fit_density", "TailFit",
            "fne_comparison", "FneBaseline", "closure_test", "closure_test_groups",
+           "closure_test_layers", "LayerClosure",
            "ClosureTest", "ClosureVerdict", "PitUniformity", "pit_uniformity", "LoadPit",
            "load_pit", "packings_p"]

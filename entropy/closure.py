@@ -11,11 +11,12 @@ is dw_x dw_y = |det K| T dT ds with |det K| constant for the set, so
 
 The Rosenblatt transform u_T = F(T_obs | θ), u_s = F(s_obs | θ, T_obs) maps the loads of a grain
 drawn from ρ(w | θ) to two independent uniforms on [0, 1].  Υ is built from a P(f) on bins (the
-recursion's fixed point, the packings' own histogram, or a given density) with the recursion's
-model of log P (resolved bins, interpolated gaps, an exponential tail; linear between bin
-centres, as in the matched weight's quadrature (9.7a)).  The CDFs are exact along one line per
-node on that piecewise-linear model and Simpson's rule across (:mod:`entropy._kernels_closure`);
-against a fine-grid reference they agree to ~1e-5 (tests/test_closure.py).
+recursion's fixed point, the packings' own P as a log-spline fit, or a given density) with
+the recursion's model of log P (resolved bins, interpolated gaps, an exponential tail; linear
+between bin centres, as in the matched weight's quadrature (9.7a)).  The CDFs are exact along
+one line per node on that piecewise-linear model and Simpson's rule across
+(:mod:`entropy._kernels_closure`); against a fine-grid reference they agree to ~1e-5
+(tests/test_closure.py).
 
 Run with the fixed-point P, the test asks whether the whole theory (conditional form and
 self-consistency) describes the loads given the angles; with the packings' own P in Υ, whether
@@ -185,7 +186,7 @@ class ClosureTest:
         One line: the verdict, the outer-decile shares with their errors, what they mean.
     p_source : str
         The P in Υ: "fixed_point" (the recursion's), "packings" (the pooled Z = 4 forces'
-        histogram, :func:`packings_p`) or "given" (an array on the recursion's bins).
+        fitted P, :func:`packings_p`) or "given" (an array on the recursion's bins).
     edges, p : ndarray
         The bins (units of ⟨f⟩) and the density of that P (the model of Υ is built from it).
     beta : (float, float)
@@ -469,14 +470,63 @@ def _groups(forces, angles):
     return fs, ts
 
 
-def packings_p(forces, edges):
-    """The packings' own P(f) for Υ: the histogram of forces (units of ⟨f⟩) on bins of the
-    Freedman–Diaconis width 2 IQR n^(−1/3), rounded to a whole number of the bins ``edges``.
+#: most knots of the packings' own log-spline P (BIC chooses 3 … KNOTS_MAX)
+KNOTS_MAX = 20
 
-    The recursion's bins (0.025 ⟨f⟩) are far finer than a finite sample resolves: on them the
-    model of log P would start its exponential tail where the bins stop being resolved (about
-    2.4 ⟨f⟩ for 10⁴ forces), with a slope fitted to a few noisy bins, and give a tail several
-    times heavier than the data's (docs/physics.md §11, "The closure's first-order test").
+
+def _spline_basis(f, knots):
+    """(n, K − 1) natural cubic spline basis in f without the constant: f and the K − 2
+    differences of truncated cubes, linear beyond the outer knots."""
+    f = np.asarray(f, dtype=float)
+
+    def d(k):
+        return (np.maximum(f - knots[k], 0.0) ** 3 - np.maximum(f - knots[-1], 0.0) ** 3) \
+            / (knots[-1] - knots[k])
+
+    last = d(knots.size - 2)
+    return np.stack([f] + [d(k) - last for k in range(knots.size - 2)], axis=1)
+
+
+def _family_fit(phi_grid, mean_phi):
+    """ML coefficients of log P = c·φ − log Z on the grid, and −log L / n less log h: the
+    convex problem min_c log Σ_grid e^{c·φ} − c·⟨φ⟩_data, by a trust-region Newton method."""
+    from scipy.optimize import minimize
+    from scipy.special import logsumexp
+
+    def value(c):
+        e = phi_grid @ c
+        lz = logsumexp(e)
+        return lz - c @ mean_phi, np.exp(e - lz) @ phi_grid - mean_phi
+
+    def hessian(c):
+        e = phi_grid @ c
+        w = np.exp(e - e.max())
+        w /= w.sum()
+        m = w @ phi_grid
+        return (phi_grid * w[:, None]).T @ phi_grid - np.outer(m, m)
+
+    c0 = np.zeros(phi_grid.shape[1])
+    c0[0] = -1.0                             # e^{-f}: a start with the data's mean scale
+    r = minimize(value, c0, jac=True, hess=hessian, method="trust-exact",
+                 options=dict(gtol=1e-10, maxiter=500))
+    return r.x, float(r.fun)
+
+
+def packings_p(forces, edges):
+    """The packings' own P(f) for Υ: a maximum-likelihood log-spline density,
+
+        log P(f) = s(f) − log Z,
+
+    s a natural cubic spline (linear below the first and beyond the last knot: an exponential
+    tail) on K knots at the quantiles 0.02 … 1 − max(0.005, 10/n) of the forces, normalised on
+    the bins ``edges`` (width h), with K = 3 … :data:`KNOTS_MAX` chosen by the Bayesian
+    information criterion 2 n (−log L / n) + (K − 1) ln n (n forces; Kooperberg and Stone's
+    log-spline density estimate).
+
+    A histogram is no good here at the sample sizes of a layer: the recursion's model of log P
+    turns its sparse high bins into an exponential tail broader than the data's, and the PITs
+    of draws from a known theory crowd the middle (docs/physics.md §11, "The closure's
+    first-order test").
 
     Parameters
     ----------
@@ -488,21 +538,33 @@ def packings_p(forces, edges):
     Returns
     -------
     (edges, density, error) : ndarray
-        The coarser bins, the density on them (the mass beyond the last edge left out) and its
-        Poisson error √N_k / (n h).
+        ``edges`` itself, the fitted density at the bin centres (normalised on the bins) and
+        zeros: the fit is smooth, every bin is taken as resolved.
     """
     edges = _equal_bins(edges)
     f = V.array("forces", forces, shape=(None,), nonnegative=True)
     if f.size < 2:
         raise V.InputError(f"forces must hold at least 2 forces, got {f.size}")
     h = float(edges[1] - edges[0])
-    q75, q25 = np.percentile(f, [75.0, 25.0])
-    width = 2.0 * float(q75 - q25) * f.size ** (-1.0 / 3.0)
-    k = int(max(1, min(round(width / h), (edges.size - 1) // 20)))
-    coarse = edges[::k]
-    counts, _ = np.histogram(f, bins=coarse)
-    hk = float(coarse[1] - coarse[0])
-    return coarse, counts / (f.size * hk), np.sqrt(counts) / (f.size * hk)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    top = 1.0 - max(0.005, 10.0 / f.size)
+    best = None
+    for k in range(3, KNOTS_MAX + 1):
+        knots = np.quantile(f, np.linspace(0.02, top, k))
+        if not np.all(np.diff(knots) > 0):
+            continue
+        grid, data = _spline_basis(centres, knots), _spline_basis(f, knots)
+        scale = np.max(np.abs(grid), axis=0)
+        c, nll = _family_fit(grid / scale, data.mean(axis=0) / scale)
+        bic = 2.0 * f.size * (nll + math.log(h)) + (k - 1) * math.log(f.size)
+        if best is None or bic < best[0]:
+            best = (bic, (grid / scale) @ c)
+    if best is None:
+        raise V.InputError("the forces have too few distinct values for a density fit")
+    e = best[1] - best[1].max()
+    dens = np.exp(e)
+    dens /= dens.sum() * h
+    return edges, dens, np.zeros_like(dens)
 
 
 def _p_of(result, p, forces_units):
@@ -542,6 +604,20 @@ def _verdict(t_test, s_test, p_value, level, m, p_source, converged):
         f"Upsilon: {shares}{note}")
 
 
+def _grain_pits(fs, ts, result, p):
+    """(LoadPit, unit of each grain, P source, P edges, P density) of grouped grains: forces in
+    units of their pooled mean, Υ from the P that ``p`` names."""
+    pooled = np.concatenate(fs)
+    scale = float(pooled.mean())
+    if not scale > 0:
+        raise V.InputError("the forces of the Z = 4 grains are all zero")
+    source, p_edges, dens, err = _p_of(result, p, pooled.ravel() / scale)
+    unit = np.concatenate([np.full(f.shape[0], k, dtype=np.int64) for k, f in enumerate(fs)])
+    pit = load_pit(pooled / scale, np.concatenate(ts), p_edges, dens, p_err=err,
+                   beta=result.beta)
+    return pit, unit, source, p_edges, dens
+
+
 def closure_test_groups(forces, angles, result, *, p="fixed_point", level=LEVEL) -> ClosureTest:
     """The closure's first-order test on grains grouped in independent units.
 
@@ -557,9 +633,9 @@ def closure_test_groups(forces, angles, result, *, p="fixed_point", level=LEVEL)
     result : entropy.RecursionResult
         The theory: its bins, its β and (with ``p="fixed_point"``) its P.
     p : "fixed_point" | "packings" | array_like, shape (nb,)
-        The P in Υ: the result's fixed point (with its Monte Carlo errors), the histogram of
-        the pooled forces (units of ⟨f⟩) with Poisson errors on bins of a whole number of the
-        result's (:func:`packings_p`), or a density on the result's bins (every bin with
+        The P in Υ: the result's fixed point (with its Monte Carlo errors), the pooled forces'
+        own P (units of ⟨f⟩; the log-spline fit of :func:`packings_p` on the result's
+        bins), or a density on the result's bins (every bin with
         p > 0 taken as resolved).  Each is turned into Υ by the recursion's model of log P.
     level : float
         Level of the verdict, in (0, 1) (default 0.01).
@@ -583,14 +659,7 @@ def closure_test_groups(forces, angles, result, *, p="fixed_point", level=LEVEL)
     n_all = int(sum(f.shape[0] for f in fs))
     if n_all == 0:
         raise V.InputError("the packings have no Z = 4 grains to test")
-    pooled = np.concatenate(fs)
-    scale = float(pooled.mean())
-    if not scale > 0:
-        raise V.InputError("the forces of the Z = 4 grains are all zero")
-    source, p_edges, dens, err = _p_of(result, p, pooled.ravel() / scale)
-    unit = np.concatenate([np.full(f.shape[0], k, dtype=np.int64) for k, f in enumerate(fs)])
-    pit = load_pit(pooled / scale, np.concatenate(ts), p_edges, dens, p_err=err,
-                   beta=result.beta)
+    pit, unit, source, p_edges, dens = _grain_pits(fs, ts, result, p)
     ok = pit.ok
     if not ok.any():
         raise V.InputError(f"no Z = 4 grain has a PIT ({n_all} grains: "
@@ -640,7 +709,7 @@ def closure_test(packings, result, *, p="fixed_point", bulk=4.0, strips=None,
         solution on the packings' own Z = 4 fabric.
     p : "fixed_point" | "packings" | array_like
         The P in Υ (see :func:`closure_test_groups`): "fixed_point" tests the whole theory,
-        "packings" (the pooled Z = 4 forces' histogram) its conditional form alone.
+        "packings" (the pooled Z = 4 forces' own P) its conditional form alone.
     bulk : float
         With walls, only grains more than ``bulk`` small diameters from every wall (paper: 4).
     strips : int or None
@@ -668,3 +737,168 @@ def closure_test(packings, result, *, p="fixed_point", bulk=4.0, strips=None,
         V.choice("p", p, P_SOURCES)
     fs, angs, _ = z4_groups(packings, bulk=bulk, strips=strips)
     return closure_test_groups(fs, angs, result, p=p, level=level)
+
+
+# ------------------------------------------------------------------------------------------------
+# layer by layer
+# ------------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LayerClosure:
+    """The closure's first-order test layer by layer (:func:`closure_test_layers`).
+
+    Each layer's grains are transformed under that layer's own solution; under the theory every
+    layer's PITs are uniform, so they pool into one test with the ensemble's units.
+
+    Attributes
+    ----------
+    n_grains : ndarray of int64, shape (m,)
+        Grains with a PIT in each layer (0 where none).
+    outer_t, outer_t_err, outer_s, outer_s_err : ndarray, shape (m,)
+        Per layer: the outer-decile share of u_T and of u_s over its uniform value, with its
+        jackknife error over the layer's units (nan with fewer than 2 units).
+    p_layer : ndarray, shape (m,)
+        Per layer: min(1, 2 min(p_T, p_s)) of its two decile tests (nan where undetermined).
+    p_familywise : float
+        1 − (1 − min_j p_j)^m', the Šidák-corrected smallest per-layer p-value over the m'
+        determined layers: whether any one layer departs.
+    force_sum, split : PitUniformity
+        The uniformity tests of all layers' PITs pooled, units as given.
+    p_value : float
+        min(1, 2 min(p_T, p_s)) of the pooled decile tests (Bonferroni).
+    level : float
+    verdict : ClosureVerdict
+        Of the pooled test.
+    message : str
+        One line, as :attr:`ClosureTest.message`.
+    p_source : str
+        The P in Υ ("fixed_point", "packings": each layer's own Z = 4 forces' fitted P).
+    n_units : int
+        Independent units with at least one grain.
+    n_dropped : int
+        Grains without a PIT, all layers.
+    """
+
+    n_grains: np.ndarray
+    outer_t: np.ndarray
+    outer_t_err: np.ndarray
+    outer_s: np.ndarray
+    outer_s_err: np.ndarray
+    p_layer: np.ndarray
+    p_familywise: float
+    force_sum: PitUniformity
+    split: PitUniformity
+    p_value: float
+    level: float
+    verdict: ClosureVerdict
+    message: str
+    p_source: str
+    n_units: int
+    n_dropped: int
+
+    def summary(self) -> dict:
+        """Plain dict for JSON output."""
+        return dict(verdict=self.verdict.value, message=self.message, p_value=self.p_value,
+                    p_familywise=self.p_familywise, level=self.level, p_source=self.p_source,
+                    n_units=self.n_units, n_dropped=self.n_dropped,
+                    force_sum=self.force_sum.summary(), split=self.split.summary(),
+                    n_grains=self.n_grains.tolist(), outer_t=self.outer_t.tolist(),
+                    outer_t_err=self.outer_t_err.tolist(), outer_s=self.outer_s.tolist(),
+                    outer_s_err=self.outer_s_err.tolist(), p_layer=self.p_layer.tolist())
+
+
+def _layer_groups(j, layer, labels):
+    """Per-unit force and angle lists of one layer, over the global unit labels."""
+    if not (isinstance(layer, tuple) and len(layer) == 3):
+        raise V.InputError(f"layers[{j}] must be a (forces, angles, units) tuple, got "
+                           f"{type(layer).__name__}")
+    f = V.array(f"layers[{j}] forces", layer[0], shape=(None, 4), nonnegative=True)
+    t = V.array(f"layers[{j}] angles", layer[1], shape=(f.shape[0], 4))
+    u = np.asarray(layer[2]).reshape(-1)
+    if u.shape != (f.shape[0],):
+        raise V.InputError(f"layers[{j}] units must hold one label per grain ({f.shape[0]}), "
+                           f"got shape {u.shape}")
+    return [f[u == g] for g in labels], [t[u == g] for g in labels]
+
+
+def closure_test_layers(layers, results, *, p="fixed_point", level=LEVEL) -> LayerClosure:
+    """The closure's first-order test in every layer under that layer's own solution.
+
+    Parameters
+    ----------
+    layers : sequence of (forces, angles, units)
+        Per layer: the (n_j, 4) forces (>= 0, any unit: each layer's are divided by their
+        mean), the (n_j, 4) contact angles (radians, rows ccw) and the (n_j,) independent unit
+        of each grain (labels shared by all layers: the same packing group is the same unit).
+    results : sequence of entropy.RecursionResult
+        One per layer: the theory of that layer (e.g. solved on its own fabric).
+    p : "fixed_point" | "packings"
+        The P in Υ: each result's fixed point, or each layer's own forces' P
+        (:func:`packings_p`).
+    level : float
+        Level of the verdict (default 0.01).
+
+    Returns
+    -------
+    LayerClosure
+
+    Raises
+    ------
+    InputError
+        Mismatched lengths, bad arrays, a result that is not a RecursionResult, no grain with a
+        PIT in any layer.
+    """
+    layers, results = list(layers), list(results)
+    if not layers or len(layers) != len(results):
+        raise V.InputError(f"layers and results must be non-empty and of one length, got "
+                           f"{len(layers)} and {len(results)}")
+    if not isinstance(p, str):
+        raise V.InputError(f"p must be one of {P_SOURCES} (each layer's own P), got "
+                           f"{type(p).__name__}")
+    V.choice("p", p, P_SOURCES)
+    level = V.real("level", level, minimum=0.0, maximum=1.0, open_min=True)
+    if level >= 1.0:
+        raise V.InputError(f"level must be < 1, got {level!r}")
+    labels = np.unique(np.concatenate([np.asarray(la[2]).reshape(-1) for la in layers
+                                       if isinstance(la, tuple) and len(la) == 3]))
+    per = {k: [] for k in ("n", "ot", "ote", "os", "ose", "p")}
+    u_t, u_s, unit, dropped, converged, source = [], [], [], 0, True, p
+    for j, (layer, res) in enumerate(zip(layers, results)):
+        if not isinstance(res, RecursionResult):
+            raise V.InputError(f"results[{j}] must be an entropy.RecursionResult, got "
+                               f"{type(res).__name__}")
+        fs, ts = _layer_groups(j, layer, labels)
+        row = [0, math.nan, math.nan, math.nan, math.nan, math.nan]
+        if sum(f.shape[0] for f in fs):
+            pit, uk, source, _, _ = _grain_pits(fs, ts, res, p)
+            ok = pit.ok
+            dropped += int((~ok).sum())
+            converged &= bool(res.converged)
+            if ok.any():
+                tt, ts_ = pit_uniformity(pit.u_t[ok], uk[ok]), pit_uniformity(pit.u_s[ok], uk[ok])
+                row = [int(ok.sum()), tt.outer, tt.outer_err, ts_.outer, ts_.outer_err,
+                       min(1.0, 2.0 * min(tt.p_value, ts_.p_value))]
+                u_t.append(pit.u_t[ok])
+                u_s.append(pit.u_s[ok])
+                unit.append(uk[ok])
+        for key, val in zip(per, row):
+            per[key].append(val)
+    if not u_t:
+        raise V.InputError("no layer has a Z = 4 grain with a PIT")
+    unit = np.concatenate(unit)
+    t_test = pit_uniformity(np.concatenate(u_t), unit)
+    s_test = pit_uniformity(np.concatenate(u_s), unit)
+    p_value = min(1.0, 2.0 * min(t_test.p_value, s_test.p_value))
+    m_units = int(np.unique(unit).size)
+    verdict, message = _verdict(t_test, s_test, p_value, level, m_units, source, converged)
+    p_layer = np.asarray(per["p"], dtype=float)
+    det = p_layer[np.isfinite(p_layer)]
+    p_fw = float(-np.expm1(det.size * np.log1p(-det.min()))) if det.size and det.min() < 1 \
+        else (1.0 if det.size else math.nan)
+    return LayerClosure(
+        n_grains=frozen(np.asarray(per["n"], np.int64)), outer_t=frozen(np.asarray(per["ot"])),
+        outer_t_err=frozen(np.asarray(per["ote"])), outer_s=frozen(np.asarray(per["os"])),
+        outer_s_err=frozen(np.asarray(per["ose"])), p_layer=frozen(p_layer),
+        p_familywise=p_fw, force_sum=t_test, split=s_test, p_value=float(p_value),
+        level=level, verdict=verdict, message=message, p_source=source, n_units=m_units,
+        n_dropped=dropped)

@@ -20,6 +20,7 @@ from scipy import stats as st
 
 import entropy
 from entropy.closure import (
+    LayerClosure, closure_test_layers,
     ClosureTest,
     ClosureVerdict,
     closure_test,
@@ -347,13 +348,137 @@ def test_closure_test_on_a_packing(periodic_256_low, sampled):
         assert ct.p_source == p
 
 
-def test_packings_p_coarsens_to_the_freedman_diaconis_width():
+def _ks_to(dens, edges, cdf):
+    """sup |F_fit − F_true| at the bin edges."""
+    fit = np.concatenate([[0.0], np.cumsum(dens * np.diff(edges))])
+    return float(np.max(np.abs(fit - cdf(edges))))
+
+
+def _ks_empirical(x, edges, cdf):
+    """sup |F_n − F_true| of the sample itself at the same edges."""
+    return float(np.max(np.abs(np.searchsorted(np.sort(x), edges, side="right") / x.size
+                               - cdf(edges))))
+
+
+def test_packings_p_recovers_known_laws():
+    """10^4 forces of a Gamma law (P(0) = 0, the log-spline's hard case) and of
+    f^(1/2) e^(-c f^2) (a Gaussian tail): the fit is normalised on the bins and its CDF is
+    within 1.36/sqrt(n) = 0.0136 of the true one, the 95 % bound the sample's own empirical CDF
+    meets (measured over three seeds: 0.0066-0.0103 and 0.0048-0.0067, the empirical CDF's
+    0.0068-0.0099 and 0.0056-0.0068)."""
     rng = np.random.default_rng(0)
-    f = rng.gamma(3.0, 1 / 3.0, 10_000)
-    edges, dens, err = packings_p(f, np.linspace(0, 15, 601))
-    width = 2 * np.subtract(*np.percentile(f, [75, 25])) * f.size ** (-1 / 3)
-    assert abs(edges[1] - edges[0] - width) <= 0.0125 + 1e-12
-    assert abs(np.sum(dens * np.diff(edges)) - 1) < 1e-12 and np.all(err >= 0)
+    edges = np.linspace(0, 15, 601)
+    raw = rng.gamma(3.0, 1 / 3.0, 10_000)
+    g = raw / raw.mean()                   # in units of its own mean, as the packings' forces
+    e, dens, err = packings_p(g, edges)
+    assert np.array_equal(e, edges)
+    assert abs(np.sum(dens * np.diff(edges)) - 1) < 1e-12 and np.all(err == 0)
+
+    def true_gamma(x):
+        return st.gamma.cdf(x * raw.mean(), 3.0, scale=1 / 3.0)
+
+    bound = 1.36 / np.sqrt(g.size)
+    assert _ks_empirical(g, edges, true_gamma) < bound          # the sample is a typical one
+    assert _ks_to(dens, edges, true_gamma) < bound
+    x = np.sqrt(rng.gamma(0.75, 1.0, 10_000))          # f^2 is Gamma(3/4, 1)
+    mx = x.mean()
+    _, dens, _ = packings_p(x / mx, edges)
+
+    def true_root(y):
+        return st.gamma.cdf((y * mx) ** 2, 0.75)
+
+    assert _ks_to(dens, edges, true_root) < bound
+
+
+def test_own_p_on_small_layers_of_draws_is_calibrated(sampled):
+    """Eight disjoint layers of 250 draws from the theory, each tested with its own P: the
+    outer share of u_T averages 1 within 3 errors of the mean (measured: 1.03 +- 0.03).  A
+    histogram on Freedman-Diaconis bins gives 0.64-0.82 on such layers (its sparse high bins
+    become an exponential tail broader than the data's)."""
+    p, f, th, shell = sampled
+    shares = []
+    for k in range(8):
+        sl = slice(250 * k, 250 * (k + 1))
+        fu = f[sl] / f[sl].mean()
+        e, dens, err = packings_p(fu.ravel(), EDGES)
+        pit = load_pit(fu, th[sl], e, dens, p_err=err)
+        shares.append(pit_uniformity(pit.u_t[pit.ok], np.arange(250)[pit.ok] % 10).outer)
+    shares = np.asarray(shares)
+    assert abs(shares.mean() - 1) < 3 * shares.std(ddof=1) / np.sqrt(shares.size), shares
+
+
+# --------------------------------------------------------------------------------------------
+# layer by layer
+# --------------------------------------------------------------------------------------------
+
+def _layered(f, th, n_layers=3, per=1500, groups=6):
+    """Layers of consecutive draws, grains dealt round-robin to ``groups`` units (the packing
+    groups of a layer sample)."""
+    return [(f[j * per:(j + 1) * per], th[j * per:(j + 1) * per], np.arange(per) % groups)
+            for j in range(n_layers)]
+
+
+def _with_p(shell, p):
+    """The shell result carrying P = ``p`` as its fixed point, every bin resolved."""
+    import dataclasses
+
+    return dataclasses.replace(shell, p=p / (p.sum() * (EDGES[1] - EDGES[0])),
+                               p_err=np.zeros_like(p))
+
+
+def test_layers_of_draws_pass_and_each_layer_is_its_own_grouped_test(sampled):
+    p, f, th, shell = sampled
+    res = _with_p(shell, p)
+    layers = _layered(f, th)
+    lc = closure_test_layers(layers, [res] * 3, p="fixed_point")
+    assert isinstance(lc, LayerClosure)
+    assert lc.verdict is ClosureVerdict.CONSISTENT, lc.message
+    assert lc.n_units == 6 and lc.n_dropped == 0 and np.all(lc.n_grains == 1500)
+    # each layer is the grouped test on its own grains (its forces over their own mean)
+    for j, (fj, tj, uj) in enumerate(layers):
+        ct = closure_test_groups([fj[uj == g] for g in range(6)],
+                                 [tj[uj == g] for g in range(6)], res, p="fixed_point")
+        assert lc.outer_t[j] == pytest.approx(ct.force_sum.outer, abs=1e-12)
+        assert lc.outer_s_err[j] == pytest.approx(ct.split.outer_err, abs=1e-12)
+        assert lc.p_layer[j] == pytest.approx(ct.p_value, abs=1e-12)
+    # the pooled test is the uniformity of all PITs with the shared units
+    assert lc.p_familywise == pytest.approx(1 - (1 - lc.p_layer.min()) ** 3, abs=1e-12)
+    assert lc.p_value == min(1.0, 2 * min(lc.force_sum.p_value, lc.split.p_value))
+    json.dumps(lc.summary())
+
+
+def test_one_broadened_layer_is_found_by_the_layer_tests(sampled):
+    """Layer 1's forces times e^{0.4 z} per grain (as in the broadened test above): that
+    layer's own test rejects, the other two do not, and the familywise p says one layer
+    departs (measured: per-layer p = 1.0, 8e-8, 0.49; outer share of u_T 1.41 +- 0.05 in
+    layer 1; familywise 2e-7: the thresholds leave orders of magnitude either side)."""
+    p, f, th, shell = sampled
+    layers = _layered(f, th)
+    g = layers[1][0] * np.exp(0.4 * np.random.default_rng(5).standard_normal((1500, 1)))
+    layers[1] = (g, layers[1][1], layers[1][2])
+    lc = closure_test_layers(layers, [_with_p(shell, p)] * 3, p="fixed_point")
+    assert lc.p_layer[1] < 1e-4 and lc.p_layer[0] > 0.01 and lc.p_layer[2] > 0.01
+    assert lc.outer_t[1] > 1 + 3 * lc.outer_t_err[1]
+    assert lc.p_familywise < 1e-3
+
+
+def test_layer_closure_bad_input(sampled):
+    p, f, th, shell = sampled
+    layers = _layered(f[:600], th[:600], n_layers=2, per=300)
+    cases = [
+        (lambda: closure_test_layers(layers, [shell]), "one length"),
+        (lambda: closure_test_layers([], []), "non-empty"),
+        (lambda: closure_test_layers(layers, [shell, "r"]), "results[1]"),
+        (lambda: closure_test_layers(layers, [shell] * 2, p=p), "p must be one of"),
+        (lambda: closure_test_layers([layers[0], layers[1][:2]], [shell] * 2), "layers[1]"),
+        (lambda: closure_test_layers([(f[:5], th[:5], np.zeros(4))], [shell]), "one label"),
+        (lambda: closure_test_layers([(np.zeros((0, 4)), np.zeros((0, 4)), np.zeros(0))],
+                                     [shell]), "no layer"),
+    ]
+    for call, text in cases:
+        with pytest.raises(InputError) as exc:
+            call()
+        assert text in str(exc.value) and "\n" not in str(exc.value), (text, str(exc.value))
 
 
 def test_one_unit_is_undetermined(sampled):

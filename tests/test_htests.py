@@ -10,6 +10,7 @@ import packing
 from entropy import check_htheorem, compare_pf, solve_recursion
 from entropy.htests.constancy import constancy_test
 from entropy.htests.check import spaced_layers
+from entropy.closure import ClosureVerdict
 from entropy.htests.layers import LayerSample, layer_theory
 from entropy.htests.walls import fold_lines, lines_of, wall_profile
 from packing import InputError
@@ -271,6 +272,10 @@ def test_states_drawn_from_the_theory_pass_the_layer_comparison(theory_pool):
     assert lt.dof == 3 and np.all(lt.recursion_converged)
     assert np.all(lt.n == 250) and np.all(lt.diff_err > lt.h_err)
     assert lt.consistent, lt.summary()
+    # and the first-order test agrees, with either P in Upsilon
+    for src, test in lt.closure.items():
+        assert test.verdict is ClosureVerdict.CONSISTENT, (src, test.message)
+        assert test.n_grains.tolist() == lt.n.tolist() and test.n_units == 10
 
 
 def test_a_density_reweighted_off_the_equilibrium_form_fails_it(theory_pool):
@@ -286,6 +291,11 @@ def test_a_density_reweighted_off_the_equilibrium_form_fails_it(theory_pool):
     lt = layer_theory(_layers(F, T), **THEORY)
     assert not lt.consistent, lt.summary()
     assert np.all(lt.diff > 0)               # H above the theory's minimum in every layer
+    # the first-order test sees the same departure: forces within a grain more equal than
+    # the theory's law put the splits along the cone in its middle deciles (outer share < 1)
+    test = lt.closure["fixed_point"]
+    assert test.verdict is ClosureVerdict.REJECTS, test.message
+    assert test.split.outer < 1 - 3 * test.split.outer_err, test.message
 
 
 def test_layer_theory_bad_input():

@@ -52,7 +52,11 @@ theorem holds to that precision, layer by layer, whatever H_j itself does along 
 second order: with the fabric shared and Υ built from each density's own marginal,
 H[ρ] − H[ρ*] = KL(ρ‖ρ*) − 2 KL(P_ρ‖P*) (docs/physics.md §10), quadratic in the deviation of ρ_j
 from the theory and of either sign, so D_j ≈ 0 does not confirm the closure where a first-order
-test (the P(f) comparison, :mod:`entropy.closure`) rejects it.  Layers one
+test (the P(f) comparison, :mod:`entropy.closure`) rejects it.  ``closure=True`` runs that
+first-order test here, in each layer: the PIT of each grain's loads given its angles under the
+layer's solution, with the fixed-point P in Υ (the whole theory) and with the layer's own P
+(the conditional form alone), pooled over layers with the replicate groups as units
+(:func:`entropy.closure.closure_test_layers`).  Layers one
 largest diameter apart share no grains, so with one recursion per layer (``slab=1``) the D_j are
 independent; with slabs the layers of a slab share a solution, whose Monte Carlo noise is small
 against σ(H_j) but then correlated.
@@ -67,6 +71,7 @@ import numpy as np
 
 from packing import iter_items
 from packing.validation import InputError, array, integer, real
+from entropy.closure import P_SOURCES, closure_test_layers
 from entropy.htests.familywise import chi2_test, max_z_test
 
 ALPHA = 0.01
@@ -258,6 +263,10 @@ class LayerTheory:
         With ``calibrate``: the split-half variance of D_j over the stated σ_j² (about 1 when the
         two sides are independent; below 1 when they share the layer's angle sets), and its
         error; ``diff_err`` and the tests are then scaled by it.  NaN otherwise.
+    closure : dict or None
+        With ``closure``: {"fixed_point": LayerClosure, "packings": LayerClosure}, the closure's
+        first-order test per compared layer (in the order of ``index``) under its slab's
+        solution, with the fixed-point P and with the layer's own P in Υ.
     """
 
     x: np.ndarray
@@ -289,6 +298,7 @@ class LayerTheory:
     jackknife_share: float = math.nan
     n_groups: np.ndarray = None
     sum_z2: float = math.nan
+    closure: dict = None
 
     def summary(self) -> dict:
         return dict(
@@ -304,7 +314,9 @@ class LayerTheory:
             calibration=self.calibration, calibration_err=self.calibration_err,
             n_theory=None if self.n_theory is None else self.n_theory.tolist(),
             jackknife_share=self.jackknife_share,
-            n_groups=None if self.n_groups is None else self.n_groups.tolist())
+            n_groups=None if self.n_groups is None else self.n_groups.tolist(),
+            closure=None if self.closure is None else
+            {k: v.summary() for k, v in self.closure.items()})
 
 
 def measured_h(sample, *, axis="x", coords="cone", gap_min=0.0, seed=0):
@@ -422,7 +434,8 @@ def _split_halves(members, index, si, *, recursion_samples, max_iter, replicates
 
 def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
                  recursion_samples=1_000_000, max_iter=30, replicates=20, min_grains=30,
-                 alpha=ALPHA, seed=0, positions=None, calibrate=False) -> LayerTheory:
+                 alpha=ALPHA, seed=0, positions=None, calibrate=False,
+                 closure=True) -> LayerTheory:
     """Compare every layer's H with its own-fabric theory (module docstring).
 
     Parameters
@@ -453,6 +466,10 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
         Also measure the spread of D_j by split halves (module docstring, "Calibration"): two
         more solutions per slab, on the fabrics of the even and the odd replicate groups; the
         verdict then uses the calibrated errors.
+    closure : bool
+        Also run the closure's first-order test in every layer under its slab's solution
+        (:func:`entropy.closure.closure_test_layers`), with the fixed-point P and with the
+        layer's own P in Υ (module docstring, "What it can and cannot show").
 
     Returns
     -------
@@ -490,7 +507,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
         raise InputError("no layer has enough Z = 4 grains for the theory comparison")
     estimator = dict(axis=axis, coords=coords, gap_min=gap_min)
     rows = {k: [] for k in ("j", "n", "nt", "h", "he", "ht", "hte", "slab", "split", "k", "r")}
-    converged = []
+    converged, theories = [], []
     for si, start in enumerate(range(0, len(use), slab)):
         members = use[start:start + slab]
         fabric = np.concatenate([samples[j].theta for j in members])
@@ -498,6 +515,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
                               samples=recursion_samples, max_iter=max_iter, seed=seed + si,
                               keep=0)
         converged.append(bool(res.converged))
+        theories.extend([res] * len(members))
         pool = []
         for j in members:
             s = samples[j]
@@ -543,7 +561,12 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
     settings = dict(slab=slab, recursion_samples=int(recursion_samples),
                     max_iter=int(max_iter), replicates=int(replicates),
                     min_grains=int(min_grains), seed=int(seed), calibrate=bool(calibrate),
-                    **estimator)
+                    closure=bool(closure), **estimator)
+    tests = None
+    if closure:
+        layers = [(samples[i].forces, samples[i].theta, samples[i].groups) for i in j]
+        tests = {src: closure_test_layers(layers, theories, p=src, level=alpha)
+                 for src in P_SOURCES}
     return LayerTheory(x=xj, index=j, n=np.asarray(rows["n"], np.int64), h=h, h_err=he,
                        h_theory=ht, h_theory_err=hte, diff=d, diff_err=de, z=z,
                        slab=np.asarray(rows["slab"], np.int64), chi2=chi2, dof=m, pvalue=p,
@@ -554,4 +577,4 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
                        alpha=float(alpha), settings=settings, calibration=cal,
                        calibration_err=cal_err, n_theory=np.asarray(rows["nt"], np.int64),
                        jackknife_share=share, n_groups=np.asarray(rows["k"], np.int64),
-                       sum_z2=sum_z2)
+                       sum_z2=sum_z2, closure=tests)

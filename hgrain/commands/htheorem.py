@@ -85,11 +85,14 @@ def _print_wall(w) -> None:
 
 def _print_theory(t) -> None:
     print(f"layer by layer against the own-fabric theory ({t.dof} layers):")
-    print("    x        n    H_j               H_theory          H_j - H_theory      z")
+    pit = t.closure or {}
+    head = "  PIT outer u_T: fixed P  own P" if pit else ""
+    print("    x        n    H_j               H_theory          H_j - H_theory      z" + head)
     for k in range(t.dof):
+        cols = "".join(f"   {c.outer_t[k]:.2f} +- {c.outer_t_err[k]:.2f}" for c in pit.values())
         print(f"  {t.x[k]:7.2f} {int(t.n[k]):5d}  {t.h[k]:+.3f} +- {t.h_err[k]:.3f}   "
               f"{t.h_theory[k]:+.3f} +- {t.h_theory_err[k]:.3f}   {t.diff[k]:+.3f} +- "
-              f"{t.diff_err[k]:.3f}  {t.z[k]:+6.2f}")
+              f"{t.diff_err[k]:.3f}  {t.z[k]:+6.2f}{cols}")
     print(f"  chi2 = {t.chi2:.1f} on {t.dof} dof, p = {t.pvalue:.3g}; max |z| = "
           f"{t.max_abs_z:.2f}, p = {t.max_z_pvalue:.3g} (sum z^2 = {t.sum_z2:.1f})")
     if t.n_groups is not None:
@@ -108,6 +111,13 @@ def _print_theory(t) -> None:
     print("  (D_j is second order in how far rho_j is from the theory: H - H* = KL(rho||rho*) "
           "- 2 KL(P||P*), of either sign; a pass does not confirm the closure, the P(f) table "
           "and the closure test are first order)")
+    for c in pit.values():
+        print(f"  closure PIT, all layers: {c.message}; any one layer: Sidak p = "
+              f"{c.p_familywise:.2g}")
+    if pit:
+        print("  (PIT outer: the share of each layer's grains whose loads fall in the outer "
+              "deciles of the theory's law given their angles, over its uniform value 0.2; "
+              "fixed P tests the whole theory, own P the conditional form alone)")
 
 
 def run(args) -> int:
