@@ -31,10 +31,11 @@ How a step works (the kernels are in :mod:`entropy.recursion._kernels`):
    (<f> = 1; see below) and regularise the unresolved far tail for the next Upsilon.
 
 Force scale.  Upsilon carries the force scale: if P is stretched by s, the step's output is
-stretched by s with beta replaced by s beta.  With beta_x = beta_y the Boltzmann factor only moves
-the scale, and held fixed it makes <f> drift from one iteration to the next.  So every iterate is
-rescaled to <f> = 1 (forces are in units of <f> throughout) and beta defaults to 0; beta_x !=
-beta_y (in units of 1/<f>) expresses an anisotropic stress.
+stretched by s with beta replaced by s beta.  So a fixed beta makes <f> drift from one iteration
+to the next, and every iterate is rescaled to <f> = 1 (forces are in units of <f> throughout);
+beta, in units of 1/<f>, defaults to 0.  Its isotropic part is then not a gauge: beta = (b, b)
+with b > 0 gives another solution than beta = 0; beta_x != beta_y expresses an anisotropic
+stress.
 
 Convergence (docs/physics.md §9).  At the full sample size: the L1 distance of a step at the
 Monte Carlo floor, the coarse chi^2 of the residual and the drift over the last DRIFT_WINDOW plain
