@@ -390,21 +390,37 @@ def test_packings_p_recovers_known_laws():
     assert _ks_to(dens, edges, true_root) < bound
 
 
+def _fd_histogram(f, edges):
+    """The pooled histogram on Freedman-Diaconis bins (a whole number of ``edges``), Poisson
+    errors: the representation the log-spline fit is tested against."""
+    h = edges[1] - edges[0]
+    width = 2 * np.subtract(*np.percentile(f, [75, 25])) * f.size ** (-1 / 3)
+    coarse = edges[::max(1, int(round(width / h)))]
+    counts, _ = np.histogram(f, bins=coarse)
+    hk = coarse[1] - coarse[0]
+    return coarse, counts / (f.size * hk), np.sqrt(counts) / (f.size * hk)
+
+
 def test_own_p_on_small_layers_of_draws_is_calibrated(sampled):
-    """Eight disjoint layers of 250 draws from the theory, each tested with its own P: the
-    outer share of u_T averages 1 within 3 errors of the mean (measured: 1.03 +- 0.03).  A
-    histogram on Freedman-Diaconis bins gives 0.64-0.82 on such layers (its sparse high bins
-    become an exponential tail broader than the data's)."""
+    """Eight disjoint layers of 250 draws from the theory, each tested with its own P: with the
+    log-spline fit the outer share of u_T averages 1 within 3 errors of the mean (measured:
+    1.03 +- 0.025); a histogram on Freedman-Diaconis bins, with the recursion's model of log P
+    on it, is biased low on the same layers (its sparse high bins become an exponential tail
+    broader than the data's; measured 0.885 +- 0.025), by more than 3 errors of the difference."""
     p, f, th, shell = sampled
-    shares = []
+    fit, hist = [], []
     for k in range(8):
         sl = slice(250 * k, 250 * (k + 1))
         fu = f[sl] / f[sl].mean()
-        e, dens, err = packings_p(fu.ravel(), EDGES)
-        pit = load_pit(fu, th[sl], e, dens, p_err=err)
-        shares.append(pit_uniformity(pit.u_t[pit.ok], np.arange(250)[pit.ok] % 10).outer)
-    shares = np.asarray(shares)
-    assert abs(shares.mean() - 1) < 3 * shares.std(ddof=1) / np.sqrt(shares.size), shares
+        unit = np.arange(250) % 10
+        for out, own in ((fit, packings_p(fu.ravel(), EDGES)), (hist, _fd_histogram(fu.ravel(),
+                                                                                     EDGES))):
+            pit = load_pit(fu, th[sl], *own[:2], p_err=own[2])
+            out.append(pit_uniformity(pit.u_t[pit.ok], unit[pit.ok]).outer)
+    fit, hist = np.asarray(fit), np.asarray(hist)
+    assert abs(fit.mean() - 1) < 3 * fit.std(ddof=1) / np.sqrt(fit.size), fit
+    diff = fit - hist
+    assert diff.mean() > 3 * diff.std(ddof=1) / np.sqrt(diff.size), (fit, hist)
 
 
 # --------------------------------------------------------------------------------------------
