@@ -455,6 +455,8 @@ LIB_CASES = [
     ("closure_test level", lambda c: entropy.closure_test([c["p"]], c["rec"], level=0.0), r"level must be > 0", None),
     ("closure_test int", lambda c: entropy.closure_test(5, c["rec"]), r"packings must be", None),
     ("closure_test_groups units", lambda c: entropy.closure_test_groups([c["f4"]], [c["th"], c["th"]], c["rec"]), r"forces and angles must hold the same units, got 1 and 2", None),
+    ("closure_test_layers lengths", lambda c: entropy.closure_test_layers([(c["f4"], c["th"], np.zeros(50))], [c["rec"], c["rec"]]), r"layers and results must be non-empty and of one length, got 1 and 2", None),
+    ("closure_test_layers p", lambda c: entropy.closure_test_layers([(c["f4"], c["th"], np.zeros(50))], [c["rec"]], p="own"), r"p must be one of 'fixed_point', 'packings', got 'own'", None),
     ("load_pit angles shape", lambda c: entropy.load_pit(c["f4"], c["th"][:3], np.linspace(0, 15, 21), np.ones(20)), r"angles must have shape \(50, 4\)", None),
     ("load_pit forces -1", lambda c: entropy.load_pit(-c["f4"], c["th"], np.linspace(0, 15, 21), np.ones(20)), r"forces must be >= 0", None),
     ("packings_p one force", lambda c: entropy.packings_p([1.0], np.linspace(0, 15, 21)), r"at least 2 forces, got 1", None),
