@@ -18,7 +18,7 @@ from packing.jit import njit, twin
 from packing._kernels_slots import (N_SLAB_MAX, CONVERGED, CHUNK_DONE, MAX_STEPS, STAGNATED,
                                     NONFINITE, UPHILL, NL_OVERFLOW, UNJAMMED, IP_PERIODIC,
                                     IP_SCALE_MODE, IP_NDELAY, IP_MAX_STEPS, IP_STALL, IP_NPNEG_MAX,
-                                    IP_CHUNK, IP_GRAVITY, IP_PARALLEL, IP_VERLET, FP_PT,
+                                    IP_CHUNK, IP_GRAVITY, IP_PARALLEL, IP_VERLET, FP_PT, FP_PTY,
                                     FP_ALPHA_LAW, FP_G,
                                     FP_FTOL, FP_PTOL, FP_DTMAX, FP_DTMIN, FP_FINC, FP_FDEC,
                                     FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM,
@@ -31,11 +31,12 @@ from packing._kernels_nl import build_neighbors, group_pairs
 
 
 @njit
-def _box_forces(out, L, mode, pt, Fb):
-    """Generalised forces on the log box scales: −∂(U + p_t V)/∂ ln L_a (at fixed s)."""
+def _box_forces(out, L, mode, pt, pty, Fb):
+    """Generalised forces on the log box scales: −∂(U + p_t V)/∂ ln L_a (at fixed s); with two
+    pistons at σ_xx = pt, σ_yy = pty, W_aa − σ_aa V (docs/physics.md §3)."""
     V = L[0] * L[1]
     fx = out[O_WXX] - pt * V
-    fy = out[O_WYY] + out[O_GY] - pt * V
+    fy = out[O_WYY] + out[O_GY] - pty * V
     if mode == 1:
         Fb[0] = fx + fy
         Fb[1] = 0.0
@@ -48,7 +49,7 @@ def _box_forces(out, L, mode, pt, Fb):
 
 
 @njit
-def _ratio(out, mode, periodic, pt, ftol, ptol, unjam_u, n):
+def _ratio(out, mode, periodic, pt, pty, ftol, ptol, unjam_u, n):
     """Convergence measure r: converged when r <= 1 (and the pressure is on target)."""
     fbar = out[O_FBAR]
     if out[O_NC] == 0:
@@ -66,7 +67,7 @@ def _ratio(out, mode, periodic, pt, ftol, ptol, unjam_u, n):
         rp = abs(out[O_PX] - pt) / (ptol * pt)
         if rp > r:
             r = rp
-        rp = abs(out[O_PY] - pt) / (ptol * pt)
+        rp = abs(out[O_PY] - pty) / (ptol * pty)
         if rp > r:
             r = rp
     return r
@@ -221,6 +222,7 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
     use_gravity = ipar[IP_GRAVITY] != 0
     ndelay = ipar[IP_NDELAY]
     pt = fpar[FP_PT]
+    pty = fpar[FP_PTY]
     alpha_law = fpar[FP_ALPHA_LAW]
     scaled = fpar[FP_LAW_SCALED] != 0.0
     g = fpar[FP_G]
@@ -250,13 +252,13 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         return NL_OVERFLOW
     Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic, use_gravity,
                               alpha_law, scaled, g, F, vel, out, work, par)
-    _box_forces(out, L, mode, pt, Fb)
+    _box_forces(out, L, mode, pt, pty, Fb)
 
     # Each step makes two passes over the disks besides the force loop: (1) max|F|, F·v, |v|²,
     # |F|² (inside all_forces), (2) velocity update and FIRE mixing, position update and the
     # neighbour-list displacement bound; a third only when the displacement cap bites.
     for _ in range(ipar[IP_CHUNK]):
-        r = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
+        r = _ratio(out, mode, periodic, pt, pty, ftol, ptol, fpar[FP_UNJAM], n)
         out[O_RATIO] = r
         if not (out[O_FMAX] == out[O_FMAX]) or not math.isfinite(L[0] * L[1]):
             return NONFINITE
@@ -271,7 +273,7 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
         # has not gone down by more than rounding over it.  The second condition keeps slow
         # but real progress (a packing creeping along a soft mode, r on a plateau) going; at
         # the double-precision floor both stall.
-        Hnow = out[O_U] + (pt * L[0] * L[1] if mode != 0 else 0.0)
+        Hnow = out[O_U] + (0.5 * (pt + pty) * L[0] * L[1] if mode != 0 else 0.0)
         if r < 0.5 * fstate[FS_MARK]:
             fstate[FS_MARK] = r
             fstate[FS_HMARK] = Hnow
@@ -402,6 +404,6 @@ def fire_run(s, L, rad, vel, vb, F, Fb, nl, s_ref, L_ref, ipar, fpar, istate, fs
                 return NL_OVERFLOW
         Pp, v2p, f2p = all_forces(s, L, rad, pi, pj, px, py, gstart, nslab, periodic,
                                   use_gravity, alpha_law, scaled, g, F, vel, out, work, par)
-        _box_forces(out, L, mode, pt, Fb)
-    out[O_RATIO] = _ratio(out, mode, periodic, pt, ftol, ptol, fpar[FP_UNJAM], n)
+        _box_forces(out, L, mode, pt, pty, Fb)
+    out[O_RATIO] = _ratio(out, mode, periodic, pt, pty, ftol, ptol, fpar[FP_UNJAM], n)
     return CHUNK_DONE

@@ -28,9 +28,10 @@ IP_PERIODIC, IP_SCALE_MODE, IP_NDELAY, IP_MAX_STEPS, IP_STALL, IP_NPNEG_MAX, IP_
     IP_GRAVITY, IP_PARALLEL, IP_VERLET = range(10)
 N_IPAR = 10
 # float parameter slots (fpar)
+# FP_PT is the target p_t, or σ_xx with two pistons; FP_PTY is σ_yy (= FP_PT when isotropic)
 FP_PT, FP_ALPHA_LAW, FP_G, FP_FTOL, FP_PTOL, FP_DT0, FP_DTMAX, FP_DTMIN, FP_FINC, FP_FDEC, \
-    FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM, FP_LAW_SCALED = range(17)
-N_FPAR = 17
+    FP_ASTART, FP_FALPHA, FP_DMAX, FP_SKIN, FP_MASS, FP_UNJAM, FP_LAW_SCALED, FP_PTY = range(18)
+N_FPAR = 18
 # integer state slots (istate)
 IS_STEP, IS_NPOS, IS_NNEG, IS_LAST_IMPROVE, IS_NL_COUNT, IS_REBUILDS = range(6)
 N_ISTATE = 6

@@ -60,7 +60,7 @@ def _add(rows, cols, vals, m, a, b, v):
 
 
 @njit
-def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, gn, fmin,
+def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, pty, g, box_dof, dof, gn, fmin,
              rows, cols, vals, grad):
     """Gradient and Hessian (COO, duplicates to be summed) of ℋ on the pair rows ``nl[:count]``.
 
@@ -71,7 +71,9 @@ def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, g
         Rows whose disks do not overlap are skipped.
     periodic : bool.  Without it the four walls x = 0, L_x, y = 0, L_y act (σ = 2r).
     alpha, kexp : the contact law f = σ^(−k)(δ/σ)^(α−1).
-    pt : target pressure (enters only the λλ entries and the λ gradient).
+    pt, pty : target pressure, or σ_xx and σ_yy of two pistons (they enter only the λλ
+        entries and the λ gradient: row λ_a is ∂/∂λ of σ_aa V, not symmetric when σ_xx ≠ σ_yy,
+        since the pistons' work is then not a potential; physics.md §3).
     g : gravity (walls only; 0 for none).
     box_dof : (2,) int64, the degree of freedom of λ_x and λ_y (the same index for one common
         scale; −1 for a fixed box).
@@ -233,11 +235,11 @@ def assemble(s, L, rad, nl, count, periodic, alpha, kexp, pt, g, box_dof, dof, g
     if bx >= 0:
         grad[bx] += pt * V
     if by >= 0:
-        grad[by] += pt * V
+        grad[by] += pty * V
     m = _add(rows, cols, vals, m, bx, bx, pt * V)
-    m = _add(rows, cols, vals, m, by, by, pt * V)
+    m = _add(rows, cols, vals, m, by, by, pty * V)
     m = _add(rows, cols, vals, m, bx, by, pt * V)
-    m = _add(rows, cols, vals, m, by, bx, pt * V)
+    m = _add(rows, cols, vals, m, by, bx, pty * V)
     return m
 
 

@@ -119,7 +119,7 @@ def fire_parameters(*, periodic, scale_mode, contact_law, gravity, pressure, fto
     ipar[K.IP_PARALLEL] = 1 if parallel else 0
     ipar[K.IP_VERLET] = 1 if fire.get("verlet", False) else 0
     fpar = np.zeros(K.N_FPAR)
-    fpar[K.FP_PT] = pressure
+    fpar[K.FP_PT], fpar[K.FP_PTY] = v.pressure_pair("pressure", pressure)
     fpar[K.FP_ALPHA_LAW] = alpha
     fpar[K.FP_LAW_SCALED] = scaled
     fpar[K.FP_G] = gravity

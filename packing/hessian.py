@@ -273,11 +273,17 @@ def _hessian(p, L, rad, periodic, mode, floor, c, load, held):
     import scipy.sparse as sp
 
     alpha, kexp = force_exponents(p.contact_law)
-    pt = p.scene.pressure if p.scene is not None else p.pressure
+    pt = p.pressure if p.scene is None else (
+        p.scene.pressure if p.scene.stress_ratio == 1.0 else p.scene.stress)
     H, _, dof, box_dof = newton.system(
         np.asarray(p.positions) / L, L, rad, periodic=periodic, scale_mode=mode,
         pressure=pt if mode else 1.0, alpha=alpha, kexp=kexp, gravity=p.gravity,
         rattler=~held, part="backbone", pin=False, fmin=floor)
+    if mode and not np.isscalar(pt):
+        # two pistons at σ_xx ≠ σ_yy: H is the Jacobian J of the generalised forces, not
+        # symmetric; every eigenvalue λ of J has Re λ >= the lowest eigenvalue of (J + Jᵀ)/2
+        # (its numerical range), so a stable symmetric part is sufficient for stability
+        H = 0.5 * (H + H.T)
     n_live = int(np.count_nonzero(dof >= 0))
     w = np.ones(H.shape[0])
     if mode == 1:

@@ -119,7 +119,10 @@ def _check(s, L, rad, scale_mode, pressure, alpha, kexp, gravity, periodic, ftol
     if not isinstance(periodic, bool):
         raise v.InputError(f"periodic must be True or False, got {periodic!r}")
     v.choice("scale_mode", scale_mode, (0, 1, 2))
-    v.real("pressure", pressure, positive=True)
+    px, py = v.pressure_pair("pressure", pressure)
+    if px != py and scale_mode != 2:
+        raise v.InputError("pressure (sigma_xx, sigma_yy) with sigma_xx != sigma_yy needs "
+                           f"scale_mode 2 (two pistons), got scale_mode {scale_mode}")
     v.real("alpha", alpha, minimum=2.0)
     v.real("kexp", kexp)
     v.real("gravity", gravity, nonnegative=True)
@@ -142,8 +145,9 @@ def _evaluate(s, L, rad, periodic, mode, pt, ftol, ptol, alpha, g, kexp):
     w = _wrapped(s) if periodic else s
     K.evaluate(w, L, rad, periodic, g > 0, alpha, kexp == 0.0, g, 0.3, F, out)
     Fb = np.zeros(2)
-    _box_forces(out, L, mode, pt, Fb)
-    r = _ratio(out, mode, periodic, pt, ftol, ptol, 0.0, s.shape[0])
+    px, py = v.pressure_pair("pressure", pt)
+    _box_forces(out, L, mode, px, py, Fb)
+    r = _ratio(out, mode, periodic, px, py, ftol, ptol, 0.0, s.shape[0])
     if not np.isfinite(out[K.O_FMAX]):
         r = math.nan
     return out, F, float(r)
@@ -187,8 +191,9 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
     periodic : bool
     scale_mode : {0, 1, 2}
         Box degrees of freedom: none, one common log scale, one per axis.
-    pressure : float
-        p_t of ℋ = U + p_t V.
+    pressure : float or (float, float)
+        p_t of ℋ = U + p_t V, or (σ_xx, σ_yy) of two pistons (``scale_mode`` 2): the λ rows
+        are then ∂/∂λ of σ_aa V and the matrix is not symmetric (a Jacobian, not a Hessian).
     alpha, kexp : float
         Contact law f = σ^(−k)(δ/σ)^(α−1) (docs/physics.md §2): k = 1 the default law, k = 0
         the scaled one; any real k for the matrix alone.
@@ -267,8 +272,9 @@ def system(s, L, rad, *, periodic, scale_mode, pressure, alpha, kexp=1.0, gravit
     cols = np.empty(cap, dtype=np.int64)
     vals = np.empty(cap)
     grad = np.zeros(m)
+    px, py = v.pressure_pair("pressure", pressure)
     nnz = NK.assemble(s, L, rad, nl, count, periodic, float(alpha), float(kexp),
-                      float(pressure), float(gravity), box_dof, dof, gn, float(fmin),
+                      px, py, float(gravity), box_dof, dof, gn, float(fmin),
                       rows, cols, vals, grad)
     H = sp.coo_matrix((vals[:nnz], (rows[:nnz], cols[:nnz])), shape=(m, m)).tocsc()
     shifted = live & gn
@@ -326,8 +332,8 @@ def polish_state(s, L, rad, *, periodic, scale_mode, pressure, ftol, ptol, alpha
     periodic : bool
     scale_mode : {0, 1, 2}
         Box degrees of freedom as in :func:`packing._kernels.fire_run`.
-    pressure : float
-        Target pressure p_t.
+    pressure : float or (float, float)
+        Target pressure p_t, or (σ_xx, σ_yy) of two pistons (``scale_mode`` 2).
     ftol, ptol : float
         Tolerances of (3.5), as for FIRE.
     alpha, kexp : float

@@ -9,6 +9,7 @@ import dataclasses
 
 from packing._kernels_fire import _ratio
 from packing.law import force_exponents
+from packing.validation import pressure_pair
 
 #: Newton polishing (jam(newton=True)): FIRE stops at these looser tolerances, then
 #: packing.newton.polish_state takes the state to the stage's own ftol and ptol
@@ -50,7 +51,8 @@ class _Polisher:
         kw = self.kw
         ftol = max(kw["ftol"], self.plan.ftol) * self.gate
         ptol = max(kw["ptol"], self.plan.ptol)
-        return _ratio(out, self.mode, self.periodic, kw["pressure"], ftol, ptol, 0.0, 1) <= 1.0
+        px, py = pressure_pair("pressure", kw["pressure"])
+        return _ratio(out, self.mode, self.periodic, px, py, ftol, ptol, 0.0, 1) <= 1.0
 
     def run(self, s, L, rad):
         from packing.newton import polish_state

@@ -128,7 +128,7 @@ def _fire(s, L, rad, *, periodic, scale_mode, scene, pressure, ftol, ptol, max_s
 
         fbar = float(out[K.O_FBAR])
         stages.append(JamStage(
-            pressure=float(pressure), steps=int(istate[K.IS_STEP]),
+            pressure=float(np.mean(pressure)), steps=int(istate[K.IS_STEP]),
             dt_max=float(fire["dt0"] * fire["dt_max_factor"]),
             seconds=time.perf_counter() - t0, contacts=int(out[K.O_NC]),
             residual=float(out[K.O_FMAX]) / fbar if fbar > 0 else math.inf,
@@ -413,6 +413,7 @@ def _minimise(s, L, rad, *, scene, ptol, ell, max_steps, newton, threads, progre
         if scene.protocol in ("enthalpy", "grow"):
             mode = 2 if (scene.protocol == "enthalpy" and not common["periodic"]) else 1
             run, total_steps = _ladder(s, L, rad, scale_mode=mode, pressure=scene.pressure,
+                                       axes=_stress_axes(scene),
                                        max_steps=max_steps, common=common,
                                        newton=_NewtonPlan() if newton else None,
                                        start=ladder_start(ell, scene.contact_law))
@@ -457,8 +458,16 @@ _KERNEL_STATUS = {
 }
 
 
+def _stress_axes(scene):
+    """None for an isotropic target, else (σ_xx, σ_yy) / p_t of the scene's two pistons."""
+    if scene.stress_ratio == 1.0:
+        return None
+    sx, sy = scene.stress
+    return (sx / scene.pressure, sy / scene.pressure)
+
+
 def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None,
-            start=LADDER_START):
+            start=LADDER_START, axes=None):
     """Enthalpy minimisations at p_t·10^k, k = K … 0, each started from the last.
 
     A random start relaxed directly at a very low p_t overshoots below jamming (the box and the
@@ -466,7 +475,8 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None,
     which takes ~1/√p_t steps.  Coming down a decade at a time from ``start`` (``LADDER_START``
     in the units of the smallest diameter, :func:`ladder_start`) keeps every
     stage jammed; intermediate stages stop at the looser ``LADDER_FTOL``.  Only the last stage is
-    held to the caller's ftol and ptol.
+    held to the caller's ftol and ptol.  With ``axes`` (a_x, a_y) each stage's two pistons are
+    held at (a_x p_k, a_y p_k).
     """
     stages = []
     p = pressure
@@ -486,11 +496,12 @@ def _ladder(s, L, rad, *, scale_mode, pressure, max_steps, common, newton=None,
         if not last:
             opts["ftol"] = max(common["ftol"], LADDER_FTOL)
             opts["ptol"] = max(common["ptol"], 1e-2)
+        target = pk if axes is None else (pk * axes[0], pk * axes[1])
         if newton is not None and last:
-            run = _fire_polished(s, L, rad, scale_mode=scale_mode, pressure=pk,
+            run = _fire_polished(s, L, rad, scale_mode=scale_mode, pressure=target,
                                  max_steps=max_steps - total, opts=opts, newton=newton)
         else:
-            run = _fire(s, L, rad, scale_mode=scale_mode, pressure=pk,
+            run = _fire(s, L, rad, scale_mode=scale_mode, pressure=target,
                         max_steps=max_steps - total, **opts)
         total += run.steps
         s, L = run.s, run.L

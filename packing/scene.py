@@ -44,7 +44,13 @@ class Scene:
         L_x / L_y of the box or container, > 0.
     pressure : float
         Target pressure p_t > 0 in units of ε per small diameter (virial pressure in a periodic
-        box; the load per length on each wall with walls).
+        box; the load per length on each wall with walls).  With ``stress_ratio`` r ≠ 1 it is
+        the mean normal stress (σ_xx + σ_yy)/2.
+    stress_ratio : float
+        σ_yy / σ_xx of the target stress, r in [1/4, 4] (default 1: isotropic).  The walls
+        then carry σ_xx = 2 p_t/(1 + r) (the walls at x = 0, L_x) and σ_yy = 2 p_t r/(1 + r)
+        (at y = 0, L_y) per length.  Only with ``boundary="walls"`` and the ``enthalpy``
+        protocol, whose two pistons move independently (:attr:`stress`).
     contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
         ``harmonic`` (default) and ``hertz``: U = (ε/α)(δ/σ)^α with α = 2 or 5/2, σ = r_i + r_j,
         δ = σ − d (O'Hern et al. 2003; jax-md's ``soft_sphere``; docs/physics.md Eq. 2.2).
@@ -71,6 +77,7 @@ class Scene:
     boundary: str = "periodic"
     aspect: float = 1.0
     pressure: float = 1e-4
+    stress_ratio: float = 1.0
     contact_law: str = DEFAULT_LAW
     gravity: float = 0.0
     protocol: str = "enthalpy"
@@ -95,6 +102,16 @@ class Scene:
         if self.pressure > 1.0:
             raise v.InputError("pressure must be <= 1 (overlaps comparable to diameters "
                                f"beyond), got {self.pressure!r}")
+        v.real("stress_ratio", self.stress_ratio, positive=True)
+        if not (0.25 <= self.stress_ratio <= 4.0):
+            raise v.InputError(f"stress_ratio must be in [0.25, 4] (sigma_yy / sigma_xx), got "
+                               f"{self.stress_ratio!r}")
+        if self.stress_ratio != 1.0 and (self.boundary != "walls" or self.protocol != "enthalpy"):
+            raise v.InputError(
+                f"stress_ratio {self.stress_ratio!r} needs boundary='walls' and "
+                f"protocol='enthalpy' (two pistons that move independently), got "
+                f"boundary={self.boundary!r}, protocol={self.protocol!r}: a periodic box here "
+                f"keeps its aspect, bisection and grow keep the container's shape")
         check_law(self.contact_law)
         v.real("gravity", self.gravity, nonnegative=True)
         if self.gravity > 0 and self.boundary != "walls":
@@ -126,8 +143,20 @@ class Scene:
             return d / d.min()
         return 1.0 + 2.0 * self.spread * rng.random(n)
 
+    @property
+    def stress(self) -> tuple:
+        """(σ_xx, σ_yy) of the target: (2 p_t/(1 + r), 2 p_t r/(1 + r)), r = ``stress_ratio``
+        ((p_t, p_t) when r = 1, exactly)."""
+        r = self.stress_ratio
+        if r == 1.0:
+            return (self.pressure, self.pressure)
+        return (2.0 * self.pressure / (1.0 + r), 2.0 * self.pressure * r / (1.0 + r))
+
     def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+        data = dataclasses.asdict(self)
+        if self.stress_ratio == 1.0:      # an isotropic record carries no stress_ratio key
+            del data["stress_ratio"]
+        return json.dumps(data, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> "Scene":

@@ -100,3 +100,16 @@ def frozen(a) -> np.ndarray:
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
+
+
+def pressure_pair(name, value) -> tuple:
+    """(σ_xx, σ_yy) of a pressure target: a float p_t gives (p_t, p_t); a pair is taken as the
+    two pistons' loads per length (each > 0, finite)."""
+    if isinstance(value, (tuple, list, np.ndarray)):
+        if len(value) != 2:
+            raise InputError(f"{name} must be a number or a pair (sigma_xx, sigma_yy), got "
+                             f"{len(value)} values")
+        return (real(f"{name}[0]", value[0], positive=True),
+                real(f"{name}[1]", value[1], positive=True))
+    p = real(name, value, positive=True)
+    return (p, p)

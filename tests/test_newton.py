@@ -111,7 +111,7 @@ def test_gradient_is_the_fire_kernels_forces(boundary, mode, kexp):
     out = np.zeros(K.N_OUT)
     K.evaluate(s, L, rad, periodic, False, 2.0, kexp == 0.0, 0.0, 0.3, F, out)
     Fb = np.zeros(2)
-    KF._box_forces(out, L, mode, pt, Fb)
+    KF._box_forces(out, L, mode, pt, pt, Fb)
     live = dof >= 0
     np.testing.assert_allclose(grad[dof[live]], -F[live, 0], rtol=0, atol=1e-14)
     np.testing.assert_allclose(grad[dof[live] + 1], -F[live, 1], rtol=0, atol=1e-14)

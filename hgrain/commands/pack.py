@@ -10,8 +10,11 @@ from hgrain.commands._common import emit_json, log, save_figure
 def add_scene_arguments(p) -> None:
     """The Scene options shared by ``pack``, ``ensemble`` and ``demo``."""
     p.add_argument("--n", type=int, default=1024, help="number of disks (default 1024)")
-    p.add_argument("--pressure", type=float, default=1e-4,
+    p.add_argument("--pressure", type=float, default=None,
                    help="target pressure p_t (default 1e-4)")
+    p.add_argument("--stress", type=float, nargs=2, metavar=("SXX", "SYY"), default=None,
+                   help="target stress instead of --pressure: the loads per length on the x "
+                        "and y walls (walls and the enthalpy protocol only; p_t is their mean)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--boundary", default="periodic", help="periodic (default) or walls")
     p.add_argument("--dispersity", default="bidisperse",
@@ -36,13 +39,29 @@ def add_scene_arguments(p) -> None:
                         "and only form under bisection)")
 
 
+def _pressure_and_ratio(args):
+    """(p_t, σ_yy/σ_xx) from --pressure or --stress."""
+    from packing.validation import InputError, real
+
+    stress = getattr(args, "stress", None)
+    if stress is None:
+        return (1e-4 if args.pressure is None else args.pressure), 1.0
+    if args.pressure is not None:
+        raise InputError("--stress sets the pressure (the mean of its two loads): give --stress "
+                         "or --pressure, not both")
+    sxx = real("--stress SXX", stress[0], positive=True)
+    syy = real("--stress SYY", stress[1], positive=True)
+    return 0.5 * (sxx + syy), syy / sxx
+
+
 def scene_from_args(args):
     from packing import Scene
 
-    return Scene(n=args.n, pressure=args.pressure, seed=args.seed, boundary=args.boundary,
-                 dispersity=args.dispersity, ratio=args.ratio, spread=args.spread,
-                 aspect=args.aspect, protocol=args.protocol, contact_law=args.contact_law,
-                 gravity=args.gravity)
+    pressure, ratio = _pressure_and_ratio(args)
+    return Scene(n=args.n, pressure=pressure, stress_ratio=ratio, seed=args.seed,
+                 boundary=args.boundary, dispersity=args.dispersity, ratio=args.ratio,
+                 spread=args.spread, aspect=args.aspect, protocol=args.protocol,
+                 contact_law=args.contact_law, gravity=args.gravity)
 
 
 def jam_options(args) -> dict:
@@ -135,6 +154,11 @@ def run(args) -> int:
               f"phi={p.phi:.5f} p={p.pressure:.4e} steps={p.steps} residual={p.residual:.2e} "
               f"N_c={p.n_contacts} N'={p.n_backbone} rattlers={p.n_rattlers} "
               f"excess={p.excess} ({p.seconds:.1f} s) -> {args.out}")
+        if p.wall_loads is not None and p.scene.stress_ratio != 1.0:
+            sx, sy = p.scene.stress
+            print(f"  wall loads per length: x walls {p.wall_loads[0]:.4e} "
+                  f"{p.wall_loads[1]:.4e} (target {sx:.4e}), y walls {p.wall_loads[2]:.4e} "
+                  f"{p.wall_loads[3]:.4e} (target {sy:.4e})")
         if s["stability"] is not None:
             print(f"  Hessian ({s['stability']['energy']}): {s['stability']['message']}")
         if len(p.stages) > 1:
