@@ -96,6 +96,9 @@ class JamStatus(enum.Enum):
     PRESSURE = "pressure"
     #: tolerances met but the backbone has fewer contacts than the isostatic count: condition (c)
     NOT_RIGID = "not_rigid"
+    #: two pistons at σ_xx ≠ σ_yy deformed the container by more than FLOW_FACTOR: the
+    #: packing flowed under a stress ratio it does not hold
+    FLOWED = "flowed"
     #: made elsewhere (``Packing.from_arrays``): nothing is known about how it was minimised
     IMPORTED = "imported"
     #: not converged, for a reason an older file records only as text
@@ -268,8 +271,32 @@ def weakest_contact(p, rattler) -> float:
     return float(np.min(p.law_forces()[bb]))
 
 
+#: largest change of the container's aspect L_x/L_y (as a factor either way) a packing under two
+#: pistons at σ_xx ≠ σ_yy may show and still count as jammed at that stress: the packings that
+#: hold their stress ratio deform by less than 2, those that flow end as strips a few diameters
+#: thick, deformed by 70 or more (BENCHMARKS.md, "Walled packings under a chosen stress").
+FLOW_FACTOR = 4.0
+
+
+def _flowed(p) -> str:
+    """The FLOWED message of a packing whose pistons deformed the container beyond
+    FLOW_FACTOR, or '' (isotropic scenes and packings without a scene never flow)."""
+    scene = p.scene
+    if scene is None or scene.stress_ratio == 1.0:
+        return ""
+    aspect = float(p.box.Lx / p.box.Ly)
+    factor = math.exp(abs(math.log(aspect / scene.aspect)))
+    if factor <= FLOW_FACTOR:
+        return ""
+    return (f"flowed: the pistons at sigma_yy/sigma_xx = {scene.stress_ratio:g} deformed the "
+            f"container from aspect {scene.aspect:g} to {aspect:.3g} (a factor {factor:.3g} > "
+            f"{FLOW_FACTOR:g}): a frictionless packing does not hold this stress ratio (it "
+            f"yields near 1.3; docs/physics.md section 3)")
+
+
 def verdict(p, mean_force) -> tuple[JamStatus, str]:
-    """Judge a packing whose minimisation met its tolerances: (a) residual, (c) rigidity.
+    """Judge a packing whose minimisation met its tolerances: (a) residual, (c) rigidity, and
+    under two pistons at σ_xx ≠ σ_yy whether it flowed (:data:`FLOW_FACTOR`).
 
     Parameters
     ----------
@@ -284,6 +311,9 @@ def verdict(p, mean_force) -> tuple[JamStatus, str]:
         ``CONVERGED`` and "converged", or the failed condition (``NOT_RIGID`` before
         ``RESIDUAL`` when both fail) with a message that says by how much.
     """
+    flowed = _flowed(p)
+    if flowed:
+        return JamStatus.FLOWED, flowed
     rig = rigidity(p)
     stab = p.stability()
     gravity = ", gravity-aware rattlers" if rig["rule"] == "gravity" else ""

@@ -50,7 +50,9 @@ class Scene:
         σ_yy / σ_xx of the target stress, r in [1/4, 4] (default 1: isotropic).  The walls
         then carry σ_xx = 2 p_t/(1 + r) (the walls at x = 0, L_x) and σ_yy = 2 p_t r/(1 + r)
         (at y = 0, L_y) per length.  Only with ``boundary="walls"`` and the ``enthalpy``
-        protocol, whose two pistons move independently (:attr:`stress`).
+        protocol, whose two pistons move independently (:attr:`stress`).  A frictionless
+        packing holds r only up to about 1.3 (or down to 1/1.3); beyond, it flows and the jam
+        ends ``JamStatus.FLOWED`` (docs/physics.md §3).
     contact_law : {"harmonic", "hertz", "harmonic_scaled", "hertz_scaled"}
         ``harmonic`` (default) and ``hertz``: U = (ε/α)(δ/σ)^α with α = 2 or 5/2, σ = r_i + r_j,
         δ = σ − d (O'Hern et al. 2003; jax-md's ``soft_sphere``; docs/physics.md Eq. 2.2).

@@ -22,13 +22,13 @@ from packing.validation import InputError
 from tests import naive_packing as naive
 from tests.test_newton import _moved, _random_state
 
-RATIOS = (2.0, 0.5, 3.0)
+RATIOS = (1.2, 1 / 1.2, 1.25)
 
 
 @pytest.fixture(scope="module")
 def sheared():
-    """Walled N = 256 packings at p = 1e-3 (the mean normal stress) and sigma_yy / sigma_xx = 2,
-    1/2 and 3, one seed."""
+    """Walled N = 256 packings at p = 1e-3 (the mean normal stress) and sigma_yy / sigma_xx =
+    1.2, 1/1.2 and 1.25, one seed: ratios a frictionless packing holds (it yields near 1.3)."""
     return {r: packing.jam(packing.Scene(n=256, boundary="walls", pressure=1e-3,
                                          stress_ratio=r, seed=3)) for r in RATIOS}
 
@@ -59,9 +59,9 @@ def test_each_wall_carries_its_target_load(sheared, r):
 def test_virial_stress_of_the_solved_forces_is_the_wall_loads(sheared, r):
     """Forces solved from the geometry alone: their virial stress (disk-disk and disk-wall
     contacts) has the walls' loads on its diagonal, to the solve's residual (1e-6 relative: the
-    packing is balanced to ftol ~1e-9 of <f>), and principal axes along the box: rigid walls can
-    carry a torque, so sigma_xy is not zero, but it turns the axes by ~sigma_xy / (sigma_yy -
-    sigma_xx) (measured 4e-4 rad at r = 2), far below the 0.01 rad allowed."""
+    packing is balanced to ftol ~1e-9 of <f>).  Off the diagonal sigma_xy is the torque the rigid
+    frictionless walls carry per area, a fluctuation of a few % of p at N = 256 (measured
+    0.013 p at r = 1.2), bounded here by 0.05 p."""
     p = sheared[r]
     net = forces.contact_network(p)
     sol = forces.solve_forces(net)
@@ -70,13 +70,13 @@ def test_virial_stress_of_the_solved_forces_is_the_wall_loads(sheared, r):
     assert sig[0, 0] == pytest.approx(sx, rel=1e-6)
     assert sig[1, 1] == pytest.approx(sy, rel=1e-6)
     assert sig[0, 1] == pytest.approx(sig[1, 0], rel=1e-12)     # central forces
-    assert abs(0.5 * np.arctan(2 * sig[0, 1] / (sig[1, 1] - sig[0, 0]))) < 0.01
+    assert abs(sig[0, 1]) < 0.05 * p.scene.pressure
 
 
 def test_the_mirror_target_gives_the_mirror_loads(sheared):
-    """r and 1/r exchange the roles of the axes: the loads of the x walls at r = 2 are those of
-    the y walls at r = 1/2 (the targets are exact mirrors)."""
-    a, b = sheared[2.0], sheared[0.5]
+    """r and 1/r exchange the roles of the axes: the loads of the x walls at r = 1.2 are those of
+    the y walls at r = 1/1.2 (the targets are exact mirrors)."""
+    a, b = sheared[1.2], sheared[1 / 1.2]
     np.testing.assert_allclose(a.wall_loads[:2], b.wall_loads[2:], rtol=2 * a.ptol)
     np.testing.assert_allclose(a.wall_loads[2:], b.wall_loads[:2], rtol=2 * a.ptol)
 
@@ -86,6 +86,16 @@ def test_rigid_with_both_pistons(sheared, r):
     st = sheared[r].stability()
     assert st.box_dofs == 2
     assert st.stable, st.message
+
+
+def test_a_ratio_the_packing_does_not_hold_flows_and_says_so():
+    """At r = 2 the pistons squeeze the packing into a strip a few diameters thick (aspect ~70
+    from 1): not a jammed packing at that stress, and the verdict says why in one line."""
+    p = packing.jam(packing.Scene(n=256, boundary="walls", pressure=1e-3, stress_ratio=2.0,
+                                  seed=3))
+    assert p.status is packing.JamStatus.FLOWED and not p.converged
+    assert p.message.startswith("flowed: the pistons at sigma_yy/sigma_xx = 2 deformed")
+    assert "\n" not in p.message
 
 
 def _naive_aniso_grad(x, L, rad, sigma, dof, box_dof, scale=(1.0, 1.0)):
@@ -146,11 +156,12 @@ def test_box_forces_are_wall_virials_less_the_targets():
 
 
 def test_saved_and_loaded(sheared, tmp_path):
-    p = sheared[2.0]
+    p = sheared[1.2]
     path = tmp_path / "a.npz"
     p.save(path)
     q = packing.Packing.load(path)
-    assert q.scene == p.scene and q.scene.stress_ratio == 2.0
+    assert q.scene == p.scene and q.scene.stress_ratio == 1.2
+    assert q.converged                   # judged again on loading, two pistons included
     np.testing.assert_array_equal(q.positions, p.positions)
 
 
@@ -172,15 +183,15 @@ def test_cli_pack_with_a_stress(tmp_path, capsys):
     from hgrain.cli import main
 
     out = tmp_path / "a.npz"
-    args = ["pack", "--n", "128", "--boundary", "walls", "--stress", "5e-4", "1.5e-3",
+    args = ["pack", "--n", "128", "--boundary", "walls", "--stress", "9e-4", "1.1e-3",
             "--out", str(out)]
     assert main(args + ["--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["converged"]
     p = packing.Packing.load(out)
-    assert p.scene.stress_ratio == pytest.approx(3.0, rel=1e-15)
+    assert p.scene.stress_ratio == pytest.approx(1.1e-3 / 9e-4, rel=1e-15)
     assert p.scene.pressure == pytest.approx(1e-3, rel=1e-15)
-    np.testing.assert_allclose(p.wall_loads, [5e-4, 5e-4, 1.5e-3, 1.5e-3], rtol=p.ptol)
+    np.testing.assert_allclose(p.wall_loads, [9e-4, 9e-4, 1.1e-3, 1.1e-3], rtol=p.ptol)
     bad = [(["--pressure", "1e-3"], "give --stress or --pressure, not both"),
            (["--stress", "0", "1e-3"], "--stress SXX must be > 0, got 0.0")]
     for extra, text in bad:
