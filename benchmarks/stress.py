@@ -121,7 +121,7 @@ def main(argv=None):
               + (f"; {len(errors)} raised" if errors else ""), flush=True)
     print()
     print(table(rows, COLUMNS))
-    write_figure(args.fig, _draw, fig_rows, args.n, args.count, args.pressure)
+    figure(args.fig, fig_rows, n=args.n, count=args.count, pressure=args.pressure)
 
 
 COLUMNS = [("r", "{:g}"), ("(r-1)/(r+1)", "{:.3f}"), ("converged", "{}"),
@@ -131,6 +131,23 @@ COLUMNS = [("r", "{:g}"), ("(r-1)/(r+1)", "{:.3f}"), ("converged", "{}"),
            ("+-", "{:.4f}"), ("<cos 4t>", "{:+.4f}"), ("+-", "{:.4f}"),
            ("<w_y>/<w_x>", "{:.4f}"), ("+-", "{:.4f}"), ("phi", "{:.5f}"), ("+-", "{:.5f}"),
            ("s/packing", "{:.1f}")]
+
+
+def figure(path, fig_rows, *, n, count, pressure):
+    """Write ⟨cos 2θ⟩ of the contacts and force-weighted against the stress ratio.
+
+    Parameters
+    ----------
+    path : str
+        Output file; empty: nothing is drawn.
+    fig_rows : list of (float, (float, float), (float, float))
+        ``(r, (mean, error) of <cos 2 theta>, (mean, error) of <f cos 2 theta>/<f>)``.
+    n, count : int
+        Disks per packing and packings per ratio (for the title).
+    pressure : float
+        The mean normal stress (for the title).
+    """
+    return write_figure(path, _draw, fig_rows, n, count, pressure)
 
 
 def _draw(plt, fig_rows, n, count, pressure):

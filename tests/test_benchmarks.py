@@ -18,7 +18,7 @@ import pytest
 
 from benchmarks import (_report, accuracy, closure, criticality, ensemble, fire, floor, forces,
                         gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers, newton,
-                        paper_case, peer_jaxmd, peer_lammps, recursion, stability)
+                        paper_case, peer_jaxmd, peer_lammps, recursion, stability, stress)
 from packing import JamStatus
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -159,6 +159,10 @@ CASES = {
              np.full(10, 0.01)),
             ("packings", np.linspace(0.08, 0.12, 10), np.full(10, 0.01), np.full(10, 0.1),
              np.full(10, 0.01))], n_grains=2428, n_units=6),
+    "stress": lambda p: stress.figure(
+        p, [(1.0, (0.0, 0.002), (-0.002, 0.004)), (1.2, (-0.035, 0.002), (-0.080, 0.004)),
+            (1.5, (float("nan"), float("nan")), (float("nan"), float("nan")))],
+        n=1024, count=20, pressure=1e-4),
     "accuracy": lambda p: accuracy.figure(
         p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
         [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),

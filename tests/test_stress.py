@@ -73,6 +73,23 @@ def test_virial_stress_of_the_solved_forces_is_the_wall_loads(sheared, r):
     assert abs(sig[0, 1]) < 0.05 * p.scene.pressure
 
 
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_layer_load_is_conserved_along_each_axis_at_its_own_value(sheared, axis):
+    """Solved forces from the geometry: the load W_j carried across every line is the same to
+    rounding along each axis (1e-10 relative over 41 lines), and it is that axis's own piston
+    load sigma_aa L_b -- different on the two axes, by the ratio r L_x / L_y."""
+    import stats
+
+    p = sheared[1.25]
+    net = forces.contact_network(p)
+    sol = forces.solve_forces(net)
+    ly = stats.layer_loads(net, sol, axis=axis, n_layers=41)
+    ax = "xy".index(axis)
+    sigma = p.scene.stress[ax]
+    assert ly.expected == pytest.approx(sigma * net.box[1 - ax], rel=1e-6)
+    assert ly.max_rel_dev < 1e-10, ly.max_rel_dev
+
+
 def test_the_mirror_target_gives_the_mirror_loads(sheared):
     """r and 1/r exchange the roles of the axes: the loads of the x walls at r = 1.2 are those of
     the y walls at r = 1/1.2 (the targets are exact mirrors)."""
