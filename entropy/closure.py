@@ -48,7 +48,7 @@ from entropy.compare import z4_groups
 from entropy.recursion._pmodel import _model_from_hist
 from entropy.recursion.result import RecursionResult
 from packing.validation import frozen
-from stats.resampling import jackknife_cov, jackknife_se
+from stats.resampling import jackknife_cov, jackknife_se, sidak
 
 LEVEL = 0.01                # default level of the verdict
 DECILES = 10                # bins of the uniformity statistic
@@ -582,6 +582,21 @@ def _p_of(result, p, forces_units):
     return "given", edges, arr, np.zeros_like(arr)
 
 
+def _level(level):
+    """The verdict's level, in (0, 1)."""
+    level = V.real("level", level, minimum=0.0, maximum=1.0, open_min=True)
+    if level >= 1.0:
+        raise V.InputError(f"level must be < 1, got {level!r}")
+    return level
+
+
+def _both_tests(u_t, u_s, unit):
+    """(test of u_T, test of u_s, min(1, 2 min(p_T, p_s))): the two uniformity tests and their
+    Bonferroni p-value."""
+    t_test, s_test = pit_uniformity(u_t, unit), pit_uniformity(u_s, unit)
+    return t_test, s_test, min(1.0, 2.0 * min(t_test.p_value, s_test.p_value))
+
+
 def _verdict(t_test, s_test, p_value, level, m, p_source, converged):
     where = {"fixed_point": "the fixed-point P", "packings": "the packings' own P",
              "given": "the given P"}[p_source]
@@ -652,9 +667,7 @@ def closure_test_groups(forces, angles, result, *, p="fixed_point", level=LEVEL)
     if not isinstance(result, RecursionResult):
         raise V.InputError(f"result must be an entropy.RecursionResult, got "
                            f"{type(result).__name__}")
-    level = V.real("level", level, minimum=0.0, maximum=1.0, open_min=True)
-    if level >= 1.0:
-        raise V.InputError(f"level must be < 1, got {level!r}")
+    level = _level(level)
     fs, ts = _groups(forces, angles)
     n_all = int(sum(f.shape[0] for f in fs))
     if n_all == 0:
@@ -668,9 +681,7 @@ def closure_test_groups(forces, angles, result, *, p="fixed_point", level=LEVEL)
     _, unit_ok = np.unique(used, return_inverse=True)
     unit_ok = np.asarray(unit_ok, dtype=np.int64).reshape(-1)
     m = int(unit_ok.max()) + 1
-    t_test = pit_uniformity(pit.u_t[ok], unit_ok)
-    s_test = pit_uniformity(pit.u_s[ok], unit_ok)
-    p_value = min(1.0, 2.0 * min(t_test.p_value, s_test.p_value))
+    t_test, s_test, p_value = _both_tests(pit.u_t[ok], pit.u_s[ok], unit_ok)
     verdict, message = _verdict(t_test, s_test, p_value, level, m, source,
                                 bool(result.converged))
     return ClosureTest(
@@ -730,7 +741,7 @@ def closure_test(packings, result, *, p="fixed_point", bulk=4.0, strips=None,
     if not isinstance(result, RecursionResult):
         raise V.InputError(f"result must be an entropy.RecursionResult, got "
                            f"{type(result).__name__}")
-    V.real("level", level, minimum=0.0, maximum=1.0, open_min=True)
+    _level(level)
     if not isinstance(p, str):
         V.array("p", p, shape=(np.asarray(result.edges).size - 1,), nonnegative=True)
     else:
@@ -856,9 +867,7 @@ def closure_test_layers(layers, results, *, p="fixed_point", level=LEVEL) -> Lay
         raise V.InputError(f"p must be one of {P_SOURCES} (each layer's own P), got "
                            f"{type(p).__name__}")
     V.choice("p", p, P_SOURCES)
-    level = V.real("level", level, minimum=0.0, maximum=1.0, open_min=True)
-    if level >= 1.0:
-        raise V.InputError(f"level must be < 1, got {level!r}")
+    level = _level(level)
     labels = np.unique(np.concatenate([np.asarray(la[2]).reshape(-1) for la in layers
                                        if isinstance(la, tuple) and len(la) == 3]))
     per = {k: [] for k in ("n", "ot", "ote", "os", "ose", "p")}
@@ -875,9 +884,8 @@ def closure_test_layers(layers, results, *, p="fixed_point", level=LEVEL) -> Lay
             dropped += int((~ok).sum())
             converged &= bool(res.converged)
             if ok.any():
-                tt, ts_ = pit_uniformity(pit.u_t[ok], uk[ok]), pit_uniformity(pit.u_s[ok], uk[ok])
-                row = [int(ok.sum()), tt.outer, tt.outer_err, ts_.outer, ts_.outer_err,
-                       min(1.0, 2.0 * min(tt.p_value, ts_.p_value))]
+                tt, ts_, pj = _both_tests(pit.u_t[ok], pit.u_s[ok], uk[ok])
+                row = [int(ok.sum()), tt.outer, tt.outer_err, ts_.outer, ts_.outer_err, pj]
                 u_t.append(pit.u_t[ok])
                 u_s.append(pit.u_s[ok])
                 unit.append(uk[ok])
@@ -886,15 +894,12 @@ def closure_test_layers(layers, results, *, p="fixed_point", level=LEVEL) -> Lay
     if not u_t:
         raise V.InputError("no layer has a Z = 4 grain with a PIT")
     unit = np.concatenate(unit)
-    t_test = pit_uniformity(np.concatenate(u_t), unit)
-    s_test = pit_uniformity(np.concatenate(u_s), unit)
-    p_value = min(1.0, 2.0 * min(t_test.p_value, s_test.p_value))
+    t_test, s_test, p_value = _both_tests(np.concatenate(u_t), np.concatenate(u_s), unit)
     m_units = int(np.unique(unit).size)
     verdict, message = _verdict(t_test, s_test, p_value, level, m_units, source, converged)
     p_layer = np.asarray(per["p"], dtype=float)
     det = p_layer[np.isfinite(p_layer)]
-    p_fw = float(-np.expm1(det.size * np.log1p(-det.min()))) if det.size and det.min() < 1 \
-        else (1.0 if det.size else math.nan)
+    p_fw = sidak(det.min(), det.size) if det.size else math.nan
     return LayerClosure(
         n_grains=frozen(np.asarray(per["n"], np.int64)), outer_t=frozen(np.asarray(per["ot"])),
         outer_t_err=frozen(np.asarray(per["ote"])), outer_s=frozen(np.asarray(per["os"])),

@@ -309,6 +309,54 @@ def cut_load(network, forces, positions, *, axis="x", edge="centre") -> np.ndarr
     return out
 
 
+def _expected_loads(net, f, ax, X, W_perp):
+    """(σ_aa W_perp, T, E_j, E_j of the cut route, g): the load the virial stress gives, the
+    load T every line carries (periodic: the virial's; walls: the far wall's), and per line
+    what it should carry -- T, plus under gravity along y the weight of the backbone disks
+    wholly above the line (centre above for the cut route)."""
+    stress_load = float(net.virial_stress(f)[ax, ax]) * W_perp
+    if net.periodic:
+        expected = stress_load
+    else:
+        w = np.asarray(net.is_wall) & np.asarray(net.in_backbone) & (-1 - np.asarray(net.j)
+                                                                     == (1 if ax == 0 else 3))
+        expected = float(np.sum(f[w]))
+    gravity = float(getattr(net, "gravity", 0.0))
+    exp_loads = np.full(X.size, expected)
+    cut_exp = np.full(X.size, expected)
+    if gravity > 0 and ax == 1:
+        bb = np.asarray(net.backbone)
+        pos, rad = np.asarray(net.positions, dtype=float), np.asarray(net.radii)
+        mg = np.asarray(net.weights)[bb]
+        exp_loads = expected + _weight_above(pos[bb, 1] - rad[bb], mg, X)
+        cut_exp = expected + _weight_above(pos[bb, 1], mg, X)
+    return stress_load, expected, exp_loads, cut_exp, gravity
+
+
+def _deviation(loads, expected, exp_loads, *, along_gravity):
+    """(largest |W_j − E_j| relative, spread of W_j − E_j relative to T)."""
+    if along_gravity:
+        scale = float(np.max(np.abs(exp_loads)))  # E_j can be 0 (no top load, nothing above)
+        max_rel = float(np.max(np.abs(loads - exp_loads)) / scale) if scale > 0 else math.inf
+        d = loads - exp_loads
+        spread = float((d.max() - d.min()) / abs(expected)) if expected != 0 else math.inf
+    else:
+        dev = np.abs(loads - expected)
+        max_rel = float(dev.max() / abs(expected)) if expected != 0 else math.inf
+        spread = float((loads.max() - loads.min()) / abs(expected)) if expected != 0 else math.inf
+    return max_rel, spread
+
+
+def _imbalance(net, f, ends, ax, gravity):
+    """Σ over backbone disks of |net force along the axis|, weight included (the bound of the
+    load's constancy for unbalanced forces)."""
+    net_f = np.zeros(net.n)
+    np.add.at(net_f, ends.grain, -f[ends.contact] * ends.normal[:, ax])
+    if ax == 1 and gravity > 0:
+        net_f -= np.asarray(net.weights)
+    return float(np.sum(np.abs(net_f[np.asarray(net.backbone)])))
+
+
 def layer_loads(network, forces, *, axis="x", n_layers=100, positions=None,
                 bulk=None) -> Layers:
     """Layers of a network: grains S_j, the load W_j and the hemisphere samples (module
@@ -390,39 +438,9 @@ def layer_loads(network, forces, *, axis="x", n_layers=100, positions=None,
     end_offsets = np.zeros(nl + 1, np.int64)
     np.cumsum(np.bincount(e_layer, minlength=nl), out=end_offsets[1:])
 
-    sigma = net.virial_stress(f)
-    stress_load = float(sigma[ax, ax]) * W_perp
-    if periodic:
-        expected = stress_load
-    else:
-        w = np.asarray(net.is_wall) & np.asarray(net.in_backbone) & (-1 - np.asarray(net.j)
-                                                                     == (1 if ax == 0 else 3))
-        expected = float(np.sum(f[w]))
-    gravity = float(getattr(net, "gravity", 0.0))
-    along_gravity = gravity > 0 and ax == 1
-    exp_loads = np.full(nl, expected)
-    cut_exp = np.full(nl, expected)
-    if along_gravity:
-        # E_j = T + weight of the backbone disks wholly above the line (centre above: cut route)
-        mg = np.asarray(net.weights)[bb]
-        exp_loads = expected + _weight_above(pos[bb, 1] - rad[bb], mg, X)
-        cut_exp = expected + _weight_above(pos[bb, 1], mg, X)
-    if along_gravity:
-        scale = float(np.max(np.abs(exp_loads)))  # E_j can be 0 (no top load, nothing above)
-        max_rel = float(np.max(np.abs(loads - exp_loads)) / scale) if scale > 0 else math.inf
-        d = loads - exp_loads
-        spread = float((d.max() - d.min()) / abs(expected)) if expected != 0 else math.inf
-    else:
-        dev = np.abs(loads - expected)
-        max_rel = float(dev.max() / abs(expected)) if expected != 0 else math.inf
-        spread = float((loads.max() - loads.min()) / abs(expected)) if expected != 0 else math.inf
-    # net force on each backbone disk along the axis, weight included (the bound for
-    # unbalanced forces)
-    net_f = np.zeros(net.n)
-    np.add.at(net_f, ends.grain, -f[ends.contact] * ends.normal[:, ax])
-    if ax == 1 and gravity > 0:
-        net_f -= np.asarray(net.weights)
-    imbalance = float(np.sum(np.abs(net_f[bb])))
+    stress_load, expected, exp_loads, cut_exp, gravity = _expected_loads(net, f, ax, X, W_perp)
+    max_rel, spread = _deviation(loads, expected, exp_loads, along_gravity=gravity > 0 and ax == 1)
+    imbalance = _imbalance(net, f, ends, ax, gravity)
     if bulk is None or periodic:
         layer_bulk = np.ones(nl, bool)
     else:

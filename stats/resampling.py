@@ -112,6 +112,15 @@ def jackknife(statistic: Callable, groups) -> Jackknife:
 # split halves: the delete-half jackknife (docs/physics.md §10)
 # ------------------------------------------------------------------------------------------------
 
+def sidak(p_min, m) -> float:
+    """The Šidák-corrected smallest of m independent p-values: 1 − (1 − p_min)^m, computed as
+    −expm1(m log1p(−p_min)) so that a tiny p_min keeps its digits (m p_min to first order)."""
+    p_min = float(p_min)
+    if p_min >= 1.0:
+        return 1.0
+    return float(-np.expm1(int(m) * np.log1p(-p_min)))
+
+
 def n_half_splits(n_units) -> int:
     """Number of distinct splits of ``n_units`` into two unordered halves of ⌊n/2⌋ units each
     (odd n: one unit left out): C(n, n/2)/2, or n C(n − 1, (n − 1)/2)/2 for odd n."""

@@ -280,3 +280,14 @@ def test_bad_input_of_the_library(ensemble_dir):
         constancy_test([0, 1, 2], h, splits=np.ones((3, 11, 2)), n_packings=6)
     with pytest.raises(InputError, match="n_packings goes with splits"):
         constancy_test([0, 1, 2], h, replicates=np.ones((3, 4)), n_packings=6)
+
+
+def test_sidak_against_its_closed_form():
+    """1 - (1 - p)^m where that is well conditioned, m p to first order where it is not (the
+    closed form in floating point loses every digit below 1e-16), and 1 at p = 1."""
+    from stats.resampling import sidak
+
+    for p, m in ((0.01, 1), (0.01, 53), (0.3, 4)):
+        assert sidak(p, m) == pytest.approx(1 - (1 - p) ** m, rel=1e-13)
+    assert sidak(1e-20, 5) == pytest.approx(5e-20, rel=1e-12)
+    assert sidak(1.0, 7) == 1.0

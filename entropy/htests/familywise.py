@@ -12,6 +12,8 @@ import numpy as np
 from scipy import integrate
 from scipy import stats as sps
 
+from stats.resampling import sidak
+
 
 def _p_abs_z(c, share, a, b):
     """P(|z| > c) for z = N(0, 1) / sqrt(w X_a/a + (1 − w) X_b/b), X_a ~ χ²_a and X_b ~ χ²_b
@@ -122,5 +124,5 @@ def max_z_test(z, h_err, theory_err, groups, replicates, *, calibrated_on=None):
     for aj, bj in set(zip(a.tolist(), b.tolist())):   # the tail falls with |z|: one integral
         c = float(np.max(za[(a == aj) & (b == bj)]))  # per pair of dofs, at its largest |z|
         pmin = min(pmin, _p_abs_z(c, share, aj, bj))
-    pmax = float(-np.expm1(m * np.log1p(-pmin))) if pmin < 1 else 1.0
+    pmax = sidak(pmin, m)
     return float(np.max(za)), pmax, share

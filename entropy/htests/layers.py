@@ -475,8 +475,62 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
     -------
     LayerTheory
     """
-    from entropy.recursion.solver import solve_recursion
+    samples = _samples_arg(samples)
+    alpha = real("alpha", alpha)
+    if not 0 < alpha < 1:
+        raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
+    slab = integer("slab", slab, minimum=1)
+    min_grains = integer("min_grains", min_grains, minimum=8)
+    xs = np.array([s.x for s in samples], dtype=float) if positions is None else \
+        array("positions", positions, shape=(len(samples),))
+    use, excluded = _usable_layers(samples, min_grains)
+    estimator = dict(axis=axis, coords=coords, gap_min=gap_min)
+    rows, converged, theories = _slab_rows(
+        samples, use, slab=slab, recursion_samples=recursion_samples, max_iter=max_iter,
+        replicates=replicates, seed=seed, estimator=estimator, calibrate=calibrate)
+    j = np.asarray(rows["j"], np.int64)
+    h, he = np.asarray(rows["h"]), np.asarray(rows["he"])
+    ht, hte = np.asarray(rows["ht"]), np.asarray(rows["hte"])
+    d = h - ht
+    de = np.sqrt(he ** 2 + hte ** 2)
+    if not np.all(de > 0):
+        raise InputError("a layer's difference has no error bar (one replicate group?)")
+    m = int(d.size)
+    cal, cal_err = _calibration(rows["split"], de) if calibrate else (math.nan, math.nan)
+    if calibrate:
+        de = de * math.sqrt(cal)
+    z = d / de
+    # both verdicts on the null model of estimated errors (docs/physics.md Eq. 10.4); with the
+    # calibration every dof a becomes 1/(1/a + 1/m) (c is estimated from m one-dof terms)
+    on = m if calibrate else None
+    chi2, p, sum_z2 = chi2_test(z, he, hte, rows["k"], rows["r"], calibrated_on=on)
+    zmax, pmax, share = max_z_test(z, he, hte, rows["k"], rows["r"], calibrated_on=on)
+    w = 1.0 / de ** 2
+    settings = dict(slab=slab, recursion_samples=int(recursion_samples),
+                    max_iter=int(max_iter), replicates=int(replicates),
+                    min_grains=int(min_grains), seed=int(seed), calibrate=bool(calibrate),
+                    closure=bool(closure), **estimator)
+    tests = None
+    if closure:
+        layers = [(samples[i].forces, samples[i].theta, samples[i].groups) for i in j]
+        tests = {src: closure_test_layers(layers, theories, p=src, level=alpha)
+                 for src in P_SOURCES}
+    return LayerTheory(x=xs[j], index=j, n=np.asarray(rows["n"], np.int64), h=h, h_err=he,
+                       h_theory=ht, h_theory_err=hte, diff=d, diff_err=de, z=z,
+                       slab=np.asarray(rows["slab"], np.int64), chi2=chi2, dof=m, pvalue=p,
+                       max_abs_z=zmax, max_z_pvalue=pmax,
+                       consistent=bool(p >= alpha and pmax >= alpha),
+                       offset=float(np.sum(w * d) / w.sum()),
+                       offset_err=math.sqrt(1.0 / w.sum()),
+                       excluded=tuple(excluded), recursion_converged=np.array(converged),
+                       alpha=float(alpha), settings=settings, calibration=cal,
+                       calibration_err=cal_err, n_theory=np.asarray(rows["nt"], np.int64),
+                       jackknife_share=share, n_groups=np.asarray(rows["k"], np.int64),
+                       sum_z2=sum_z2, closure=tests)
 
+
+def _samples_arg(samples):
+    """The layer samples as a non-empty list of LayerSample, or one line saying what is wrong."""
     if isinstance(samples, (str, bytes)) or not hasattr(samples, "__iter__"):
         raise InputError(f"samples must be a sequence of entropy.LayerSample (from "
                          f"entropy.pool_layers), got {type(samples).__name__}")
@@ -487,15 +541,12 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
         if not isinstance(s, LayerSample):
             raise InputError(f"samples[{j}] must be an entropy.LayerSample (from "
                              f"entropy.pool_layers), got {type(s).__name__}")
-    alpha = real("alpha", alpha)
-    if not 0 < alpha < 1:
-        raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
-    slab = integer("slab", slab, minimum=1)
-    min_grains = integer("min_grains", min_grains, minimum=8)
-    xs = np.array([s.x for s in samples], dtype=float) if positions is None else \
-        array("positions", positions, shape=(len(samples),))
-    excluded = []
-    use = []
+    return samples
+
+
+def _usable_layers(samples, min_grains):
+    """(indices of the layers compared, [(index, reason)] of those left out)."""
+    excluded, use = [], []
     for j, s in enumerate(samples):
         if s.n < min_grains:
             excluded.append((j, f"{s.n} Z = 4 grains (< min_grains = {min_grains})"))
@@ -505,7 +556,16 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
             use.append(j)
     if not use:
         raise InputError("no layer has enough Z = 4 grains for the theory comparison")
-    estimator = dict(axis=axis, coords=coords, gap_min=gap_min)
+    return use, excluded
+
+
+def _slab_rows(samples, use, *, slab, recursion_samples, max_iter, replicates, seed, estimator,
+               calibrate):
+    """Per compared layer: H_j with its error and H_theory,j of its slab's own-fabric solution
+    (rows keyed j, n, nt, h, he, ht, hte, slab, k, r and, with ``calibrate``, split); the
+    slabs' convergence flags; and the solution each layer used."""
+    from entropy.recursion.solver import solve_recursion
+
     rows = {k: [] for k in ("j", "n", "nt", "h", "he", "ht", "hte", "slab", "split", "k", "r")}
     converged, theories = [], []
     for si, start in enumerate(range(0, len(use), slab)):
@@ -519,7 +579,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
         pool = []
         for j in members:
             s = samples[j]
-            h, he = measured_h(s, axis=axis, coords=coords, gap_min=gap_min, seed=seed + j)
+            h, he = measured_h(s, seed=seed + j, **estimator)
             te = _theory(res, fabric, s.n, samples=recursion_samples, replicates=replicates,
                          seed=seed + j, step_seed=seed + si, estimator=estimator, pool=pool)
             for key, val in (("j", j), ("n", s.n), ("nt", te.n), ("h", h), ("he", he),
@@ -530,51 +590,15 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
             rows["split"].extend(_split_halves(
                 [samples[j] for j in members], members, si, recursion_samples=recursion_samples,
                 max_iter=max_iter, replicates=replicates, seed=seed, estimator=estimator))
-    j = np.asarray(rows["j"], np.int64)
-    h, he = np.asarray(rows["h"]), np.asarray(rows["he"])
-    ht, hte = np.asarray(rows["ht"]), np.asarray(rows["hte"])
-    d = h - ht
-    de = np.sqrt(he ** 2 + hte ** 2)
-    if not np.all(de > 0):
-        raise InputError("a layer's difference has no error bar (one replicate group?)")
-    m = int(d.size)
-    cal = cal_err = math.nan
-    if calibrate:
-        # split-half spread of D_j, in units of the stated variance (module docstring)
-        dab = np.asarray(rows["split"], dtype=float)
-        r = (dab[:, 0] - dab[:, 1]) ** 2 / 4.0 / de ** 2
-        cal = float(r.mean())
-        cal_err = cal * math.sqrt(2.0 / m)
-        if not cal > 0:
-            raise InputError("the split-half calibration found no spread of D_j")
-        de = de * math.sqrt(cal)
-    z = d / de
-    # both verdicts on the null model of estimated errors (docs/physics.md Eq. 10.4); with the
-    # calibration every dof a becomes 1/(1/a + 1/m) (c is estimated from m one-dof terms)
-    on = m if calibrate else None
-    chi2, p, sum_z2 = chi2_test(z, he, hte, rows["k"], rows["r"], calibrated_on=on)
-    zmax, pmax, share = max_z_test(z, he, hte, rows["k"], rows["r"], calibrated_on=on)
-    w = 1.0 / de ** 2
-    off = float(np.sum(w * d) / w.sum())
-    off_err = math.sqrt(1.0 / w.sum())
-    xj = xs[j]
-    settings = dict(slab=slab, recursion_samples=int(recursion_samples),
-                    max_iter=int(max_iter), replicates=int(replicates),
-                    min_grains=int(min_grains), seed=int(seed), calibrate=bool(calibrate),
-                    closure=bool(closure), **estimator)
-    tests = None
-    if closure:
-        layers = [(samples[i].forces, samples[i].theta, samples[i].groups) for i in j]
-        tests = {src: closure_test_layers(layers, theories, p=src, level=alpha)
-                 for src in P_SOURCES}
-    return LayerTheory(x=xj, index=j, n=np.asarray(rows["n"], np.int64), h=h, h_err=he,
-                       h_theory=ht, h_theory_err=hte, diff=d, diff_err=de, z=z,
-                       slab=np.asarray(rows["slab"], np.int64), chi2=chi2, dof=m, pvalue=p,
-                       max_abs_z=zmax, max_z_pvalue=pmax,
-                       consistent=bool(p >= alpha and pmax >= alpha), offset=off,
-                       offset_err=off_err,
-                       excluded=tuple(excluded), recursion_converged=np.array(converged),
-                       alpha=float(alpha), settings=settings, calibration=cal,
-                       calibration_err=cal_err, n_theory=np.asarray(rows["nt"], np.int64),
-                       jackknife_share=share, n_groups=np.asarray(rows["k"], np.int64),
-                       sum_z2=sum_z2, closure=tests)
+    return rows, converged, theories
+
+
+def _calibration(split, de):
+    """(c, its error): the split-half variance (D_A − D_B)²/4 of each layer's difference over
+    its stated σ_j², averaged over the m layers (module docstring, "Calibration")."""
+    dab = np.asarray(split, dtype=float)
+    r = (dab[:, 0] - dab[:, 1]) ** 2 / 4.0 / de ** 2
+    cal = float(r.mean())
+    if not cal > 0:
+        raise InputError("the split-half calibration found no spread of D_j")
+    return cal, cal * math.sqrt(2.0 / de.size)
