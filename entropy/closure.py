@@ -818,8 +818,8 @@ class LayerClosure:
                     outer_s_err=self.outer_s_err.tolist(), p_layer=self.p_layer.tolist())
 
 
-def _layer_groups(j, layer, labels):
-    """Per-unit force and angle lists of one layer, over the global unit labels."""
+def _layer_arrays(j, layer):
+    """(forces (n, 4), angles (n, 4), units (n,)) of one layer, checked."""
     if not (isinstance(layer, tuple) and len(layer) == 3):
         raise V.InputError(f"layers[{j}] must be a (forces, angles, units) tuple, got "
                            f"{type(layer).__name__}")
@@ -829,7 +829,7 @@ def _layer_groups(j, layer, labels):
     if u.shape != (f.shape[0],):
         raise V.InputError(f"layers[{j}] units must hold one label per grain ({f.shape[0]}), "
                            f"got shape {u.shape}")
-    return [f[u == g] for g in labels], [t[u == g] for g in labels]
+    return f, t, u
 
 
 def closure_test_layers(layers, results, *, p="fixed_point", level=LEVEL) -> LayerClosure:
@@ -868,15 +868,15 @@ def closure_test_layers(layers, results, *, p="fixed_point", level=LEVEL) -> Lay
                            f"{type(p).__name__}")
     V.choice("p", p, P_SOURCES)
     level = _level(level)
-    labels = np.unique(np.concatenate([np.asarray(la[2]).reshape(-1) for la in layers
-                                       if isinstance(la, tuple) and len(la) == 3]))
+    checked = [_layer_arrays(j, la) for j, la in enumerate(layers)]
+    labels = np.unique(np.concatenate([u for _, _, u in checked]))
     per = {k: [] for k in ("n", "ot", "ote", "os", "ose", "p")}
     u_t, u_s, unit, dropped, converged, source = [], [], [], 0, True, p
-    for j, (layer, res) in enumerate(zip(layers, results)):
+    for j, ((f, t, u), res) in enumerate(zip(checked, results)):
         if not isinstance(res, RecursionResult):
             raise V.InputError(f"results[{j}] must be an entropy.RecursionResult, got "
                                f"{type(res).__name__}")
-        fs, ts = _layer_groups(j, layer, labels)
+        fs, ts = [f[u == g] for g in labels], [t[u == g] for g in labels]
         row = [0, math.nan, math.nan, math.nan, math.nan, math.nan]
         if sum(f.shape[0] for f in fs):
             pit, uk, source, _, _ = _grain_pits(fs, ts, res, p)

@@ -488,6 +488,7 @@ def test_layer_closure_bad_input(sampled):
         (lambda: closure_test_layers(layers, [shell] * 2, p=p), "p must be one of"),
         (lambda: closure_test_layers([layers[0], layers[1][:2]], [shell] * 2), "layers[1]"),
         (lambda: closure_test_layers([(f[:5], th[:5], np.zeros(4))], [shell]), "one label"),
+        (lambda: closure_test_layers([5], [shell]), "layers[0] must be a (forces, angles"),
         (lambda: closure_test_layers([(np.zeros((0, 4)), np.zeros((0, 4)), np.zeros(0))],
                                      [shell]), "no layer"),
     ]

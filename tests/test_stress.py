@@ -91,9 +91,11 @@ def test_layer_load_is_conserved_along_each_axis_at_its_own_value(sheared, axis)
 
 
 def test_the_mirror_target_gives_the_mirror_loads(sheared):
-    """r and 1/r exchange the roles of the axes: the loads of the x walls at r = 1.2 are those of
-    the y walls at r = 1/1.2 (the targets are exact mirrors)."""
+    """r and 1/r exchange the roles of the axes: the targets are mirrors to rounding, and the
+    loads of the x walls at r = 1.2 are those of the y walls at r = 1/1.2 (each within ptol of
+    its target)."""
     a, b = sheared[1.2], sheared[1 / 1.2]
+    np.testing.assert_allclose(a.scene.stress, b.scene.stress[::-1], rtol=1e-15)
     np.testing.assert_allclose(a.wall_loads[:2], b.wall_loads[2:], rtol=2 * a.ptol)
     np.testing.assert_allclose(a.wall_loads[2:], b.wall_loads[:2], rtol=2 * a.ptol)
 
