@@ -30,6 +30,18 @@ and the theory against packings (:mod:`entropy.compare`):
   own P in Upsilon, and its uniformity over the packings (:mod:`entropy.closure`;
   :func:`closure_test_groups` for grains already grouped, :func:`closure_test_layers` layer
   by layer, :func:`load_pit` per grain).
+
+The theory under a stress (:mod:`entropy.stress`):
+
+* :func:`mean_loads` -- the packings' mean Cartesian loads (⟨w_x⟩, ⟨w_y⟩)/⟨f⟩ with their
+  jackknife covariance (:class:`MeanLoads`, with halves to fit on one and test on the other);
+* :func:`load_test` -- a recursion's mean loads against the packings' (:class:`LoadTest`);
+* :func:`fit_beta` -- the deviatoric β whose fixed point carries a given load ratio
+  (:class:`BetaFit`, :class:`BetaFitStatus`);
+* :func:`beta_comparison` -- β fitted on half of the packings against β = 0, both tested on the
+  other half's loads (:class:`BetaComparison`);
+* :func:`compare_loads` -- the theory's P(w_x) or P(w_y), in units of its mean, against the
+  packings'.
 """
 
 from entropy.baselines import (FneBaseline, TailFit, fne_comparison, gamma_comparison,
@@ -44,6 +56,8 @@ from entropy.htests import (ConstancyTest, HCheck, LayerSample, LayerTheory, Wal
                             wall_profile)
 from entropy.recursion import (RecursionResult, RecursionStatus, RecursionStep, recursion_step,
                                solve_recursion)
+from entropy.stress import (BetaComparison, BetaFit, BetaFitStatus, LoadTest, MeanLoads,
+                            beta_comparison, compare_loads, fit_beta, load_test, mean_loads)
 from entropy.table import TheoryTable, theory_table
 from entropy.theory_h import HDifference, TheoryEntropy, h_difference, theory_entropy
 
@@ -58,4 +72,6 @@ __all__ = ["solve_recursion", "recursion_step", "RecursionResult", "RecursionSte
            "fne_comparison", "FneBaseline", "closure_test", "closure_test_groups",
            "closure_test_layers", "LayerClosure",
            "ClosureTest", "ClosureVerdict", "PitUniformity", "pit_uniformity", "LoadPit",
-           "load_pit", "packings_p"]
+           "load_pit", "packings_p", "mean_loads", "MeanLoads", "load_test", "LoadTest",
+           "fit_beta", "BetaFit", "BetaFitStatus", "beta_comparison", "BetaComparison",
+           "compare_loads"]

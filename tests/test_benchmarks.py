@@ -16,9 +16,10 @@ import types
 import numpy as np
 import pytest
 
-from benchmarks import (_report, accuracy, closure, criticality, ensemble, fire, floor, forces,
-                        gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers, newton,
-                        paper_case, peer_jaxmd, peer_lammps, recursion, stability, stress)
+from benchmarks import (_report, accuracy, beta, closure, criticality, ensemble, fire, floor,
+                        forces, gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers,
+                        newton, paper_case, peer_jaxmd, peer_lammps, recursion, stability,
+                        stress)
 from packing import JamStatus
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -163,6 +164,9 @@ CASES = {
         p, [(1.0, (0.0, 0.002), (-0.002, 0.004)), (1.2, (-0.035, 0.002), (-0.080, 0.004)),
             (1.5, (float("nan"), float("nan")), (float("nan"), float("nan")))],
         n=1024, count=20, pressure=1e-4),
+    "beta": lambda p: beta.figure(
+        p, [(1.0, (0.998, 0.005), 1.002, 0.999, -0.02, 0.03),
+            (1.2, (1.118, 0.005), 1.081, 1.115, 0.19, 0.04)], n=1024, count=40, pressure=1e-4),
     "accuracy": lambda p: accuracy.figure(
         p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
         [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),

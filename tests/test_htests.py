@@ -481,3 +481,33 @@ def test_chi2_of_normal_scores_keeps_its_level_with_few_replicate_groups():
     se = np.sqrt(alpha * (1 - alpha) / trials)
     assert new / trials <= alpha + 3 * se, new / trials
     assert old / trials > 0.1, old / trials               # the failure the normal scores fix
+
+
+def test_layer_theory_solves_every_layer_at_its_beta():
+    # states drawn from the isotropic-fabric solution at beta = (0.3, -0.3) are at equilibrium
+    # in the layer theory at that beta; each layer's first-order test is the one of that layer
+    # under its own solution at beta, and differs from the one at beta = 0.  (Neither the H
+    # comparison nor the first-order test on 3 x 250 grains resolves this beta from 0: measured
+    # chi^2 p = 0.52 and 0.70, closure p = 0.79 and 0.78.)
+    from entropy import closure_test_groups, recursion_step
+
+    beta = (0.3, -0.3)
+    sol = solve_recursion(samples=300_000, seed=1, max_iter=30, beta=beta)
+    step = recursion_step(sol.p, samples=1_500_000, keep=1_500_000, seed=5, beta=beta)
+    F, T = _draws(step, np.random.default_rng(0))
+    layers = _layers(F, T)
+    lt = layer_theory(layers, beta=beta, **THEORY)
+    assert lt.settings["beta"] == list(beta) and lt.consistent, lt.summary()
+    assert lt.closure["fixed_point"].verdict is ClosureVerdict.CONSISTENT
+    first = layers[0]
+    units = [np.flatnonzero(first.groups == g) for g in np.unique(first.groups)]
+    outer = []
+    for b in (beta, (0.0, 0.0)):
+        res = solve_recursion(fabric=first.theta, fabric_weight="matched",
+                              samples=THEORY["recursion_samples"], max_iter=30, seed=0,
+                              keep=0, beta=b)
+        own = closure_test_groups([first.forces[u] for u in units],
+                                  [first.theta[u] for u in units], res)
+        outer.append(own.force_sum.outer)
+    assert lt.closure["fixed_point"].outer_t[0] == pytest.approx(outer[0], abs=1e-12)
+    assert outer[1] != pytest.approx(outer[0], abs=1e-6)

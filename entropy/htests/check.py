@@ -243,7 +243,7 @@ def check_htheorem(packings, *, axis="x", n_layers=None, bulk=4.0, spacing=None,
         (:func:`entropy.htests.layers.layer_theory`; a recursion per layer, seconds each).
     theory_options : dict, optional
         Passed to :func:`entropy.htests.layers.layer_theory` (slab, recursion_samples,
-        replicates, min_grains, seed).
+        replicates, min_grains, seed, calibrate, beta).
     errors : {"split", "jackknife"}
         How the dH/dx tests (the bulk test and ``with_boundary``) find their errors.
         ``"split"`` (default): H_j estimated afresh on both halves of ``splits`` random splits

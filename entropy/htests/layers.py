@@ -71,6 +71,7 @@ import numpy as np
 
 from packing import iter_items
 from packing.validation import InputError, array, integer, real
+from entropy._validate import pair
 from entropy.closure import P_SOURCES, closure_test_layers
 from entropy.htests.familywise import chi2_test, max_z_test
 
@@ -400,11 +401,11 @@ def _theory(res, fabric, n, *, samples, replicates, seed, step_seed, estimator, 
                     raise
         pool.append(recursion_step(res.p, fabric=fabric, fabric_weight="matched",
                                    samples=samples, keep=samples, seed=step_seed,
-                                   iteration=10_000 + len(pool)))
+                                   iteration=10_000 + len(pool), beta=res.beta))
 
 
 def _split_halves(members, index, si, *, recursion_samples, max_iter, replicates, seed,
-                  estimator):
+                  estimator, beta):
     """(D_A, D_B) of each layer of a slab: the even and the odd replicate groups, each with the
     theory solved on its own half of the slab's fabric at its own sample size."""
     from entropy.recursion.solver import solve_recursion
@@ -418,7 +419,7 @@ def _split_halves(members, index, si, *, recursion_samples, max_iter, replicates
         fabric = np.concatenate([s.theta[p] for s, p in zip(members, parts)])
         res = solve_recursion(fabric=fabric, fabric_weight="matched",
                               samples=recursion_samples, max_iter=max_iter,
-                              seed=seed + 7919 * (half + 1) + si, keep=0)
+                              seed=seed + 7919 * (half + 1) + si, keep=0, beta=beta)
         pool = []
         for q, (s, p) in enumerate(zip(members, parts)):
             import stats
@@ -435,7 +436,7 @@ def _split_halves(members, index, si, *, recursion_samples, max_iter, replicates
 def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
                  recursion_samples=1_000_000, max_iter=30, replicates=20, min_grains=30,
                  alpha=ALPHA, seed=0, positions=None, calibrate=False,
-                 closure=True) -> LayerTheory:
+                 closure=True, beta=(0.0, 0.0)) -> LayerTheory:
     """Compare every layer's H with its own-fabric theory (module docstring).
 
     Parameters
@@ -470,6 +471,10 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
         Also run the closure's first-order test in every layer under its slab's solution
         (:func:`entropy.closure.closure_test_layers`), with the fixed-point P and with the
         layer's own P in Υ (module docstring, "What it can and cannot show").
+    beta : (float, float)
+        (β_x, β_y) of every layer's solution, units of 1/⟨f⟩ (default 0: the theory of an
+        isotropic stress; under an anisotropic one, e.g. the β that
+        :func:`entropy.fit_beta` fits to the packings' load ratio).
 
     Returns
     -------
@@ -481,13 +486,14 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
         raise InputError(f"alpha must be in (0, 1), got {alpha!r}")
     slab = integer("slab", slab, minimum=1)
     min_grains = integer("min_grains", min_grains, minimum=8)
+    beta = pair("beta", beta)
     xs = np.array([s.x for s in samples], dtype=float) if positions is None else \
         array("positions", positions, shape=(len(samples),))
     use, excluded = _usable_layers(samples, min_grains)
     estimator = dict(axis=axis, coords=coords, gap_min=gap_min)
     rows, converged, theories = _slab_rows(
         samples, use, slab=slab, recursion_samples=recursion_samples, max_iter=max_iter,
-        replicates=replicates, seed=seed, estimator=estimator, calibrate=calibrate)
+        replicates=replicates, seed=seed, estimator=estimator, calibrate=calibrate, beta=beta)
     j = np.asarray(rows["j"], np.int64)
     h, he = np.asarray(rows["h"]), np.asarray(rows["he"])
     ht, hte = np.asarray(rows["ht"]), np.asarray(rows["hte"])
@@ -509,7 +515,7 @@ def layer_theory(samples, *, axis="x", gap_min=0.0, coords="cone", slab=1,
     settings = dict(slab=slab, recursion_samples=int(recursion_samples),
                     max_iter=int(max_iter), replicates=int(replicates),
                     min_grains=int(min_grains), seed=int(seed), calibrate=bool(calibrate),
-                    closure=bool(closure), **estimator)
+                    closure=bool(closure), beta=[float(b) for b in beta], **estimator)
     tests = None
     if closure:
         layers = [(samples[i].forces, samples[i].theta, samples[i].groups) for i in j]
@@ -560,7 +566,7 @@ def _usable_layers(samples, min_grains):
 
 
 def _slab_rows(samples, use, *, slab, recursion_samples, max_iter, replicates, seed, estimator,
-               calibrate):
+               calibrate, beta):
     """Per compared layer: H_j with its error and H_theory,j of its slab's own-fabric solution
     (rows keyed j, n, nt, h, he, ht, hte, slab, k, r and, with ``calibrate``, split); the
     slabs' convergence flags; and the solution each layer used."""
@@ -573,7 +579,7 @@ def _slab_rows(samples, use, *, slab, recursion_samples, max_iter, replicates, s
         fabric = np.concatenate([samples[j].theta for j in members])
         res = solve_recursion(fabric=fabric, fabric_weight="matched",
                               samples=recursion_samples, max_iter=max_iter, seed=seed + si,
-                              keep=0)
+                              keep=0, beta=beta)
         converged.append(bool(res.converged))
         theories.extend([res] * len(members))
         pool = []
@@ -589,7 +595,8 @@ def _slab_rows(samples, use, *, slab, recursion_samples, max_iter, replicates, s
         if calibrate:
             rows["split"].extend(_split_halves(
                 [samples[j] for j in members], members, si, recursion_samples=recursion_samples,
-                max_iter=max_iter, replicates=replicates, seed=seed, estimator=estimator))
+                max_iter=max_iter, replicates=replicates, seed=seed, estimator=estimator,
+                beta=beta))
     return rows, converged, theories
 
 

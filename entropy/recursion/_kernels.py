@@ -57,7 +57,10 @@ NFAB = 4          # mean_i cos 4 theta_i, mean_i cos 2 theta_i, mean_i sin 2 the
                   # mean_i (Delta_i - pi/2)^2
 ST_FAB = 20       # ST_FAB + 3k: sum_b A_bk, sum_b A_bk^2, sum_b A_bk W_b (A_bk = sum w_set m_k)
 ST_FABS = ST_FAB + 3 * NFAB   # ST_FABS + 2k: sum over cone sets of m_k and of m_k^2
-NSTAT = ST_FABS + 2 * NFAB
+ST_LOAD = ST_FABS + 2 * NFAB  # ST_LOAD + 0..4: sum_b X_b^2, sum_b X_b y_b, sum_b Y_b^2,
+#                               sum_b Y_b y_b, sum_b X_b Y_b (X_b, Y_b: the batch's weighted
+#                               sums of w_x, w_y; y_b its weighted sum of the mean force, ST_Y)
+NSTAT = ST_LOAD + 5
 # |det| of the unit-sum rays' loads is at most 1/4 (equal gaps); about 1 % of isotropic sets have
 # |det| < 1e-3 (within a few hundredths of a radian of a singular family), none below 1e-10
 SINGULAR_DET = 1e-3
@@ -110,6 +113,11 @@ def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, bet
     s_wy = 0.0
     s_wn = 0.0
     s_n2 = 0.0
+    s_lx2 = 0.0
+    s_lxy = 0.0
+    s_ly2 = 0.0
+    s_lyy = 0.0
+    s_lxly = 0.0
     n_nocone = 0
     n_sing = 0
     n_zero = 0
@@ -126,6 +134,8 @@ def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, bet
     r = 0
     b_w = 0.0
     b_y = 0.0
+    b_wx = 0.0
+    b_wy = 0.0
     b_over = 0.0
     in_batch = 0
     for _s in range(set0, set1):
@@ -278,6 +288,8 @@ def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, bet
                 s_wsamp2 += w * w
                 s_wx += w * wxj[j]
                 s_wy += w * wyj[j]
+                b_wx += w * wxj[j]
+                b_wy += w * wyj[j]
                 sf = 0.0
                 sf2 = 0.0
                 qw = 0.25 * w
@@ -333,6 +345,13 @@ def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, bet
             s_y += b_y
             s_y2 += b_y * b_y
             s_yw += b_y * b_w
+            s_lx2 += b_wx * b_wx
+            s_lxy += b_wx * b_y
+            s_ly2 += b_wy * b_wy
+            s_lyy += b_wy * b_y
+            s_lxly += b_wx * b_wy
+            b_wx = 0.0
+            b_wy = 0.0
             s_wn += b_w * (in_batch * K)
             s_n2 += (in_batch * K) ** 2
             b_w = 0.0
@@ -356,6 +375,11 @@ def _chunk(chunk, fabric_kind, rows, theta_min, logp, inv_h, tail_a, tail_s, bet
     stat[ST_WN] = s_wn
     stat[ST_N2] = s_n2
     stat[ST_NLOGZ] = n_logz
+    stat[ST_LOAD] = s_lx2
+    stat[ST_LOAD + 1] = s_lxy
+    stat[ST_LOAD + 2] = s_ly2
+    stat[ST_LOAD + 3] = s_lyy
+    stat[ST_LOAD + 4] = s_lxly
     for k in range(NFAB):
         stat[ST_FAB + 3 * k] = fab_a[k]
         stat[ST_FAB + 3 * k + 1] = fab_aa[k]

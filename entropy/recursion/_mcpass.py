@@ -190,10 +190,21 @@ def _summarise(hists, s, h):
     fs_m = fs / n_cone if n_cone > 0 else np.full(K.NFAB, np.nan)
     fs_err = (np.sqrt(np.maximum(fs2 / n_cone - fs_m ** 2, 0.0) / n_cone) if n_cone > 1
               else np.full(K.NFAB, np.nan))
+    # the loads in units of the step's own mean force: ratios of the weighted sums of w_a and
+    # of the mean force, their errors by the same batch means (the two are strongly correlated)
+    Y = s[K.ST_Y]
+    loads = np.array([s[K.ST_WX], s[K.ST_WY]]) / Y
+    # Cov(L_a, L_b) ~ sum_batches (A_a - L_a y)(A_b - L_b y) / Y^2
+    ay = np.array([s[K.ST_LOAD + 1], s[K.ST_LOAD + 3]])
+    aa = np.array([[s[K.ST_LOAD], s[K.ST_LOAD + 4]], [s[K.ST_LOAD + 4], s[K.ST_LOAD + 2]]])
+    cov_loads = (aa - np.outer(loads, ay) - np.outer(ay, loads)
+                 + np.outer(loads, loads) * s[K.ST_Y2]) / Y ** 2
+    cov_loads[np.diag_indices(2)] = np.maximum(np.diag(cov_loads), 0.0)
     return dict(mass=mass, var_density=var_mass / h ** 2, var_coarse=var_coarse,
                 mass_coarse=mass_c, over=s[K.ST_OVER] / W, mean=mean,
                 mean_err=math.sqrt(var_mean), f2=s[K.ST_F2] / W,
                 ess=W ** 2 / s[K.ST_WSAMP2], wx=s[K.ST_WX] / W, wy=s[K.ST_WY] / W,
+                loads=loads, loads_cov=cov_loads,
                 fabric_solution=fab_m, fabric_solution_err=np.sqrt(fab_var),
                 fabric_sampled=fs_m, fabric_sampled_err=fs_err)
 

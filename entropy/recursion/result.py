@@ -55,6 +55,10 @@ class RecursionStep:
     fabric_solution, fabric_solution_err, fabric_sampled, fabric_sampled_err : (4,)
         fabric moments (see :data:`FABRIC_MOMENTS` and :class:`RecursionResult`) of the
         solution and of the sampled fabric, with their errors.
+    loads : (2,) the mean Cartesian loads (<w_x>, <w_y>) / <f> of rho(g), w_a =
+        (1/2) sum_i f_i |n_i,a| (docs/physics.md (6.2)), in units of the step's own mean force
+        (ratio estimators); loads_cov : (2, 2) their batch-mean covariance (``loads_err``: the
+        square roots of its diagonal).
     """
 
     edges: np.ndarray
@@ -82,6 +86,13 @@ class RecursionStep:
     fabric_solution_err: np.ndarray
     fabric_sampled: np.ndarray
     fabric_sampled_err: np.ndarray
+    loads: np.ndarray
+    loads_cov: np.ndarray
+
+    @property
+    def loads_err(self) -> np.ndarray:
+        """(2,) standard errors of ``loads``."""
+        return np.sqrt(np.diag(self.loads_cov))
 
 
 class RecursionStatus(enum.Enum):
@@ -101,8 +112,8 @@ class RecursionStatus(enum.Enum):
 
 
 RESULT_FORMAT = "hgrain-recursion"
-RESULT_VERSION = 3   # 2: fabric moments added (a version-1 file reads them as nan); 3: drift
-#                      (older files read it as nan)
+RESULT_VERSION = 4   # 2: fabric moments added (a version-1 file reads them as nan); 3: drift
+#                      (older files read it as nan); 4: the mean loads (older: nan)
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,6 +167,11 @@ class RecursionResult:
         set); with "sampled" the solution's fabric is G Z(theta), which for the isotropic G is
         not flat: Z depends on the gaps and on the set's orientation to the lab axes through
         |det| and Upsilon, which shows in <cos 4 theta> and the gap spread.
+    loads : (2,) the solution's mean Cartesian loads (<w_x>, <w_y>) / <f>, w_a =
+        (1/2) sum_i f_i |n_i,a| (docs/physics.md (6.2)), from the last step in units of that
+        step's own mean force (at beta != 0 it is not exactly 1: the scale fixing (9.5));
+        loads_cov : (2, 2) their batch-mean covariance (``loads_err``: the square roots of its
+        diagonal).  nan in files older than version 4.
     warnings : tuple of human-readable warnings.  seconds : wall time.
     """
 
@@ -199,6 +215,8 @@ class RecursionResult:
     fabric_solution_err: np.ndarray
     fabric_sampled: np.ndarray
     fabric_sampled_err: np.ndarray
+    loads: np.ndarray
+    loads_cov: np.ndarray
     warnings: tuple = ()
     seconds: float = 0.0
 
@@ -211,6 +229,11 @@ class RecursionResult:
     def converged(self) -> bool:
         """Whether the iteration reached its fixed point (``status is CONVERGED``)."""
         return self.status is RecursionStatus.CONVERGED
+
+    @property
+    def loads_err(self) -> np.ndarray:
+        """(2,) standard errors of ``loads``."""
+        return np.sqrt(np.diag(self.loads_cov))
 
     @property
     def message(self) -> str:
@@ -255,6 +278,9 @@ class RecursionResult:
                        "solution_err": [float(x) for x in self.fabric_solution_err],
                        "sampled": [float(x) for x in self.fabric_sampled],
                        "sampled_err": [float(x) for x in self.fabric_sampled_err]},
+            "loads": [float(x) for x in self.loads],
+            "loads_err": [float(x) for x in self.loads_err],
+            "loads_cov": [[float(x) for x in row] for row in self.loads_cov],
             "warnings": list(self.warnings), "seconds": self.seconds,
         }
 
@@ -290,6 +316,12 @@ class RecursionResult:
                     continue
                 if fld.name == "drift" and fld.name not in z and int(ver) < 3:
                     kw[fld.name] = np.full(np.asarray(z["chi2"]).shape, np.nan)
+                    continue
+                if fld.name == "loads" and fld.name not in z and int(ver) < 4:
+                    kw[fld.name] = np.full(2, np.nan)
+                    continue
+                if fld.name == "loads_cov" and fld.name not in z and int(ver) < 4:
+                    kw[fld.name] = np.full((2, 2), np.nan)
                     continue
                 if fld.name not in z:
                     raise V.InputError(f"{path!r} is missing the array {fld.name!r}")

@@ -209,6 +209,7 @@ def recursion_step(p, *, fabric="isotropic", samples=1_000_000, seed=0, f_max=15
 FABRIC_KEYS = ("fabric_solution", "fabric_solution_err", "fabric_sampled", "fabric_sampled_err")
 
 
+
 def _step_result(fab, fw, hsum, s, log_ref, beta, h, nb, g, f, w):
     W = s[K.ST_W]
     edges = np.arange(nb + 1) * h
@@ -226,7 +227,9 @@ def _step_result(fab, fw, hsum, s, log_ref, beta, h, nb, g, f, w):
         return RecursionStep(p=z, p_err=z, p_overflow=math.nan, mean=math.nan,
                              mean_err=math.nan, f2_ratio=math.nan, ess=0.0, h=math.nan,
                              h_err=math.nan, coarse_mass=zc, coarse_err=zc,
-                             **{k: nanf for k in FABRIC_KEYS}, **common)
+                             **{k: nanf for k in FABRIC_KEYS},
+                             loads=np.full(2, np.nan), loads_cov=np.full((2, 2), np.nan),
+                             **common)
     summ = _summarise(hsum, s, h)
     hval, herr = _entropy(fab, fw == "matched", s, log_ref, beta, summ)
     return RecursionStep(p=summ["mass"] / h, p_err=np.sqrt(summ["var_density"]),
@@ -234,6 +237,7 @@ def _step_result(fab, fw, hsum, s, log_ref, beta, h, nb, g, f, w):
                          f2_ratio=summ["f2"] / summ["mean"] ** 2, ess=summ["ess"], h=hval,
                          h_err=herr, coarse_mass=summ["mass_coarse"],
                          coarse_err=np.sqrt(summ["var_coarse"]),
+                         loads=summ["loads"], loads_cov=summ["loads_cov"],
                          **{k: summ[k] for k in FABRIC_KEYS}, **common)
 
 
@@ -575,5 +579,7 @@ def _result(status, steps, last, state, ctx, warn, *, edges, theta_min, fw, init
         loads_per_set=ctx.loads, nocone_fraction=float(last["nocone"]),
         singular_fraction=float(last["singular"]),
         **{k: np.asarray(summ.get(k, np.full(K.NFAB, np.nan)), dtype=float) for k in FABRIC_KEYS},
+        loads=np.asarray(summ.get("loads", np.full(2, np.nan)), dtype=float),
+        loads_cov=np.asarray(summ.get("loads_cov", np.full((2, 2), np.nan)), dtype=float),
         warnings=tuple(warn),
         seconds=time.perf_counter() - t0)

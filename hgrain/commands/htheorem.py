@@ -40,6 +40,11 @@ def register(sub) -> None:
                    help="--theory: samples per recursion iteration (default 1e6)")
     p.add_argument("--replicates", type=int, default=20,
                    help="--theory: theory draws of the layer's size per layer (default 20)")
+    p.add_argument("--theory-beta", type=float, nargs=2, default=(0.0, 0.0),
+                   metavar=("BX", "BY"),
+                   help="--theory: beta_x beta_y of every layer's solution, units of 1/<f> "
+                        "(default 0 0; under an anisotropic stress the beta that 'hgrain "
+                        "recursion --fabric DIR --fit-beta' fits)")
     p.add_argument("--calibrate", action="store_true",
                    help="--theory: measure the spread of H_j - H_theory,j from split halves of "
                         "the packings (three recursions per layer) and test with it; without "
@@ -84,7 +89,9 @@ def _print_wall(w) -> None:
 
 
 def _print_theory(t) -> None:
-    print(f"layer by layer against the own-fabric theory ({t.dof} layers):")
+    beta = t.settings.get("beta", [0.0, 0.0])
+    at = f", beta = ({beta[0]:g}, {beta[1]:g})" if any(beta) else ""
+    print(f"layer by layer against the own-fabric theory ({t.dof} layers{at}):")
     pit = t.closure or {}
     head = "  PIT outer u_T: fixed P  own P" if pit else ""
     print("    x        n    H_j               H_theory          H_j - H_theory      z" + head)
@@ -154,7 +161,8 @@ def run(args) -> int:
                         splits=SPLITS if args.splits is None else args.splits,
                         theory_options=dict(slab=args.slab, replicates=args.replicates,
                                             recursion_samples=args.theory_samples,
-                                            calibrate=args.calibrate))
+                                            calibrate=args.calibrate,
+                                            beta=tuple(args.theory_beta)))
     if args.plot:
         import matplotlib
 

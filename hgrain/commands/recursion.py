@@ -45,6 +45,11 @@ def register(subparsers):
                    help="with packings: also the force network ensemble on each packing's own "
                         "network, K force networks per packing, as a second baseline "
                         "(default 0: none)")
+    p.add_argument("--fit-beta", action="store_true",
+                   help="with packings: instead of the table, fit the deviatoric beta = "
+                        "(b, -b) to the load ratio <w_y>/<w_x> of the even-numbered packings "
+                        "(the packings' own fabric) and test it, and beta = 0, on the mean loads "
+                        "of the odd-numbered ones (at least 4 packings)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     p.add_argument("--out", metavar="F", help="write the full result as .npz")
     p.add_argument("--plot", metavar="F", help="write the semilog P(f) figure")
@@ -101,6 +106,33 @@ def _run_table(args) -> int:
     return 0 if all(c.result.converged for c in tab.cells) else 1
 
 
+def _run_fit_beta(args, packings) -> int:
+    from entropy import beta_comparison
+    from packing.validation import InputError
+
+    if not packings:
+        raise InputError("--fit-beta needs packings (hgrain packing files or folders) as "
+                         "--fabric")
+    if tuple(args.beta) != (0.0, 0.0):
+        raise InputError(f"--fit-beta fits beta: it cannot be combined with --beta "
+                         f"{args.beta[0]:g} {args.beta[1]:g}")
+    if args.fne:
+        raise InputError("--fne is a row of the table of packings, not of --fit-beta")
+    cmp = beta_comparison(args.fabric, samples=args.samples, seed=args.seed,
+                          fabric_weight=args.fabric_weight or "matched", max_iter=args.max_iter)
+    if args.out:
+        cmp.fit.result.save(args.out)
+    if args.plot:
+        from entropy.plot import plot_recursion
+
+        save_figure(plot_recursion(cmp.fit.result), args.plot)
+    if args.json:
+        emit_json(cmp.summary())
+    else:
+        print("\n".join(cmp.lines()))
+    return 0 if cmp.fit.converged else 1
+
+
 def _load_fabric(items):
     from packing.validation import InputError
 
@@ -152,7 +184,10 @@ def run(args) -> int:
         check_output_path(args.out)
     if args.plot:
         check_output_path(args.plot, exts=(".png", ".pdf", ".svg"))
-    if args.fabric_weight is None and _packing_items(args.fabric):
+    packings = _packing_items(args.fabric)
+    if args.fit_beta:
+        return _run_fit_beta(args, packings)
+    if args.fabric_weight is None and packings:
         return _run_table(args)
     if args.fne:
         from packing.validation import InputError
