@@ -55,6 +55,20 @@ def _theory_fcos2(res):
     return float(np.sum(w[:, None] * f * np.cos(2.0 * th)) / np.sum(w[:, None] * f))
 
 
+def _theory_ks_noise(res, axis):
+    """The KS distance between the theory's P(w_a)/<w_a> from the even and from the odd
+    angle sets of its kept samples, halved: the Monte Carlo noise of its KS against data."""
+    w = np.asarray(res.weights, dtype=float)
+    v = np.asarray(res.g, dtype=float)[:, axis]
+    sets = np.unique(np.asarray(res.g)[:, 2], return_inverse=True)[1] % 2 == 0
+    cdfs = []
+    for half in (sets, ~sets):
+        wh = w * half
+        vh = v / (wh @ v / wh.sum())
+        cdfs.append(np.cumsum(np.histogram(vh, bins=res.edges, weights=wh / wh.sum())[0]))
+    return 0.5 * float(np.max(np.abs(cdfs[0] - cdfs[1])))
+
+
 def _ensemble(scene, count, folder, workers):
     import packing
 
@@ -79,7 +93,8 @@ def _measure(paths, samples):
                         own=entropy.closure_test(paths, res, p="packings"),
                         pf=entropy.compare_pf(res, paths), fcos2=_theory_fcos2(res),
                         wx=entropy.compare_loads(res, paths, axis="x"),
-                        wy=entropy.compare_loads(res, paths, axis="y"))
+                        wy=entropy.compare_loads(res, paths, axis="y"),
+                        noise=(_theory_ks_noise(res, 0), _theory_ks_noise(res, 1)))
     out["paired"] = {k: entropy.paired_difference(out["zero"][k], out["fitted"][k])
                      for k in ("pf", "wx", "wy")}
     return out
@@ -165,9 +180,12 @@ def main(argv=None):
         shape_rows += b
         for k, what in (("pf", "P(f)"), ("wx", "P(w_x)"), ("wy", "P(w_y)")):
             pd = m["paired"][k]
+            noise = "" if k == "pf" else (
+                f"; theory KS noise {m['zero']['noise'][k == 'wy']:.4f} (beta = 0), "
+                f"{m['fitted']['noise'][k == 'wy']:.4f} (fitted)")
             paired.append(f"  r = {r:g}, {what:6}: KS(beta = 0) - KS(fitted) = {pd.diff:+.4f} "
                           f"+- {pd.err:.4f} (p = {pd.pvalue:.2g}, {pd.verdict}; a = beta 0, "
-                          f"b = fitted)")
+                          f"b = fitted){noise}")
         fig_rows.append((r, (m["cmp"].loads.ratio, m["cmp"].loads.ratio_err),
                          m["zero"]["res"].loads[1] / m["zero"]["res"].loads[0],
                          fit.result.loads[1] / fit.result.loads[0], fit.beta_dev,
@@ -176,7 +194,9 @@ def main(argv=None):
     print(table(load_rows, LOAD_COLUMNS))
     print("\n[what the fit does not touch] all packings")
     print(table(shape_rows, SHAPE_COLUMNS))
-    print("\n[paired tests, KS, packings as units]")
+    print("\n[paired tests, KS, packings as units: the errors hold the data's variation only; "
+          "the theory's own KS noise of P(w_a), from its kept samples split by angle set, "
+          "beside them]")
     print("\n".join(paired))
     figure(args.fig, fig_rows, n=args.n, count=args.count, pressure=args.pressure)
 

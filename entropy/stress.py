@@ -35,7 +35,7 @@ from stats.resampling import jackknife_cov
 
 LEVEL = 0.01          # default level of the load test's verdict
 MAX_STEP = 1.0        # largest change of beta_dev in one fit step (units of 1/<f>)
-KEEP = 100_000        # weighted samples kept by the comparison's solves (for compare_loads)
+KEEP = 1_000_000      # weighted samples kept by the comparison's solves (for compare_loads)
 FD_STEP = 0.1         # beta_dev step of the load ratio's forward difference (units of 1/<f>)
 
 
@@ -396,7 +396,7 @@ def _slope(fabric, b, beta_iso, res, kw) -> float:
 
 def fit_beta(fabric, target, *, beta_iso=0.0, tol=None, max_iter=8, samples=4_000_000, seed=0,
              fabric_weight=None, theta_min=math.pi / 3, recursion_max_iter=40, executor=None,
-             keep=KEEP) -> BetaFit:
+             keep=100_000) -> BetaFit:
     """The deviatoric β whose recursion fixed point has the target's load ratio ⟨w_y⟩/⟨w_x⟩.
 
     β = (β_iso + β_dev, β_iso − β_dev): β_dev > 0 weighs the loads along x down and so carries
