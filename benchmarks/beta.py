@@ -2,7 +2,8 @@
 packings under a chosen stress ratio.
 
 ``python -m benchmarks.beta [--count 40] [--n 1024] [--pressure 1e-4] [--ratios 1 1.1 1.2]
-[--samples 4000000] [--workers 2] [--data DIR] [--fig docs/bench_beta.png]``
+[--samples 4000000] [--weighting matched] [--workers 2] [--data DIR]
+[--fig docs/bench_beta.png]``
 
 For each ratio r = σ_yy/σ_xx, ``--count`` walled packings (``Scene(boundary="walls",
 stress_ratio=r)``, seeds 1 …; kept in ``--data``/r<r> when given, else in a temporary folder)
@@ -10,8 +11,9 @@ and their Z = 4 grains more than 4 small diameters from every wall:
 
 1. the packings' mean loads (⟨w_x⟩, ⟨w_y⟩)/⟨f⟩ (:func:`entropy.mean_loads`), split into the
    even-numbered packings (half A) and the odd-numbered ones (half B);
-2. the theory with the packings' own fabric, matched weighting, at β = 0 and at the deviatoric
-   β = (β_dev, −β_dev) fitted to half A's load ratio ⟨w_y⟩/⟨w_x⟩ (:func:`entropy.fit_beta`);
+2. the theory with the packings' own fabric (``--weighting``, default matched) at β = 0 and at
+   the deviatoric β = (β_dev, −β_dev) fitted to half A's load ratio ⟨w_y⟩/⟨w_x⟩
+   (:func:`entropy.fit_beta`);
 3. the load test of both on half B, which neither was fitted to (:func:`entropy.load_test`;
    both loads, so the ratio held out and the sum ⟨w_x⟩ + ⟨w_y⟩, which no β was fitted to);
 4. what the fit does not touch, on all packings: the closure test (the PIT of each grain's loads
@@ -77,12 +79,12 @@ def _ensemble(scene, count, folder, workers):
     return ens.files(), len(ens.failed), time.perf_counter() - t0
 
 
-def _measure(paths, samples):
+def _measure(paths, samples, weighting):
     import entropy
     from entropy.compare import z4_groups
 
     t0 = time.perf_counter()
-    cmp = entropy.beta_comparison(paths, samples=samples)
+    cmp = entropy.beta_comparison(paths, samples=samples, fabric_weight=weighting)
     seconds = time.perf_counter() - t0
     fs, angs, _ = z4_groups(paths)
     out = dict(cmp=cmp, seconds=seconds, fcos2=_fcos2(fs, angs))
@@ -148,6 +150,9 @@ def main(argv=None):
                     help="stress ratios sigma_yy / sigma_xx (default 1 1.1 1.2)")
     ap.add_argument("--samples", type=int, default=4_000_000,
                     help="recursion samples per iteration (default 4e6)")
+    ap.add_argument("--weighting", choices=["matched", "sampled"], default="matched",
+                    help="fabric weighting of the recursion (default matched: the solution has "
+                         "the packings' fabric)")
     ap.add_argument("--workers", type=int, default=None, help="jam processes (default: all)")
     ap.add_argument("--data", metavar="DIR",
                     help="keep (and reuse) the packings in DIR/r<r> (default: a temporary folder)")
@@ -158,7 +163,8 @@ def main(argv=None):
     print(header("hgrain: the theory with a fitted tensor beta against beta = 0",
                  ensemble=f"{args.count} x N = {args.n} per ratio, walls, p = "
                           f"{args.pressure:g}, seeds 1-{args.count}",
-                 recursion=f"own fabric, matched, {args.samples:g} samples per iteration"),
+                 recursion=f"own fabric, {args.weighting}, {args.samples:g} samples per "
+                           f"iteration"),
           flush=True)
     load_rows, shape_rows, paired, fig_rows = [], [], [], []
     for r in args.ratios:
@@ -168,7 +174,7 @@ def main(argv=None):
             folder = os.path.join(args.data, f"r{r:g}") if args.data else tmp
             os.makedirs(folder, exist_ok=True)
             ok, failed, t_jam = _ensemble(scene, args.count, folder, args.workers)
-            m = _measure(ok, args.samples)
+            m = _measure(ok, args.samples, args.weighting)
         fit = m["cmp"].fit
         print(f"  r = {r:g}: {len(ok)}/{args.count} converged ({t_jam:.0f} s to jam); beta "
               f"fit {fit.status.value} in {fit.iterations} solves ({m['seconds']:.0f} s with "
