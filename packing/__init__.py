@@ -16,8 +16,10 @@ from packing.protocols import jam
 from packing.packing import Box, JamStage, Packing
 from packing.scene import Scene
 from packing.hessian import Stability, StabilityStatus, stability
+from packing.refinement import Refinement, RefineStatus, refine
 
 __all__ = ["CONTACT_LAWS", "INTEGRATORS", "BalanceStatus", "Box", "Contacts", "EnsembleResult",
            "FloorWarning", "InputError", "JamStage", "JamStatus", "LawBalance", "LawWarning",
-           "Packing", "Psi6", "Scene", "Stability", "StabilityStatus", "ensemble", "find_contacts",
-           "isostatic_count", "iter_items", "iter_packings", "jam", "psi6", "stability"]
+           "Packing", "Psi6", "RefineStatus", "Refinement", "Scene", "Stability",
+           "StabilityStatus", "ensemble", "find_contacts", "isostatic_count", "iter_items",
+           "iter_packings", "jam", "psi6", "refine", "stability"]

@@ -483,3 +483,33 @@ def split_cdf_mc(theta, logp_fn, t, s_values, beta=(0.0, 0.0), n=1_000_000, seed
         est.append(m)
         err.append(float(np.sqrt(np.sum((w * (x - m)) ** 2)) / np.sum(w)))
     return np.array(est), np.array(err)
+
+
+def decimal_net_forces(xh, xl, radii, box, a, b, shift, alpha, kexp, digits=60):
+    """Net contact forces in Python's ``decimal`` arithmetic at ``digits`` significant digits,
+    from positions given as hi + lo pairs: the law f = σ^(−k) (δ/σ)^(α−1), plain loops.
+
+    Returns (net (n, 2) as Decimal lists, contact forces (m,) as Decimals)."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = digits
+        x = [[Decimal(float(xh[i, k])) + Decimal(float(xl[i, k])) for k in range(2)]
+             for i in range(len(xh))]
+        L = [Decimal(float(v)) for v in box]
+        net = [[Decimal(0), Decimal(0)] for _ in range(len(xh))]
+        fc = []
+        for c in range(len(a)):
+            i, j = int(a[c]), int(b[c])
+            d = [x[j][k] - x[i][k] + int(shift[c][k]) * L[k] for k in range(2)]
+            r = (d[0] * d[0] + d[1] * d[1]).sqrt()
+            sig = Decimal(float(radii[i])) + Decimal(float(radii[j]))
+            q = (sig - r) / sig
+            f = q if alpha == 2.0 else q * q.sqrt()
+            if kexp == 1.0:
+                f = f / sig
+            fc.append(f)
+            for k in range(2):
+                net[j][k] += f * d[k] / r
+                net[i][k] -= f * d[k] / r
+        return net, fc

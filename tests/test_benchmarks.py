@@ -18,8 +18,8 @@ import pytest
 
 from benchmarks import (_report, accuracy, beta, closure, criticality, ensemble, fire, floor,
                         forces, gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers,
-                        newton, paper_case, peer_jaxmd, peer_lammps, recursion, stability,
-                        stress)
+                        newton, paper_case, peer_jaxmd, peer_lammps, recursion, refinement,
+                        stability, stress)
 from packing import JamStatus
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -167,6 +167,10 @@ CASES = {
     "beta": lambda p: beta.figure(
         p, [(1.0, (0.998, 0.005), 1.002, 0.999, -0.02, 0.03),
             (1.2, (1.118, 0.005), 1.081, 1.115, 0.19, 0.04)], n=1024, count=40, pressure=1e-4),
+    "refinement": lambda p: refinement.figure(
+        p, [(256, 1e-7, 1, np.array([1e-7, 1e-15, 1e-24])),
+            (256, 1e-7, 2, np.array([2e-7, 3e-15, 2e-24])),
+            (1024, 1e-9, 1, np.array([3e-5, 7e-3, 4e-10, 4e-16, 5e-22]))]),
     "accuracy": lambda p: accuracy.figure(
         p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
         [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),

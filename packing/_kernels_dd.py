@@ -1,0 +1,186 @@
+"""Double-double kernels: the contact forces of a packing in extended precision.
+
+A double-double number is the unevaluated sum hi + lo of two float64 with |lo| <= ulp(hi)/2,
+about 106 significant bits (Dekker 1971; the algorithms of Hida, Li and Bailey 2001).  Every
+operation is made of error-free transforms (two_sum; two_prod by Veltkamp's splitting), which
+hold only under IEEE round-to-nearest without reassociation: the kernels are compiled with
+:func:`packing.jit.njit`, whose options exclude fastmath.
+
+Status codes of :func:`net_forces`: 0 ok; 1 a backbone contact has no overlap in double-double
+(the network changed).
+"""
+
+from __future__ import annotations
+
+import math
+
+from packing.jit import njit
+
+SPLITTER = 134217729.0     # 2^27 + 1: Veltkamp's splitting constant for float64
+OK = 0
+OPENED = 1
+
+
+@njit(inline="always")
+def two_sum(a, b):
+    """(s, e) with s = fl(a + b) and s + e = a + b exactly."""
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+@njit(inline="always")
+def quick_two_sum(a, b):
+    """two_sum for |a| >= |b| (or a = 0)."""
+    s = a + b
+    return s, b - (s - a)
+
+
+@njit(inline="always")
+def _split(a):
+    t = SPLITTER * a
+    hi = t - (t - a)
+    return hi, a - hi
+
+
+@njit(inline="always")
+def two_prod(a, b):
+    """(p, e) with p = fl(a b) and p + e = a b exactly (no overflow assumed)."""
+    p = a * b
+    ah, al = _split(a)
+    bh, bl = _split(b)
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+@njit(inline="always")
+def dd_add(ah, al, bh, bl):
+    """(a + b) in double-double, the accurate (IEEE) form."""
+    s, e = two_sum(ah, bh)
+    t, f = two_sum(al, bl)
+    e += t
+    s, e = quick_two_sum(s, e)
+    e += f
+    return quick_two_sum(s, e)
+
+
+@njit(inline="always")
+def dd_mul(ah, al, bh, bl):
+    """a b in double-double."""
+    p, e = two_prod(ah, bh)
+    e += ah * bl + al * bh
+    return quick_two_sum(p, e)
+
+
+@njit(inline="always")
+def dd_div(ah, al, bh, bl):
+    """a / b in double-double (three quotient digits)."""
+    q1 = ah / bh
+    ph, pl = dd_mul(q1, 0.0, bh, bl)
+    rh, rl = dd_add(ah, al, -ph, -pl)
+    q2 = rh / bh
+    ph, pl = dd_mul(q2, 0.0, bh, bl)
+    rh, rl = dd_add(rh, rl, -ph, -pl)
+    q3 = rh / bh
+    q1, q2 = quick_two_sum(q1, q2)
+    return dd_add(q1, q2, q3, 0.0)
+
+
+@njit(inline="always")
+def dd_sqrt(ah, al):
+    """sqrt(a) in double-double for a >= 0 (Karp's step from the double root)."""
+    if ah <= 0.0:
+        return 0.0, 0.0
+    x = 1.0 / math.sqrt(ah)
+    ax = ah * x
+    ph, pl = two_prod(ax, ax)
+    dh, dl = dd_add(ah, al, -ph, -pl)
+    return two_sum(ax, dh * x * 0.5)
+
+
+@njit(inline="always")
+def _law(dh, dl, sh, sl, alpha, kexp):
+    """f = σ^(−k) (δ/σ)^(α−1) for α in {2, 2.5}, k in {0, 1}, in double-double."""
+    xh, xl = dd_div(dh, dl, sh, sl)
+    if alpha == 2.5:
+        rh, rl = dd_sqrt(xh, xl)
+        xh, xl = dd_mul(xh, xl, rh, rl)
+    if kexp == 1.0:
+        xh, xl = dd_div(xh, xl, sh, sl)
+    return xh, xl
+
+
+@njit
+def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl):
+    """The net contact force on every disk, and each contact's force, in double-double.
+
+    Parameters
+    ----------
+    xh, xl : (n, 2) float64
+        Positions, high and low parts.
+    rad : (n,) float64
+        Radii (exact as stored).
+    L : (2,) float64
+        Periodic box lengths (exact as stored).
+    a, b : (m,) int64
+        Disk pairs of the backbone contacts (a != b); the branch vector is
+        x_b + shift ∘ L − x_a.
+    shift : (m, 2) int64
+    alpha, kexp : float
+        The law f = σ^(−k) (δ/σ)^(α−1) (α 2 or 2.5, k 0 or 1).
+    fh, fl : (n, 2) float64, out
+        Net force on each disk (zeroed here).
+    ch, cl : (m,) float64, out
+        Force of each contact (> 0: repulsive).
+
+    Returns
+    -------
+    int
+        OK, or OPENED where a contact's overlap is not positive.
+    """
+    n = xh.shape[0]
+    for i in range(n):
+        for k in range(2):
+            fh[i, k] = 0.0
+            fl[i, k] = 0.0
+    status = OK
+    for c in range(a.shape[0]):
+        i = a[c]
+        j = b[c]
+        dxh, dxl = dd_add(xh[j, 0], xl[j, 0], -xh[i, 0], -xl[i, 0])
+        ph, pl = two_prod(float(shift[c, 0]), L[0])
+        dxh, dxl = dd_add(dxh, dxl, ph, pl)
+        dyh, dyl = dd_add(xh[j, 1], xl[j, 1], -xh[i, 1], -xl[i, 1])
+        ph, pl = two_prod(float(shift[c, 1]), L[1])
+        dyh, dyl = dd_add(dyh, dyl, ph, pl)
+        r2h, r2l = dd_mul(dxh, dxl, dxh, dxl)
+        qh, ql = dd_mul(dyh, dyl, dyh, dyl)
+        r2h, r2l = dd_add(r2h, r2l, qh, ql)
+        rh, rl = dd_sqrt(r2h, r2l)
+        sh, sl = two_sum(rad[i], rad[j])
+        dh, dl = dd_add(sh, sl, -rh, -rl)
+        if not dh > 0.0:
+            status = OPENED
+            ch[c] = 0.0
+            cl[c] = 0.0
+            continue
+        gh, gl = _law(dh, dl, sh, sl, alpha, kexp)
+        ch[c] = gh
+        cl[c] = gl
+        # the force on j is +f n, on i it is -f n, n = d / r
+        uh, ul = dd_div(gh, gl, rh, rl)
+        vxh, vxl = dd_mul(uh, ul, dxh, dxl)
+        vyh, vyl = dd_mul(uh, ul, dyh, dyl)
+        fh[j, 0], fl[j, 0] = dd_add(fh[j, 0], fl[j, 0], vxh, vxl)
+        fh[j, 1], fl[j, 1] = dd_add(fh[j, 1], fl[j, 1], vyh, vyl)
+        fh[i, 0], fl[i, 0] = dd_add(fh[i, 0], fl[i, 0], -vxh, -vxl)
+        fh[i, 1], fl[i, 1] = dd_add(fh[i, 1], fl[i, 1], -vyh, -vyl)
+    return status
+
+
+@njit
+def add_step(xh, xl, step):
+    """x ← x + step in double-double (step (n, 2) float64), in place."""
+    for i in range(xh.shape[0]):
+        for k in range(2):
+            xh[i, k], xl[i, k] = dd_add(xh[i, k], xl[i, k], step[i, k], 0.0)
+

@@ -1,0 +1,265 @@
+"""Refinement below the double-precision floor: a jammed packing's positions carried in
+double-double and brought to force balance at its fixed contact network (docs/physics.md §3,
+"Refinement in double-double").
+
+FIRE and the Newton polisher stop where double precision does: the net force on a disk is a
+sum of contact forces of size ⟨f⟩ ~ p, each with a rounding error of about ε ⟨f⟩ from
+positions known to ε L, so max|F|/⟨f⟩ cannot fall much below ε L/δ with δ the typical
+overlap.  Here positions are hi + lo double-double numbers (:mod:`packing._kernels_dd`), the
+net forces are computed in that precision, and each step is iterative refinement: the Newton
+correction solves H Δx = F in double with the sparse Hessian H of the backbone at fixed box,
+and Δx is added in double-double.  Each step gains the digits the condition of H allows,
+until the force residual reaches ``target`` or stops falling.
+
+What is held fixed: the box (periodic), the contact network (every backbone contact must keep
+a positive overlap and no other pair may touch; checked after every step) and the rattlers.
+A refinement that cannot keep the network returns the packing's own positions, bitwise as they
+were.  Walls, pistons and gravity are not refined here (:class:`RefineStatus.UNSUPPORTED`).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import packing._kernels_dd as KD
+from packing.contacts import find_contacts
+from packing.law import force_exponents
+from packing.validation import InputError, frozen, integer, real
+
+STALL_FACTOR = 0.5     # a step must cut the residual at least this much to count as progress
+PATIENCE = 2           # steps without progress before the refinement stops
+
+
+class RefineStatus(enum.Enum):
+    """How :func:`refine` ended (``Refinement.status``; ``Refinement.message`` in words)."""
+
+    #: the residual reached the target
+    CONVERGED = "converged"
+    #: the residual stopped falling above the target (the condition of H; the best iterate kept)
+    STALLED = "stalled"
+    #: a contact opened or a new pair touched: the packing's own positions are returned
+    NETWORK_CHANGED = "network_changed"
+    #: walls, pistons or gravity (not refined here): the packing's own positions are returned
+    UNSUPPORTED = "unsupported"
+
+
+@dataclass(frozen=True, eq=False)
+class Refinement:
+    """A packing's positions refined in double-double (:func:`refine`).
+
+    Attributes
+    ----------
+    positions, positions_lo : (n, 2) ndarray
+        High and low parts of the refined positions (the low parts 0 for a fallback, where
+        ``positions`` are the packing's own, bitwise).
+    residual : float
+        max over backbone disks of |F_i| / ⟨f⟩, F_i the net contact force computed in
+        double-double from the refined positions, ⟨f⟩ the mean contact force.
+    residual_start : float
+        The same from the packing's own positions.
+    history : (iterations + 1,) ndarray
+        The residual before each step and after the last.
+    forces, forces_lo : (m,) ndarray
+        The backbone contacts' forces in double-double (law units), in the order of ``a``, ``b``.
+    a, b : (m,) ndarray of int64
+        Disks of each backbone contact.
+    pressure : float
+        The virial pressure of the refined positions, (1/2A) Σ_c f_c r_c (law units).
+    status : RefineStatus
+    iterations : int
+    seconds : float
+    """
+
+    positions: np.ndarray
+    positions_lo: np.ndarray
+    residual: float
+    residual_start: float
+    history: np.ndarray
+    forces: np.ndarray
+    forces_lo: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    pressure: float
+    status: RefineStatus
+    iterations: int
+    seconds: float = 0.0
+
+    @property
+    def converged(self) -> bool:
+        """Whether the residual reached the target (``status is CONVERGED``)."""
+        return self.status is RefineStatus.CONVERGED
+
+    @property
+    def message(self) -> str:
+        """The status in words."""
+        at = f"max|F|/<f> {self.residual_start:.2g} -> {self.residual:.2g} in " \
+             f"{self.iterations} steps"
+        return {RefineStatus.CONVERGED: f"converged: {at}",
+                RefineStatus.STALLED: f"stalled: {at} (the residual stopped falling)",
+                RefineStatus.NETWORK_CHANGED: "the contact network changed during refinement; "
+                                              "the packing's own positions are kept",
+                RefineStatus.UNSUPPORTED: "refinement holds a periodic box without gravity; "
+                                          "walls, pistons and gravity are not refined"
+                }[self.status]
+
+
+def _network(positions, rad, L):
+    """Backbone contacts (a, b, shift) between distinct disks, and the rattler mask."""
+    c = find_contacts(positions, rad, tuple(L), "periodic")
+    keep = np.asarray(c.backbone) & (np.asarray(c.a) != np.asarray(c.b))
+    return (np.ascontiguousarray(c.a[keep], dtype=np.int64),
+            np.ascontiguousarray(c.b[keep], dtype=np.int64),
+            np.ascontiguousarray(c.shift[keep], dtype=np.int64), np.asarray(c.rattler))
+
+
+def _state(xh, xl, rad, L, net, law):
+    """(status, net forces hi+lo, contact forces hi, lo, residual) at (xh, xl)."""
+    a, b, shift, rattler = net
+    n, m = xh.shape[0], a.size
+    fh, fl = np.empty((n, 2)), np.empty((n, 2))
+    ch, cl = np.empty(m), np.empty(m)
+    code = KD.net_forces(xh, xl, rad, L, a, b, shift, law[0], law[1], fh, fl, ch, cl)
+    net_f = fh + fl
+    mean = float(np.mean(ch)) if m else math.nan
+    res = float(np.max(np.hypot(net_f[~rattler, 0], net_f[~rattler, 1]))) / mean if m else 0.0
+    return code, net_f, ch, cl, res
+
+
+def _hessian(x, rad, L, net, law, f):
+    """The backbone's sparse Hessian at fixed box, in double (2n x 2n, CSR)."""
+    import scipy.sparse as sp
+
+    a, b, shift, _ = net
+    alpha, kexp = law
+    d = x[b] + shift * L - x[a]
+    r = np.hypot(d[:, 0], d[:, 1])
+    nrm = d / r[:, None]
+    sig = rad[a] + rad[b]
+    delta = sig - r
+    k = sig ** (-kexp) * (alpha - 1.0) * (delta / sig) ** (alpha - 2.0) / sig
+    outer = nrm[:, :, None] * nrm[:, None, :]
+    blocks = k[:, None, None] * outer - (f / r)[:, None, None] * (np.eye(2) - outer)
+    n = x.shape[0]
+    rows, cols, vals = [], [], []
+    for p, q, sgn in ((a, a, 1.0), (b, b, 1.0), (a, b, -1.0), (b, a, -1.0)):
+        for u in range(2):
+            for v in range(2):
+                rows.append(2 * p + u)
+                cols.append(2 * q + v)
+                vals.append(sgn * blocks[:, u, v])
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(2 * n, 2 * n))
+
+
+def _step(x, rad, L, net, law, force, contact_f):
+    """The Newton correction Δx of H Δx = F on the backbone, one disk pinned (translations)."""
+    import scipy.sparse.linalg as spla
+
+    rattler = net[3]
+    H = _hessian(x, rad, L, net, law, contact_f)
+    free = np.flatnonzero(~rattler)
+    dofs = np.column_stack([2 * free, 2 * free + 1]).ravel()[2:]   # pin the first disk
+    sub = H[dofs][:, dofs].tocsc()
+    step = np.zeros(2 * x.shape[0])
+    step[dofs] = spla.spsolve(sub, force.ravel()[dofs])
+    return step.reshape(-1, 2)
+
+
+def _virial(xh, rad, L, net, ch):
+    a, b, shift, _ = net
+    if a.size == 0:
+        return math.nan
+    d = xh[b] + shift * L - xh[a]
+    return float(np.sum(ch * np.hypot(d[:, 0], d[:, 1]))) / (2.0 * L[0] * L[1])
+
+
+def refine(packing, *, target=1e-20, max_iter=30) -> Refinement:
+    """Refine a jammed packing's positions in double-double at its fixed contact network.
+
+    Parameters
+    ----------
+    packing : packing.Packing
+        A periodic packing without gravity (others give ``UNSUPPORTED``), normally one
+        :func:`packing.jam` converged.
+    target : float
+        The max|F|/⟨f⟩ to reach, in (0, 1) (default 1e-20; double-double resolves about
+        1e-32 of a force, so the floor is ~1e-32 times the condition of H).
+    max_iter : int
+        Most Newton steps (>= 1).
+
+    Returns
+    -------
+    Refinement
+        The packing itself is never changed; a fallback returns its positions bitwise.
+
+    Raises
+    ------
+    InputError
+        If ``packing`` is not a Packing, has no backbone contact, or an option is out of range.
+    """
+    from packing.packing import Packing
+
+    t0 = time.perf_counter()
+    if not isinstance(packing, Packing):
+        raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
+    target = real("target", target, positive=True, maximum=1.0)
+    max_iter = integer("max_iter", max_iter, minimum=1, maximum=1000)
+    x0 = np.array(packing.positions, dtype=float)
+    rad = np.asarray(packing.radii, dtype=float)
+    L = np.array([packing.box.Lx, packing.box.Ly], dtype=float)
+    law = force_exponents(packing.contact_law)
+    if packing.boundary != "periodic" or packing.gravity != 0.0:
+        none = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2), np.int64),
+                np.zeros(x0.shape[0], bool))
+        return _fallback(packing, x0, none, np.zeros(0), np.zeros(0), math.nan, [math.nan],
+                         RefineStatus.UNSUPPORTED, rad, L, t0)
+    net = _network(x0, rad, L)
+    if net[0].size == 0:
+        raise InputError("the packing has no backbone contact to refine")
+    xh, xl = x0.copy(), np.zeros_like(x0)
+    code, force, ch, cl, res = _state(xh, xl, rad, L, net, law)
+    history = [res]
+    if code != KD.OK:
+        return _fallback(packing, x0, net, ch, cl, res, history, RefineStatus.NETWORK_CHANGED,
+                         rad, L, t0)
+    best = (res, xh.copy(), xl.copy(), ch, cl)
+    status, stale = RefineStatus.STALLED, 0
+    while res > target and len(history) <= max_iter and stale < PATIENCE:
+        KD.add_step(xh, xl, _step(xh, rad, L, net, law, force, ch))
+        code, force, ch, cl, res = _state(xh, xl, rad, L, net, law)
+        history.append(res)
+        if code != KD.OK or not _same_network(xh, rad, L, net):
+            return _fallback(packing, x0, net, best[3], best[4], history[0], history,
+                             RefineStatus.NETWORK_CHANGED, rad, L, t0)
+        stale = stale + 1 if res > STALL_FACTOR * best[0] else 0
+        if res < best[0]:
+            best = (res, xh.copy(), xl.copy(), ch, cl)
+    if best[0] <= target:
+        status = RefineStatus.CONVERGED
+    res, xh, xl, ch, cl = best
+    return Refinement(positions=frozen(xh), positions_lo=frozen(xl), residual=res,
+                      residual_start=history[0], history=frozen(np.array(history)),
+                      forces=frozen(ch), forces_lo=frozen(cl), a=frozen(net[0]),
+                      b=frozen(net[1]), pressure=_virial(xh, rad, L, net, ch), status=status,
+                      iterations=len(history) - 1, seconds=time.perf_counter() - t0)
+
+
+def _same_network(xh, rad, L, net) -> bool:
+    """Whether the backbone contacts at the new positions are the ones refined."""
+    a, b, _, _ = _network(xh, rad, L)
+    key = lambda p, q: np.sort(np.minimum(p, q) * (rad.size + 1) + np.maximum(p, q))  # noqa: E731
+    return a.size == net[0].size and np.array_equal(key(a, b), key(net[0], net[1]))
+
+
+def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Refinement:
+    return Refinement(positions=frozen(np.array(packing.positions, dtype=float)),
+                      positions_lo=frozen(np.zeros_like(x0)), residual=res, residual_start=res,
+                      history=frozen(np.array(history)), forces=frozen(ch),
+                      forces_lo=frozen(cl), a=frozen(net[0]), b=frozen(net[1]),
+                      pressure=_virial(x0, rad, L, net, ch), status=status,
+                      iterations=len(history) - 1, seconds=time.perf_counter() - t0)
