@@ -88,7 +88,7 @@ def _draw(plt, curves):
         colours.setdefault((n, p), f"C{len(colours)}")
         ax.semilogy(np.arange(len(hist)), hist, "o-", ms=3, color=colours[(n, p)],
                     label=f"N = {n}, p = {p:g}" if first else None)
-    ax.axhline(2.2e-16, color="k", lw=0.8, ls=":")
+    ax.axhline(2.2e-16, color="k", lw=0.8, ls=":", label="double precision epsilon")
     ax.set_xlabel("Newton step in double-double")
     ax.set_ylabel("max|F| / <f>")
     ax.grid(alpha=0.3)
