@@ -11,9 +11,13 @@ correction solves H Δx = F in double with the sparse Hessian H of the backbone 
 and Δx is added in double-double.  Each step gains the digits the condition of H allows,
 until the force residual reaches ``target`` or stops falling.
 
-What is held fixed: the box (periodic), the contact network (every backbone contact must keep
-a positive overlap and no other pair may touch; checked after every step) and the rattlers.
-A refinement that cannot keep the network returns the packing's own positions, bitwise as they
+What is held fixed: the box (periodic) and the contact network: every backbone contact must
+keep a positive overlap (checked after every step), and at the end the rattlers and the
+backbone's contacts are the packing's, pair for pair.  The rattlers carry no force and do not
+take part; where the refined backbone has moved into one (by ~1e-9 of a diameter), the rattler
+is moved out along the contact normal, and a rattler's touching contact may open, but none may
+appear.  A
+refinement that cannot keep the network returns the packing's own positions, bitwise as they
 were.  Walls, pistons and gravity are not refined here (:class:`RefineStatus.UNSUPPORTED`).
 """
 
@@ -33,6 +37,7 @@ from packing.validation import InputError, frozen, integer, real
 
 STALL_FACTOR = 0.5     # a step must cut the residual at least this much to count as progress
 PATIENCE = 2           # steps without progress before the refinement stops
+RATTLER_STEPS = 8      # rounds of moving the rattlers out of new overlaps, at most
 
 
 class RefineStatus(enum.Enum):
@@ -227,13 +232,14 @@ def refine(packing, *, target=1e-20, max_iter=30) -> Refinement:
     if code != KD.OK:
         return _fallback(packing, x0, net, ch, cl, res, history, RefineStatus.NETWORK_CHANGED,
                          rad, L, t0)
+    pairs = _pairs(x0, rad, L)
     best = (res, xh.copy(), xl.copy(), ch, cl)
     status, stale = RefineStatus.STALLED, 0
     while res > target and len(history) <= max_iter and stale < PATIENCE:
         KD.add_step(xh, xl, _step(xh, rad, L, net, law, force, ch))
         code, force, ch, cl, res = _state(xh, xl, rad, L, net, law)
         history.append(res)
-        if code != KD.OK or not _same_network(xh, rad, L, net):
+        if code != KD.OK:
             return _fallback(packing, x0, net, best[3], best[4], history[0], history,
                              RefineStatus.NETWORK_CHANGED, rad, L, t0)
         stale = stale + 1 if res > STALL_FACTOR * best[0] else 0
@@ -242,6 +248,10 @@ def refine(packing, *, target=1e-20, max_iter=30) -> Refinement:
     if best[0] <= target:
         status = RefineStatus.CONVERGED
     res, xh, xl, ch, cl = best
+    _free_rattlers(xh, rad, L, net[3])
+    if not _kept(pairs, _pairs(xh, rad, L)):
+        return _fallback(packing, x0, net, ch, cl, history[0], history,
+                         RefineStatus.NETWORK_CHANGED, rad, L, t0)
     return Refinement(positions=frozen(xh), positions_lo=frozen(xl), residual=res,
                       residual_start=history[0], history=frozen(np.array(history)),
                       forces=frozen(ch), forces_lo=frozen(cl), a=frozen(net[0]),
@@ -249,11 +259,45 @@ def refine(packing, *, target=1e-20, max_iter=30) -> Refinement:
                       iterations=len(history) - 1, seconds=time.perf_counter() - t0)
 
 
-def _same_network(xh, rad, L, net) -> bool:
-    """Whether the backbone contacts at the new positions are the ones refined."""
-    a, b, _, _ = _network(xh, rad, L)
-    key = lambda p, q: np.sort(np.minimum(p, q) * (rad.size + 1) + np.maximum(p, q))  # noqa: E731
-    return a.size == net[0].size and np.array_equal(key(a, b), key(net[0], net[1]))
+def _pairs(x, rad, L) -> tuple:
+    """The contacts at positions x: (the backbone's sorted pair keys, the set of the other
+    contacts' keys, the rattler mask)."""
+    c = find_contacts(x, rad, tuple(L), "periodic")
+    a, b = np.asarray(c.a), np.asarray(c.b)
+    keys = np.minimum(a, b) * (rad.size + 1) + np.maximum(a, b)
+    bb = np.asarray(c.backbone)
+    return np.sort(keys[bb]), set(keys[~bb].tolist()), np.asarray(c.rattler)
+
+
+def _kept(before, after) -> bool:
+    """Whether the refined contacts are the packing's: the same rattlers and backbone pairs,
+    and no new contact with a rattler (one may open: it carries no force)."""
+    return (np.array_equal(before[2], after[2]) and np.array_equal(before[0], after[0])
+            and after[1] <= before[1])
+
+
+def _free_rattlers(xh, rad, L, rattler) -> None:
+    """Move each rattler out of the overlaps the refined backbone made with it, in place: by
+    twice its overlap along each such contact's normal (a rattler carries no force, so this
+    changes no balance), at most RATTLER_STEPS times."""
+    if not rattler.any():
+        return
+    for _ in range(RATTLER_STEPS):
+        c = find_contacts(xh, rad, tuple(L), "periodic")
+        a, b = np.asarray(c.a), np.asarray(c.b)
+        hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
+        if not hit.any():
+            return
+        a, b = a[hit], b[hit]
+        # twice the overlap: out to a gap as wide as the overlap was (an exact push would
+        # leave the pair touching to rounding half the time)
+        push = 2.0 * np.asarray(c.overlap)[hit][:, None] * np.asarray(c.normal)[hit]
+        both = rattler[a] & rattler[b]
+        share = np.where(both, 0.5, 1.0)[:, None] * push
+        move = np.zeros_like(xh)
+        np.add.at(move, a[rattler[a]], -share[rattler[a]])
+        np.add.at(move, b[rattler[b]], share[rattler[b]])
+        xh += move
 
 
 def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Refinement:

@@ -58,9 +58,16 @@ def test_refinement_goes_below_the_double_floor(periodic_256_low):
     r = refine(p, target=1e-22)
     assert r.converged, r.message
     assert r.residual <= 1e-22 < 1e-3 * r.residual_start
-    # the refined positions keep the network, and every backbone contact its overlap
+    # the refined positions keep the network, every backbone contact its overlap, and no pair
+    # touches that did not (rattlers included: the backbone moves, they are moved out of it)
     assert np.all(r.forces > 0)
     np.testing.assert_array_equal(r.a, _network(p)[0])
+
+    def pairs(x):
+        c = packing.find_contacts(x, p.radii, tuple(p.box), "periodic")
+        return set(zip(np.minimum(c.a, c.b).tolist(), np.maximum(c.a, c.b).tolist()))
+
+    assert pairs(r.positions) <= pairs(np.asarray(p.positions))
     # the positions moved by a tiny amount: the residual over the stiffness, not more
     moved = np.abs((r.positions - np.asarray(p.positions)) + r.positions_lo)
     assert np.max(moved) < 1e-6 * np.max(p.radii)
@@ -81,3 +88,18 @@ def test_refinement_leaves_the_packing_alone_where_it_cannot(walls_128, periodic
         refine(periodic_256, target=0.0)
     with pytest.raises(InputError, match="max_iter"):
         refine(periodic_256, max_iter=0)
+
+
+def test_a_rattler_the_backbone_moved_into_is_moved_out():
+    # measured: at N = 1024, p = 1e-7, seed 2 the refined backbone closes the gaps to two
+    # rattlers (new overlaps 7e-10 and 3.5e-9); the refinement must hand back the same contacts
+    p = packing.jam(packing.Scene(n=1024, pressure=1e-7, seed=2))
+    r = refine(p)
+    assert r.converged, r.message
+    c0 = packing.find_contacts(p.positions, p.radii, tuple(p.box), "periodic")
+    c1 = packing.find_contacts(r.positions, p.radii, tuple(p.box), "periodic")
+    assert np.array_equal(c0.rattler, c1.rattler) and c1.a.size <= c0.a.size
+    assert int(c0.backbone.sum()) == int(c1.backbone.sum())
+    moved = np.abs(np.asarray(r.positions) - np.asarray(p.positions))
+    assert np.any(moved[c0.rattler] > 0)           # some rattler had to move ...
+    assert np.max(moved) < 1e-6                     # ... by far less than an overlap
