@@ -402,10 +402,12 @@ def test_cli_prints_the_wall_profile_and_the_theory_comparison(walled_dir, capsy
 
     # a box of ~17 diameters: the dH/dx test's bulk layers start 1.5 diameters in
     args = ["htheorem", str(walled_dir), "--recursion-samples", "0", "--bulk", "1.5",
-            "--both-axes", "--theory", "--theory-samples", "100000", "--replicates", "4"]
+            "--both-axes", "--theory", "--theory-samples", "100000", "--replicates", "4",
+            "--theory-beta", "0.1", "-0.1"]
     assert main(args + ["--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     w, t = data["wall"], data["theory"]
+    assert t["settings"]["beta"] == [0.1, -0.1]      # every layer solved at that beta
     assert w["axes"] == ["x", "y"] and w["n_packings"] == 6
     assert w["n_lines"][0] == 4                      # two walls on each of two axes
     assert w["rank"] == sorted(w["rank"]) and np.all(np.diff(w["d"]) > 0)
