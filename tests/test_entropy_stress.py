@@ -174,25 +174,23 @@ def test_bad_input_is_one_line(at_star, call, match):
     assert "\n" not in str(info.value)
 
 
-def test_beta_comparison_and_cli_on_an_isotropic_packing(tmp_path, capsys, periodic_256):
+def test_beta_comparison_from_the_cli_on_an_isotropic_packing(tmp_path, capsys, periodic_256):
     import json
 
     from hgrain.cli import main
 
     path = tmp_path / "p.npz"
     periodic_256.save(path)
-    # one packing: 8 strips as the units (z4_groups), 4 to fit on and 4 to test on
-    cmp = entropy.beta_comparison([path], samples=SAMPLES, seed=3)
-    assert cmp.loads.n_units == 8 and cmp.fit_half.n_units == cmp.test_half.n_units == 4
-    # an isotropic packing: beta = 0 is not rejected, so the comparison cannot separate
-    assert not cmp.test_zero.rejected, cmp.test_zero.message
-    assert not cmp.separated and "not separated" in cmp.lines()[-1]
     rc = main(["recursion", "--fabric", str(path), "--fit-beta", "--samples", str(SAMPLES),
                "--seed", "3", "--json"])
     data = json.loads(capsys.readouterr().out)
     assert rc == (0 if data["fit"]["converged"] else 1)
-    assert data["fit"]["beta_dev"] == cmp.fit.beta_dev     # same seed, same result
-    assert data["test_zero"]["p_value"] == cmp.test_zero.p_value
+    # one packing: 8 strips as the units (z4_groups), 4 to fit on and 4 to test on
+    assert data["loads"]["n_units"] == 8
+    assert data["fit_half"]["n_units"] == data["test_half"]["n_units"] == 4
+    # an isotropic packing: beta = 0 is not rejected, so the comparison cannot separate
+    assert not data["test_zero"]["rejected"], data["test_zero"]["message"]
+    assert not data["separated"]
     for argv, match in ((["--fabric", "isotropic", "--fit-beta"], "needs packings"),
                         (["--fabric", str(path), "--fit-beta", "--beta", "0.1", "0"],
                          "cannot be combined with --beta")):

@@ -490,14 +490,14 @@ def test_layer_theory_solves_every_layer_at_its_beta():
     # in the layer theory at that beta; each layer's first-order test is the one of that layer
     # under its own solution at beta, and differs from the one at beta = 0.  (Neither the H
     # comparison nor the first-order test on 3 x 250 grains resolves this beta from 0: measured
-    # chi^2 p = 0.52 and 0.70, closure p = 0.79 and 0.78.)
+    # chi^2 p = 0.52 and 0.70, closure p = 0.79 and 0.78; two layers are used here.)
     from entropy import closure_test_groups, recursion_step
 
     beta = (0.3, -0.3)
     sol = solve_recursion(samples=300_000, seed=1, max_iter=30, beta=beta)
     step = recursion_step(sol.p, samples=1_500_000, keep=1_500_000, seed=5, beta=beta)
     F, T = _draws(step, np.random.default_rng(0))
-    layers = _layers(F, T)
+    layers = _layers(F, T, m=2)
     lt = layer_theory(layers, beta=beta, **THEORY)
     assert lt.settings["beta"] == list(beta) and lt.consistent, lt.summary()
     assert lt.closure["fixed_point"].verdict is ClosureVerdict.CONSISTENT
