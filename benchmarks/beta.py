@@ -44,10 +44,10 @@ def _fcos2(fs, angs):
     """Force-weighted <f cos 2 theta>/<f> of grouped Z = 4 grains, with a jackknife error."""
     num = np.array([float(np.sum(f.reshape(-1, 4) * np.cos(2.0 * a))) for f, a in zip(fs, angs)])
     den = np.array([float(np.sum(f)) for f in fs])
-    full = num.sum() / den.sum()
+    from stats.resampling import jackknife_se
+
     reps = (num.sum() - num) / (den.sum() - den)
-    k = reps.size
-    return float(full), float(math.sqrt((k - 1) / k * np.sum((reps - reps.mean()) ** 2)))
+    return float(num.sum() / den.sum()), jackknife_se(reps)
 
 
 def _theory_fcos2(res):

@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import stats as _sps
 
 from entropy import _validate as V
+from entropy.closure import _level
 from entropy.compare import TAIL, compare_forces, z4_groups
 from entropy.recursion import RecursionResult, solve_recursion
 from packing.validation import frozen
@@ -281,9 +283,7 @@ def load_test(result, target, *, level=LEVEL) -> LoadTest:
         no loads.
     """
     result, target = _result(result), _target(target)
-    level = V.real("level", level, minimum=0.0, maximum=1.0)
-    if not 0.0 < level < 1.0:
-        raise V.InputError(f"level must be in (0, 1), got {level!r}")
+    level = _level(level)
     d = np.asarray(result.loads, dtype=float) - target.loads
     cov = target.cov + np.asarray(result.loads_cov, dtype=float)
     chi2 = float(d @ np.linalg.solve(cov, d))
@@ -438,8 +438,6 @@ def fit_beta(fabric, target, *, beta_iso=0.0, tol=None, max_iter=8, samples=4_00
     InputError
         If the target is not a MeanLoads with a finite covariance, or an option is out of range.
     """
-    import time
-
     t0 = time.perf_counter()
     target = _target(target)
     beta_iso = V.real("beta_iso", beta_iso)
@@ -451,7 +449,6 @@ def fit_beta(fabric, target, *, beta_iso=0.0, tol=None, max_iter=8, samples=4_00
     b = 0.0
     res = solve_recursion(fabric, beta=(beta_iso, beta_iso), **kw)
     slope = _slope(fabric, b, beta_iso, res, kw) if res.converged else math.nan
-    at = b                     # where the slope was measured
     history = []
     status = BetaFitStatus.MAX_ITER
     while True:
@@ -467,7 +464,7 @@ def fit_beta(fabric, target, *, beta_iso=0.0, tol=None, max_iter=8, samples=4_00
             break
         b += float(np.clip((target.ratio - r) / slope, -MAX_STEP, MAX_STEP))
         res = solve_recursion(fabric, beta=(beta_iso + b, beta_iso - b), init=res.p, **kw)
-    if status is BetaFitStatus.CONVERGED and abs(b - at) > FD_STEP:
+    if status is BetaFitStatus.CONVERGED and abs(b) > FD_STEP:
         slope = _slope(fabric, b, beta_iso, res, kw)     # the error needs the slope at b
     err = math.hypot(target.ratio_err, history[-1][2]) / abs(slope) if slope else math.nan
     return BetaFit(beta=(beta_iso + b, beta_iso - b), beta_dev=b, beta_dev_err=err,
@@ -571,8 +568,7 @@ def beta_comparison(packings, *, samples=4_000_000, seed=0, fabric_weight="match
     InputError
         If the packings give fewer than 4 units or no Z = 4 grain, or an option is out of range.
     """
-    items = list(packings) if not isinstance(packings, (str, bytes)) else [packings]
-    fs, angs, _ = z4_groups(items, bulk=bulk, strips=strips)
+    fs, angs, _ = z4_groups(packings, bulk=bulk, strips=strips)
     loads = MeanLoads.from_unit_sums(_unit_rows(fs, angs))
     fit_half, test_half = loads.halves()
     fabric = np.concatenate([a for a in angs if a.size])

@@ -209,7 +209,6 @@ def recursion_step(p, *, fabric="isotropic", samples=1_000_000, seed=0, f_max=15
 FABRIC_KEYS = ("fabric_solution", "fabric_solution_err", "fabric_sampled", "fabric_sampled_err")
 
 
-
 def _step_result(fab, fw, hsum, s, log_ref, beta, h, nb, g, f, w):
     W = s[K.ST_W]
     edges = np.arange(nb + 1) * h
