@@ -340,58 +340,18 @@ def wall_profile(rank, d, h, h_err, *, reference=None, near=4.0, alpha=ALPHA, z_
     if ref[0]:
         raise InputError(f"the first rank (d = {dm[0]:g}) lies in the reference (d >= "
                          f"{ref_from:g}): give a larger reference distance")
-    rep = None
+    rank_rep = None
     if replicates is not None:
-        rep = np.asarray(replicates, dtype=float)
-        if rep.ndim != 2 or rep.shape[0] != np.asarray(h).shape[0] or rep.shape[1] < 2:
-            raise InputError(f"replicates must have shape ({np.asarray(h).shape[0]}, G >= 2), "
-                             f"got {rep.shape}")
-        if not np.all(np.isfinite(rep)):
-            raise InputError("replicates must be finite")
-        # the folded ranks' replicates, with the weights of fold_lines
-        _, inv = np.unique(np.asarray(rank), return_inverse=True)
-        wl = 1.0 / np.asarray(h_err, dtype=float) ** 2
-        M = np.zeros((rk.size, inv.size))
-        M[inv, np.arange(inv.size)] = wl
-        M /= M.sum(axis=1, keepdims=True)
-        rank_rep = M @ rep
-        em = np.sqrt(np.diag(jackknife_cov(rank_rep)))
-        if not np.all(em > 0):
-            raise InputError("a rank's replicates do not vary: no jackknife error")
+        rank_rep, em = _rank_replicates(rank, h, h_err, replicates, rk.size)
     near_dof = int(near_m.sum())
     w = 1.0 / em[ref] ** 2
     href = float(np.sum(w * hm[ref]) / w.sum())
     ref_chi2 = float(np.sum(w * (hm[ref] - href) ** 2))
     r_all = hm - href
-    test = "chi2"
-    if rep is None:
-        eref = math.sqrt(1.0 / w.sum())
-        sd = np.sqrt(em ** 2 + eref ** 2)
-        C = np.diag(em[near_m] ** 2) + eref ** 2
-        near_chi2 = float(r_all[near_m] @ np.linalg.solve(C, r_all[near_m]))
-        near_p = float(sps.chi2.sf(near_chi2, near_dof))
-    else:
-        ref_rep = (w / w.sum()) @ rank_rep[ref]
-        eref = math.sqrt(float(jackknife_cov(ref_rep[None, :])[0, 0]))
-        diff_rep = rank_rep - ref_rep[None, :]
-        sd = np.sqrt(np.diag(jackknife_cov(diff_rep)))
-        G = rep.shape[1]
-        C = jackknife_cov(diff_rep[near_m])
-        near_chi2 = float(r_all[near_m] @ np.linalg.solve(C, r_all[near_m]))
-        if G > near_dof:
-            test = "hotelling"
-            F = (G - near_dof) * near_chi2 / (near_dof * (G - 1))
-            near_p = float(sps.f.sf(F, near_dof, G - near_dof))
-        else:
-            near_p = float(sps.chi2.sf(near_chi2, near_dof))
+    eref, sd, near_chi2, near_p, test = _near_test(r_all, em, w, ref, near_m, rank_rep)
     z = r_all / sd
     fit = _exp_fit(dm, hm, em)
-    within = np.flatnonzero(np.abs(z) < z_reach)
-    if within.size:
-        kk = int(within[0])
-        reach, reach_low = float(dm[kk]), (float(dm[kk - 1]) if kk else 0.0)
-    else:
-        reach, reach_low = math.nan, math.nan
+    reach_low, reach = _reach(dm, z, z_reach)
     zq = float(sps.norm.ppf(1.0 - alpha / 2.0) + sps.norm.ppf(POWER))
     resolvable = zq * float(sd[0])
     return WallProfile(rank=rk, d=dm, h=hm, h_err=em, n_lines=nl, reference=href,
@@ -404,6 +364,60 @@ def wall_profile(rank, d, h, h_err, *, reference=None, near=4.0, alpha=ALPHA, z_
                        fit_dof=fit[8], reach_low=reach_low, reach=reach, resolvable=resolvable,
                        n_packings=int(n_packings), alpha=float(alpha), z_reach=float(z_reach),
                        axes=tuple(axes), near_test=test)
+
+
+def _rank_replicates(rank, h, h_err, replicates, n_ranks):
+    """(the folded ranks' replicates (n_ranks, G), their jackknife errors): the lines'
+    replicates averaged per rank with the weights of :func:`fold_lines`."""
+    rep = np.asarray(replicates, dtype=float)
+    if rep.ndim != 2 or rep.shape[0] != np.asarray(h).shape[0] or rep.shape[1] < 2:
+        raise InputError(f"replicates must have shape ({np.asarray(h).shape[0]}, G >= 2), "
+                         f"got {rep.shape}")
+    if not np.all(np.isfinite(rep)):
+        raise InputError("replicates must be finite")
+    _, inv = np.unique(np.asarray(rank), return_inverse=True)
+    wl = 1.0 / np.asarray(h_err, dtype=float) ** 2
+    M = np.zeros((n_ranks, inv.size))
+    M[inv, np.arange(inv.size)] = wl
+    M /= M.sum(axis=1, keepdims=True)
+    rank_rep = M @ rep
+    em = np.sqrt(np.diag(jackknife_cov(rank_rep)))
+    if not np.all(em > 0):
+        raise InputError("a rank's replicates do not vary: no jackknife error")
+    return rank_rep, em
+
+
+def _near_test(r_all, em, w, ref, near_m, rank_rep):
+    """(reference error, each rank's error of H − H_ref, near-wall χ², its p-value, the test's
+    name): independent ranks (χ²) without replicates; with them the replicates' covariance of
+    the differences (Hotelling's T² where the replicates outnumber the near ranks)."""
+    near_dof = int(near_m.sum())
+    if rank_rep is None:
+        eref = math.sqrt(1.0 / w.sum())
+        sd = np.sqrt(em ** 2 + eref ** 2)
+        C = np.diag(em[near_m] ** 2) + eref ** 2
+        near_chi2 = float(r_all[near_m] @ np.linalg.solve(C, r_all[near_m]))
+        return eref, sd, near_chi2, float(sps.chi2.sf(near_chi2, near_dof)), "chi2"
+    ref_rep = (w / w.sum()) @ rank_rep[ref]
+    eref = math.sqrt(float(jackknife_cov(ref_rep[None, :])[0, 0]))
+    diff_rep = rank_rep - ref_rep[None, :]
+    sd = np.sqrt(np.diag(jackknife_cov(diff_rep)))
+    G = rank_rep.shape[1]
+    C = jackknife_cov(diff_rep[near_m])
+    near_chi2 = float(r_all[near_m] @ np.linalg.solve(C, r_all[near_m]))
+    if G > near_dof:
+        F = (G - near_dof) * near_chi2 / (near_dof * (G - 1))
+        return eref, sd, near_chi2, float(sps.f.sf(F, near_dof, G - near_dof)), "hotelling"
+    return eref, sd, near_chi2, float(sps.chi2.sf(near_chi2, near_dof)), "chi2"
+
+
+def _reach(dm, z, z_reach):
+    """(reach_low, reach): the first rank within z_reach of the bulk and the one before it."""
+    within = np.flatnonzero(np.abs(z) < z_reach)
+    if not within.size:
+        return math.nan, math.nan
+    kk = int(within[0])
+    return (float(dm[kk - 1]) if kk else 0.0), float(dm[kk])
 
 
 def lines_of(layer_entropy, length):
