@@ -17,9 +17,11 @@ from packing.packing import Box, JamStage, Packing
 from packing.scene import Scene
 from packing.hessian import Stability, StabilityStatus, stability
 from packing.refinement import Refinement, RefineStatus, refine
+from packing.decompression import Decompression, DecompressStatus, decompress
 
-__all__ = ["CONTACT_LAWS", "INTEGRATORS", "BalanceStatus", "Box", "Contacts", "EnsembleResult",
+__all__ = ["CONTACT_LAWS", "INTEGRATORS", "BalanceStatus", "Box", "Contacts", "Decompression",
+           "DecompressStatus", "EnsembleResult",
            "FloorWarning", "InputError", "JamStage", "JamStatus", "LawBalance", "LawWarning",
            "Packing", "Psi6", "RefineStatus", "Refinement", "Scene", "Stability",
-           "StabilityStatus", "ensemble", "find_contacts", "isostatic_count", "iter_items",
-           "iter_packings", "jam", "psi6", "refine", "stability"]
+           "StabilityStatus", "decompress", "ensemble", "find_contacts", "isostatic_count",
+           "iter_items", "iter_packings", "jam", "psi6", "refine", "stability"]

@@ -6,8 +6,8 @@ operation is made of error-free transforms (two_sum; two_prod by Veltkamp's spli
 hold only under IEEE round-to-nearest without reassociation: the kernels are compiled with
 :func:`packing.jit.njit`, whose options exclude fastmath.
 
-Status codes of :func:`net_forces`: 0 ok; 1 a backbone contact has no overlap in double-double
-(the network changed).
+Status codes of :func:`net_forces`: 0 ok; 1 a contact of the given network has no overlap in
+double-double (its force is then the law continued to δ <= 0 with its sign: a tension).
 """
 
 from __future__ import annotations
@@ -99,19 +99,38 @@ def dd_sqrt(ah, al):
 
 @njit(inline="always")
 def _law(dh, dl, sh, sl, alpha, kexp):
-    """f = σ^(−k) (δ/σ)^(α−1) for α in {2, 2.5}, k in {0, 1}, in double-double."""
+    """f = σ^(−k) (δ/σ)^(α−1) for α in {2, 2.5}, k in {0, 1}, in double-double; for δ < 0 the
+    law continued with its sign, f = −σ^(−k) |δ/σ|^(α−1) (a tension)."""
     xh, xl = dd_div(dh, dl, sh, sl)
     if alpha == 2.5:
-        rh, rl = dd_sqrt(xh, xl)
-        xh, xl = dd_mul(xh, xl, rh, rl)
+        ah, al = (-xh, -xl) if xh < 0.0 else (xh, xl)
+        rh, rl = dd_sqrt(ah, al)
+        xh, xl = dd_mul(xh, xl, rh, rl)      # x |x|^(1/2): the sign kept
     if kexp == 1.0:
         xh, xl = dd_div(xh, xl, sh, sl)
     return xh, xl
 
 
+@njit(inline="always")
+def _branch(xh, xl, L, i, j, sx, sy):
+    """The branch vector d = x_j + (sx, sy) ∘ L − x_i and its length, in double-double."""
+    dxh, dxl = dd_add(xh[j, 0], xl[j, 0], -xh[i, 0], -xl[i, 0])
+    ph, pl = two_prod(float(sx), L[0])
+    dxh, dxl = dd_add(dxh, dxl, ph, pl)
+    dyh, dyl = dd_add(xh[j, 1], xl[j, 1], -xh[i, 1], -xl[i, 1])
+    ph, pl = two_prod(float(sy), L[1])
+    dyh, dyl = dd_add(dyh, dyl, ph, pl)
+    r2h, r2l = dd_mul(dxh, dxl, dxh, dxl)
+    qh, ql = dd_mul(dyh, dyl, dyh, dyl)
+    r2h, r2l = dd_add(r2h, r2l, qh, ql)
+    rh, rl = dd_sqrt(r2h, r2l)
+    return dxh, dxl, dyh, dyl, rh, rl
+
+
 @njit
-def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl):
-    """The net contact force on every disk, and each contact's force, in double-double.
+def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl, vir):
+    """The net contact force on every disk, each contact's force and the virial Σ_c f_c r_c,
+    in double-double, over a given network (contacts held even where they open).
 
     Parameters
     ----------
@@ -130,12 +149,14 @@ def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl):
     fh, fl : (n, 2) float64, out
         Net force on each disk (zeroed here).
     ch, cl : (m,) float64, out
-        Force of each contact (> 0: repulsive).
+        Force of each contact (> 0: repulsive; < 0 the law's continuation where δ < 0).
+    vir : (2,) float64, out
+        High and low parts of Σ_c f_c r_c, r_c the centre distance.
 
     Returns
     -------
     int
-        OK, or OPENED where a contact's overlap is not positive.
+        OK, or OPENED where some contact's overlap is not positive.
     """
     n = xh.shape[0]
     for i in range(n):
@@ -143,29 +164,21 @@ def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl):
             fh[i, k] = 0.0
             fl[i, k] = 0.0
     status = OK
+    wh = 0.0
+    wl = 0.0
     for c in range(a.shape[0]):
         i = a[c]
         j = b[c]
-        dxh, dxl = dd_add(xh[j, 0], xl[j, 0], -xh[i, 0], -xl[i, 0])
-        ph, pl = two_prod(float(shift[c, 0]), L[0])
-        dxh, dxl = dd_add(dxh, dxl, ph, pl)
-        dyh, dyl = dd_add(xh[j, 1], xl[j, 1], -xh[i, 1], -xl[i, 1])
-        ph, pl = two_prod(float(shift[c, 1]), L[1])
-        dyh, dyl = dd_add(dyh, dyl, ph, pl)
-        r2h, r2l = dd_mul(dxh, dxl, dxh, dxl)
-        qh, ql = dd_mul(dyh, dyl, dyh, dyl)
-        r2h, r2l = dd_add(r2h, r2l, qh, ql)
-        rh, rl = dd_sqrt(r2h, r2l)
+        dxh, dxl, dyh, dyl, rh, rl = _branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
         sh, sl = two_sum(rad[i], rad[j])
         dh, dl = dd_add(sh, sl, -rh, -rl)
         if not dh > 0.0:
             status = OPENED
-            ch[c] = 0.0
-            cl[c] = 0.0
-            continue
         gh, gl = _law(dh, dl, sh, sl, alpha, kexp)
         ch[c] = gh
         cl[c] = gl
+        qh, ql = dd_mul(gh, gl, rh, rl)
+        wh, wl = dd_add(wh, wl, qh, ql)
         # the force on j is +f n, on i it is -f n, n = d / r
         uh, ul = dd_div(gh, gl, rh, rl)
         vxh, vxl = dd_mul(uh, ul, dxh, dxl)
@@ -174,7 +187,46 @@ def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl):
         fh[j, 1], fl[j, 1] = dd_add(fh[j, 1], fl[j, 1], vyh, vyl)
         fh[i, 0], fl[i, 0] = dd_add(fh[i, 0], fl[i, 0], -vxh, -vxl)
         fh[i, 1], fl[i, 1] = dd_add(fh[i, 1], fl[i, 1], -vyh, -vyl)
+    vir[0] = wh
+    vir[1] = wl
     return status
+
+
+@njit
+def overlaps(xh, xl, rad, L, a, b, shift, dh_out, dl_out):
+    """The overlap δ = r_a + r_b − |x_b + shift ∘ L − x_a| of each pair in double-double
+    (high and low parts into ``dh_out``, ``dl_out``, shape (m,))."""
+    for c in range(a.shape[0]):
+        i = a[c]
+        j = b[c]
+        dxh, dxl, dyh, dyl, rh, rl = _branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
+        sh, sl = two_sum(rad[i], rad[j])
+        dh_out[c], dl_out[c] = dd_add(sh, sl, -rh, -rl)
+
+
+@njit
+def rescale(xh, xl, L_old, L_new):
+    """x_k ← x_k (L_new,k / L_old,k) in double-double, in place: the reduced coordinates x/L
+    kept to double-double as the box goes from L_old to L_new (both (2,) float64)."""
+    for k in range(2):
+        ch, cl = dd_div(L_new[k], 0.0, L_old[k], 0.0)
+        for i in range(xh.shape[0]):
+            xh[i, k], xl[i, k] = dd_mul(xh[i, k], xl[i, k], ch, cl)
+
+
+@njit
+def wrap(xh, xl, L, image):
+    """Wrap x into [0, L) in double-double, in place (x ← x − k L, k = floor(x / L)); the
+    integers k into ``image`` (n, 2) int64."""
+    for i in range(xh.shape[0]):
+        for k in range(2):
+            q = math.floor(xh[i, k] / L[k])
+            if xh[i, k] - q * L[k] >= L[k]:
+                q += 1.0
+            image[i, k] = int(q)
+            if q != 0.0:
+                ph, pl = two_prod(q, L[k])
+                xh[i, k], xl[i, k] = dd_add(xh[i, k], xl[i, k], -ph, -pl)
 
 
 @njit

@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 
 from packing import _kernels as K
+from packing import _kernels_dd as KD
 from packing import validation as v
 from packing.rattlers import gravity_rattlers
 
@@ -144,7 +145,7 @@ def isostatic_count(n_backbone: int, periodic: bool, stress_rows: int = 1) -> in
 
 
 def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
-                  gravity=0.0, stress_rows=1) -> Contacts:
+                  gravity=0.0, stress_rows=1, positions_lo=None) -> Contacts:
     """Contacts (overlapping pairs and disk–wall overlaps) and rattlers.
 
     Parameters
@@ -166,6 +167,12 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
     stress_rows : {1, 2}
         Imposed stress rows of the isostatic count (:func:`isostatic_count`): 2 for a walled
         packing held by two pistons, default 1.
+    positions_lo : array_like, shape (n, 2), optional
+        Low parts of double-double positions (periodic box only; :func:`packing.refine`,
+        :func:`packing.decompress`): the centres are ``positions + positions_lo``, and each
+        pair's overlap and distance are computed in double-double and then rounded, so an
+        overlap keeps its relative precision however small it is against L (docs/physics.md
+        (3.11)).  Pairs within ``DD_MARGIN`` of touching in double are the candidates.
     """
     x = v.array("positions", positions, shape=(None, 2))
     n = x.shape[0]
@@ -186,6 +193,12 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
         s = s - np.floor(s)
         s[s >= 1.0] = 0.0
     s = np.ascontiguousarray(s)
+    lo = None
+    if positions_lo is not None:
+        lo = v.array("positions_lo", positions_lo, shape=(n, 2))
+        if not periodic:
+            raise v.InputError("positions_lo (double-double positions) needs "
+                               "boundary='periodic', got boundary='walls'")
     cap = 16 * n + 64
     while True:
         nl = np.empty((cap, 4), dtype=np.int64)
@@ -193,9 +206,12 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
         if count >= 0:
             break
         cap = -count + 64
-    a, b, shift, normal, dist = K.contact_list(s, L, r, periodic, gap_tol, nl, count)
-    rb = np.where(b >= 0, r[np.maximum(b, 0)], 0.0)
-    overlap = r[a] + rb - dist
+    if lo is None:
+        a, b, shift, normal, dist = K.contact_list(s, L, r, periodic, gap_tol, nl, count)
+        rb = np.where(b >= 0, r[np.maximum(b, 0)], 0.0)
+        overlap = r[a] + rb - dist
+    else:
+        a, b, shift, normal, dist, overlap = _dd_contacts(x, lo, s, L, r, gap_tol, nl, count)
     if gravity > 0:
         rattler = gravity_rattlers(n, a, b, normal)
     else:
@@ -206,6 +222,28 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
     return Contacts(a=a, b=b, shift=shift, normal=normal, distance=dist, overlap=overlap,
                     rattler=rattler, z=z, backbone=backbone, periodic=periodic, gap_tol=gap_tol,
                     gravity=float(gravity), stress_rows=stress_rows)
+
+
+#: a pair within this gap in double (small diameters) is recomputed in double-double: far above
+#: the rounding of a double centre distance (~1e-14 for L ~ 100), far below any overlap resolved
+DD_MARGIN = 1e-10
+
+
+def _dd_contacts(x, lo, s, L, r, gap_tol, nl, count):
+    """The contact list of double-double positions x + lo (periodic): candidates within
+    DD_MARGIN in double, overlaps and distances recomputed in double-double."""
+    a, b, shift, normal, _ = K.contact_list(s, L, r, True, gap_tol + DD_MARGIN, nl, count)
+    # the neighbour search wrapped s = x/L into [0, 1): the images refer to the wrapped centres
+    wrap = np.floor(x / L).astype(np.int64)
+    wrap[(x / L - np.floor(x / L)) >= 1.0] += 1
+    image = np.ascontiguousarray(shift - wrap[b] + wrap[a])
+    dh, dl = np.empty(a.size), np.empty(a.size)
+    KD.overlaps(np.ascontiguousarray(x), np.ascontiguousarray(lo), r, L, a, b, image, dh, dl)
+    keep = dh > -gap_tol
+    a, b, shift, normal = a[keep], b[keep], np.ascontiguousarray(shift[keep]), normal[keep]
+    overlap = dh[keep]           # the double-double overlap rounded (|lo| <= ulp(hi)/2)
+    dist = (r[a] + r[b]) - overlap
+    return a, b, shift, np.ascontiguousarray(normal), dist, overlap
 
 
 def _backbone(a, b, rattler):

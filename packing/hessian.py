@@ -191,7 +191,7 @@ def stability(packing) -> Stability:
     mode = energy_dofs(p.scene, p.boundary)
     rows = stress_rows(p.scene, p.boundary)
     c = find_contacts(p.positions, rad, tuple(L), p.boundary, gravity=p.gravity,
-                      stress_rows=rows)
+                      stress_rows=rows, positions_lo=getattr(p, "positions_lo", None))
     f, floor, load, held = load_bearing(p, c)
     base = dict(energy=_ENERGY[mode], box_dofs=mode, load_floor=floor,
                 rule_rattlers=int(np.count_nonzero(c.rattler)))
@@ -200,7 +200,7 @@ def stability(packing) -> Stability:
                        c, ~held, t0, eigenvalues=np.empty(0), lowest=math.nan,
                        n_negative=0, n_zero=0, n_rattler_modes=0, stress_scale=math.nan, **base)
     lam_sigma = _stress_scale(c, f, load)
-    H, dof = _hessian(p, L, rad, periodic, mode, floor, c, load, held)
+    H, dof = _hessian(p, L, rad, periodic, mode, floor, c, f, load, held)
     try:
         vals, vecs = _lowest_modes(H, lam_sigma)
     except RuntimeError as exc:
@@ -267,7 +267,7 @@ def _stress_scale(c, f, load) -> float:
     return float(np.mean(f[sel]) / np.mean(c.distance[sel]))
 
 
-def _hessian(p, L, rad, periodic, mode, floor, c, load, held):
+def _hessian(p, L, rad, periodic, mode, floor, c, f, load, held):
     """Hessian of the protocol's energy over the held disks and load-bearing contacts, box
     modes weighted by their kinetic metric; and the dof index of each disk (−1: none)."""
     import scipy.sparse as sp
@@ -275,10 +275,13 @@ def _hessian(p, L, rad, periodic, mode, floor, c, load, held):
     alpha, kexp = force_exponents(p.contact_law)
     pt = p.pressure if p.scene is None else (
         p.scene.pressure if p.scene.stress_ratio == 1.0 else p.scene.stress)
-    H, _, dof, box_dof = newton.system(
-        np.asarray(p.positions) / L, L, rad, periodic=periodic, scale_mode=mode,
-        pressure=pt if mode else 1.0, alpha=alpha, kexp=kexp, gravity=p.gravity,
-        rattler=~held, part="backbone", pin=False, fmin=floor)
+    if getattr(p, "positions_lo", None) is not None:
+        H, dof, box_dof = _dd_hessian(p, L, rad, mode, c, f, load, held)
+    else:
+        H, _, dof, box_dof = newton.system(
+            np.asarray(p.positions) / L, L, rad, periodic=periodic, scale_mode=mode,
+            pressure=pt if mode else 1.0, alpha=alpha, kexp=kexp, gravity=p.gravity,
+            rattler=~held, part="backbone", pin=False, fmin=floor)
     if mode and not np.isscalar(pt):
         # two pistons at σ_xx ≠ σ_yy: H is the Jacobian J of the generalised forces, not
         # symmetric; every eigenvalue λ of J has Re λ >= the lowest eigenvalue of (J + Jᵀ)/2
@@ -293,6 +296,92 @@ def _hessian(p, L, rad, periodic, mode, floor, c, load, held):
         w[box_dof[1]] = n_live * float(L[1] ** 2) / 12.0
     D = sp.diags(1.0 / np.sqrt(w))
     return (D @ H @ D).tocsc(), dof
+
+
+def network_hessian(x, rad, L, a, b, shift, law, f, *, delta=None, pressure=None):
+    """The sparse Hessian of a given contact network in a periodic box (CSC, double).
+
+    Every contact (a_c, b_c) is held, also where it has opened (the law continued, stiffness
+    from |δ|): the Hessian of a network, not of the contacts the geometry has now.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, 2)
+        Real positions (the branch vector is x_b + shift ∘ L − x_a).
+    rad : ndarray, shape (n,)
+        Radii.
+    L : ndarray, shape (2,)
+    a, b : ndarray of int64, shape (m,)
+        The disks of each contact (a != b).
+    shift : ndarray of int64, shape (m, 2)
+    law : (float, float)
+        (α, k) of f = σ^(−k) (δ/σ)^(α−1) (:func:`packing.law.force_exponents`).
+    f : ndarray, shape (m,)
+        Each contact's force (its tension term −f/r (1 − n nᵀ)).
+    delta : ndarray, shape (m,), optional
+        Each contact's overlap, for its stiffness; default σ − r from ``x`` (pass the
+        double-double overlap where δ is too small for the double distance to resolve).
+    pressure : float, optional
+        p_t of ℋ = U + p_t A: one more row and column, the common log box scale λ
+        (x ← (x + u) e^λ, docs/physics.md (3.12)); default None, a fixed box.
+
+    Returns
+    -------
+    scipy.sparse.csc_matrix, shape (2n, 2n), or (2n + 1, 2n + 1) with ``pressure``
+        Disk i's rows 2i, 2i + 1; λ last.
+    """
+    import scipy.sparse as sp
+
+    alpha, kexp = law
+    d = x[b] + shift * L - x[a]
+    r = np.hypot(d[:, 0], d[:, 1])
+    nrm = d / r[:, None]
+    sig = rad[a] + rad[b]
+    dl = np.abs(sig - r if delta is None else np.asarray(delta, dtype=float))
+    k = sig ** (-kexp) * (alpha - 1.0) * (dl / sig) ** (alpha - 2.0) / sig
+    outer = nrm[:, :, None] * nrm[:, None, :]
+    blocks = k[:, None, None] * outer - (f / r)[:, None, None] * (np.eye(2) - outer)
+    n = x.shape[0]
+    rows, cols, vals = [], [], []
+    for p, q, sgn in ((a, a, 1.0), (b, b, 1.0), (a, b, -1.0), (b, a, -1.0)):
+        for u in range(2):
+            for v in range(2):
+                rows.append(2 * p + u)
+                cols.append(2 * q + v)
+                vals.append(sgn * blocks[:, u, v])
+    m = 2 * n
+    if pressure is not None:
+        # ∂²ℋ/∂λ∂u_b = (k r − f) n = −∂²ℋ/∂λ∂u_a;  ∂²ℋ/∂λ² = Σ (k r² − f r) + 4 p_t A
+        mix = (k * r - f)[:, None] * nrm
+        for p, sgn in ((b, 1.0), (a, -1.0)):
+            for u in range(2):
+                rows += [2 * p + u, np.full(p.size, m)]
+                cols += [np.full(p.size, m), 2 * p + u]
+                vals += [sgn * mix[:, u], sgn * mix[:, u]]
+        rows.append(np.array([m]))
+        cols.append(np.array([m]))
+        vals.append(np.array([np.sum(k * r * r - f * r) + 4.0 * pressure * L[0] * L[1]]))
+        m += 1
+    return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(m, m))
+
+
+def _dd_hessian(p, L, rad, mode, c, f, load, held):
+    """The Hessian of ``_hessian`` for a packing with double-double positions: over the
+    load-bearing contacts ``c`` found in double-double, their overlaps and forces as found
+    (the double distances cannot resolve δ there); the dof layout of :func:`newton.system`."""
+    sel = load & (c.b >= 0) & (c.a != c.b)
+    pt = p.pressure if p.scene is None else p.scene.pressure
+    H = network_hessian(np.asarray(p.positions, dtype=float), rad, L, c.a[sel], c.b[sel],
+                        c.shift[sel], force_exponents(p.contact_law), f[sel],
+                        delta=c.overlap[sel], pressure=pt if mode else None)
+    live = np.flatnonzero(held)
+    dof = np.full(p.n, -1, dtype=np.int64)
+    dof[live] = 2 * np.arange(live.size)
+    idx = np.column_stack([2 * live, 2 * live + 1]).ravel()
+    if mode:
+        idx = np.append(idx, 2 * p.n)
+    return H[idx][:, idx].tocsc(), dof, np.full(2, idx.size - 1 if mode else -1)
 
 
 def _lowest_modes(H, lam_sigma):

@@ -32,7 +32,9 @@ FORMAT = "hgrain-packing"
 #: 2: the contact-law names of packing.law (``harmonic``/``hertz`` are U = (ε/α)(δ/σ)^α).
 #: Files of version 1 were written when those names meant the σ-scaled law: they load as
 #: ``harmonic_scaled``/``hertz_scaled`` (packing.law.FORMAT1_NAMES), with their own forces.
-VERSION = 2
+#: 3: an optional ``positions_lo`` array, the low parts of double-double centres
+#: (:func:`packing.decompress`); files without it load with ``positions_lo = None``.
+VERSION = 3
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
@@ -95,6 +97,8 @@ def save_packing(p, path) -> None:
         radii=np.asarray(p.radii, dtype=np.float64),
         box=np.array([p.box.Lx, p.box.Ly], dtype=np.float64), meta=np.array(meta),
     )
+    if p.positions_lo is not None:
+        arrays["positions_lo"] = np.asarray(p.positions_lo, dtype=np.float64)
     write_npz(path, arrays)
 
 
@@ -207,12 +211,14 @@ def load_packing(path):
     wl = meta.get("wall_loads")
     if wl is not None:
         wl = v.array(f"wall_loads in {path!r}", _numbers(wl, "wall_loads", path), shape=(4,))
+    lo = _low_parts(data, path, x, boundary)
     p = Packing(
         positions=_frozen(x), radii=_frozen(r), box=Box(float(L[0]), float(L[1])),
         boundary=boundary, scene=scene, contact_law=law, pressure=num("pressure"),
         energy=num("energy"), residual=num("residual"), status=status, message=message,
         steps=num("steps", 0, int), seconds=num("seconds", 0.0), ftol=num("ftol"),
         ptol=num("ptol"), wall_loads=None if wl is None else _frozen(wl),
+        positions_lo=lo,
     )
     if "jam_status" not in meta and p.converged:
         # written before the status enum, when meeting the tolerances was enough: judge the
@@ -221,6 +227,26 @@ def load_packing(path):
         if status is not JamStatus.CONVERGED:
             p = p._judged(status, message)
     return p
+
+
+def _low_parts(data, path, x, boundary):
+    """The file's ``positions_lo`` (format 3), checked against its positions, or None."""
+    if "positions_lo" not in data:
+        return None
+    lo = data["positions_lo"]
+    if lo.dtype.kind != "f":
+        raise v.InputError(f"positions_lo in {path!r} must be real numbers, got dtype {lo.dtype}")
+    lo = v.array(f"positions_lo in {path!r}", lo, shape=x.shape)
+    if boundary != "periodic":
+        raise v.InputError(f"positions_lo in {path!r} needs boundary 'periodic', got "
+                           f"{boundary!r}")
+    # a low part is at most half an ulp of its high part (a rounded double-double)
+    big = np.abs(lo) > np.spacing(np.abs(x))
+    if big.any():
+        i = int(np.flatnonzero(big.any(axis=1))[0])
+        raise v.InputError(f"positions_lo in {path!r} must be below an ulp of positions, got "
+                           f"{tuple(lo[i])} against {tuple(x[i])} at index {i}")
+    return _frozen(lo)
 
 
 def format1_law(name):

@@ -127,6 +127,11 @@ class Packing:
         Each FIRE minimisation of the jam in order (the pressure ladder's stages, or the
         bisection's steps): where the steps and the seconds went.  Not stored in files (their
         wall times would make the same seed's files differ); () for loaded packings.
+    positions_lo : ndarray, shape (n, 2), or None
+        Low parts of double-double centres, ``positions + positions_lo`` (a packing taken below
+        the double-precision floor by :func:`packing.decompress`; periodic only), or None.
+        Where set, :attr:`contacts` computes every overlap in double-double
+        (:func:`packing.find_contacts`), and so do the forces and statistics built on it.
     """
 
     positions: np.ndarray
@@ -147,10 +152,14 @@ class Packing:
     wall_loads: np.ndarray | None = None
     bisection: dict | None = dataclasses.field(default=None, repr=False)
     stages: tuple = dataclasses.field(default=(), repr=False)
+    positions_lo: np.ndarray | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.status, JamStatus):
             raise v.InputError(f"status must be a packing.JamStatus, got {self.status!r}")
+        if self.positions_lo is not None and self.boundary != "periodic":
+            raise v.InputError("positions_lo (double-double positions) needs boundary="
+                               f"'periodic', got boundary={self.boundary!r}")
 
     @property
     def converged(self) -> bool:
@@ -278,7 +287,8 @@ class Packing:
         count is the protocol's (:func:`packing.contacts.isostatic_count`).  The counts
         ``n_rattlers``, ``n_backbone``, ``n_contacts`` and ``excess`` all follow it."""
         c = find_contacts(self.positions, self.radii, tuple(self.box), self.boundary,
-                          gravity=self.gravity, stress_rows=stress_rows(self.scene, self.boundary))
+                          gravity=self.gravity, stress_rows=stress_rows(self.scene, self.boundary),
+                          positions_lo=self.positions_lo)
         if c.n_backbone > 0 and np.array_equal(load_bearing(self, c)[3], ~c.rattler):
             return c  # the rule's backbone is the set of loaded disks: the two agree
         st = self.stability()

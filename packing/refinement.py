@@ -32,12 +32,15 @@ import numpy as np
 
 import packing._kernels_dd as KD
 from packing.contacts import find_contacts
+from packing.hessian import network_hessian
 from packing.law import force_exponents
+from packing.newton import _solve
 from packing.validation import InputError, frozen, integer, real
 
 STALL_FACTOR = 0.5     # a step must cut the residual at least this much to count as progress
 PATIENCE = 2           # steps without progress before the refinement stops
 RATTLER_STEPS = 8      # rounds of moving the rattlers out of new overlaps, at most
+MAX_ITER = 30          # Newton steps of a refinement, at most (default)
 
 
 class RefineStatus(enum.Enum):
@@ -123,56 +126,52 @@ def _network(positions, rad, L):
 
 
 def _state(xh, xl, rad, L, net, law):
-    """(status, net forces hi+lo, contact forces hi, lo, residual) at (xh, xl)."""
+    """The network's forces at (xh, xl) in double-double: (status, net forces rounded, contact
+    forces hi, lo, residual max|F|/⟨f⟩ over the backbone, virial Σ f r rounded)."""
     a, b, shift, rattler = net
     n, m = xh.shape[0], a.size
     fh, fl = np.empty((n, 2)), np.empty((n, 2))
     ch, cl = np.empty(m), np.empty(m)
-    code = KD.net_forces(xh, xl, rad, L, a, b, shift, law[0], law[1], fh, fl, ch, cl)
+    vir = np.empty(2)
+    code = KD.net_forces(xh, xl, rad, L, a, b, shift, law[0], law[1], fh, fl, ch, cl, vir)
     net_f = fh + fl
     mean = float(np.mean(ch)) if m else math.nan
     res = float(np.max(np.hypot(net_f[~rattler, 0], net_f[~rattler, 1]))) / mean if m else 0.0
-    return code, net_f, ch, cl, res
+    return code, net_f, ch, cl, res, float(vir[0] + vir[1])
 
 
-def _hessian(x, rad, L, net, law, f):
-    """The backbone's sparse Hessian at fixed box, in double (2n x 2n, CSR)."""
-    import scipy.sparse as sp
-
-    a, b, shift, _ = net
-    alpha, kexp = law
-    d = x[b] + shift * L - x[a]
-    r = np.hypot(d[:, 0], d[:, 1])
-    nrm = d / r[:, None]
-    sig = rad[a] + rad[b]
-    delta = sig - r
-    k = sig ** (-kexp) * (alpha - 1.0) * (delta / sig) ** (alpha - 2.0) / sig
-    outer = nrm[:, :, None] * nrm[:, None, :]
-    blocks = k[:, None, None] * outer - (f / r)[:, None, None] * (np.eye(2) - outer)
-    n = x.shape[0]
-    rows, cols, vals = [], [], []
-    for p, q, sgn in ((a, a, 1.0), (b, b, 1.0), (a, b, -1.0), (b, a, -1.0)):
-        for u in range(2):
-            for v in range(2):
-                rows.append(2 * p + u)
-                cols.append(2 * q + v)
-                vals.append(sgn * blocks[:, u, v])
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(2 * n, 2 * n))
-
-
-def _step(x, rad, L, net, law, force, contact_f):
-    """The Newton correction Δx of H Δx = F on the backbone, one disk pinned (translations)."""
+def _step(x, rad, L, net, law, force, contact_f, pressure=None, virial=0.0):
+    """The Newton correction of the network, one backbone disk pinned (the translations):
+    (Δx (n, 2), λ) with H (Δx, λ) = (F, p_v·2A − p_t·2A); λ = 0 at a fixed box (``pressure``
+    None).  None where the Hessian is singular (a floppy network)."""
     import scipy.sparse.linalg as spla
 
-    rattler = net[3]
-    H = _hessian(x, rad, L, net, law, contact_f)
+    a, b, shift, rattler = net
+    H = network_hessian(x, rad, L, a, b, shift, law, contact_f, pressure=pressure)
     free = np.flatnonzero(~rattler)
     dofs = np.column_stack([2 * free, 2 * free + 1]).ravel()[2:]   # pin the first disk
+    grad = -force.ravel()
+    if pressure is not None:
+        dofs = np.append(dofs, 2 * x.shape[0])
+        grad = np.append(grad, 2.0 * L[0] * L[1] * pressure - virial)
     sub = H[dofs][:, dofs].tocsc()
-    step = np.zeros(2 * x.shape[0])
-    step[dofs] = spla.spsolve(sub, force.ravel()[dofs])
-    return step.reshape(-1, 2)
+    sol, _ = _solve(spla, sub, grad[dofs], nbox=0 if pressure is None else 1)
+    if sol is None:
+        return None
+    step = np.zeros(2 * x.shape[0] + 1)
+    step[dofs] = sol
+    return step[:-1].reshape(-1, 2), float(step[-1])
+
+
+def _moved(xh, xl, L, step, lam):
+    """The state after a Newton step, in place on (xh, xl): x ← (x + Δx) L'/L with the box
+    L' = fl(L e^λ) a double, the reduced coordinates kept in double-double; returns L'."""
+    KD.add_step(xh, xl, step)
+    if lam == 0.0:
+        return L
+    L_new = L * math.exp(lam)
+    KD.rescale(xh, xl, L, L_new)
+    return L_new
 
 
 def _virial(xh, rad, L, net, ch):
@@ -183,7 +182,7 @@ def _virial(xh, rad, L, net, ch):
     return float(np.sum(ch * np.hypot(d[:, 0], d[:, 1]))) / (2.0 * L[0] * L[1])
 
 
-def refine(packing, *, target=1e-20, max_iter=30) -> Refinement:
+def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     """Refine a jammed packing's positions in double-double at its fixed contact network.
 
     Parameters
@@ -226,27 +225,13 @@ def refine(packing, *, target=1e-20, max_iter=30) -> Refinement:
     net = _network(x0, rad, L)
     if net[0].size == 0:
         raise InputError("the packing has no backbone contact to refine")
-    xh, xl = x0.copy(), np.zeros_like(x0)
-    code, force, ch, cl, res = _state(xh, xl, rad, L, net, law)
-    history = [res]
+    code, best, history = _polish(x0.copy(), np.zeros_like(x0), rad, L, net, law, target,
+                                  max_iter)
     if code != KD.OK:
-        return _fallback(packing, x0, net, ch, cl, res, history, RefineStatus.NETWORK_CHANGED,
-                         rad, L, t0)
+        return _fallback(packing, x0, net, best[3], best[4], history[0], history,
+                         RefineStatus.NETWORK_CHANGED, rad, L, t0)
     pairs = _pairs(x0, rad, L)
-    best = (res, xh.copy(), xl.copy(), ch, cl)
-    status, stale = RefineStatus.STALLED, 0
-    while res > target and len(history) <= max_iter and stale < PATIENCE:
-        KD.add_step(xh, xl, _step(xh, rad, L, net, law, force, ch))
-        code, force, ch, cl, res = _state(xh, xl, rad, L, net, law)
-        history.append(res)
-        if code != KD.OK:
-            return _fallback(packing, x0, net, best[3], best[4], history[0], history,
-                             RefineStatus.NETWORK_CHANGED, rad, L, t0)
-        stale = stale + 1 if res > STALL_FACTOR * best[0] else 0
-        if res < best[0]:
-            best = (res, xh.copy(), xl.copy(), ch, cl)
-    if best[0] <= target:
-        status = RefineStatus.CONVERGED
+    status = RefineStatus.CONVERGED if best[0] <= target else RefineStatus.STALLED
     res, xh, xl, ch, cl = best
     _free_rattlers(xh, rad, L, net[3])
     if not _kept(pairs, _pairs(xh, rad, L)):
@@ -257,6 +242,27 @@ def refine(packing, *, target=1e-20, max_iter=30) -> Refinement:
                       forces=frozen(ch), forces_lo=frozen(cl), a=frozen(net[0]),
                       b=frozen(net[1]), pressure=_virial(xh, rad, L, net, ch), status=status,
                       iterations=len(history) - 1, seconds=time.perf_counter() - t0)
+
+
+def _polish(xh, xl, rad, L, net, law, target, max_iter):
+    """Newton steps at the fixed box from (xh, xl), in place, until max|F|/⟨f⟩ <= target,
+    ``max_iter`` steps, or PATIENCE steps without progress: (status code, the best iterate
+    (res, xh, xl, ch, cl), the residuals)."""
+    code, force, ch, cl, res, _ = _state(xh, xl, rad, L, net, law)
+    history = [res]
+    best = (res, xh.copy(), xl.copy(), ch, cl)
+    stale = 0
+    while code == KD.OK and res > target and len(history) <= max_iter and stale < PATIENCE:
+        step = _step(xh, rad, L, net, law, force, ch)
+        if step is None:
+            break
+        KD.add_step(xh, xl, step[0])
+        code, force, ch, cl, res, _ = _state(xh, xl, rad, L, net, law)
+        history.append(res)
+        stale = stale + 1 if res > STALL_FACTOR * best[0] else 0
+        if code == KD.OK and res < best[0]:
+            best = (res, xh.copy(), xl.copy(), ch, cl)
+    return code, best, history
 
 
 def _pairs(x, rad, L) -> tuple:

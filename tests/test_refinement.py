@@ -38,7 +38,8 @@ def test_double_double_forces_agree_with_decimal_arithmetic(periodic_256, alpha,
     a, b, shift = a[:60], b[:60], shift[:60]            # the decimal loop is slow
     n = xh.shape[0]
     fh, fl, ch, cl = np.empty((n, 2)), np.empty((n, 2)), np.empty(a.size), np.empty(a.size)
-    assert KD.net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl) == KD.OK
+    vir = np.empty(2)
+    assert KD.net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl, vir) == KD.OK
     net, fc = naive.decimal_net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp)
     from decimal import Decimal
     scale = max(abs(f) for f in fc)
@@ -48,6 +49,11 @@ def test_double_double_forces_agree_with_decimal_arithmetic(periodic_256, alpha,
     err_n = max(abs(Decimal(float(fh[i, k])) + Decimal(float(fl[i, k])) - net[i][k])
                 for i in range(n) for k in range(2))
     assert float(err_c / scale) < 1e-26 and float(err_n / scale) < 1e-26
+    # the virial sum f_c r_c against the decimal forces times the double distances (the
+    # distances' rounding, ~1e-16 relative, is what this resolves)
+    d = xh[b] + shift * L - xh[a]
+    ref = sum(float(f) * r for f, r in zip(fc, np.hypot(d[:, 0], d[:, 1])))
+    assert abs(vir[0] + vir[1] - ref) <= 1e-14 * abs(ref)
     # and double alone is ~1e-12 off on the same numbers (so the test can tell them apart)
     err_double = max(abs(Decimal(float(h)) - f) for h, f in zip(ch, fc))
     assert float(err_double / scale) > 1e-20

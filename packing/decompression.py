@@ -1,0 +1,499 @@
+"""Decompression below the double-precision floor: a jammed packing taken down in pressure on
+its own contact network, in double-double, to a chosen pressure or to exactly one state of
+self-stress (docs/physics.md §3, "Decompression in double-double").
+
+FIRE cannot jam at pressures where its residual, ε L/δ, reaches the weakest contact force
+(:mod:`packing.convergence`): there it leaves packings a contact or more short of isostatic.
+Decompression starts instead from a packing jammed where double precision resolves it, and
+lowers the target pressure by rungs of a factor ``10**(-1/rungs_per_decade)``.  At each rung the
+positions (double-double, :mod:`packing._kernels_dd`) and the common box scale follow Newton's
+method on the enthalpy ℋ = U + p_t A of the network (:func:`packing.refinement._step`): the
+first step from the rung above is the network's linear response to the change of pressure.
+The network is an active set:
+
+* a contact whose force turns into a tension (its overlap gone) **opens**: it is removed, the
+  one with the largest tension first, and the rung is solved again;
+* a disk left with too few contacts to be held (the zero-load rule of
+  :func:`packing.find_contacts`) becomes a **rattler**: its contacts leave the network and it is
+  moved out of its overlaps;
+* two backbone disks whose overlap (in double-double) appears **close** a new contact.
+
+The box is a double (its low part would be lost in every file), and each rounding of it
+unbalances the disks by about ε σ/δ: a rung's Newton steps move the box until |p/p_t − 1| is
+at that level, then the positions alone at that box until max|F|/⟨f⟩ <= ``RUNG_RESIDUAL``.
+The last rung is refined at its box (:func:`packing.refine`'s loop) to the target residual.
+The result is a :class:`packing.Packing` that carries its low parts (``positions_lo``), judged
+by the same verdict as a jam (:func:`packing.convergence.verdict`) on contacts found in
+double-double.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import packing._kernels_dd as KD
+from packing import _kernels as K
+from packing import refinement as R
+from packing.contacts import find_contacts, isostatic_count
+from packing.convergence import JamStatus, verdict
+from packing.law import force_exponents, law_energy
+from packing.packing import Box, JamStage, Packing
+from packing.validation import InputError, frozen, integer, real
+
+#: a rung is settled when max|F|/⟨f⟩ and |p_v/p_t − 1| are below these (the last rung is then
+#: refined at its box to the target); the box's own rounding sets |p_v/p_t − 1| ~ ε σ/δ
+RUNG_RESIDUAL = 1e-12
+RUNG_PRESSURE = 1e-10
+#: the box's rounding sets |p/p_t − 1| to about ε/p_t; a rung asks this many times that
+PRESSURE_ROUNDING = 4.0
+#: what _newton says when the network's Hessian is singular
+SINGULAR = "the network's Hessian is singular (floppy)"
+#: Newton steps per solve of a rung, at most
+RUNG_STEPS = 12
+#: a contact opens where its force has fallen to a tension below EVENT_TOL ⟨f⟩: the rung that
+#: found it in a larger tension is shortened to the secant's estimate of where its force is 0,
+#: overshot by EVENT_OVERSHOOT of the rung (an isostatic network amplifies the force it loses
+#: by 1/p: it must open where that force is ~0)
+EVENT_TOL = 1e-9
+EVENT_OVERSHOOT = 1e-6
+#: a rung this short (decades), or the EVENT_TRIES-th secant at one event, opens its contact in
+#: tension whatever its force (where the pressure is not resolved finely enough to reach
+#: EVENT_TOL)
+MIN_STEP = 1e-9
+EVENT_TRIES = 8
+#: changes of the network (contacts opened, closed; rattlers) at one rung, at most
+MAX_CHANGES = 64
+#: lowest pressure of an isostatic decompression by default: the box, a double, sets p to about
+#: 4 ε/p_t ~ 1e-3 of itself there (overlaps still carry ~log10(p/ε_dd) ~ 19 digits)
+LOWEST_PRESSURE = 1e-12
+
+
+class DecompressStatus(enum.Enum):
+    """How :func:`decompress` ended (``Decompression.status``; ``message`` in words)."""
+
+    #: the target pressure was reached on a rigid network
+    REACHED = "reached"
+    #: ``isostatic=True``: the network reached excess 0 (one state of self-stress)
+    ISOSTATIC = "isostatic"
+    #: ``isostatic=True``: the lowest pressure was reached with contacts in excess
+    NOT_ISOSTATIC = "not_isostatic"
+    #: the network became floppy (a contact opened with no contact in excess): it unjammed
+    UNJAMMED = "unjammed"
+    #: a rung's Newton iteration did not settle, or its network kept changing
+    STALLED = "stalled"
+    #: walls, pistons, gravity, or a packing that is not a converged jam
+    UNSUPPORTED = "unsupported"
+
+
+@dataclass(frozen=True, eq=False)
+class Decompression:
+    """A packing decompressed in double-double (:func:`decompress`).
+
+    Attributes
+    ----------
+    packing : packing.Packing
+        The decompressed packing (``positions_lo`` set, ``stages`` one per rung, its verdict
+        from double-double contacts), or the input packing itself, unchanged, where the
+        decompression failed.
+    status : DecompressStatus
+    pressures : (k,) ndarray
+        Target pressure of each rung settled.
+    excess : (k,) ndarray of int64
+        N_c − N_iso of the network at each rung settled.
+    opened, closed : (k,) ndarray of int64
+        Contacts opened and closed at each rung.
+    residual : float
+        max|F|/⟨f⟩ over the backbone in double-double at the end.
+    steps : int
+        Newton steps in all.
+    seconds : float
+    detail : str
+        What stopped a failed decompression ('' otherwise).
+    """
+
+    packing: Packing
+    status: DecompressStatus
+    pressures: np.ndarray
+    excess: np.ndarray
+    opened: np.ndarray
+    closed: np.ndarray
+    residual: float
+    steps: int
+    seconds: float
+    detail: str = ""
+
+    @property
+    def converged(self) -> bool:
+        """Whether the target was reached and the packing is a converged jam there."""
+        return (self.status in (DecompressStatus.REACHED, DecompressStatus.ISOSTATIC)
+                and self.packing.converged)
+
+    @property
+    def message(self) -> str:
+        """The status in words."""
+        at = (f"p = {self.pressures[-1]:.3g}, excess {int(self.excess[-1])}, max|F|/<f> "
+              f"{self.residual:.2g}" if self.pressures.size else "")
+        return {DecompressStatus.REACHED: f"reached {at}",
+                DecompressStatus.ISOSTATIC: f"isostatic at {at}",
+                DecompressStatus.NOT_ISOSTATIC: f"not isostatic down to {at}",
+                DecompressStatus.UNJAMMED: f"unjammed: {self.detail}",
+                DecompressStatus.STALLED: f"stalled: {self.detail}",
+                DecompressStatus.UNSUPPORTED: f"unsupported: {self.detail}",
+                }[self.status]
+
+
+@dataclass
+class _Run:
+    """The state of a decompression: double-double positions, the box, the network."""
+
+    xh: np.ndarray
+    xl: np.ndarray
+    L: np.ndarray
+    rad: np.ndarray
+    law: tuple
+    net: tuple
+    steps: int = 0
+
+    def copy(self) -> "_Run":
+        return dataclasses.replace(self, xh=self.xh.copy(), xl=self.xl.copy(), L=self.L.copy(),
+                                   net=tuple(x.copy() for x in self.net))
+
+
+def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=2, target=1e-20,
+               lowest=LOWEST_PRESSURE) -> Decompression:
+    """Decompress a jammed periodic packing in double-double on its contact network.
+
+    Parameters
+    ----------
+    packing : packing.Packing
+        A converged periodic jam without gravity (``packing.converged``), at a pressure above
+        ``pressure``.
+    pressure : float
+        The target pressure p_t (the scene's units), below the packing's.
+    isostatic : bool
+        Go on below ``pressure`` until the network has excess 0, one state of self-stress
+        (down to ``lowest``; default False).
+    rungs_per_decade : int
+        Rungs per decade of pressure (>= 1, default 2).
+    target : float
+        max|F|/⟨f⟩ the last rung is refined to at its box, in (0, 1) (default 1e-20).
+    lowest : float
+        Lowest pressure of an ``isostatic`` decompression, or ``pressure`` where that is lower
+        (default 1e-12, where the box in double sets p to ~1e-3 of itself).
+
+    Returns
+    -------
+    Decompression
+        With the decompressed packing, or the input packing unchanged and why not.
+
+    Raises
+    ------
+    InputError
+        ``packing`` is not a Packing; ``pressure`` is not positive or not below the packing's;
+        an option out of range.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(packing, Packing):
+        raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
+    pressure = real("pressure", pressure, positive=True)
+    if not pressure < packing.pressure:
+        raise InputError(f"pressure must be below the packing's {packing.pressure:.6g}, got "
+                         f"{pressure!r}")
+    rungs_per_decade = integer("rungs_per_decade", rungs_per_decade, minimum=1, maximum=100)
+    target = real("target", target, positive=True, maximum=1.0)
+    lowest = min(real("lowest", lowest, positive=True), pressure)
+    why = _unsupported(packing)
+    if why:
+        return _failed(packing, DecompressStatus.UNSUPPORTED, why, [], t0)
+    run = _start(packing)
+    p_cur, rungs, status = float(packing.pressure), [], DecompressStatus.REACHED
+    full = step = 1.0 / rungs_per_decade          # the rung, in decades
+    tries = 0
+    while True:
+        status = _done(p_cur, pressure, lowest, isostatic, rungs)
+        if status is not None:
+            break
+        p_t = max(p_cur * 10.0 ** (-step), pressure if p_cur > _ABOVE * pressure else lowest)
+        saved, t1 = run.copy(), time.perf_counter()
+        settled = _settle(run, p_t, may_open=step <= MIN_STEP or tries >= EVENT_TRIES)
+        if isinstance(settled, _Tension):     # a contact opened inside the rung: locate it
+            step = _event_step(saved, settled, p_cur, p_t)
+            run, tries = saved, tries + 1
+            continue
+        if isinstance(settled, tuple):
+            return _failed(packing, *settled, rungs, t0)
+        rungs.append(dict(settled, pressure=p_t, seconds=time.perf_counter() - t1))
+        p_cur, step, tries = p_t, full, 0
+    return _finish(packing, run, rungs, status, target, t0)
+
+
+def _event_step(saved, tension, p_cur, p_t) -> float:
+    """The rung, in decades, that lands on the pressure where the contact in tension at p_t
+    opens: the secant between its force at p_cur and at p_t (forces are nearly linear in p
+    over a rung), a hair beyond so that it opens there; half the rung where the secant
+    fails."""
+    f_cur = _forces(saved)[tension.index]
+    step = math.log10(p_cur / p_t)
+    if not (f_cur > 0.0 and tension.force < 0.0):
+        return step / 2.0
+    p_s = p_cur + (p_t - p_cur) * f_cur / (f_cur - tension.force)
+    return min(max(math.log10(p_cur / p_s) * (1.0 + EVENT_OVERSHOOT), MIN_STEP * 1e-6),
+               step / 2.0 if p_s <= p_t else step)
+
+
+#: a pressure within this factor above the target counts as at it
+_ABOVE = 1.0 + 1e-12
+
+
+def _done(p_cur, pressure, lowest, isostatic, rungs):
+    """The status the decompression ends with at p_cur, or None to go on."""
+    at_target = p_cur <= _ABOVE * pressure
+    if not at_target:
+        return None
+    if not isostatic:
+        return DecompressStatus.REACHED
+    if rungs and rungs[-1]["excess"] == 0:
+        return DecompressStatus.ISOSTATIC
+    if p_cur <= _ABOVE * lowest:
+        return DecompressStatus.NOT_ISOSTATIC
+    return None
+
+
+def _unsupported(p) -> str:
+    if p.boundary != "periodic" or p.gravity != 0.0:
+        return "decompression holds a periodic box without gravity"
+    if p.scene is not None and p.scene.stress_ratio != 1.0:
+        return "decompression holds an isotropic pressure"
+    if not p.converged:
+        return f"the packing is not a converged jam ({p.message})"
+    return ""
+
+
+def _start(p) -> _Run:
+    x = np.array(p.positions, dtype=float)
+    lo = np.zeros_like(x) if p.positions_lo is None else np.array(p.positions_lo, dtype=float)
+    rad = np.asarray(p.radii, dtype=float)
+    L = np.array([p.box.Lx, p.box.Ly], dtype=float)
+    c = p.contacts
+    keep = np.asarray(c.backbone) & (np.asarray(c.a) != np.asarray(c.b))
+    net = (np.ascontiguousarray(c.a[keep], dtype=np.int64),
+           np.ascontiguousarray(c.b[keep], dtype=np.int64),
+           np.ascontiguousarray(c.shift[keep], dtype=np.int64), np.array(c.rattler))
+    return _Run(xh=x, xl=lo, L=L, rad=rad, law=force_exponents(p.contact_law), net=net)
+
+
+def _excess(net) -> int:
+    a, _, _, rattler = net
+    return int(a.size - isostatic_count(int(np.count_nonzero(~rattler)), "periodic"))
+
+
+@dataclass(frozen=True)
+class _Tension:
+    """A contact of the network (its index) found in a tension (its force) beyond EVENT_TOL."""
+
+    index: int
+    force: float
+
+
+def _settle(run, p_t, *, may_open):
+    """Settle one rung: Newton on the network, then its changes, until none is left.  A dict
+    of the rung's numbers; a :class:`_Tension` where a contact's tension exceeds EVENT_TOL ⟨f⟩
+    (unless ``may_open``); or (status, why) where the rung cannot be settled."""
+    opened, closed, steps = set(), 0, 0
+    for _ in range(MAX_CHANGES):
+        why, done = _newton(run, p_t)
+        steps += done
+        if why:
+            status = (DecompressStatus.UNJAMMED if why == SINGULAR and opened
+                      else DecompressStatus.STALLED)
+            return status, f"at p_t = {p_t:.3g}: {why}"
+        f = _forces(run)
+        if f.size and f.min() < 0.0:
+            i = int(np.argmin(f))
+            if not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
+                return _Tension(index=i, force=float(f[i]))
+            opened.add(_open_one(run))
+            if _excess(run.net) < 0:
+                return DecompressStatus.UNJAMMED, (
+                    f"at p_t = {p_t:.3g}: a contact opened with none in excess "
+                    f"(excess {_excess(run.net)})")
+            continue
+        new = _close_new(run)
+        if new & opened:
+            k = min(new & opened)
+            n = run.xh.shape[0]
+            return DecompressStatus.UNJAMMED, (
+                f"at p_t = {p_t:.3g}: the contact of disks {k // n} and {k % n} reached zero "
+                f"force, and without it the network is not in equilibrium (the pair overlaps "
+                f"again): the packing rearranges here")
+        if new:
+            closed += len(new)
+            continue
+        return dict(excess=_excess(run.net), opened=len(opened), closed=closed, steps=steps,
+                    contacts=int(run.net[0].size))
+    return DecompressStatus.STALLED, f"at p_t = {p_t:.3g}: the network kept changing"
+
+
+def _newton(run, p_t) -> tuple[str, int]:
+    """Settle the rung at p_t on the network: Newton steps with the box until |p/p_t − 1| is
+    within :func:`_pressure_tol`, then at that box until max|F|/⟨f⟩ <= RUNG_RESIDUAL (each
+    box step rounds L to a double, which unbalances the disks by ~ε σ/δ).  ('', steps) or
+    (why, steps)."""
+    ptol = _pressure_tol(p_t)
+    steps = 0
+    for box in (True, False):
+        for it in range(RUNG_STEPS + 1):
+            _, force, ch, _, res, vir = R._state(run.xh, run.xl, run.rad, run.L, run.net,
+                                                 run.law)
+            prel = abs(vir / (2.0 * run.L[0] * run.L[1] * p_t) - 1.0)
+            if (prel <= ptol) if box else (res <= RUNG_RESIDUAL):
+                break
+            if it == RUNG_STEPS:
+                return (f"{RUNG_STEPS} Newton steps {'with' if box else 'at'} the box left "
+                        f"max|F|/<f> = {res:.2g}, |p/p_t - 1| = {prel:.2g}"), steps
+            step = R._step(run.xh, run.rad, run.L, run.net, run.law, force, ch,
+                           p_t if box else None, vir)
+            if step is None:
+                return SINGULAR, steps
+            run.L = R._moved(run.xh, run.xl, run.L, *step)
+            run.steps += 1
+            steps += 1
+    return "", steps
+
+
+def _pressure_tol(p_t) -> float:
+    """|p/p_t − 1| a rung settles to: RUNG_PRESSURE, or the box's rounding ε σ/δ ~ ε/p_t
+    (times PRESSURE_ROUNDING) where that is larger."""
+    return max(RUNG_PRESSURE, PRESSURE_ROUNDING * np.finfo(float).eps / p_t)
+
+
+def _forces(run) -> np.ndarray:
+    return R._state(run.xh, run.xl, run.rad, run.L, run.net, run.law)[2]
+
+
+def _key(run, a, b):
+    n = run.xh.shape[0]
+    return np.minimum(a, b) * n + np.maximum(a, b)
+
+
+def _open_one(run) -> int:
+    """Remove the contact with the largest tension, and the rattlers it leaves; its pair key."""
+    i = int(np.argmin(_forces(run)))
+    keep = np.ones(run.net[0].size, dtype=bool)
+    keep[i] = False
+    key = int(_key(run, run.net[0][i], run.net[1][i]))
+    _restrict(run, keep)
+    return key
+
+
+def _restrict(run, keep) -> None:
+    """Keep the network's contacts ``keep``; disks no longer held become rattlers (their
+    contacts leave, they are moved out of their overlaps)."""
+    a, b, shift, rattler = run.net
+    a, b, shift = a[keep], b[keep], shift[keep]
+    while True:
+        normal = _normals(run, a, b, shift)
+        held, _ = K.rattler_mask(run.xh.shape[0], a, b, normal)
+        new = held & ~rattler
+        rattler = rattler | held
+        if not new.any():
+            break
+        stay = ~rattler[a] & ~rattler[b]
+        a, b, shift = a[stay], b[stay], shift[stay]
+    run.net = (np.ascontiguousarray(a), np.ascontiguousarray(b), np.ascontiguousarray(shift),
+               rattler)
+    R._free_rattlers(run.xh, run.rad, run.L, rattler)
+
+
+def _normals(run, a, b, shift):
+    d = run.xh[b] + shift * run.L - run.xh[a]
+    return np.ascontiguousarray(d / np.hypot(d[:, 0], d[:, 1])[:, None])
+
+
+def _close_new(run) -> set:
+    """Add the backbone pairs that overlap in double-double and are not in the network; push
+    the rattlers out of any overlap.  The pair keys added."""
+    R._free_rattlers(run.xh, run.rad, run.L, run.net[3])
+    c = _dd_contacts(run)
+    a, b, shift, rattler = run.net
+    keys = set(_key(run, a, b).tolist())
+    ca, cb = np.asarray(c.a), np.asarray(c.b)
+    ck = _key(run, ca, cb)
+    new = np.array([k not in keys for k in ck.tolist()], dtype=bool) & (ca != cb) \
+        & ~rattler[ca] & ~rattler[cb]
+    if not new.any():
+        return set()
+    image = _images(run, ca[new], cb[new], np.asarray(c.shift)[new])
+    run.net = (np.concatenate([a, ca[new]]), np.concatenate([b, cb[new]]),
+               np.concatenate([shift, image]), rattler)
+    return set(ck[new].tolist())
+
+
+def _dd_contacts(run):
+    """find_contacts on the run's double-double positions (wrapped into the box)."""
+    xh, xl = run.xh.copy(), run.xl.copy()
+    KD.wrap(xh, xl, run.L, np.empty(xh.shape, dtype=np.int64))
+    return find_contacts(xh, run.rad, tuple(run.L), "periodic", positions_lo=xl)
+
+
+def _images(run, a, b, shift_wrapped):
+    """The periodic images of pairs found on wrapped positions, for the run's unwrapped ones."""
+    wrap = np.empty(run.xh.shape, dtype=np.int64)
+    KD.wrap(run.xh.copy(), run.xl.copy(), run.L, wrap)
+    return np.ascontiguousarray(shift_wrapped - wrap[b] + wrap[a])
+
+
+def _finish(packing, run, rungs, status, target, t0) -> Decompression:
+    """Refine the last rung at its box, wrap, judge; the Decompression."""
+    _, best, history = R._polish(run.xh, run.xl, run.rad, run.L, run.net, run.law, target,
+                                 R.MAX_ITER)
+    xh, xl = best[1], best[2]
+    run.steps += len(history) - 1
+    _, _, ch, _, res, vir = R._state(xh, xl, run.rad, run.L, run.net, run.law)
+    KD.wrap(xh, xl, run.L, np.empty(xh.shape, dtype=np.int64))
+    q = _packing(packing, run, rungs, res, vir, ch, t0)
+    arr = {key: np.array([r[key] for r in rungs], dtype=np.int64)
+           for key in ("excess", "opened", "closed")}
+    return Decompression(packing=q, status=status,
+                         pressures=frozen(np.array([r["pressure"] for r in rungs])),
+                         excess=frozen(arr["excess"]), opened=frozen(arr["opened"]),
+                         closed=frozen(arr["closed"]), residual=res, steps=run.steps,
+                         seconds=time.perf_counter() - t0)
+
+
+def _packing(packing, run, rungs, res, vir, ch, t0) -> Packing:
+    """The decompressed Packing, with its verdict (contacts in double-double)."""
+    p_t = rungs[-1]["pressure"]
+    scene = None if packing.scene is None else packing.scene.replace(pressure=p_t)
+    stages = tuple(JamStage(pressure=r["pressure"], steps=r["steps"], seconds=r["seconds"],
+                            contacts=r["contacts"], residual=math.nan, status="settled")
+                   for r in rungs)
+    q = dataclasses.replace(
+        packing, positions=frozen(run.xh.copy()), positions_lo=frozen(run.xl.copy()),
+        box=Box(float(run.L[0]), float(run.L[1])), scene=scene,
+        pressure=vir / (2.0 * run.L[0] * run.L[1]), residual=res,
+        steps=packing.steps, seconds=packing.seconds + time.perf_counter() - t0,
+        stages=packing.stages + stages, status=JamStatus.IMPORTED, message="decompressed")
+    c = q.contacts
+    sigma = np.where(c.b < 0, 2.0 * q.radii[c.a], q.radii[c.a] + q.radii[np.maximum(c.b, 0)])
+    energy = float(np.sum(law_energy(c.overlap, sigma, q.contact_law)))
+    q = dataclasses.replace(q, energy=energy)
+    status, message = verdict(q, float(np.mean(ch)))
+    return q._judged(status, message)
+
+
+def _failed(packing, status, why, rungs, t0) -> Decompression:
+    arr = {key: np.array([r[key] for r in rungs], dtype=np.int64)
+           for key in ("excess", "opened", "closed")}
+    return Decompression(packing=packing, status=status,
+                         pressures=frozen(np.array([r["pressure"] for r in rungs])),
+                         excess=frozen(arr["excess"]), opened=frozen(arr["opened"]),
+                         closed=frozen(arr["closed"]), residual=math.nan,
+                         steps=sum(r["steps"] for r in rungs), seconds=time.perf_counter() - t0,
+                         detail=why)

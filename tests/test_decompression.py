@@ -1,0 +1,167 @@
+"""packing.decompression: jammed packings taken below the double-precision floor on their
+contact network, and contacts, Hessians and files in double-double.
+
+The independent routes: the decompressed forces balanced when summed plainly in double from
+the double-double overlaps (``Packing.law_balance``, not the refinement's own sums), against
+the same positions rounded to double, which cannot resolve them; the virial pressure against
+its target; the network Hessian against the kernel's Hessian on the same packing; the file
+round trip bitwise; the fallbacks against the packing itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import packing
+from packing import DecompressStatus, decompress
+from packing.convergence import double_precision_floor
+from packing.validation import InputError
+
+
+@pytest.fixture(scope="module")
+def start():
+    """128 bidisperse disks, periodic, p = 1e-6, excess 0 (seed 5)."""
+    return packing.jam(packing.Scene(n=128, pressure=1e-6, seed=5))
+
+
+@pytest.fixture(scope="module")
+def deep(start):
+    """``start`` decompressed to p = 1e-11, five decades below it."""
+    return decompress(start, 1e-11)
+
+
+def _keys(p):
+    c = p.contacts
+    a, b = np.asarray(c.a)[c.backbone], np.asarray(c.b)[c.backbone]
+    return np.sort(np.minimum(a, b) * p.n + np.maximum(a, b))
+
+
+def test_decompressed_packing_is_a_converged_jam_below_the_double_floor(start, deep):
+    q = deep.packing
+    assert deep.status is DecompressStatus.REACHED and deep.converged, deep.message
+    assert q.converged, q.message                 # the jam's verdict: balanced, rigid, isostatic
+    assert q.excess >= 0 and q.positions_lo is not None and np.any(q.positions_lo != 0)
+    mean_f = float(np.mean(q.law_forces()[q.contacts.backbone]))
+    floor = double_precision_floor(tuple(q.box), mean_f)
+    # double precision sits at ~1e-4 here (3.7); the double-double floor (3.11) is ~1e-20
+    assert floor > 1e-6 and q.residual < 1e-18
+    # the box is a double: its rounding sets p to ~4 eps / p_t = 9e-5 (PRESSURE_ROUNDING)
+    assert abs(q.pressure / 1e-11 - 1.0) < 1e-4
+    assert deep.pressures[-1] == 1e-11 and np.all(np.diff(deep.pressures) < 0)
+    # nothing opened on the way: the backbone is the start's, pair for pair
+    assert deep.opened.sum() == 0 and np.array_equal(_keys(q), _keys(start))
+
+
+def test_forces_balance_when_summed_in_double_from_the_double_double_overlaps(deep):
+    q = deep.packing
+    # law_balance sums the contact-law forces of the double-double overlaps in plain double:
+    # its residual is rounding of sums of O(1) terms, ~z eps ~ 1e-15
+    assert q.law_balance.balanced
+    assert q.law_balance.residual < 1e-12
+    # the same centres rounded to double cannot resolve overlaps of ~1e-11: off by ~1e-4
+    rounded = dataclasses.replace(q, positions_lo=None)
+    assert rounded.law_balance.residual > 1e3 * q.law_balance.residual
+
+
+def test_virial_pressure_of_the_contacts_is_the_packing_pressure(deep):
+    q = deep.packing
+    c = q.contacts
+    f = q.law_forces()
+    # (1/2A) sum f r over the double-double contacts, summed in double (relative ~1e-15)
+    p = float(np.sum(f * np.asarray(c.distance))) / (2.0 * q.box.area)
+    assert abs(p / q.pressure - 1.0) < 1e-12
+
+
+def test_contacts_with_zero_low_parts_are_the_double_contacts(periodic_256):
+    p = periodic_256
+    c0 = packing.find_contacts(p.positions, p.radii, tuple(p.box), "periodic")
+    c1 = packing.find_contacts(p.positions, p.radii, tuple(p.box), "periodic",
+                               positions_lo=np.zeros_like(p.positions))
+    assert np.array_equal(c0.a, c1.a) and np.array_equal(c0.b, c1.b)
+    assert np.array_equal(c0.shift, c1.shift) and np.array_equal(c0.rattler, c1.rattler)
+    # the overlap in double-double, rounded, against r_a + r_b - d in double: the double
+    # branch vector is a difference of centres known to ulp(L) each
+    np.testing.assert_allclose(c1.overlap, c0.overlap, rtol=0,
+                               atol=2 * float(np.spacing(max(tuple(p.box)))))
+
+
+def test_the_network_hessian_is_the_kernel_hessian(periodic_256):
+    # stability() builds its Hessian with packing.newton.system (a numba kernel over the
+    # contacts in double) or, with low parts, with hessian.network_hessian (numpy, over the
+    # double-double contacts): two assemblies, one spectrum
+    p = periodic_256
+    q = dataclasses.replace(p, positions_lo=np.zeros_like(p.positions))
+    s0, s1 = p.stability(), q.stability()
+    assert s0.status is s1.status
+    k = min(10, s0.eigenvalues.size)
+    # eigenvalues in units of <f>/<d>, O(1-100): Lanczos to ~1e-10 of the largest
+    np.testing.assert_allclose(s1.eigenvalues[:k], s0.eigenvalues[:k], rtol=1e-8, atol=1e-8)
+
+
+def test_isostatic_opens_contacts_until_excess_zero_or_says_why_not():
+    p = packing.jam(packing.Scene(n=256, pressure=1e-6, seed=1))
+    assert p.converged and p.excess == 1                  # the case: one contact in excess
+    d = decompress(p, 1e-8, isostatic=True)
+    assert d.status is DecompressStatus.ISOSTATIC, d.message
+    assert d.converged and d.packing.excess == 0 and d.excess[-1] == 0
+    # the contact in excess opened on the way (none closed): one contact fewer, one excess less
+    assert d.opened.sum() - d.closed.sum() == 1
+    assert d.packing.contacts.n_contacts == p.contacts.n_contacts - 1
+
+
+def test_a_hyperstatic_network_down_to_the_lowest_pressure_is_not_isostatic():
+    # seed 10 keeps one contact in excess with its weakest force at 2.5e-3 <f> at every
+    # pressure (a degenerate local patch of equal disks): it must say so, not loop
+    p = packing.jam(packing.Scene(n=128, pressure=1e-6, seed=10))
+    assert p.converged and p.excess == 1
+    d = decompress(p, 1e-9, isostatic=True, lowest=1e-11)
+    assert d.status is DecompressStatus.NOT_ISOSTATIC, d.message
+    assert d.excess[-1] == 1 and d.pressures[-1] == pytest.approx(1e-11)
+    assert d.packing.converged                     # a rigid, converged packing all the same
+
+
+def test_file_keeps_the_low_parts_bitwise(deep, tmp_path):
+    q = deep.packing
+    path = tmp_path / "deep.npz"
+    q.save(path)
+    r = packing.Packing.load(path)
+    assert np.array_equal(r.positions, q.positions)
+    assert np.array_equal(r.positions_lo, q.positions_lo)
+    assert r.status is q.status and r.residual == q.residual
+    assert np.array_equal(_keys(r), _keys(q))
+
+
+def test_a_file_without_low_parts_loads_without_them(periodic_256, tmp_path):
+    path = tmp_path / "plain.npz"
+    periodic_256.save(path)
+    assert packing.Packing.load(path).positions_lo is None
+
+
+def test_a_low_part_above_an_ulp_is_refused(deep, tmp_path):
+    from packing import io
+
+    q = deep.packing
+    bad = dataclasses.replace(q, positions_lo=np.asarray(q.positions_lo) + 1e-9)
+    path = tmp_path / "bad.npz"
+    io.save_packing(bad, path)
+    with pytest.raises(InputError, match=r"positions_lo in .* must be below an ulp of "
+                                         r"positions, got .* at index 0"):
+        packing.Packing.load(path)
+
+
+def test_fallbacks_return_the_packing_itself(walls_128, start):
+    d = decompress(walls_128, 1e-6)
+    assert d.status is DecompressStatus.UNSUPPORTED and d.packing is walls_128
+    assert not d.converged and "periodic" in d.message
+    unconverged = start._judged(packing.JamStatus.STEP_CAP, "step cap reached")
+    d = decompress(unconverged, 1e-8)
+    assert d.status is DecompressStatus.UNSUPPORTED and d.packing is unconverged
+
+
+def test_walls_refuse_low_parts(walls_128):
+    with pytest.raises(InputError, match=r"positions_lo \(double-double positions\) needs "
+                                         r"boundary='periodic', got boundary='walls'"):
+        dataclasses.replace(walls_128, positions_lo=np.zeros_like(walls_128.positions))
