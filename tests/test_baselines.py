@@ -95,6 +95,7 @@ def _equidistant_pair():
     return ka, kb
 
 
+@pytest.mark.slow   # a calibration over many draws, kept out of the default run
 def test_paired_difference_false_alarm_rate_is_its_level():
     """Null: two curves equally far from the truth.  Over 300 data sets of 10 units x 400
     forces the test at 5 % must reject in 5 % of them: the binomial sd is 1.3 %, so the band

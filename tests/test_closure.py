@@ -401,6 +401,7 @@ def _fd_histogram(f, edges):
     return coarse, counts / (f.size * hk), np.sqrt(counts) / (f.size * hk)
 
 
+@pytest.mark.slow   # a calibration over many draws, kept out of the default run
 def test_own_p_on_small_layers_of_draws_is_calibrated(sampled):
     """Eight disjoint layers of 250 draws from the theory, each tested with its own P: with the
     log-spline fit the outer share of u_T averages 1 within 3 errors of the mean (measured:

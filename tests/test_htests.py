@@ -395,6 +395,7 @@ def walled_dir(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow   # the theory solved per layer twice (~50 s); the CLI has cheaper tests
 def test_cli_prints_the_wall_profile_and_the_theory_comparison(walled_dir, capsys):
     import json
 
@@ -460,6 +461,7 @@ def test_max_z_rule_keeps_its_level_with_few_replicate_groups():
     assert old / trials > 0.1, old / trials               # the failure the rule fixes
 
 
+@pytest.mark.slow   # a calibration over many draws, kept out of the default run
 def test_chi2_of_normal_scores_keeps_its_level_with_few_replicate_groups():
     """The null model of the max-|z| test above, for the χ² of (10.4): 53 layers, σ(H_j) from 6
     groups, σ(H_theory,j) from 20 replicates.  Σ z_j² against χ²_m raises ~22 % false alarms
