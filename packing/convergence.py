@@ -58,6 +58,14 @@ NEAR_FLOOR = 0.1
 #: median weakest backbone contact force, f_min/⟨f⟩ ≈ TYPICAL_FMIN_N / N (measured, see (a));
 #: used only to predict, before a run, the lowest pressure double precision can resolve
 TYPICAL_FMIN_N = 2.0
+#: a ``double-double`` scene below its start pressure is jammed by FIRE at DD_START times the
+#: lowest pressure double precision resolves (every seed of the floor table converged there:
+#: 1e-8 at N = 1024, 1e-7 at 4096) and then decompressed (:func:`packing.decompress`)
+DD_START = 100.0
+#: the box, a double, sets a decompressed packing's pressure to about DD_PRESSURE_ROUNDING ε/p_t
+#: of itself (measured at most 0.34 ε/p_t at p_t = 1e-11 and 1e-12, N = 256 … 4096:
+#: benchmarks/decompression.py)
+DD_PRESSURE_ROUNDING = 0.5
 
 
 class FloorWarning(RuntimeWarning):
@@ -94,6 +102,9 @@ class JamStatus(enum.Enum):
     RESIDUAL = "residual"
     #: the pressure is off target: condition (b)
     PRESSURE = "pressure"
+    #: ``precision="double-double"``: the decompression from the FIRE stage's pressure did not
+    #: reach p_t (:class:`packing.DecompressStatus`, in the message)
+    DECOMPRESSION = "decompression"
     #: tolerances met but the backbone has fewer contacts than the isostatic count: condition (c)
     NOT_RIGID = "not_rigid"
     #: two pistons at σ_xx ≠ σ_yy deformed the container by more than FLOW_FACTOR: the
@@ -186,6 +197,28 @@ def lowest_pressure(scene) -> float:
     return scene.pressure * predicted_floor(scene) / residual_bound(scene.n)
 
 
+def dd_start_pressure(scene) -> float:
+    """Where FIRE jams a ``precision="double-double"`` scene before the decompression:
+    max(p_t, DD_START × :func:`lowest_pressure`)."""
+    return max(scene.pressure, DD_START * lowest_pressure(scene))
+
+
+def fire_scene(scene):
+    """The scene FIRE jams: ``scene`` itself, or for a ``double-double`` scene below
+    :func:`dd_start_pressure` the same scene at that pressure in double (it is then
+    decompressed to p_t)."""
+    if scene.precision == "double-double" and scene.pressure < dd_start_pressure(scene):
+        return scene.replace(pressure=dd_start_pressure(scene), precision="double")
+    return scene
+
+
+def dd_lowest_pressure(ptol) -> float:
+    """Lowest p_t a decompression in double-double holds to |p/p_t − 1| <= ptol: the box is a
+    double, and its rounding moves p by about DD_PRESSURE_ROUNDING ε/p_t of itself (an
+    overlap δ ~ p_t σ changes by ε σ when L changes by ε L)."""
+    return DD_PRESSURE_ROUNDING * float(np.finfo(float).eps) / float(ptol)
+
+
 def check_resolvable(scene) -> None:
     """Refuse (InputError) a p_t so low that rounding alone exceeds the mean contact force.
 
@@ -203,7 +236,7 @@ def check_resolvable(scene) -> None:
             f"lowest pressure giving converged packings is predicted ~{lowest_pressure(scene):.0e}")
 
 
-def floor_warnings(scene, ftol, *, ftol_given) -> list[str]:
+def floor_warnings(scene, ftol, *, ftol_given, ptol=1e-4) -> list[str]:
     """One-line warnings for a jam that the double-precision floor will likely defeat.
 
     Parameters
@@ -214,7 +247,24 @@ def floor_warnings(scene, ftol, *, ftol_given) -> list[str]:
     ftol_given : bool
         Whether the caller chose ``ftol`` (only then is an ftol below the floor reported: below
         :func:`predicted_floor` / ``FLOOR_MARGIN``, since the prediction errs high).
+    ptol : float
+        The pressure tolerance (a ``double-double`` scene: below :func:`dd_lowest_pressure`
+        the box in double cannot hold p_t to it).
+
+    A ``double-double`` scene is warned of for its FIRE stage (:func:`fire_scene`) and for the
+    box's rounding, not for the floor of double precision at p_t.
     """
+    if scene.precision == "double-double":
+        out = floor_warnings(fire_scene(scene).replace(precision="double"), ftol,
+                             ftol_given=ftol_given)
+        low = dd_lowest_pressure(ptol)
+        if scene.pressure < low:
+            out.append(
+                f"p_t = {scene.pressure:.3g} is below the lowest pressure a decompression in "
+                f"double-double holds to ptol = {ptol:g} (~{low:.1g}: the box is a double, and "
+                f"its rounding moves p by ~{DD_PRESSURE_ROUNDING:g} eps/p_t); expect "
+                f"converged=False (pressure)")
+        return out
     out = []
     floor = predicted_floor(scene)
     bound = residual_bound(scene.n)

@@ -277,7 +277,7 @@ def ensemble(scene: Scene, seeds: Iterable[int], out_dir, *, executor: cf.Execut
     ftol, ptol = float(ftol), float(ptol)
     _check_executor(executor, workers, retry_failed)
     integrator = resolve_integrator(integrator, scene.protocol)
-    for msg in floor_warnings(scene, ftol, ftol_given=ftol_given):  # once, not per member
+    for msg in floor_warnings(scene, ftol, ftol_given=ftol_given, ptol=ptol):  # once
         warnings.warn(msg, FloorWarning, stacklevel=2)
     out_dir, manifest_path = _prepare_folder(out_dir, seeds)
     man = _open_manifest(manifest_path, out_dir, scene, seeds, ftol, ptol)

@@ -32,7 +32,7 @@ from packing import _kernels as K
 from packing import validation as v
 from packing.polishing import _NewtonPlan, _Polisher
 from packing.units import force_unit, pressure_unit, unit_scene
-from packing.convergence import (FloorWarning, JamStatus, check_resolvable,
+from packing.convergence import (FloorWarning, JamStatus, check_resolvable, fire_scene,
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
@@ -205,7 +205,9 @@ def _check_tolerances(ftol, ptol, max_steps, stall):
 def resolved_tolerances(scene, ftol, ptol, max_steps, stall_steps):
     """What :func:`jam` and :func:`packing.ensemble` both settle before any work: refuse an
     unresolvable p_t (:func:`packing.convergence.check_resolvable`), fill in the default ftol
-    and stall window, check the tolerances.  Returns (ftol, ftol_given, stall_steps)."""
+    and stall window, check the tolerances, all for the scene FIRE jams
+    (:func:`packing.convergence.fire_scene`).  Returns (ftol, ftol_given, stall_steps)."""
+    scene = fire_scene(scene)
     check_resolvable(scene)
     ftol_given = ftol is not None
     if ftol is None:
@@ -325,6 +327,11 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     scene = Scene() if scene is None else scene
     if not isinstance(scene, Scene):
         raise v.InputError(f"scene must be a packing.Scene, got {type(scene).__name__}")
+    if fire_scene(scene) is not scene:
+        return _jam_and_decompress(scene, dict(
+            ftol=ftol, ptol=ptol, max_steps=max_steps, stall_steps=stall_steps,
+            progress=progress, positions=positions, box=box, diameters=diameters,
+            threads=threads, warn=warn, newton=newton, integrator=integrator))
     rng = np.random.default_rng(scene.seed)
     diam = scene.diameters(rng)
     if diameters is not None:
@@ -370,6 +377,41 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     if status is JamStatus.CONVERGED:  # tolerances met: is it a jammed packing?
         status, message = verdict(p, float(out[K.O_FBAR]))
     return p._judged(status, message, seconds=time.perf_counter() - t0)
+
+
+def _jam_and_decompress(scene, options):
+    """A ``double-double`` scene below its start pressure: FIRE at
+    :func:`packing.convergence.dd_start_pressure`, then :func:`packing.decompress` to p_t.
+    The packing carries ``scene``; a failure of either stage says which, with the packing of
+    the FIRE stage."""
+    from packing.convergence import floor_warnings
+    from packing.decompression import DecompressStatus, decompress
+
+    t0 = time.perf_counter()
+    start = fire_scene(scene)
+    if options["warn"]:
+        ftol, ftol_given, _ = resolved_tolerances(scene, options["ftol"], options["ptol"],
+                                                  options["max_steps"], options["stall_steps"])
+        for msg in floor_warnings(scene, ftol, ftol_given=ftol_given, ptol=options["ptol"]):
+            warnings.warn(msg, FloorWarning, stacklevel=3)
+    p0 = jam(start, **dict(options, warn=False))
+    at = f"p = {start.pressure:.3g}"
+    if not p0.converged:
+        return dataclasses.replace(p0, scene=scene)._judged(
+            p0.status, f"jammed by FIRE at {at} before the decompression: {p0.message}",
+            seconds=time.perf_counter() - t0)
+    d = decompress(p0, scene.pressure)
+    if d.status is not DecompressStatus.REACHED:
+        return dataclasses.replace(p0, scene=scene)._judged(
+            JamStatus.DECOMPRESSION, f"decompression from {at}: {d.message}",
+            seconds=time.perf_counter() - t0)
+    q = dataclasses.replace(d.packing, scene=scene, ptol=options["ptol"])
+    off = abs(q.pressure / scene.pressure - 1.0)
+    if q.converged and not off <= options["ptol"]:
+        return q._judged(JamStatus.PRESSURE, f"pressure off target after the decompression: "
+                         f"|p/p_t - 1| = {off:.1e} > ptol = {options['ptol']:g}",
+                         seconds=time.perf_counter() - t0)
+    return q._judged(q.status, q.message, seconds=time.perf_counter() - t0)
 
 
 def _start(scene, diam, rng, positions, box):

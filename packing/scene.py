@@ -19,6 +19,7 @@ from packing.law import DEFAULT_LAW, LAW_EXPONENT, check_law
 DISPERSITIES = ("bidisperse", "monodisperse", "polydisperse")
 BOUNDARIES = ("periodic", "walls")
 PROTOCOLS = ("enthalpy", "bisection", "grow")
+PRECISIONS = ("double", "double-double")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,6 +71,13 @@ class Scene:
         has large overlaps, which is fine).
     seed : int
         Seed of the random initial state (numpy PCG64).  Same seed, scene → bitwise same packing.
+    precision : {"double", "double-double"}
+        ``double`` (default): FIRE in double precision, whose floor (docs/physics.md (3.7))
+        sets the lowest pressure it resolves.  ``double-double``: below that pressure the scene
+        is jammed by FIRE where double resolves it (:func:`packing.convergence.dd_start_pressure`)
+        and decompressed to p_t on its contact network in double-double
+        (:func:`packing.decompress`); the packing carries its low parts.  Periodic, enthalpy
+        protocol, no gravity.
     """
 
     n: int = 1024
@@ -85,6 +93,7 @@ class Scene:
     protocol: str = "enthalpy"
     phi_init: float = 0.80
     seed: int = 0
+    precision: str = "double"
 
     def __post_init__(self):
         v.integer("n", self.n, minimum=2)
@@ -122,6 +131,13 @@ class Scene:
         v.choice("protocol", self.protocol, PROTOCOLS)
         v.real("phi_init", self.phi_init, positive=True, maximum=2.0)
         v.integer("seed", self.seed, minimum=0, maximum=2**63 - 1)
+        v.choice("precision", self.precision, PRECISIONS)
+        if self.precision == "double-double" and (self.boundary != "periodic"
+                                                  or self.protocol != "enthalpy"):
+            raise v.InputError(
+                f"precision 'double-double' needs boundary='periodic' and protocol='enthalpy' "
+                f"(the decompression holds a periodic box at an isotropic pressure), got "
+                f"boundary={self.boundary!r}, protocol={self.protocol!r}")
 
     # -- derived -------------------------------------------------------------------------
     @property
@@ -158,6 +174,8 @@ class Scene:
         data = dataclasses.asdict(self)
         if self.stress_ratio == 1.0:      # an isotropic record carries no stress_ratio key
             del data["stress_ratio"]
+        if self.precision == "double":    # nor a double-precision one a precision key
+            del data["precision"]
         return json.dumps(data, sort_keys=True)
 
     @classmethod

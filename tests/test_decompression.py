@@ -165,3 +165,43 @@ def test_walls_refuse_low_parts(walls_128):
     with pytest.raises(InputError, match=r"positions_lo \(double-double positions\) needs "
                                          r"boundary='periodic', got boundary='walls'"):
         dataclasses.replace(walls_128, positions_lo=np.zeros_like(walls_128.positions))
+
+
+def test_a_double_double_scene_below_the_floor_is_jammed_converged_and_reproducibly():
+    from packing.convergence import dd_start_pressure, lowest_pressure
+
+    scene = packing.Scene(n=256, pressure=1e-11, seed=5, precision="double-double")
+    assert scene.pressure < lowest_pressure(scene)       # double alone would not resolve it
+    p = packing.jam(scene)
+    assert p.converged, p.message
+    assert p.scene is scene and p.residual < 1e-18 and abs(p.pressure / 1e-11 - 1) <= p.ptol
+    assert p.positions_lo is not None
+    # the FIRE stages down to the start pressure, then one stage per rung of the decompression
+    rungs = [s for s in p.stages if s.status == "settled"]
+    assert rungs and rungs[-1].pressure == 1e-11
+    assert min(s.pressure for s in p.stages if s.status != "settled") >= \
+        dd_start_pressure(scene) * (1 - 1e-12)
+    q = packing.jam(scene)                                # same seed, same scene: bitwise
+    assert np.array_equal(q.positions, p.positions)
+    assert np.array_equal(q.positions_lo, p.positions_lo)
+
+
+def test_a_double_double_scene_warns_below_what_its_box_holds():
+    scene = packing.Scene(n=64, pressure=1e-14, seed=1, precision="double-double")
+    with pytest.warns(packing.FloorWarning, match=r"below the lowest pressure a decompression "
+                                                  r"in double-double holds to ptol"):
+        p = packing.jam(scene)
+    # p carries ~1e-2 of rounding from the box at 1e-14: off target, and said so
+    assert p.status is packing.JamStatus.PRESSURE and not p.converged
+
+
+def test_scene_records_carry_precision_only_where_it_is_not_double():
+    s = packing.Scene(n=64, precision="double-double")
+    assert packing.Scene.from_json(s.to_json()) == s
+    assert "precision" not in packing.Scene(n=64).to_json()   # old records are unchanged
+    with pytest.raises(InputError, match=r"precision must be one of 'double', "
+                                         r"'double-double', got 'quad'"):
+        packing.Scene(precision="quad")
+    with pytest.raises(InputError, match=r"precision 'double-double' needs boundary="
+                                         r"'periodic' and protocol='enthalpy'"):
+        packing.Scene(precision="double-double", boundary="walls")

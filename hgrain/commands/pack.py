@@ -33,6 +33,10 @@ def add_scene_arguments(p) -> None:
     p.add_argument("--gravity", type=float, default=0.0, help="gravity along -y (walls only)")
     p.add_argument("--ftol", type=float, default=None, help="force tolerance (default: jam's)")
     p.add_argument("--ptol", type=float, default=None, help="pressure tolerance (default: jam's)")
+    p.add_argument("--precision", default="double",
+                   help="double (default) or double-double: below the pressure double precision "
+                        "resolves, jam by FIRE above it and decompress to p_t on the contact "
+                        "network in double-double (periodic, enthalpy protocol)")
     p.add_argument("--integrator", default=None,
                    help="FIRE's form: verlet (default; a step from each stage's stiffest mode, "
                         "1.7-2.6x fewer steps) or euler (FIRE 2.0 as published; the default "
@@ -61,7 +65,8 @@ def scene_from_args(args):
     return Scene(n=args.n, pressure=pressure, stress_ratio=ratio, seed=args.seed,
                  boundary=args.boundary, dispersity=args.dispersity, ratio=args.ratio,
                  spread=args.spread, aspect=args.aspect, protocol=args.protocol,
-                 contact_law=args.contact_law, gravity=args.gravity)
+                 contact_law=args.contact_law, gravity=args.gravity,
+                 precision=getattr(args, "precision", "double"))
 
 
 def jam_options(args) -> dict:

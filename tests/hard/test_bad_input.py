@@ -732,6 +732,8 @@ CLI_CASES = [
     ("pack n -5", ["pack", "--n", "-5", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack n abc", ["pack", "--n", "abc", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack integrator", ["pack", "--integrator", "rk4", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
+    ("pack precision", ["pack", "--precision", "quad", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
+    ("pack precision walls", ["pack", "--precision", "double-double", "--boundary", "walls", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack pressure nan", ["pack", "--pressure", "nan", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack pressure -1", ["pack", "--pressure", "-1", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack boundary", ["pack", "--boundary", "torus", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
