@@ -3,6 +3,7 @@ isostatic ones, with what they cost.
 
 ``python -m benchmarks.decompression [--sizes 256 1024 4096] [--seeds 1 2 3] [--start 1e-7]
 [--to 1e-9 1e-10 1e-11 1e-12] [--iso-sizes 256 1024] [--iso-seeds 1 ... 10] [--iso-to 1e-9]
+[--iso-mixtures bidisperse polydisperse]
 [--fig docs/bench_decompression.png]``
 
 Part 1, the floor moved: for each (N, seed) a periodic packing jammed by FIRE at ``--start``
@@ -13,8 +14,12 @@ contacts opened on the way and the seconds, beside the double-precision floor (3
 sit on at that pressure.
 
 Part 2, exactly isostatic packings: ``decompress(..., isostatic=True)`` from the same start to
-``--iso-to`` and on until the network has excess 0: how many seeds get there, at which pressure,
-with how many contacts opened, and how the others end.
+``--iso-to`` and on until the network has excess 0, for the bidisperse mixture and a
+polydisperse one over the same diameters (``--iso-mixtures``): how many seeds get there, at
+which pressure, with how many contacts opened, how the others end, and for those that keep
+contacts in excess, the states of self-stress beyond the load's: their size in contacts and
+whether they lie on disks of one radius (a patch of the triangular crystal, whose equal
+distances make its constraints degenerate, holds a self-stress of its own at any pressure).
 """
 
 from __future__ import annotations
@@ -27,14 +32,19 @@ import numpy as np
 
 from benchmarks._report import add_figure_option, header, table, write_figure
 
+#: the polydisperse mixture of part 2: diameters uniform on [1, 1.4], the bidisperse range
+SPREAD = 0.2
 
-def _jam(n, p, seed):
+
+def _jam(n, p, seed, dispersity="bidisperse"):
     import packing
 
     t0 = time.perf_counter()
+    kw = dict(spread=SPREAD) if dispersity == "polydisperse" else {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", packing.FloorWarning)
-        pk = packing.jam(packing.Scene(n=n, pressure=p, seed=seed))
+        pk = packing.jam(packing.Scene(n=n, pressure=p, seed=seed, dispersity=dispersity,
+                                       **kw))
     return pk, time.perf_counter() - t0
 
 
@@ -59,27 +69,75 @@ def _floor_rows(n, seed, start, targets):
     return rows
 
 
-def _iso_row(n, seed, start, to):
+def _iso_row(n, seed, start, to, dispersity):
     import packing
 
-    pk, t_jam = _jam(n, start, seed)
+    pk, t_jam = _jam(n, start, seed, dispersity)
     if not pk.converged:
-        return [n, seed, pk.status.value, pk.excess, "-", np.nan, np.nan, 0, "-", np.nan, ""]
+        return [dispersity, n, seed, pk.status.value, pk.excess, "-", np.nan, np.nan, 0, "-",
+                0, np.nan, ""]
     d = packing.decompress(pk, to, isostatic=True)
-    q = d.packing
+    q = d.packing if d.converged or d.status.value == "not_isostatic" else pk
     end = float(d.pressures[-1]) if d.pressures.size else np.nan
-    return [n, seed, pk.status.value, pk.excess, d.status.value, end,
+    return [dispersity, n, seed, pk.status.value, pk.excess, d.status.value, end,
             int(d.excess[-1]) if d.excess.size else np.nan, int(d.opened.sum()),
-            q.status.value if d.converged else "-", d.seconds, d.detail[:60]]
+            q.status.value if q is not pk else "-",
+            localized_self_stresses(q) if d.status.value == "not_isostatic" else "-", d.seconds,
+            d.detail[:60]]
+
+
+def localized_self_stresses(p) -> str:
+    """The states of self-stress of a packing's backbone beyond the one that carries its
+    load, each as its support (contacts with a force above 1e-8 of its largest) and whether
+    those contacts all join disks of one radius: "12 equal" is a hexagon of equal disks.
+
+    The null space of the equilibrium matrix (2N' × N_c, unit normals) at fixed box has
+    dimension excess + 1.  With two states the sparsest combination is found exactly (one
+    vanishing at each contact in turn); with more, a reduced echelon basis (pivoted QR) is
+    reported.  The widest state (the load) is left out.
+    """
+    import scipy.linalg as sl
+
+    c = p.contacts
+    bb = np.asarray(c.backbone) & (np.asarray(c.a) != np.asarray(c.b))
+    a, b, nrm = np.asarray(c.a)[bb], np.asarray(c.b)[bb], np.asarray(c.normal)[bb]
+    live = np.flatnonzero(~np.asarray(c.rattler))
+    idx = np.full(p.n, -1)
+    idx[live] = np.arange(live.size)
+    cols = np.arange(a.size)
+    A = np.zeros((2 * live.size, a.size))
+    for u in range(2):
+        np.add.at(A, (2 * idx[a] + u, cols), -nrm[:, u])
+        np.add.at(A, (2 * idx[b] + u, cols), nrm[:, u])
+    null = sl.null_space(A, rcond=1e-10)
+    if null.shape[1] < 2:
+        return "-"
+    if null.shape[1] == 2:
+        combos = null @ np.stack([null[:, 1], -null[:, 0]])      # column k vanishes at k
+    else:
+        _, _, piv = sl.qr(null.T, pivoting=True)
+        combos = null @ np.linalg.inv(null[piv[:null.shape[1]]])
+    big = np.abs(combos) > 1e-8 * np.abs(combos).max(axis=0)
+    size = big.sum(axis=0)
+    keep = [int(np.argmin(size))] if null.shape[1] == 2 else \
+        [k for k in np.argsort(size)[:-1]]
+    r = np.asarray(p.radii)
+    out = []
+    for k in keep:
+        on = big[:, k]
+        equal = bool(np.all(r[a[on]] == r[b[on]]))
+        out.append(f"{int(size[k])}{' equal' if equal else ''}")
+    return ", ".join(out)
 
 
 FLOOR_COLUMNS = [("N", "{}"), ("seed", "{}"), ("jam", "{}"), ("jam s", "{:.1f}"),
                  ("p_t", "{:g}"), ("decompress", "{}"), ("verdict", "{}"), ("excess", "{}"),
                  ("max|F|/<f> dd", "{:.2g}"), ("|p/p_t-1|", "{:.1e}"), ("opened", "{}"),
                  ("s", "{:.2f}"), ("FIRE floor (3.7)", "{:.1e}")]
-ISO_COLUMNS = [("N", "{}"), ("seed", "{}"), ("jam", "{}"), ("excess at start", "{}"),
-               ("decompress", "{}"), ("p at end", "{:.3g}"), ("excess", "{}"),
-               ("opened", "{}"), ("verdict", "{}"), ("s", "{:.2f}"), ("why not", "{}")]
+ISO_COLUMNS = [("mixture", "{}"), ("N", "{}"), ("seed", "{}"), ("jam", "{}"),
+               ("excess at start", "{}"), ("decompress", "{}"), ("p at end", "{:.3g}"),
+               ("excess", "{}"), ("opened", "{}"), ("verdict", "{}"),
+               ("localized self-stresses", "{}"), ("s", "{:.2f}"), ("why not", "{}")]
 
 
 def main(argv=None):
@@ -91,6 +149,8 @@ def main(argv=None):
     ap.add_argument("--iso-sizes", type=int, nargs="*", default=[256, 1024])
     ap.add_argument("--iso-seeds", type=int, nargs="+", default=list(range(1, 11)))
     ap.add_argument("--iso-to", type=float, default=1e-9)
+    ap.add_argument("--iso-mixtures", nargs="+", default=["bidisperse", "polydisperse"],
+                    choices=["bidisperse", "polydisperse"])
     add_figure_option(ap, "decompression")
     args = ap.parse_args(argv)
     print(header("hgrain: decompression in double-double",
@@ -105,10 +165,12 @@ def main(argv=None):
             print(f"  N = {n}, seed {seed}: " + ", ".join(
                 f"{r[4]:g} {r[6]} ({r[8]:.1g})" for r in got), flush=True)
     iso = []
-    for n in args.iso_sizes:
-        for seed in args.iso_seeds:
-            iso.append(_iso_row(n, seed, args.start, args.iso_to))
-            print(f"  isostatic N = {n}, seed {seed}: {iso[-1][4]} {iso[-1][8]}", flush=True)
+    for mix in args.iso_mixtures:
+        for n in args.iso_sizes:
+            for seed in args.iso_seeds:
+                iso.append(_iso_row(n, seed, args.start, args.iso_to, mix))
+                print(f"  isostatic {mix} N = {n}, seed {seed}: {iso[-1][5]} {iso[-1][9]}",
+                      flush=True)
     print()
     print("the floor moved (each row decompressed from the one above):")
     print(table(rows, FLOOR_COLUMNS))
@@ -116,10 +178,16 @@ def main(argv=None):
         print()
         print(f"exactly isostatic (decompress(..., isostatic=True) from p = {args.start:g}):")
         print(table(iso, ISO_COLUMNS))
-        for n in args.iso_sizes:
-            mine = [r for r in iso if r[0] == n]
-            ok = sum(r[4] == "isostatic" and r[8] == "converged" for r in mine)
-            print(f"N = {n}: {ok} of {len(mine)} seeds isostatic and converged")
+        for mix in args.iso_mixtures:
+            for n in args.iso_sizes:
+                mine = [r for r in iso if r[0] == mix and r[1] == n]
+                ok = sum(r[5] == "isostatic" and r[9] == "converged" for r in mine)
+                stuck = [r for r in mine if r[5] == "not_isostatic"]
+                equal = sum(r[10] != "-" and r[10].count("equal") == r[7] for r in stuck)
+                print(f"{mix} N = {n}: {ok} of {len(mine)} seeds isostatic and converged; "
+                      f"{len(stuck)} kept contacts in excess down to the lowest pressure, "
+                      f"{equal} of them with one localized self-stress on equal disks per "
+                      f"contact in excess")
     figure(args.fig, rows)
 
 

@@ -63,7 +63,7 @@ TYPICAL_FMIN_N = 2.0
 #: 1e-8 at N = 1024, 1e-7 at 4096) and then decompressed (:func:`packing.decompress`)
 DD_START = 100.0
 #: the box, a double, sets a decompressed packing's pressure to about DD_PRESSURE_ROUNDING ε/p_t
-#: of itself (measured at most 0.34 ε/p_t at p_t = 1e-11 and 1e-12, N = 256 … 4096:
+#: of itself (measured at most 0.35 ε/p_t at p_t = 1e-11 and 1e-12, N = 256 … 4096:
 #: benchmarks/decompression.py)
 DD_PRESSURE_ROUNDING = 0.5
 

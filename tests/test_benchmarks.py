@@ -16,7 +16,8 @@ import types
 import numpy as np
 import pytest
 
-from benchmarks import (_report, accuracy, beta, closure, criticality, ensemble, fire, floor,
+from benchmarks import (_report, accuracy, beta, closure, criticality, decompression, ensemble,
+                        fire, floor,
                         forces, gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers,
                         newton, paper_case, peer_jaxmd, peer_lammps, recursion, refinement,
                         stability, stress)
@@ -171,6 +172,13 @@ CASES = {
         p, [(256, 1e-7, 1, np.array([1e-7, 1e-15, 1e-24])),
             (256, 1e-7, 2, np.array([2e-7, 3e-15, 2e-24])),
             (1024, 1e-9, 1, np.array([3e-5, 7e-3, 4e-10, 4e-16, 5e-22]))]),
+    "decompression": lambda p: decompression.figure(
+        p, [[256, 1, "converged", 0.5, 1e-9, "reached", "converged", 0, 2e-22, 1e-8, 0, 0.1,
+             1.4e-5],
+            [256, 1, "converged", 0.5, 1e-11, "reached", "converged", 0, 2e-20, 1e-6, 0, 0.1,
+             1.4e-3],
+            [1024, 2, "converged", 2.0, 1e-11, "reached", "not_rigid", -1, 7e-20, 2e-6, 1, 0.2,
+             2.9e-3]]),
     "accuracy": lambda p: accuracy.figure(
         p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
         [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),

@@ -8,9 +8,12 @@
 * :mod:`stats.jamming.exponents` -- θ_e, θ_ℓ and γ of an ensemble with bootstrap intervals
   over packings, against their mean-field values (:func:`criticality`);
 * :mod:`stats.jamming.scaling` -- Δz and φ against pressure and size
-  (:func:`ensemble_state`, :func:`pressure_scaling`).
+  (:func:`ensemble_state`, :func:`pressure_scaling`);
+* :mod:`stats.jamming.collapse` -- the exponents of small forces and gaps from the finite-size
+  collapse across N (:func:`size_collapse`).
 """
 
+from stats.jamming.collapse import SizeCollapse, size_collapse
 from stats.jamming.exponents import GAMMA, THETA_E, THETA_L, Criticality, criticality
 from stats.jamming.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
 from stats.jamming.sample import (Bucklers, Gaps, PackingSample, bucklers, contact_gaps,
@@ -18,6 +21,6 @@ from stats.jamming.sample import (Bucklers, Gaps, PackingSample, bucklers, conta
 from stats.jamming.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
 
 __all__ = ["GAMMA", "THETA_E", "THETA_L", "Bucklers", "Criticality", "EnsembleState", "Gaps",
-           "PackingSample", "PowerLawFit", "PressureScaling", "WindowFit", "bucklers",
-           "contact_gaps", "criticality", "ensemble_state", "packing_sample", "power_law_fit",
-           "pressure_scaling", "window_fit"]
+           "PackingSample", "PowerLawFit", "PressureScaling", "SizeCollapse", "WindowFit",
+           "bucklers", "contact_gaps", "criticality", "ensemble_state", "packing_sample",
+           "power_law_fit", "pressure_scaling", "size_collapse", "window_fit"]

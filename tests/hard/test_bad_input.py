@@ -465,6 +465,8 @@ LIB_CASES = [
     ("compare_loads axis", lambda c: entropy.compare_loads(c["rec"], [c["p"]], axis="z"), r"axis must be one of 'x', 'y', got 'z'", None),
     ("refine packing", lambda c: packing.refine("p.npz"), r"packing must be a packing\.Packing, got str", None),
     ("refine target", lambda c: packing.refine(c["p"], target=-1.0), r"target must be > 0", None),
+    ("size_collapse kind", lambda c: stats.jamming.size_collapse({256: [], 1024: []}, kind="big"), r"kind must be one of 'extended', 'localized', 'gaps', got 'big'", None),
+    ("size_collapse empty", lambda c: stats.jamming.size_collapse({256: [], 1024: []}), r"every size needs at least one packing", None),
     ("decompress packing", lambda c: packing.decompress("p.npz", 1e-8), r"packing must be a packing\.Packing, got str", None),
     ("decompress pressure", lambda c: packing.decompress(c["p"], 1.0), r"pressure must be below the packing's .*, got 1\.0", None),
     ("decompress rungs", lambda c: packing.decompress(c["p"], 1e-9, rungs_per_decade=0), r"rungs_per_decade must be >= 1, got 0", None),

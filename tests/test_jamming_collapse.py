@@ -1,0 +1,106 @@
+"""stats.jamming.collapse: the exponent of small forces from the finite-size collapse (11.17).
+
+The independent route: ensembles drawn from a known law with a known finite-size crossover
+(density ∝ f^θ above f* = N^(−1/(1+θ)), constant below), for which the collapse variable is
+exact; a window fit at one N, which the crossover biases, beside it.
+"""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+import pytest
+
+from stats.jamming import power_law_fit, size_collapse
+from stats.jamming.collapse import collapsed_curves
+from stats import InputError
+
+SIZES = (256, 1024, 4096)
+
+
+def _draws(theta, counts, *, seed, crossover=True):
+    """{N: [sample, ...]}, 2N forces per packing from the law above (``crossover`` False: the
+    pure power law F = f^(1+θ) on [0, 1])."""
+    rng = np.random.default_rng(seed)
+    a = 1.0 + theta
+    out = {}
+    for n, count in zip(SIZES, counts):
+        fs = n ** (-1.0 / a)
+        w_lo, w_hi = fs ** a, (1.0 - fs ** a) / a
+        groups = []
+        for _ in range(count):
+            u = rng.random(2 * n) * (w_lo + w_hi)
+            low = u < w_lo
+            f = np.empty(u.size)
+            f[low] = u[low] / fs ** theta
+            f[~low] = (fs ** a + a * (u[~low] - w_lo)) ** (1.0 / a)
+            if not crossover:
+                f = rng.random(2 * n) ** (1.0 / a)
+            groups.append(types.SimpleNamespace(extended=f, localized=f, gaps=f))
+        out[n] = groups
+    return out
+
+
+#: the collapse's scatter over 20 draws of these ensembles (measured: mean 0.4230 and 0.1737,
+#: no bias; the 95 % bootstrap interval held the truth in 16 and 17 of 20)
+SPREAD = {0.42311: 0.043, 0.17462: 0.024}
+
+
+@pytest.mark.parametrize("theta", sorted(SPREAD))
+def test_collapse_recovers_the_exponent_through_the_crossover(theta):
+    ens = _draws(theta, (200, 60, 16), seed=3)
+    c = size_collapse(ens, n_boot=60, seed=1)
+    assert abs(c.exponent - theta) < 3 * SPREAD[theta], (c.exponent, c.exponent_ci)
+    assert c.exponent_ci[0] < c.exponent < c.exponent_ci[1]
+    assert c.sizes == SIZES and c.n_packings == (200, 60, 16)
+
+
+def test_a_window_at_one_size_is_biased_where_the_collapse_is_not():
+    # the per-N window fit reaching down to the counting floor at N = 256 sees the flat
+    # density below f*: its exponent falls toward 0, the collapse's does not
+    theta = 0.42311
+    ens = _draws(theta, (200, 60, 16), seed=5)
+    one = power_law_fit([s.extended for s in ens[256]], 1.0 / 256 ** (1 / 1.42311), n_floor=10,
+                        n_boot=0)
+    c = size_collapse(ens, n_boot=0)
+    assert one.alpha - 1.0 < theta - 0.15                  # measured 0.04 (0.09 up to 0.1)
+    assert abs(c.exponent - theta) < 3 * SPREAD[0.42311]
+
+
+def test_a_pure_power_law_collapses_at_its_own_exponent():
+    theta = 0.3
+    c = size_collapse(_draws(theta, (200, 60, 16), seed=7, crossover=False), n_boot=0)
+    # no crossover: the counts per packing scale as N f^alpha, the estimator is unbiased
+    assert abs(c.exponent - theta) < 0.04
+
+
+def test_curves_that_do_not_move_with_n_do_not_collapse():
+    # the same 500 forces per packing at every N: nothing shifts with N, no exponent
+    rng = np.random.default_rng(2)
+    ens = {n: [types.SimpleNamespace(extended=rng.random(500) ** (1 / 1.4)) for _ in range(30)]
+           for n in SIZES}
+    with pytest.raises(InputError, match=r"no collapse of the extended curves of N = "
+                                         r"\[256, 1024, 4096\]"):
+        size_collapse(ens, n_boot=0)
+
+
+def test_collapsed_curves_lie_on_one_curve_at_the_fitted_exponent():
+    ens = _draws(0.42311, (200, 60, 16), seed=11)
+    c = size_collapse(ens, n_boot=0)
+    curves = collapsed_curves(ens, c.alpha)
+    x0 = np.sqrt(c.x_range[0] * c.x_range[1])                # the middle of the shared range
+    at = [np.interp(np.log(x0), np.log(x), np.log(n)) for x, n in curves.values()]
+    # counts of a few hundred pooled forces there: Poisson spread ~0.1 in ln n
+    assert np.ptp(at) < 0.3
+
+
+def test_bad_input():
+    ens = _draws(0.4, (10, 5, 2), seed=1)
+    with pytest.raises(InputError, match=r"kind must be one of 'extended', 'localized', "
+                                         r"'gaps', got 'big'"):
+        size_collapse(ens, kind="big")
+    with pytest.raises(InputError, match=r"ensembles must map at least two sizes"):
+        size_collapse({256: ens[256]})
+    with pytest.raises(InputError, match=r"n_min must be >= 1, got 0"):
+        size_collapse(ens, n_min=0)
