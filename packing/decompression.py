@@ -54,6 +54,8 @@ RUNG_PRESSURE = 1e-10
 PRESSURE_ROUNDING = 4.0
 #: what _newton says when the network's Hessian is singular
 SINGULAR = "the network's Hessian is singular (floppy)"
+#: rungs per decade of pressure (default of :func:`decompress`)
+RUNGS_PER_DECADE = 2
 #: Newton steps per solve of a rung, at most
 RUNG_STEPS = 12
 #: a contact opens where its force has fallen to a tension below EVENT_TOL ⟨f⟩: the rung that
@@ -115,6 +117,11 @@ class Decompression:
     seconds : float
     detail : str
         What stopped a failed decompression ('' otherwise).
+    last_settled : packing.Packing or None
+        Where a decompression failed after settling some rung: the packing at the last rung
+        settled (double-double, judged; at ``pressures[-1]``, not refined to the target), from
+        which a rearrangement can be sought (:func:`packing.jam` with ``positions``).  None
+        otherwise.
     """
 
     packing: Packing
@@ -127,6 +134,7 @@ class Decompression:
     steps: int
     seconds: float
     detail: str = ""
+    last_settled: Packing | None = None
 
     @property
     def converged(self) -> bool:
@@ -165,8 +173,8 @@ class _Run:
                                    net=tuple(x.copy() for x in self.net))
 
 
-def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=2, target=1e-20,
-               lowest=LOWEST_PRESSURE) -> Decompression:
+def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER_DECADE,
+               target=1e-20, lowest=LOWEST_PRESSURE) -> Decompression:
     """Decompress a jammed periodic packing in double-double on its contact network.
 
     Parameters
@@ -227,7 +235,7 @@ def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=2, target
             run, tries = saved, tries + 1
             continue
         if isinstance(settled, tuple):
-            return _failed(packing, *settled, rungs, t0)
+            return _failed(packing, *settled, rungs, t0, last=saved)
         rungs.append(dict(settled, pressure=p_t, seconds=time.perf_counter() - t1))
         p_cur, step, tries = p_t, full, 0
     return _finish(packing, run, rungs, status, target, t0)
@@ -453,18 +461,25 @@ def _finish(packing, run, rungs, status, target, t0) -> Decompression:
     """Refine the last rung at its box, wrap, judge; the Decompression."""
     _, best, history = R._polish(run.xh, run.xl, run.rad, run.L, run.net, run.law, target,
                                  R.MAX_ITER)
-    xh, xl = best[1], best[2]
+    run.xh, run.xl = best[1], best[2]
     run.steps += len(history) - 1
-    _, _, ch, _, res, vir = R._state(xh, xl, run.rad, run.L, run.net, run.law)
-    KD.wrap(xh, xl, run.L, np.empty(xh.shape, dtype=np.int64))
-    q = _packing(packing, run, rungs, res, vir, ch, t0)
-    arr = {key: np.array([r[key] for r in rungs], dtype=np.int64)
+    q, res = _settled_packing(packing, run, rungs, t0)
+    return Decompression(packing=q, status=status, residual=res, steps=run.steps,
+                         seconds=time.perf_counter() - t0, **_record(rungs))
+
+
+def _record(rungs) -> dict:
+    arr = {key: frozen(np.array([r[key] for r in rungs], dtype=np.int64))
            for key in ("excess", "opened", "closed")}
-    return Decompression(packing=q, status=status,
-                         pressures=frozen(np.array([r["pressure"] for r in rungs])),
-                         excess=frozen(arr["excess"]), opened=frozen(arr["opened"]),
-                         closed=frozen(arr["closed"]), residual=res, steps=run.steps,
-                         seconds=time.perf_counter() - t0)
+    return dict(pressures=frozen(np.array([r["pressure"] for r in rungs])), **arr)
+
+
+def _settled_packing(packing, run, rungs, t0):
+    """(the Packing of the run's state, wrapped and judged; its max|F|/⟨f⟩)."""
+    _, _, ch, _, res, vir = R._state(run.xh, run.xl, run.rad, run.L, run.net, run.law)
+    run = run.copy()
+    KD.wrap(run.xh, run.xl, run.L, np.empty(run.xh.shape, dtype=np.int64))
+    return _packing(packing, run, rungs, res, vir, ch, t0), res
 
 
 def _packing(packing, run, rungs, res, vir, ch, t0) -> Packing:
@@ -488,12 +503,11 @@ def _packing(packing, run, rungs, res, vir, ch, t0) -> Packing:
     return q._judged(status, message)
 
 
-def _failed(packing, status, why, rungs, t0) -> Decompression:
-    arr = {key: np.array([r[key] for r in rungs], dtype=np.int64)
-           for key in ("excess", "opened", "closed")}
-    return Decompression(packing=packing, status=status,
-                         pressures=frozen(np.array([r["pressure"] for r in rungs])),
-                         excess=frozen(arr["excess"]), opened=frozen(arr["opened"]),
-                         closed=frozen(arr["closed"]), residual=math.nan,
+def _failed(packing, status, why, rungs, t0, last=None) -> Decompression:
+    """The packing itself, bitwise, and why; ``last`` the run at the last rung settled."""
+    settled = None
+    if last is not None and rungs:
+        settled = _settled_packing(packing, last, rungs, t0)[0]
+    return Decompression(packing=packing, status=status, residual=math.nan,
                          steps=sum(r["steps"] for r in rungs), seconds=time.perf_counter() - t0,
-                         detail=why)
+                         detail=why, last_settled=settled, **_record(rungs))

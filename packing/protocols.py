@@ -36,6 +36,7 @@ from packing.convergence import (FloorWarning, JamStatus, check_resolvable, fire
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
+from packing.decompression import RUNGS_PER_DECADE, DecompressStatus, decompress
 from packing.fire import (UNJAM_ENERGY, fire_parameters, fire_units, form_settings,
                           resolve_integrator)
 from packing.timestep import stage_fire
@@ -239,7 +240,7 @@ def default_stall(scene: Scene) -> int:
 def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 1e-4,
         max_steps: int = 5_000_000, stall_steps: int | None = None, progress: bool = False,
         positions=None, box=None, diameters=None, threads: int = 1, warn: bool = True,
-        newton: bool = False, integrator: str | None = None):
+        newton: bool = False, integrator: str | None = None, ladder_from: float | None = None):
     """Jam ``scene`` at its target pressure and return the :class:`~packing.Packing`.
 
     Parameters
@@ -291,6 +292,11 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         ``"euler"``, the default and the only form under bisection: FIRE 2.0's semi-implicit
         Euler form, Δt_max = 10·Δt₀.  The two forms follow different trajectories, so they give
         different packings of the same ensemble; each is deterministic.
+    ladder_from : float, optional
+        The pressure the ladder starts from (enthalpy and grow protocols; the scene's units):
+        stages at p_t·10^k from the first at or above it.  Default ``LADDER_START``
+        (:func:`ladder_start`).  With ``positions`` of a packing near p_t, ``ladder_from=p_t``
+        re-jams it by one FIRE minimisation at p_t, without compressing it first.
 
     Returns
     -------
@@ -331,7 +337,8 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
         return _jam_and_decompress(scene, dict(
             ftol=ftol, ptol=ptol, max_steps=max_steps, stall_steps=stall_steps,
             progress=progress, positions=positions, box=box, diameters=diameters,
-            threads=threads, warn=warn, newton=newton, integrator=integrator))
+            threads=threads, warn=warn, newton=newton, integrator=integrator,
+            ladder_from=ladder_from))
     rng = np.random.default_rng(scene.seed)
     diam = scene.diameters(rng)
     if diameters is not None:
@@ -358,7 +365,10 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     stages = []
     common = dict(periodic=periodic, scene=scene, ftol=ftol, ptol=ptol, stall=stall_steps,
                   fire=fire, parallel=threads > 1 and parallel_available(), stages=stages)
+    if ladder_from is not None:
+        ladder_from = v.real("ladder_from", ladder_from, positive=True)
     run, total_steps, bisect_info = _minimise(s, L, rad, scene=scene, ptol=ptol, ell=ell,
+                                              ladder_from=ladder_from,
                                               max_steps=max_steps, newton=newton,
                                               threads=threads, progress=progress, common=common)
     out = run.out
@@ -379,13 +389,18 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
     return p._judged(status, message, seconds=time.perf_counter() - t0)
 
 
+#: FIRE rearrangements a ``double-double`` jam lets happen during its decompression, at most
+REARRANGEMENTS = 4
+
+
 def _jam_and_decompress(scene, options):
     """A ``double-double`` scene below its start pressure: FIRE at
     :func:`packing.convergence.dd_start_pressure`, then :func:`packing.decompress` to p_t.
-    The packing carries ``scene``; a failure of either stage says which, with the packing of
-    the FIRE stage."""
+    Where the network would rearrange (``UNJAMMED``), FIRE rearranges it a rung below the
+    last rung settled, from that state, and the decompression goes on (up to REARRANGEMENTS
+    times).  The packing carries ``scene``; a failure says which stage failed, with the packing
+    of the last FIRE stage."""
     from packing.convergence import floor_warnings
-    from packing.decompression import DecompressStatus, decompress
 
     t0 = time.perf_counter()
     start = fire_scene(scene)
@@ -394,24 +409,48 @@ def _jam_and_decompress(scene, options):
                                                   options["max_steps"], options["stall_steps"])
         for msg in floor_warnings(scene, ftol, ftol_given=ftol_given, ptol=options["ptol"]):
             warnings.warn(msg, FloorWarning, stacklevel=3)
-    p0 = jam(start, **dict(options, warn=False))
-    at = f"p = {start.pressure:.3g}"
-    if not p0.converged:
-        return dataclasses.replace(p0, scene=scene)._judged(
-            p0.status, f"jammed by FIRE at {at} before the decompression: {p0.message}",
-            seconds=time.perf_counter() - t0)
-    d = decompress(p0, scene.pressure)
+    here = jam(start, **dict(options, warn=False))
+    prior, steps = (), here.steps
+    for _ in range(REARRANGEMENTS + 1):
+        if not here.converged:
+            return _failed_stage(scene, here, prior, steps, t0,
+                                 f"jammed by FIRE at p = {here.pressure:.3g} before the "
+                                 f"decompression: {here.message}")
+        d = decompress(here, scene.pressure)
+        if d.status is not DecompressStatus.UNJAMMED or d.last_settled is None:
+            break
+        prior += d.last_settled.stages
+        here = _rearranged(start, d, options)
+        steps += here.steps
     if d.status is not DecompressStatus.REACHED:
-        return dataclasses.replace(p0, scene=scene)._judged(
-            JamStatus.DECOMPRESSION, f"decompression from {at}: {d.message}",
-            seconds=time.perf_counter() - t0)
-    q = dataclasses.replace(d.packing, scene=scene, ptol=options["ptol"])
+        return _failed_stage(scene, here, prior, steps, t0,
+                             f"decompression from p = {here.pressure:.3g}: {d.message}",
+                             JamStatus.DECOMPRESSION)
+    q = dataclasses.replace(d.packing, scene=scene, ptol=options["ptol"], steps=steps,
+                            stages=prior + d.packing.stages)
     off = abs(q.pressure / scene.pressure - 1.0)
     if q.converged and not off <= options["ptol"]:
         return q._judged(JamStatus.PRESSURE, f"pressure off target after the decompression: "
                          f"|p/p_t - 1| = {off:.1e} > ptol = {options['ptol']:g}",
                          seconds=time.perf_counter() - t0)
     return q._judged(q.status, q.message, seconds=time.perf_counter() - t0)
+
+
+def _rearranged(start, d, options):
+    """FIRE from the last rung a decompression settled, at the next rung below it (one
+    minimisation, no ladder): the packing after the rearrangement the network could not make."""
+    last = d.last_settled
+    p_next = float(d.pressures[-1]) * 10.0 ** (-1.0 / RUNGS_PER_DECADE)
+    return jam(start.replace(pressure=p_next), **dict(
+        options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
+        ladder_from=p_next))
+
+
+def _failed_stage(scene, here, prior, steps, t0, message, status=None):
+    """The packing of the last FIRE stage, carrying ``scene``, with a failure's status."""
+    return dataclasses.replace(here, scene=scene, steps=steps,
+                               stages=prior + here.stages)._judged(
+        here.status if status is None else status, message, seconds=time.perf_counter() - t0)
 
 
 def _start(scene, diam, rng, positions, box):
@@ -428,7 +467,8 @@ def _start(scene, diam, rng, positions, box):
     return x / L, L
 
 
-def _minimise(s, L, rad, *, scene, ptol, ell, max_steps, newton, threads, progress, common):
+def _minimise(s, L, rad, *, scene, ptol, ell, max_steps, newton, threads, progress, common,
+              ladder_from=None):
     """Run the scene's protocol (the pressure ladder, or bisection) with the thread count and
     progress bar set for it: (run, total steps, bisection record or None)."""
     bar = None
@@ -458,7 +498,9 @@ def _minimise(s, L, rad, *, scene, ptol, ell, max_steps, newton, threads, progre
                                        axes=_stress_axes(scene),
                                        max_steps=max_steps, common=common,
                                        newton=_NewtonPlan() if newton else None,
-                                       start=ladder_start(ell, scene.contact_law))
+                                       start=(ladder_start(ell, scene.contact_law)
+                                              if ladder_from is None
+                                              else ladder_from))
             return run, total_steps, None
         return _bisection(s, L, rad, scene=scene, ptol=ptol, max_steps=max_steps,
                           common=common)
