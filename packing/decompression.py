@@ -122,6 +122,8 @@ class Decompression:
         settled (double-double, judged; at ``pressures[-1]``, not refined to the target), from
         which a rearrangement can be sought (:func:`packing.jam` with ``positions``).  None
         otherwise.
+    failed_at : float
+        The target pressure of the rung that failed (NaN where none did).
     """
 
     packing: Packing
@@ -135,6 +137,7 @@ class Decompression:
     seconds: float
     detail: str = ""
     last_settled: Packing | None = None
+    failed_at: float = math.nan
 
     @property
     def converged(self) -> bool:
@@ -235,7 +238,7 @@ def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER
             run, tries = saved, tries + 1
             continue
         if isinstance(settled, tuple):
-            return _failed(packing, *settled, rungs, t0, last=saved)
+            return _failed(packing, *settled, rungs, t0, last=saved, at=p_t)
         rungs.append(dict(settled, pressure=p_t, seconds=time.perf_counter() - t1))
         p_cur, step, tries = p_t, full, 0
     return _finish(packing, run, rungs, status, target, t0)
@@ -503,11 +506,12 @@ def _packing(packing, run, rungs, res, vir, ch, t0) -> Packing:
     return q._judged(status, message)
 
 
-def _failed(packing, status, why, rungs, t0, last=None) -> Decompression:
-    """The packing itself, bitwise, and why; ``last`` the run at the last rung settled."""
+def _failed(packing, status, why, rungs, t0, last=None, at=math.nan) -> Decompression:
+    """The packing itself, bitwise, and why; ``last`` the run at the last rung settled, ``at``
+    the pressure of the rung that failed."""
     settled = None
     if last is not None and rungs:
         settled = _settled_packing(packing, last, rungs, t0)[0]
     return Decompression(packing=packing, status=status, residual=math.nan,
                          steps=sum(r["steps"] for r in rungs), seconds=time.perf_counter() - t0,
-                         detail=why, last_settled=settled, **_record(rungs))
+                         detail=why, last_settled=settled, failed_at=at, **_record(rungs))

@@ -36,7 +36,7 @@ from packing.convergence import (FloorWarning, JamStatus, check_resolvable, fire
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
-from packing.decompression import RUNGS_PER_DECADE, DecompressStatus, decompress
+from packing.decompression import DecompressStatus, decompress
 from packing.fire import (UNJAM_ENERGY, fire_parameters, fire_units, form_settings,
                           resolve_integrator)
 from packing.timestep import stage_fire
@@ -396,8 +396,8 @@ REARRANGEMENTS = 4
 def _jam_and_decompress(scene, options):
     """A ``double-double`` scene below its start pressure: FIRE at
     :func:`packing.convergence.dd_start_pressure`, then :func:`packing.decompress` to p_t.
-    Where the network would rearrange (``UNJAMMED``), FIRE rearranges it a rung below the
-    last rung settled, from that state, and the decompression goes on (up to REARRANGEMENTS
+    Where the network would rearrange (``UNJAMMED``), FIRE rearranges it at the pressure
+    where it failed, from the last rung settled, and the decompression goes on (up to REARRANGEMENTS
     times).  The packing carries ``scene``; a failure says which stage failed, with the packing
     of the last FIRE stage."""
     from packing.convergence import floor_warnings
@@ -437,10 +437,11 @@ def _jam_and_decompress(scene, options):
 
 
 def _rearranged(start, d, options):
-    """FIRE from the last rung a decompression settled, at the next rung below it (one
-    minimisation, no ladder): the packing after the rearrangement the network could not make."""
+    """FIRE from the last rung a decompression settled, at the pressure where its network
+    failed (one minimisation, no ladder): the packing after the rearrangement the network
+    could not make."""
     last = d.last_settled
-    p_next = float(d.pressures[-1]) * 10.0 ** (-1.0 / RUNGS_PER_DECADE)
+    p_next = float(d.failed_at)
     return jam(start.replace(pressure=p_next), **dict(
         options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
         ladder_from=p_next))

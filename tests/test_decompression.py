@@ -205,3 +205,53 @@ def test_scene_records_carry_precision_only_where_it_is_not_double():
     with pytest.raises(InputError, match=r"precision 'double-double' needs boundary="
                                          r"'periodic' and protocol='enthalpy'"):
         packing.Scene(precision="double-double", boundary="walls")
+
+
+@pytest.fixture(scope="module")
+def unjams():
+    """N = 1024, seed 5, jammed at p = 1e-7: on its network a contact reaches zero force at
+    8.2e-9 with none in excess (benchmarks/decompression.py)."""
+    return packing.jam(packing.Scene(n=1024, pressure=1e-7, seed=5))
+
+
+def test_a_network_that_must_rearrange_stops_unjammed_with_its_last_state(unjams):
+    d = decompress(unjams, 1e-9)
+    assert d.status is DecompressStatus.UNJAMMED and not d.converged
+    assert d.packing is unjams                              # the packing itself, unchanged
+    last = d.last_settled
+    assert last is not None and last.converged and last.positions_lo is not None
+    assert last.scene.pressure == d.pressures[-1] and 1e-9 < d.pressures[-1] < 1e-8
+    assert "opened with none in excess" in d.message or "rearranges" in d.message
+
+
+def test_a_double_double_jam_hands_the_rearrangement_to_fire_and_says_when_fire_fails(
+        unjams, monkeypatch):
+    import packing.convergence as conv
+
+    # start the FIRE stage at 1e-7 (the packing above) instead of 100 x the floor, so that the
+    # decompression meets the event at 8.2e-9; FIRE asked to rearrange there, 56 x its floor,
+    # leaves a state one contact short (the floor table's failure): the jam must say so
+    monkeypatch.setattr(conv, "dd_start_pressure", lambda s: max(s.pressure, 1e-7))
+    p = packing.jam(packing.Scene(n=1024, pressure=1e-9, seed=5, precision="double-double"))
+    assert not p.converged and p.status is packing.JamStatus.NOT_RIGID
+    assert p.message.startswith("jammed by FIRE at p = 8.22e-09 before the decompression")
+    assert p.scene.pressure == 1e-9                  # the scene asked for, the state it reached
+    assert any(s.status == "settled" for s in p.stages)
+
+
+@pytest.mark.slow     # two N = 4096 jams (~90 s)
+def test_a_double_double_jam_goes_on_after_fire_rearranged_it():
+    # N = 4096, seed 0: its network unjams at 7.9e-8 on the way from 1.2e-7 to 1e-10; FIRE
+    # rearranges it there (66 x its floor) and the decompression goes on
+    p = packing.jam(packing.Scene(n=4096, pressure=1e-10, seed=0, precision="double-double"))
+    assert p.converged, p.message
+    kinds = [s.status for s in p.stages]
+    assert any(k != "settled" for k in kinds[kinds.index("settled"):])
+    assert p.residual < 1e-18
+
+
+def test_ladder_from_rejams_by_one_minimisation(deep):
+    q = deep.packing
+    p = packing.jam(q.scene.replace(pressure=1e-7, precision="double"),
+                    positions=np.asarray(q.positions), box=tuple(q.box), ladder_from=1e-7)
+    assert p.converged and len(p.stages) == 1 and p.stages[0].pressure == 1e-7
