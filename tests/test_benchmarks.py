@@ -16,8 +16,8 @@ import types
 import numpy as np
 import pytest
 
-from benchmarks import (_report, accuracy, beta, closure, criticality, decompression, ensemble,
-                        fire, floor,
+from benchmarks import (_report, accuracy, beta, closure, collapse, criticality, decompression,
+                        ensemble, fire, floor,
                         forces, gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers,
                         newton, paper_case, peer_jaxmd, peer_lammps, recursion, refinement,
                         stability, stress)
@@ -37,6 +37,28 @@ def assert_only_png(folder, name):
 
 
 # ------------------------------------------------------------------ synthetic rows ---------
+def _collapse_ensembles():
+    """{N: samples} as ``benchmarks.collapse`` collects them: 2N forces per packing with the
+    finite-size scale N^(-1/1.42), and gaps alike."""
+    rng = np.random.default_rng(0)
+    out = {}
+    for n in (256, 1024):
+        out[n] = [types.SimpleNamespace(extended=rng.random(2 * n) ** (1 / 1.42),
+                                        localized=rng.random(n // 4) ** (1 / 1.17),
+                                        gaps=0.01 * rng.random(2 * n) ** (1 / 0.59))
+                  for _ in range(8)]
+    return out
+
+
+def _collapse_fits():
+    import stats
+
+    ens = _collapse_ensembles()
+    return {kind: stats.jamming.size_collapse(ens, kind=kind, v_hi=1.0 if kind != "gaps" else
+                                              0.01, n_boot=0)
+            for kind in ("extended", "localized", "gaps")}
+
+
 def fire_row(n, pt, ftol, steps, seconds, residual, perr, excess):
     """A row as ``benchmarks.fire._row`` builds it."""
     return [n, pt, ftol, "converged", steps, seconds, 1e6 * seconds / steps, residual, perr,
@@ -172,6 +194,7 @@ CASES = {
         p, [(256, 1e-7, 1, np.array([1e-7, 1e-15, 1e-24])),
             (256, 1e-7, 2, np.array([2e-7, 3e-15, 2e-24])),
             (1024, 1e-9, 1, np.array([3e-5, 7e-3, 4e-10, 4e-16, 5e-22]))]),
+    "collapse": lambda p: collapse.figure(p, _collapse_ensembles(), _collapse_fits()),
     "decompression": lambda p: decompression.figure(
         p, [[256, 1, "converged", 0.5, 1e-9, "reached", "converged", 0, 2e-22, 1e-8, 0, 0.1,
              1.4e-5],

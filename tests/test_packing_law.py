@@ -215,10 +215,10 @@ def test_format1_files_load_with_their_own_law(law, tmp_path):
     assert (tmp_path / "again.npz").read_bytes() == (tmp_path / "new.npz").read_bytes()
 
 
-def test_format2_files_keep_the_default_law(tmp_path):
+def test_files_of_format_2_and_later_keep_the_default_law(tmp_path):
     p = packing.jam(packing.Scene(n=32, pressure=1e-3, seed=1))
     p.save(tmp_path / "p.npz")
-    assert int(pio.read_npz(tmp_path / "p.npz")["version"]) == 2
+    assert int(pio.read_npz(tmp_path / "p.npz")["version"]) == pio.VERSION == 3
     q = packing.Packing.load(tmp_path / "p.npz")
     assert q.contact_law == "harmonic" and q.scene.contact_law == "harmonic"
     assert q.law_balance.status is BalanceStatus.BALANCED
