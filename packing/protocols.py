@@ -36,7 +36,7 @@ from packing.convergence import (FloorWarning, JamStatus, check_resolvable, fire
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
-from packing.decompression import DecompressStatus, decompress
+from packing.decompression import RUNGS_PER_DECADE, DecompressStatus, decompress
 from packing.fire import (UNJAM_ENERGY, fire_parameters, fire_units, form_settings,
                           resolve_integrator)
 from packing.timestep import stage_fire
@@ -396,8 +396,8 @@ REARRANGEMENTS = 4
 def _jam_and_decompress(scene, options):
     """A ``double-double`` scene below its start pressure: FIRE at
     :func:`packing.convergence.dd_start_pressure`, then :func:`packing.decompress` to p_t.
-    Where the network would rearrange (``UNJAMMED``), FIRE rearranges it at the pressure
-    where it failed, from the last rung settled, and the decompression goes on (up to REARRANGEMENTS
+    Where the network would rearrange (``UNJAMMED``), FIRE rearranges it from the last rung
+    settled (:func:`_rearranged`), and the decompression goes on (up to REARRANGEMENTS
     times).  The packing carries ``scene``; a failure says which stage failed, with the packing
     of the last FIRE stage."""
     from packing.convergence import floor_warnings
@@ -437,14 +437,18 @@ def _jam_and_decompress(scene, options):
 
 
 def _rearranged(start, d, options):
-    """FIRE from the last rung a decompression settled, at the pressure where its network
-    failed (one minimisation, no ladder): the packing after the rearrangement the network
-    could not make."""
+    """FIRE from the last rung a decompression settled (one minimisation, no ladder) at a rung
+    below the pressure where its network failed, else at that pressure: the packing after the
+    rearrangement the network could not make (the first converged; else the last tried).
+    Below, the event is passed; at it, FIRE may stop on the marginal state itself."""
     last = d.last_settled
-    p_next = float(d.failed_at)
-    return jam(start.replace(pressure=p_next), **dict(
-        options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
-        ladder_from=p_next))
+    for p_next in (float(d.failed_at) * 10.0 ** (-1.0 / RUNGS_PER_DECADE), float(d.failed_at)):
+        here = jam(start.replace(pressure=p_next), **dict(
+            options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
+            ladder_from=p_next))
+        if here.converged:
+            break
+    return here
 
 
 def _failed_stage(scene, here, prior, steps, t0, message, status=None):
