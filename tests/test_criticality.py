@@ -371,3 +371,19 @@ def test_ensemble_state_of_packings(periodic_256, periodic_256_low):
         stats.pressure_scaling([state(256, 1e-3, 0.1, 0.84),
                                 dataclasses.replace(state(256, 1e-4, 0.03, 0.84),
                                                     contact_law="hertz")])
+
+
+def test_cli_collapse_across_two_sizes(two_packings, tmp_path, capsys):
+    # two sizes: the two N = 256 packings and one N = 128 periodic one; the collapse's JSON
+    # carries an exponent and interval per sample, over the sizes given
+    small = packing.jam(packing.Scene(n=128, pressure=1e-6, seed=5))
+    small.save(tmp_path / "small.npz")
+    rc = main(["criticality", str(two_packings), str(tmp_path / "small.npz"), "--json",
+               "--f-hi", "1", "--h-hi", "0.5", "--decades", "1", "--boot", "10",
+               "--collapse"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("theta_e", "theta_l", "gamma"):
+        c = out["collapse"][key]
+        assert c["sizes"] == [128, 256] and c["packings"] == [1, 2]
+        assert np.isfinite(c["value"]) and len(c["ci"]) == 2

@@ -37,9 +37,29 @@ def register(subparsers):
     p.add_argument("--boot", type=int, default=200,
                    help="bootstrap resamples of the packings (default 200)")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    p.add_argument("--collapse", action="store_true",
+                   help="also the exponents of the finite-size collapse across the sizes N of "
+                        "the packings given (at least two; docs/physics.md (11.17))")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plot", metavar="FILE", help="draw the log-log cumulative distributions")
     p.set_defaults(func=run)
+
+
+def _collapse(crit, args) -> dict:
+    """The collapse of each sample across the sizes of ``crit.samples``, as JSON."""
+    import stats
+
+    by_n = {}
+    for s in crit.samples:
+        by_n.setdefault(int(s.n), []).append(s)
+    out = {}
+    for kind, key, cap in (("extended", "theta_e", args.f_hi), ("localized", "theta_l", args.f_hi),
+                           ("gaps", "gamma", args.h_hi)):
+        c = stats.jamming.size_collapse(by_n, kind=kind, v_hi=cap, n_boot=args.boot,
+                                        seed=args.seed)
+        out[key] = dict(value=c.exponent, ci=list(c.exponent_ci), x_range=list(c.x_range),
+                        sizes=list(c.sizes), packings=list(c.n_packings))
+    return out
 
 
 def run(args) -> int:
@@ -59,6 +79,8 @@ def run(args) -> int:
                              progress=progress)
     out = crit.summary()
     out["files"] = args.files
+    if args.collapse:
+        out["collapse"] = _collapse(crit, args)
     if args.plot:
         from hgrain.commands._common import save_figure
         from stats import plot
@@ -89,6 +111,10 @@ def run(args) -> int:
         print(f"{name:8s} {out[key]:.3f}  95% CI [{lo:.3f}, {hi:.3f}]  theory {theory:.5f} "
               f"({verdict})  window [{w[0]:.3g}, {w[1]:.3g}], {fit.n_window} samples"
               f"{', at the floor' if fit.at_floor else ''}")
+    for key, c in out.get("collapse", {}).items():
+        theory = out["theory"][key]
+        print(f"{key:8s} {c['value']:.3f}  95% CI [{c['ci'][0]:.3f}, {c['ci'][1]:.3f}]  theory "
+              f"{theory:.5f}  (collapse of N = {', '.join(map(str, c['sizes']))})")
     if args.plot:
         log(f"wrote {args.plot}")
     return 0
