@@ -417,10 +417,10 @@ def _jam_and_decompress(scene, options):
                                  f"jammed by FIRE at p = {here.pressure:.3g} before the "
                                  f"decompression: {here.message}")
         d = decompress(here, scene.pressure)
-        if d.status is not DecompressStatus.UNJAMMED or d.last_settled is None:
+        if d.status is not DecompressStatus.UNJAMMED:
             break
-        prior += d.last_settled.stages
-        here = _rearranged(start, d, options)
+        prior += here.stages if d.last_settled is None else d.last_settled.stages
+        here = _rearranged(start, d, here, options)
         steps += here.steps
     if d.status is not DecompressStatus.REACHED:
         return _failed_stage(scene, here, prior, steps, t0,
@@ -436,12 +436,13 @@ def _jam_and_decompress(scene, options):
     return q._judged(q.status, q.message, seconds=time.perf_counter() - t0)
 
 
-def _rearranged(start, d, options):
-    """FIRE from the last rung a decompression settled (one minimisation, no ladder) at a rung
-    below the pressure where its network failed, else at that pressure: the packing after the
-    rearrangement the network could not make (the first converged; else the last tried).
-    Below, the event is passed; at it, FIRE may stop on the marginal state itself."""
-    last = d.last_settled
+def _rearranged(start, d, here, options):
+    """FIRE from the last rung a decompression settled (``here``, where it settled none), one
+    minimisation without a ladder, at a rung below the pressure where its network failed, else
+    at that pressure: the packing after the rearrangement the network could not make (the
+    first converged; else the last tried).  Below, the event is passed; at it, FIRE may stop
+    on the marginal state itself."""
+    last = here if d.last_settled is None else d.last_settled
     for p_next in (float(d.failed_at) * 10.0 ** (-1.0 / RUNGS_PER_DECADE), float(d.failed_at)):
         here = jam(start.replace(pressure=p_next), **dict(
             options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
