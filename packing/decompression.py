@@ -89,6 +89,8 @@ class DecompressStatus(enum.Enum):
     UNJAMMED = "unjammed"
     #: a rung's Newton iteration did not settle, or its network kept changing
     STALLED = "stalled"
+    #: a rattler could not be moved out of the overlaps the backbone made with it
+    RATTLERS = "rattlers"
     #: walls, pistons, gravity, or a packing that is not a converged jam
     UNSUPPORTED = "unsupported"
 
@@ -155,6 +157,7 @@ class Decompression:
                 DecompressStatus.NOT_ISOSTATIC: f"not isostatic down to {at}",
                 DecompressStatus.UNJAMMED: f"unjammed: {self.detail}",
                 DecompressStatus.STALLED: f"stalled: {self.detail}",
+                DecompressStatus.RATTLERS: f"rattlers: {self.detail}",
                 DecompressStatus.UNSUPPORTED: f"unsupported: {self.detail}",
                 }[self.status]
 
@@ -466,9 +469,30 @@ def _finish(packing, run, rungs, status, target, t0) -> Decompression:
                                  R.MAX_ITER)
     run.xh, run.xl = best[1], best[2]
     run.steps += len(history) - 1
+    R._free_rattlers(run.xh, run.rad, run.L, run.net[3])
+    stuck = _stuck_rattler(run)
+    if stuck:
+        return _failed(packing, DecompressStatus.RATTLERS, stuck, rungs, t0, last=run,
+                       at=rungs[-1]["pressure"])
     q, res = _settled_packing(packing, run, rungs, t0)
     return Decompression(packing=q, status=status, residual=res, steps=run.steps,
                          seconds=time.perf_counter() - t0, **_record(rungs))
+
+
+def _stuck_rattler(run) -> str:
+    """'' where no rattler overlaps a disk at the end; else which one, and by how much (a
+    rattler squeezed between backbone disks that moved toward each other: pushing it out along
+    its normals cannot free it)."""
+    c = _dd_contacts(run)
+    a, b, rattler = np.asarray(c.a), np.asarray(c.b), run.net[3]
+    hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
+    if not hit.any():
+        return ""
+    k = int(np.flatnonzero(hit)[np.argmax(np.asarray(c.overlap)[hit])])
+    r = int(a[k] if rattler[a[k]] else b[k])
+    return (f"rattler {r} overlaps disk {int(b[k] if r == a[k] else a[k])} by "
+            f"{float(c.overlap[k]):.2g} at the end ({int(np.count_nonzero(hit))} such contact(s)): "
+            f"it could not be moved out of its cage")
 
 
 def _record(rungs) -> dict:

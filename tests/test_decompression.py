@@ -255,3 +255,12 @@ def test_ladder_from_rejams_by_one_minimisation(deep):
     p = packing.jam(q.scene.replace(pressure=1e-7, precision="double"),
                     positions=np.asarray(q.positions), box=tuple(q.box), ladder_from=1e-7)
     assert p.converged and len(p.stages) == 1 and p.stages[0].pressure == 1e-7
+
+
+def test_a_rattler_squeezed_in_its_cage_is_said_not_hidden():
+    # N = 512, seed 18: two rattlers share a cage that the decompression narrows; pushed out
+    # along their normals they cannot get free (1 of 150 seeds at N = 512).  The packing is not
+    # called converged, and the message names the rattler and its overlap
+    p = packing.jam(packing.Scene(n=512, pressure=1e-10, seed=18, precision="double-double"))
+    assert p.status is packing.JamStatus.DECOMPRESSION and not p.converged
+    assert "rattlers: rattler 373 overlaps disk 107 by" in p.message
