@@ -438,12 +438,14 @@ def _jam_and_decompress(scene, options):
 
 def _rearranged(start, d, here, options):
     """FIRE from the last rung a decompression settled (``here``, where it settled none), one
-    minimisation without a ladder, at a rung below the pressure where its network failed, else
-    at that pressure: the packing after the rearrangement the network could not make (the
-    first converged; else the last tried).  Below, the event is passed; at it, FIRE may stop
-    on the marginal state itself."""
+    minimisation without a ladder: the packing after the rearrangement the network could not
+    make.  Tried in turn, until one converges (else the last): a rung below the last rung
+    settled, a rung below the pressure where the network failed, and that pressure itself
+    (below the event it is passed; at it FIRE may stop on the marginal state itself)."""
     last = here if d.last_settled is None else d.last_settled
-    for p_next in (float(d.failed_at) * 10.0 ** (-1.0 / RUNGS_PER_DECADE), float(d.failed_at)):
+    rung = 10.0 ** (-1.0 / RUNGS_PER_DECADE)
+    tries = [float(last.pressure) * rung, float(d.failed_at) * rung, float(d.failed_at)]
+    for p_next in tries:
         here = jam(start.replace(pressure=p_next), **dict(
             options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
             ladder_from=p_next))
