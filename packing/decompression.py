@@ -11,8 +11,9 @@ method on the enthalpy ℋ = U + p_t A of the network (:func:`packing.refinement
 first step from the rung above is the network's linear response to the change of pressure.
 The network is an active set:
 
-* a contact whose force turns into a tension (its overlap gone) **opens**: it is removed, the
-  one with the largest tension first, and the rung is solved again;
+* a contact whose force reaches zero **opens**: the rung that finds it in tension is shortened
+  to the secant's estimate of where its force vanishes (docs/physics.md (3.14)), and there it
+  is removed and the rung solved again;
 * a disk left with too few contacts to be held (the zero-load rule of
   :func:`packing.find_contacts`) becomes a **rattler**: its contacts leave the network and it is
   moved out of its overlaps;
@@ -24,7 +25,9 @@ at that level, then the positions alone at that box until max|F|/⟨f⟩ <= ``RU
 The last rung is refined at its box (:func:`packing.refine`'s loop) to the target residual.
 The result is a :class:`packing.Packing` that carries its low parts (``positions_lo``), judged
 by the same verdict as a jam (:func:`packing.convergence.verdict`) on contacts found in
-double-double.
+double-double.  Where the network cannot go on (it would rearrange: ``UNJAMMED``), a rung does
+not settle (``STALLED``) or a rattler stays squeezed in its cage (``RATTLERS``), the packing
+itself comes back unchanged, with the last rung settled (``Decompression.last_settled``).
 """
 
 from __future__ import annotations
