@@ -285,14 +285,23 @@ def _kept(before, after) -> bool:
 def _free_rattlers(xh, rad, L, rattler) -> None:
     """Move each rattler out of the overlaps the refined backbone made with it, in place: by
     twice its overlap along each such contact's normal (a rattler carries no force, so this
-    changes no balance), at most RATTLER_STEPS times."""
+    changes no balance), at most RATTLER_STEPS times.  A rattler pushed back and forth in a cage
+    too narrow for it would see its overlaps grow round by round: where the largest overlap
+    has grown past twice the first one, the last round is undone and the pushing stops (the
+    caller finds the overlap left)."""
     if not rattler.any():
         return
+    first, last = None, None
     for _ in range(RATTLER_STEPS):
         c = find_contacts(xh, rad, tuple(L), "periodic")
         a, b = np.asarray(c.a), np.asarray(c.b)
         hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
         if not hit.any():
+            return
+        worst = float(np.max(np.asarray(c.overlap)[hit]))
+        first = worst if first is None else first
+        if worst > 2.0 * first:
+            xh -= last
             return
         a, b = a[hit], b[hit]
         # twice the overlap: out to a gap as wide as the overlap was (an exact push would
@@ -304,6 +313,7 @@ def _free_rattlers(xh, rad, L, rattler) -> None:
         np.add.at(move, a[rattler[a]], -share[rattler[a]])
         np.add.at(move, b[rattler[b]], share[rattler[b]])
         xh += move
+        last = move
 
 
 def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Refinement:

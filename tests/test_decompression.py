@@ -263,4 +263,5 @@ def test_a_rattler_squeezed_in_its_cage_is_said_not_hidden():
     # called converged, and the message names the rattler and its overlap
     p = packing.jam(packing.Scene(n=512, pressure=1e-10, seed=18, precision="double-double"))
     assert p.status is packing.JamStatus.DECOMPRESSION and not p.converged
-    assert "rattlers: rattler 373 overlaps disk 107 by" in p.message
+    assert "rattlers: rattler 373 overlaps disk" in p.message
+    assert "it could not be moved out of its cage" in p.message
