@@ -40,6 +40,8 @@ from packing.validation import InputError, frozen, integer, real
 STALL_FACTOR = 0.5     # a step must cut the residual at least this much to count as progress
 PATIENCE = 2           # steps without progress before the refinement stops
 RATTLER_STEPS = 8      # rounds of moving the rattlers out of new overlaps, at most
+CAGE_REACH = 0.05      # pairs within this gap of a caged rattler are watched (small diameters)
+CAGE_GAP = 1e-12       # a caged rattler is moved out to this gap (rounding is ~1e-14)
 MAX_ITER = 30          # Newton steps of a refinement, at most (default)
 
 
@@ -302,7 +304,7 @@ def _free_rattlers(xh, rad, L, rattler) -> None:
         first = worst if first is None else first
         if worst > 2.0 * first:
             xh -= last
-            return
+            break
         a, b = a[hit], b[hit]
         # twice the overlap: out to a gap as wide as the overlap was (an exact push would
         # leave the pair touching to rounding half the time)
@@ -314,6 +316,44 @@ def _free_rattlers(xh, rad, L, rattler) -> None:
         np.add.at(move, b[rattler[b]], share[rattler[b]])
         xh += move
         last = move
+    _relax_caged(xh, rad, L, rattler)
+
+
+#: gradient steps of :func:`_relax_caged`, at most, and their step and momentum
+CAGE_STEPS, CAGE_STEP, CAGE_MOMENTUM = 4000, 0.25, 0.9
+
+
+def _relax_caged(xh, rad, L, rattler) -> None:
+    """Rattlers that pushing along their normals left overlapping: move them (the others held)
+    down the overlap energy ½ Σ (δ + PUSH)² of their contacts by gradient steps with momentum,
+    in place, until none overlaps.  Pushing cannot leave a cage sideways; this can, where the
+    cage has room.  Pairs are those within CAGE_REACH of touching at the start."""
+    c = find_contacts(xh, rad, tuple(L), "periodic", gap_tol=CAGE_REACH)
+    a, b = np.asarray(c.a), np.asarray(c.b)
+    hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
+    if not hit.any():
+        return
+    stuck = np.zeros(rattler.size, dtype=bool)
+    stuck[a[hit][rattler[a[hit]]]] = True
+    stuck[b[hit][rattler[b[hit]]]] = True
+    near = (stuck[a] | stuck[b]) & (a != b)
+    a, b, shift = a[near], b[near], np.asarray(c.shift)[near] * L
+    sig = rad[a] + rad[b]
+    vel = np.zeros_like(xh)
+    for _ in range(CAGE_STEPS):
+        d = xh[b] + shift - xh[a]
+        r = np.hypot(d[:, 0], d[:, 1])
+        over = sig + CAGE_GAP - r
+        on = over > 0
+        if not on.any():
+            return
+        f = (over * on / r)[:, None] * d               # pushes b away from a
+        g = np.zeros_like(xh)
+        np.add.at(g, b, f)
+        np.add.at(g, a, -f)
+        g[~stuck] = 0.0
+        vel = CAGE_MOMENTUM * vel + CAGE_STEP * g
+        xh += vel
 
 
 def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Refinement:

@@ -257,11 +257,21 @@ def test_ladder_from_rejams_by_one_minimisation(deep):
     assert p.converged and len(p.stages) == 1 and p.stages[0].pressure == 1e-7
 
 
-def test_a_rattler_squeezed_in_its_cage_is_said_not_hidden():
-    # N = 512, seed 18: two rattlers share a cage that the decompression narrows; pushed out
-    # along their normals they cannot get free (1 of 150 seeds at N = 512).  The packing is not
-    # called converged, and the message names the rattler and its overlap
+def test_a_rattler_the_pushes_leave_caged_is_moved_out_sideways():
+    # N = 512, seed 18: two rattlers share a cage that the decompression narrows; pushed along
+    # their normals they stay overlapping (7e-7), the gradient steps of _relax_caged free them
     p = packing.jam(packing.Scene(n=512, pressure=1e-10, seed=18, precision="double-double"))
+    assert p.converged, p.message
+    c = p.contacts
+    a, b, r = np.asarray(c.a), np.asarray(c.b), np.asarray(c.rattler)
+    assert not np.any((r[a] | r[b]) & (a != b) & (np.asarray(c.overlap) > 0))
+
+
+@pytest.mark.slow     # an N = 2048 jam (~12 s)
+def test_a_rattler_held_in_its_cage_is_said_not_hidden():
+    # N = 2048, seed 31: a rattler left with three overlapping contacts in a cage with no room
+    # (it would bear load): the packing is not called converged, the message says why
+    p = packing.jam(packing.Scene(n=2048, pressure=1e-10, seed=31, precision="double-double"))
     assert p.status is packing.JamStatus.DECOMPRESSION and not p.converged
-    assert "rattlers: rattler 373 overlaps disk" in p.message
+    assert "rattlers: rattler 1695 overlaps disk" in p.message
     assert "it could not be moved out of its cage" in p.message
