@@ -297,17 +297,13 @@ def _start(p) -> _Run:
     lo = np.zeros_like(x) if p.positions_lo is None else np.array(p.positions_lo, dtype=float)
     rad = np.asarray(p.radii, dtype=float)
     L = np.array([p.box.Lx, p.box.Ly], dtype=float)
-    c = p.contacts
-    keep = np.asarray(c.backbone) & (np.asarray(c.a) != np.asarray(c.b))
-    net = (np.ascontiguousarray(c.a[keep], dtype=np.int64),
-           np.ascontiguousarray(c.b[keep], dtype=np.int64),
-           np.ascontiguousarray(c.shift[keep], dtype=np.int64), np.array(c.rattler))
+    net = R._network_of(p.contacts)
     return _Run(xh=x, xl=lo, L=L, rad=rad, law=force_exponents(p.contact_law), net=net)
 
 
 def _excess(net) -> int:
     a, _, _, rattler = net
-    return int(a.size - isostatic_count(int(np.count_nonzero(~rattler)), "periodic"))
+    return int(a.size - isostatic_count(int(np.count_nonzero(~rattler)), True))
 
 
 @dataclass(frozen=True)
@@ -335,7 +331,7 @@ def _settle(run, p_t, *, may_open):
             i = int(np.argmin(f))
             if not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
                 return _Tension(index=i, force=float(f[i]))
-            opened.add(_open_one(run))
+            opened.add(_open_one(run, i))
             if _excess(run.net) < 0:
                 return DecompressStatus.UNJAMMED, (
                     f"at p_t = {p_t:.3g}: a contact opened with none in excess "
@@ -399,9 +395,9 @@ def _key(run, a, b):
     return np.minimum(a, b) * n + np.maximum(a, b)
 
 
-def _open_one(run) -> int:
-    """Remove the contact with the largest tension, and the rattlers it leaves; its pair key."""
-    i = int(np.argmin(_forces(run)))
+def _open_one(run, i) -> int:
+    """Remove contact ``i`` of the network (the one in the largest tension), and the rattlers
+    it leaves; its pair key."""
     keep = np.ones(run.net[0].size, dtype=bool)
     keep[i] = False
     key = int(_key(run, run.net[0][i], run.net[1][i]))
@@ -416,9 +412,9 @@ def _restrict(run, keep) -> None:
     a, b, shift = a[keep], b[keep], shift[keep]
     while True:
         normal = _normals(run, a, b, shift)
-        held, _ = K.rattler_mask(run.xh.shape[0], a, b, normal)
-        new = held & ~rattler
-        rattler = rattler | held
+        loose, _ = K.rattler_mask(run.xh.shape[0], a, b, normal)
+        new = loose & ~rattler
+        rattler = rattler | loose
         if not new.any():
             break
         stay = ~rattler[a] & ~rattler[b]

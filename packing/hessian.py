@@ -276,7 +276,7 @@ def _hessian(p, L, rad, periodic, mode, floor, c, f, load, held):
     pt = p.pressure if p.scene is None else (
         p.scene.pressure if p.scene.stress_ratio == 1.0 else p.scene.stress)
     if getattr(p, "positions_lo", None) is not None:
-        H, dof, box_dof = _dd_hessian(p, L, rad, mode, c, f, load, held)
+        H, dof, box_dof = _dd_hessian(p, L, rad, mode, pt, c, f, load, held)
     else:
         H, _, dof, box_dof = newton.system(
             np.asarray(p.positions) / L, L, rad, periodic=periodic, scale_mode=mode,
@@ -366,12 +366,11 @@ def network_hessian(x, rad, L, a, b, shift, law, f, *, delta=None, pressure=None
                          shape=(m, m))
 
 
-def _dd_hessian(p, L, rad, mode, c, f, load, held):
+def _dd_hessian(p, L, rad, mode, pt, c, f, load, held):
     """The Hessian of ``_hessian`` for a packing with double-double positions: over the
     load-bearing contacts ``c`` found in double-double, their overlaps and forces as found
     (the double distances cannot resolve δ there); the dof layout of :func:`newton.system`."""
     sel = load & (c.b >= 0) & (c.a != c.b)
-    pt = p.pressure if p.scene is None else p.scene.pressure
     H = network_hessian(np.asarray(p.positions, dtype=float), rad, L, c.a[sel], c.b[sel],
                         c.shift[sel], force_exponents(p.contact_law), f[sel],
                         delta=c.overlap[sel], pressure=pt if mode else None)

@@ -120,11 +120,15 @@ class Refinement:
 
 def _network(positions, rad, L):
     """Backbone contacts (a, b, shift) between distinct disks, and the rattler mask."""
-    c = find_contacts(positions, rad, tuple(L), "periodic")
+    return _network_of(find_contacts(positions, rad, tuple(L), "periodic"))
+
+
+def _network_of(c):
+    """The network of :func:`_network` from contacts already found (:class:`Contacts`)."""
     keep = np.asarray(c.backbone) & (np.asarray(c.a) != np.asarray(c.b))
     return (np.ascontiguousarray(c.a[keep], dtype=np.int64),
             np.ascontiguousarray(c.b[keep], dtype=np.int64),
-            np.ascontiguousarray(c.shift[keep], dtype=np.int64), np.asarray(c.rattler))
+            np.ascontiguousarray(c.shift[keep], dtype=np.int64), np.array(c.rattler))
 
 
 def _state(xh, xl, rad, L, net, law):
