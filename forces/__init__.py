@@ -11,11 +11,13 @@
 from forces._validate import InputError, NotRigidError
 from forces.fne import EnsembleStatus, ForceNetworkEnsemble, force_network_ensemble
 from forces.network import ContactNetwork, contact_law_force, contact_network
+from forces.refined import RefinedForces, RefinedStatus, refine_forces
 from forces.solution import ForceSolution, ForceStatus
 from forces.solve import (CartesianLoads, body_load, cartesian_loads, equilibrium_matrix,
                           network_and_forces, solve_forces)
 
 __all__ = ["CartesianLoads", "ContactNetwork", "EnsembleStatus", "ForceNetworkEnsemble",
-           "ForceSolution", "ForceStatus", "InputError", "NotRigidError", "body_load",
-           "cartesian_loads", "contact_law_force", "contact_network", "equilibrium_matrix",
-           "force_network_ensemble", "network_and_forces", "solve_forces"]
+           "ForceSolution", "ForceStatus", "InputError", "NotRigidError", "RefinedForces",
+           "RefinedStatus", "body_load", "cartesian_loads", "contact_law_force",
+           "contact_network", "equilibrium_matrix", "force_network_ensemble",
+           "network_and_forces", "refine_forces", "solve_forces"]

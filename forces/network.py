@@ -84,6 +84,12 @@ class ContactNetwork:
         (the enthalpy protocol), else 1 (:func:`packing.isostatic_count`).
     backbone_contacts : ndarray of int64, shape (N_c,)
         Indices of the backbone contacts, increasing.
+    positions_lo : ndarray, shape (n, 2), or None
+        Low parts of double-double centres (``Packing.positions_lo``: a packing taken below the
+        double-precision floor by :func:`packing.decompress`): the centres are
+        ``positions + positions_lo``, and ``normal``, ``distance`` and ``overlap`` are their
+        double-double values rounded.  None for double positions.
+        :func:`forces.refine_forces` solves the forces on the double-double centres.
 
     Notes
     -----
@@ -115,6 +121,7 @@ class ContactNetwork:
     backbone: np.ndarray
     backbone_contacts: np.ndarray
     stress_rows: int = 1
+    positions_lo: np.ndarray | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.box, Box):
@@ -346,6 +353,8 @@ def contact_network(packing, *, gap_tol=0.0, gravity=None) -> ContactNetwork:
         rattler=_frozen(np.asarray(c.rattler, dtype=bool)),
         in_backbone=_frozen(np.asarray(c.backbone, dtype=bool)), backbone=_frozen(backbone),
         backbone_contacts=_frozen(bc), stress_rows=int(c.stress_rows),
+        positions_lo=(None if p.positions_lo is None
+                      else _frozen(np.asarray(p.positions_lo, dtype=float))),
     )
 
 

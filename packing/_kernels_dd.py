@@ -1,10 +1,7 @@
 """Double-double kernels: the contact forces of a packing in extended precision.
 
-A double-double number is the unevaluated sum hi + lo of two float64 with |lo| <= ulp(hi)/2,
-about 106 significant bits (Dekker 1971; the algorithms of Hida, Li and Bailey 2001).  Every
-operation is made of error-free transforms (two_sum; two_prod by Veltkamp's splitting), which
-hold only under IEEE round-to-nearest without reassociation: the kernels are compiled with
-:func:`packing.jit.njit`, whose options exclude fastmath.
+Positions are double-double numbers hi + lo, and every force, overlap and virial is computed
+with the arithmetic of :mod:`packing.double_double` (about 106 significant bits).
 
 Status codes of :func:`net_forces`: 0 ok; 1 a contact of the given network has no overlap in
 double-double (its force is then the law continued to δ <= 0 with its sign: a tension).
@@ -14,87 +11,12 @@ from __future__ import annotations
 
 import math
 
+from packing.double_double import (branch, dd_add, dd_div, dd_mul, dd_sqrt, two_prod,
+                                   two_sum)
 from packing.jit import njit
 
-SPLITTER = 134217729.0     # 2^27 + 1: Veltkamp's splitting constant for float64
 OK = 0
 OPENED = 1
-
-
-@njit(inline="always")
-def two_sum(a, b):
-    """(s, e) with s = fl(a + b) and s + e = a + b exactly."""
-    s = a + b
-    bb = s - a
-    return s, (a - (s - bb)) + (b - bb)
-
-
-@njit(inline="always")
-def quick_two_sum(a, b):
-    """two_sum for |a| >= |b| (or a = 0)."""
-    s = a + b
-    return s, b - (s - a)
-
-
-@njit(inline="always")
-def _split(a):
-    t = SPLITTER * a
-    hi = t - (t - a)
-    return hi, a - hi
-
-
-@njit(inline="always")
-def two_prod(a, b):
-    """(p, e) with p = fl(a b) and p + e = a b exactly (no overflow assumed)."""
-    p = a * b
-    ah, al = _split(a)
-    bh, bl = _split(b)
-    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
-
-
-@njit(inline="always")
-def dd_add(ah, al, bh, bl):
-    """(a + b) in double-double, the accurate (IEEE) form."""
-    s, e = two_sum(ah, bh)
-    t, f = two_sum(al, bl)
-    e += t
-    s, e = quick_two_sum(s, e)
-    e += f
-    return quick_two_sum(s, e)
-
-
-@njit(inline="always")
-def dd_mul(ah, al, bh, bl):
-    """a b in double-double."""
-    p, e = two_prod(ah, bh)
-    e += ah * bl + al * bh
-    return quick_two_sum(p, e)
-
-
-@njit(inline="always")
-def dd_div(ah, al, bh, bl):
-    """a / b in double-double (three quotient digits)."""
-    q1 = ah / bh
-    ph, pl = dd_mul(q1, 0.0, bh, bl)
-    rh, rl = dd_add(ah, al, -ph, -pl)
-    q2 = rh / bh
-    ph, pl = dd_mul(q2, 0.0, bh, bl)
-    rh, rl = dd_add(rh, rl, -ph, -pl)
-    q3 = rh / bh
-    q1, q2 = quick_two_sum(q1, q2)
-    return dd_add(q1, q2, q3, 0.0)
-
-
-@njit(inline="always")
-def dd_sqrt(ah, al):
-    """sqrt(a) in double-double for a >= 0 (Karp's step from the double root)."""
-    if ah <= 0.0:
-        return 0.0, 0.0
-    x = 1.0 / math.sqrt(ah)
-    ax = ah * x
-    ph, pl = two_prod(ax, ax)
-    dh, dl = dd_add(ah, al, -ph, -pl)
-    return two_sum(ax, dh * x * 0.5)
 
 
 @njit(inline="always")
@@ -109,22 +31,6 @@ def _law(dh, dl, sh, sl, alpha, kexp):
     if kexp == 1.0:
         xh, xl = dd_div(xh, xl, sh, sl)
     return xh, xl
-
-
-@njit(inline="always")
-def _branch(xh, xl, L, i, j, sx, sy):
-    """The branch vector d = x_j + (sx, sy) ∘ L − x_i and its length, in double-double."""
-    dxh, dxl = dd_add(xh[j, 0], xl[j, 0], -xh[i, 0], -xl[i, 0])
-    ph, pl = two_prod(float(sx), L[0])
-    dxh, dxl = dd_add(dxh, dxl, ph, pl)
-    dyh, dyl = dd_add(xh[j, 1], xl[j, 1], -xh[i, 1], -xl[i, 1])
-    ph, pl = two_prod(float(sy), L[1])
-    dyh, dyl = dd_add(dyh, dyl, ph, pl)
-    r2h, r2l = dd_mul(dxh, dxl, dxh, dxl)
-    qh, ql = dd_mul(dyh, dyl, dyh, dyl)
-    r2h, r2l = dd_add(r2h, r2l, qh, ql)
-    rh, rl = dd_sqrt(r2h, r2l)
-    return dxh, dxl, dyh, dyl, rh, rl
 
 
 @njit
@@ -169,7 +75,7 @@ def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl, vir):
     for c in range(a.shape[0]):
         i = a[c]
         j = b[c]
-        dxh, dxl, dyh, dyl, rh, rl = _branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
+        dxh, dxl, dyh, dyl, rh, rl = branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
         sh, sl = two_sum(rad[i], rad[j])
         dh, dl = dd_add(sh, sl, -rh, -rl)
         if not dh > 0.0:
@@ -199,7 +105,7 @@ def overlaps(xh, xl, rad, L, a, b, shift, dh_out, dl_out):
     for c in range(a.shape[0]):
         i = a[c]
         j = b[c]
-        dxh, dxl, dyh, dyl, rh, rl = _branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
+        dxh, dxl, dyh, dyl, rh, rl = branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
         sh, sl = two_sum(rad[i], rad[j])
         dh_out[c], dl_out[c] = dd_add(sh, sl, -rh, -rl)
 

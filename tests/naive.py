@@ -513,3 +513,53 @@ def decimal_net_forces(xh, xl, radii, box, a, b, shift, alpha, kexp, digits=60):
                 net[j][k] += f * d[k] / r
                 net[i][k] -= f * d[k] / r
         return net, fc
+
+
+def decimal_geometric_forces(xh, xl, box, a, b, shift, backbone, pressure, digits=60):
+    """Contact forces of an isostatic periodic backbone from its geometry alone, in Python's
+    ``decimal`` arithmetic: the balance rows of every backbone disk but the last, the virial
+    pressure row Σ f d / (2V) = p, solved by dense Gaussian elimination with partial pivoting.
+
+    Positions are hi + lo pairs; ``a``, ``b``, ``shift`` the backbone contacts; ``backbone``
+    the backbone disks in row order.  Returns the forces as a list of Decimals."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = digits
+        x = {int(i): [Decimal(float(xh[i, k])) + Decimal(float(xl[i, k])) for k in range(2)]
+             for i in backbone}
+        L = [Decimal(float(v)) for v in box]
+        row = {int(i): q for q, i in enumerate(backbone)}
+        nc = len(a)
+        n_bal = 2 * (len(backbone) - 1)
+        if n_bal + 1 != nc:
+            raise ValueError(f"not square: {n_bal + 1} equations, {nc} contacts")
+        A = [[Decimal(0)] * nc for _ in range(nc)]
+        rhs = [Decimal(0)] * nc
+        V2 = 2 * L[0] * L[1]
+        for c in range(nc):
+            i, j = int(a[c]), int(b[c])
+            d = [x[j][k] - x[i][k] + int(shift[c][k]) * L[k] for k in range(2)]
+            r = (d[0] * d[0] + d[1] * d[1]).sqrt()
+            for disk, sign in ((i, -1), (j, 1)):
+                for k in range(2):
+                    q = 2 * row[disk] + k
+                    if q < n_bal:
+                        A[q][c] += sign * d[k] / r
+            A[nc - 1][c] = r / V2
+        rhs[nc - 1] = Decimal(float(pressure))
+        for col in range(nc):  # elimination with partial pivoting
+            piv = max(range(col, nc), key=lambda q: abs(A[q][col]))
+            A[col], A[piv] = A[piv], A[col]
+            rhs[col], rhs[piv] = rhs[piv], rhs[col]
+            for q in range(col + 1, nc):
+                if A[q][col] != 0:
+                    m = A[q][col] / A[col][col]
+                    for k in range(col, nc):
+                        A[q][k] -= m * A[col][k]
+                    rhs[q] -= m * rhs[col]
+        f = [Decimal(0)] * nc
+        for q in range(nc - 1, -1, -1):
+            s = rhs[q] - sum(A[q][k] * f[k] for k in range(q + 1, nc))
+            f[q] = s / A[q][q]
+        return f

@@ -25,6 +25,11 @@ def register(subparsers):
                    help="target pressure (default: the packing's own contact-law virial)")
     p.add_argument("--gap-tol", type=float, default=0.0,
                    help="count surfaces closer than this (small diameters) as contacts")
+    p.add_argument("--refine", action="store_true",
+                   help="refine the solve to double-double on the packing's own centres "
+                        "(double-double where the file has them) and report the residual "
+                        "and error bound (methods auto, splu, min_norm, nearest_law; no "
+                        "gravity)")
     p.set_defaults(func=run)
 
 
@@ -36,9 +41,16 @@ def run(args) -> int:
     pk = Packing.load(args.file)
     net = forces.contact_network(pk, gap_tol=args.gap_tol)
     t1 = time.perf_counter()
-    sol = forces.solve_forces(net, method=args.method, pressure=args.pressure)
+    refined = None
+    if args.refine:
+        refined = forces.refine_forces(net, method=args.method, pressure=args.pressure)
+        sol = refined.solution
+    else:
+        sol = forces.solve_forces(net, method=args.method, pressure=args.pressure)
     t2 = time.perf_counter()
     out = sol.summary()
+    if refined is not None:
+        out["refined"] = refined.summary()
     out.update(file=args.file, gap_tol=args.gap_tol, seconds_network=t1 - t0,
                seconds_solve=t2 - t1)
     if args.plot:
@@ -71,6 +83,8 @@ def run(args) -> int:
                  f"in the balance rows; wall loads per length left {wl[0]:.6g}, right "
                  f"{wl[1]:.6g}, bottom {wl[2]:.6g}, top {wl[3]:.6g} (bottom - top = weight/L_x "
                  f"= {sol.total_weight / net.box[0]:.6g}); rattlers by the weight rule")
+        if refined is not None:
+            emit(f"refined in double-double: {refined.message}")
         if args.plot:
             log(f"wrote {args.plot}")
     return 0

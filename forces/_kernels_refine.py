@@ -1,0 +1,145 @@
+"""Kernel of the refined force solve: the residual of the equilibrium equations in
+double-double (docs/physics.md §5, Eq. 5.9).
+
+Plain arrays in and out; the arithmetic is :mod:`packing.double_double`.
+"""
+
+from __future__ import annotations
+
+from packing.double_double import branch, dd_add, dd_div, dd_mul, two_prod
+from packing.jit import njit
+
+OK = 0
+#: a contact's branch vector has length 0 (coincident centres): no normal
+DEGENERATE = 1
+
+
+@njit(inline="always")
+def _wall_branch(xh, xl, L, i, w):
+    """(n_x, n_y, h_hi, h_lo): the normal towards wall w (0 left, 1 right, 2 bottom, 3 top) and
+    the centre–wall distance in double-double (walls at 0 and L)."""
+    if w == 0:
+        return -1.0, 0.0, xh[i, 0], xl[i, 0]
+    if w == 1:
+        hh, hl = dd_add(L[0], 0.0, -xh[i, 0], -xl[i, 0])
+        return 1.0, 0.0, hh, hl
+    if w == 2:
+        return 0.0, -1.0, xh[i, 1], xl[i, 1]
+    hh, hl = dd_add(L[1], 0.0, -xh[i, 1], -xl[i, 1])
+    return 0.0, 1.0, hh, hl
+
+
+@njit
+def balance(xh, xl, L, a, b, shift, ra, rb, fh, fl, targets, bh, bl, babs, vir):
+    """Net contact force on every backbone disk and the virial stress, in double-double.
+
+    Parameters
+    ----------
+    xh, xl : (n, 2) float64
+        Centres, high and low parts.
+    L : (2,) float64
+        Box lengths.
+    a, b : (N_c,) int64
+        The bodies of each backbone contact: disks a, b (b = −1 − w for wall w); the branch
+        vector is x_b + shift ∘ L − x_a.
+    shift : (N_c, 2) int64
+    ra, rb : (N_c,) int64
+        Balance row pair (2k, 2k+1 → k) of a and of b among the backbone disks (rb = −1 for a
+        wall).
+    fh, fl : (N_c,) float64
+        Contact forces, high and low parts (compressive > 0).
+    targets : (3,) float64
+        Target pressure p_t, σ_xx and σ_yy.
+    bh, bl : (2N′,) float64, out
+        Σ_c f_c (±n_c) on every backbone disk: x row 2k, y row 2k+1 (zeroed here).
+    babs : (2N′,) float64, out
+        Σ_c |f_c n_c| of the same rows, in double: the size of the terms, for error bounds.
+    vir : (6,) float64, out
+        Pairs (difference, size): p(f) − p_t with p(f) = Σ_c f_c d_c / (2V), then
+        σ_xx(f) − σ_xx and σ_yy(f) − σ_yy with σ_aa(f) = Σ_c f_c n_a r_a / V, V = L_x L_y
+        (each difference computed in double-double, then rounded), each followed by the same
+        sum of |terms| in double.
+
+    Returns
+    -------
+    int
+        OK, or DEGENERATE where a branch vector has length 0.
+    """
+    for k in range(bh.shape[0]):
+        bh[k] = 0.0
+        bl[k] = 0.0
+        babs[k] = 0.0
+    status = OK
+    wh = 0.0
+    wl = 0.0
+    xxh = 0.0
+    xxl = 0.0
+    yyh = 0.0
+    yyl = 0.0
+    wabs = 0.0
+    xxabs = 0.0
+    yyabs = 0.0
+    for c in range(a.shape[0]):
+        i = a[c]
+        j = b[c]
+        if j >= 0:
+            dxh, dxl, dyh, dyl, dh, dl = branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
+            if not dh > 0.0:
+                status = DEGENERATE
+                continue
+            uh, ul = dd_div(fh[c], fl[c], dh, dl)          # f / d: then f n = (f / d) r
+            vxh, vxl = dd_mul(uh, ul, dxh, dxl)
+            vyh, vyl = dd_mul(uh, ul, dyh, dyl)
+        else:
+            nx, ny, dh, dl = _wall_branch(xh, xl, L, i, -1 - j)
+            vxh, vxl = two_prod(fh[c], nx)
+            vyh, vyl = two_prod(fh[c], ny)
+            vxl += fl[c] * nx
+            vyl += fl[c] * ny
+        qh, ql = dd_mul(fh[c], fl[c], dh, dl)
+        wh, wl = dd_add(wh, wl, qh, ql)
+        wabs += abs(fh[c]) * dh
+        # f n_a r_a: the a component of f n times that of the branch vector r = d n
+        if j >= 0:
+            qh, ql = dd_mul(vxh, vxl, dxh, dxl)
+            sh, sl = dd_mul(vyh, vyl, dyh, dyl)
+        else:
+            qh, ql = dd_mul(vxh, vxl, nx * dh, nx * dl)
+            sh, sl = dd_mul(vyh, vyl, ny * dh, ny * dl)
+        xxh, xxl = dd_add(xxh, xxl, qh, ql)
+        yyh, yyl = dd_add(yyh, yyl, sh, sl)
+        xxabs += abs(qh)
+        yyabs += abs(sh)
+        # the contact pushes a by −f n and b by +f n
+        p = 2 * ra[c]
+        bh[p], bl[p] = dd_add(bh[p], bl[p], -vxh, -vxl)
+        bh[p + 1], bl[p + 1] = dd_add(bh[p + 1], bl[p + 1], -vyh, -vyl)
+        babs[p] += abs(vxh)
+        babs[p + 1] += abs(vyh)
+        if j >= 0:
+            q = 2 * rb[c]
+            bh[q], bl[q] = dd_add(bh[q], bl[q], vxh, vxl)
+            bh[q + 1], bl[q + 1] = dd_add(bh[q + 1], bl[q + 1], vyh, vyl)
+            babs[q] += abs(vxh)
+            babs[q + 1] += abs(vyh)
+    vh, vl = two_prod(L[0], L[1])             # V exactly
+    ph, pl = dd_div(wh, wl, 2.0 * vh, 2.0 * vl)
+    ph, pl = dd_add(ph, pl, -targets[0], 0.0)
+    vir[0] = ph + pl
+    vir[1] = wabs / (2.0 * vh)
+    ph, pl = dd_div(xxh, xxl, vh, vl)
+    ph, pl = dd_add(ph, pl, -targets[1], 0.0)
+    vir[2] = ph + pl
+    vir[3] = xxabs / vh
+    ph, pl = dd_div(yyh, yyl, vh, vl)
+    ph, pl = dd_add(ph, pl, -targets[2], 0.0)
+    vir[4] = ph + pl
+    vir[5] = yyabs / vh
+    return status
+
+
+@njit
+def add(xh, xl, step):
+    """x ← x + step in double-double ((m,) arrays, step float64), in place."""
+    for c in range(xh.shape[0]):
+        xh[c], xl[c] = dd_add(xh[c], xl[c], step[c], 0.0)
