@@ -27,9 +27,10 @@ from forces.solution import ForceSolution, ForceStatus
 from forces.solve import _factor, _system, _targets, solve_forces
 from packing.double_double import U_DD
 
-#: the refinement stops once the residual is within this many double-double roundings of the
-#: size of its terms, ‖r‖_∞ ≤ RESIDUAL_GOAL · U_DD · ‖|A||f|‖_∞ (the residual itself is
-#: computed with about ten double-double operations per term, so no smaller one is resolved)
+#: the refinement stops once every row's residual is within this many double-double roundings
+#: of the size of its terms, max_i |r_i| / (|A||f| + |b|)_i ≤ RESIDUAL_GOAL · U_DD (the
+#: residual itself is computed with about ten double-double operations per term, so no smaller
+#: one is resolved)
 RESIDUAL_GOAL = 64.0
 #: rounding of the residual in the error bound: γ = ROUNDING · U_DD per unit of |A||f|, the
 #: roundings of the branch vector, the normal and the row sum of at most ~10 terms (5.12)
@@ -72,8 +73,9 @@ class RefinedForces:
         |p(f) − p_t| / p_t of the pressure row (max over the rows σ_xx, σ_yy of two pistons,
         relative to the largest target), in double-double.
     backward_error : float
-        ‖r‖_∞ / ‖|A||f|‖_∞ of the row-scaled system: the residual per size of its terms, the
-        quantity the stop rule compares with RESIDUAL_GOAL · U_DD.
+        The componentwise backward error max_i |r_i| / (|A||f| + |b|)_i (Oettli–Prager): each
+        row's residual per size of its terms, the quantity the stop rule compares with
+        RESIDUAL_GOAL · U_DD.
     error_bound : float
         Bound on max_c |f_c − f*_c| / ⟨|f|⟩, f* the exact solution of the equations on the
         stored centres (5.12): ‖ |A⁻¹| (|r| + γ |A||f|) ‖_∞ / ⟨|f|⟩, its norm estimated like
@@ -264,7 +266,8 @@ def _residual(geo, sys_, fh, fl):
     factor = sys_.system.factor
     rows = sys_.rows            # 0: the pressure row; 2, 4: σ_xx, σ_yy
     r = np.concatenate([-balance[:keep], -vir[rows] * factor])
-    t = np.concatenate([babs[:keep], vir[rows + 1] * factor])
+    target = sys_.targets[rows // 2]
+    t = np.concatenate([babs[:keep], (vir[rows + 1] + np.abs(target)) * factor])
     scale = float(np.max(np.abs(vir[rows])) / np.max(np.abs(sys_.targets[rows // 2])))
     return r, t, balance, scale
 
@@ -277,19 +280,26 @@ def _iterate(geo, sys_, solver, fh, fl, max_steps):
     status = RefinedStatus.MAX_STEPS
     for step in range(max_steps + 1):
         r, t, balance, _ = _residual(geo, sys_, fh, fl)
-        size = float(np.max(np.abs(r))) if r.size else 0.0
+        omega = _backward(r, t)
         history.append(float(np.max(np.abs(balance))) / max(float(np.mean(np.abs(fh))), 1e-300))
-        if best is not None and not size < 0.5 * best[0]:
+        if best is not None and not omega < 0.5 * best[0]:
             status = RefinedStatus.STAGNATED
             break
-        best = (size, fh.copy(), fl.copy(), r, t)
-        if size <= RESIDUAL_GOAL * U_DD * float(np.max(t)):
+        best = (omega, fh.copy(), fl.copy(), r, t)
+        if omega <= RESIDUAL_GOAL * U_DD:
             status = RefinedStatus.CONVERGED
             break
         if step == max_steps:
             break
         KR.add(fh, fl, solver.correct(r))
     return best[1:], tuple(history[: len(history)]), status
+
+
+def _backward(r, t):
+    """max_i |r_i| / t_i: the componentwise backward error (t_i the size of row i's terms)."""
+    if not r.size:
+        return 0.0
+    return float(np.max(np.abs(r) / np.maximum(t, np.finfo(float).tiny)))
 
 
 class _Corrector:
@@ -325,7 +335,7 @@ def _result(net, sol, fh, fl, r, t, fbar, bound, history, status, sys_, t0):
     full_l[bc] = fl
     _, _, balance, scale_residual = _residual(_geometry(net), sys_, fh, fl)
     residual = float(np.max(np.abs(balance))) / fbar if balance.size else 0.0
-    backward = float(np.max(np.abs(r)) / np.max(t)) if r.size else 0.0
+    backward = _backward(r, t)
     double_error = float(np.max(np.abs((sol.backbone_forces - fh) - fl))) / fbar
     steps = len(history) - 1
     where = "double-double centres" if net.positions_lo is not None else "double centres"

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from benchmarks import (_report, accuracy, beta, closure, collapse, criticality, decompression,
-                        ensemble, fire, floor,
+                        ensemble, fire, floor, force_refinement,
                         forces, gravity_box, hcalibration, hcheck, isostatic, knn_bias, layers,
                         newton, paper_case, peer_jaxmd, peer_lammps, recursion, refinement,
                         stability, stress)
@@ -202,6 +202,11 @@ CASES = {
              1.4e-3],
             [1024, 2, "converged", 2.0, 1e-11, "reached", "not_rigid", -1, 7e-20, 2e-6, 1, 0.2,
              2.9e-3]]),
+    "force_refinement": lambda p: force_refinement.figure(
+        p, [[256, 1, "isostatic", 0, 1e-10, 1.2e3, 0.005, 0.02, 1, 1.3e-15, 9e-29, 7e-27,
+             3e-14, 1e-2, 7e-25],
+            [1024, 2, "not_isostatic", 2, 1e-10, 3.8e3, 0.03, 0.06, 2, 1.7e-15, 1e-31,
+             float("nan"), 2e-13, 1e-3, float("nan")]]),
     "accuracy": lambda p: accuracy.figure(
         p, [[1e-3, 1, 9.6e-4, 16374, 1.29], [1e-9, 1, 9.4e-10, 27205, 2.07]],
         [[250_000, 0.02, 1.1e-2], [1_000_000, 0.09, 5.5e-3]]),

@@ -50,7 +50,8 @@ def test_isostatic_forces_match_a_60_digit_solve_to_1e25(refined_64):
     err = _decimal_error(refined_64, exact)
     assert refined_64.converged, refined_64.message
     assert refined_64.solution.status is forces.ForceStatus.ISOSTATIC
-    # double-double carries ~32 digits and κ ≈ 350 here: the error is ~1e-28 (measured 3.9e-28)
+    # double-double carries ~32 digits and κ ≈ 350 here: the error is ~1e-28 or less
+    # (measured 1.8e-31, bound 3.9e-28)
     assert err < 1e-25
     # the reported bound must hold; onenormest is a lower estimate of the norm, usually within
     # a factor 3, so the bound is allowed that factor against the true error
