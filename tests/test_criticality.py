@@ -387,3 +387,20 @@ def test_cli_collapse_across_two_sizes(two_packings, tmp_path, capsys):
         c = out["collapse"][key]
         assert c["sizes"] == [128, 256] and c["packings"] == [1, 2]
         assert np.isfinite(c["value"]) and len(c["ci"]) == 2
+
+
+def test_packing_sample_solves_double_double_packings_in_double_double(periodic_256):
+    # a decompressed packing's forces come from the refined solve: balanced in double-double,
+    # the same forces as the double solve to its error (~1e-14 <f> at N = 64), and the
+    # precision that floors the windows is the law forces' double rounding, not the solve's
+    start = packing.jam(packing.Scene(n=64, pressure=1e-7, seed=1))
+    q = packing.decompress(start, 1e-10).packing
+    s = stats.jamming.packing_sample(q)
+    assert s.refined and s.solve_residual < 1e-28
+    assert s.precision < 1e-14
+    sol = forces.solve_forces(forces.contact_network(q))
+    net = forces.contact_network(q)
+    bk = stats.jamming.bucklers(net, sol.forces)
+    mean = float(np.mean(sol.forces[net.backbone_contacts]))
+    np.testing.assert_allclose(s.extended, sol.forces[bk.extended] / mean, rtol=0, atol=1e-12)
+    assert not stats.jamming.packing_sample(periodic_256).refined

@@ -276,12 +276,16 @@ class PackingSample:
         rms over the backbone of |f − f_law|/⟨f⟩, solved against contact-law forces: how well
         the forces are known (NaN without contact-law forces).
     solve_residual : float
-        Balance residual of the solve, max|Σ f n|/⟨f⟩.
+        Balance residual of the solve, max|Σ f n|/⟨f⟩ (computed in double-double when
+        ``refined``).
     n_bucklers, n_mismatch : int
         See :class:`Bucklers`.
     contact_law, boundary, method : str
     seconds : float
         Wall time of the network, solve, bucklers and gaps.
+    refined : bool
+        The forces were solved in double-double (:func:`forces.refine_forces`): a packing with
+        double-double centres (``positions_lo``).
     """
 
     extended: np.ndarray
@@ -303,6 +307,7 @@ class PackingSample:
     boundary: str
     method: str
     seconds: float
+    refined: bool = False
 
     @property
     def precision(self) -> float:
@@ -331,13 +336,25 @@ def packing_sample(packing, *, rule="weakest", h_max=0.5) -> PackingSample:
     ------
     forces.NotRigidError
         The backbone is hypostatic or singular.
+
+    Notes
+    -----
+    A packing with double-double centres (``positions_lo``: decompressed below the double
+    floor) gets its forces from :func:`forces.refine_forces`, so that small forces are not
+    lost in the double solve's error (~1e-13 ⟨f⟩ at N = 1024); the others from
+    :func:`forces.solve_forces`.
     """
     import forces
 
     t0 = time.perf_counter()
     net = forces.contact_network(packing)
-    sol = forces.solve_forces(net)
-    f = np.asarray(sol.forces)
+    refined = net.positions_lo is not None
+    if refined:
+        ref = forces.refine_forces(net)
+        sol, f, solve_residual = ref.solution, np.asarray(ref.forces), ref.residual
+    else:
+        sol = forces.solve_forces(net)
+        f, solve_residual = np.asarray(sol.forces), sol.residual
     bc = np.asarray(net.backbone_contacts)
     mean = float(np.mean(f[bc]))
     bk = bucklers(net, f, rule=rule)
@@ -354,6 +371,6 @@ def packing_sample(packing, *, rule="weakest", h_max=0.5) -> PackingSample:
         gaps=gp.h, n=net.n, n_backbone=nb, excess=int(net.excess),
         pressure=float(sol.pressure), phi=float(packing.phi), dz=2.0 * net.excess / nb,
         overlap=float(ov.mean()), residual=float(getattr(packing, "residual", math.nan)),
-        force_error=err, solve_residual=float(sol.residual), n_bucklers=int(bk.disks.size),
+        force_error=err, solve_residual=float(solve_residual), n_bucklers=int(bk.disks.size),
         n_mismatch=bk.n_mismatch, contact_law=net.contact_law, boundary=net.boundary,
-        method=sol.method, seconds=time.perf_counter() - t0)
+        method=sol.method, seconds=time.perf_counter() - t0, refined=refined)
