@@ -201,3 +201,15 @@ def test_cli_refine_reports_the_double_double_solve(isostatic_64, tmp_path, caps
     assert main(["forces", str(path), "--refine", "--method", "lsmr"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "lsmr" in err[0]
+
+
+def test_forces_scale_with_the_imposed_pressure_to_double_double(isostatic_64, refined_64):
+    # the equations are linear in the pressure row's target: doubling p_t (exact in binary)
+    # doubles every refined force to the refinement's error, not just to double's
+    p_t = refined_64.solution.pressure
+    twice = forces.refine_forces(refined_64.network, pressure=2.0 * p_t)
+    a_h, a_l = refined_64.backbone_forces, refined_64.backbone_forces_lo
+    b_h, b_l = twice.backbone_forces, twice.backbone_forces_lo
+    diff = np.abs((b_h - 2.0 * a_h) + (b_l - 2.0 * a_l)) / float(np.mean(a_h))
+    assert twice.converged
+    assert diff.max() < 1e-26
