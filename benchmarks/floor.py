@@ -1,6 +1,7 @@
 """The double-precision floor: the lowest pressure that gives rigid, converged packings.
 
-``python -m benchmarks.floor [--n 256 1024 4096] [--seeds 3] [--fig docs/bench_floor.png]``
+``python -m benchmarks.floor [--n 256 1024 4096] [--seeds 3] [--precision double]
+[--fig docs/bench_floor.png]``
 
 Positions carry rounding errors ~ε·L, so max|F|/⟨f⟩ cannot go below ~4ε·L/⟨f⟩ ∝ L/p_t
 (docs/physics.md §3).  ``jam`` calls a packing converged only when its residual is well below the
@@ -12,6 +13,13 @@ pressure how many converged, why the others did not, the residual, the excess an
 steps.  A seed stops at its first failing pressure (lower ones would fail too and cost the most).
 The summary gives, per N, the lowest pressure at which every seed converged: the measured limit.
 The figure shows the median residual and the converged fraction against p_t.
+
+With ``--precision double-double`` the scenes are ``Scene(precision="double-double")``: FIRE
+jams at :func:`packing.convergence.dd_start_pressure` and :func:`packing.decompress` takes the
+packing to p_t in double-double.  The pressures then run from the decade of the double limit
+down to a decade below the double-double one, :func:`packing.convergence.dd_lowest_pressure`
+(the box's rounding, the same for every N), and the default figure is
+``docs/bench_floor_dd.png``.
 """
 
 from __future__ import annotations
@@ -26,13 +34,25 @@ import numpy as np
 
 import packing
 from benchmarks._report import add_figure_option, header, table, write_figure
-from packing.convergence import lowest_pressure, predicted_floor, residual_bound
+from packing.convergence import (dd_lowest_pressure, lowest_pressure, predicted_floor,
+                                 residual_bound)
+
+#: the pressure tolerance of ``jam``'s default, which sets the double-double limit
+PTOL = 1e-4
 
 
 def decades(scene, above=1, below=1):
     """Pressures 10^k from ``above`` decades over the predicted limit down to ``below`` under."""
     k = math.floor(math.log10(lowest_pressure(scene)))
     return [10.0 ** j for j in range(k + above, k - below - 1, -1)]
+
+
+def dd_decades(scene, below=1):
+    """Pressures 10^k from the decade of the double limit down to ``below`` decades under the
+    double-double one."""
+    top = math.floor(math.log10(lowest_pressure(scene)))
+    bottom = math.floor(math.log10(dd_lowest_pressure(PTOL))) - below
+    return [10.0 ** j for j in range(top, bottom - 1, -1)]
 
 
 def _tier(caught):
@@ -51,16 +71,21 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--above", type=int, default=1,
                     help="start this many decades above the predicted limit (default 1)")
+    ap.add_argument("--precision", default="double", choices=["double", "double-double"])
     add_figure_option(ap, "floor")
     args = ap.parse_args(argv)
-    print(header("hgrain double-precision floor: lowest pressure with rigid, converged packings",
-                 n=" ".join(map(str, args.n)), seeds=args.seeds))
+    dd = args.precision == "double-double"
+    if dd and args.fig == "docs/bench_floor.png":
+        args.fig = "docs/bench_floor_dd.png"
+    print(header(f"hgrain {args.precision}-precision floor: lowest pressure with rigid, "
+                 f"converged packings", n=" ".join(map(str, args.n)), seeds=args.seeds))
     packing.jam(packing.Scene(n=16, seed=0))  # compile outside the timings
     t0 = time.perf_counter()
     rows, summary = [], []
     for n in args.n:
-        base = packing.Scene(n=n, seed=1)
-        ps = decades(base.replace(pressure=1e-6), above=args.above)
+        base = packing.Scene(n=n, seed=1, precision=args.precision)
+        ps = (dd_decades(base.replace(pressure=1e-6)) if dd
+              else decades(base.replace(pressure=1e-6), above=args.above))
         alive = set(range(1, args.seeds + 1))
         lowest = None
         for pt in ps:
@@ -90,10 +115,12 @@ def main(argv=None):
             alive = {s for s, p, _ in got if p.converged}
             if not alive:
                 break
-        summary.append([n, lowest_pressure(base.replace(pressure=1e-6)), lowest,
+        predicted = (dd_lowest_pressure(PTOL) if dd
+                     else lowest_pressure(base.replace(pressure=1e-6)))
+        summary.append([n, predicted, lowest,
                         next((r[9] for r in rows if r[0] == n and r[1] == lowest), None)])
-    print(f"\n1. periodic 50:50 bidisperse 1.4, jam defaults, seeds 1..{args.seeds}; a seed "
-          f"stops at its first failing pressure")
+    print(f"\n1. periodic 50:50 bidisperse 1.4, jam defaults, precision {args.precision}, "
+          f"seeds 1..{args.seeds}; a seed stops at its first failing pressure")
     print(table(rows, [("N", "{}"), ("p_t", "{:.0e}"), ("conv", "{}"), ("of", "{}"),
                        ("not converged", "{}"), ("med res", "{:.1e}"), ("max res", "{:.1e}"),
                        ("ex min", "{}"), ("ex max", "{}"), ("steps", "{:.0f}"),
