@@ -171,20 +171,16 @@ def _draw(plt, rows):
                                          ("double solve's distance to it", "v")]):
         y = np.array([r[[9, 10, 11, 12][k]] for r in rows], dtype=float)
         ax.loglog(jit, y, marker, ms=4, color=f"C{k}", label=label, ls="none")
-    ax.set_xlabel("N")
-    ax.set_ylabel("relative to <f>")
-    ax.set_xscale("log", base=2)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=6)
-    ax.set_title("forces of isostatic packings, residual and error", fontsize=9)
     bx.loglog(jit, [r[6] for r in rows], "s", ms=4, color="C0", label="double solve")
     bx.loglog(jit, [r[7] for r in rows], "o", ms=4, color="C1", label="refined solve")
-    bx.set_xlabel("N")
-    bx.set_ylabel("seconds")
-    bx.set_xscale("log", base=2)
-    bx.grid(alpha=0.3)
-    bx.legend(fontsize=6)
-    bx.set_title("what it costs", fontsize=9)
+    for axis, ylabel, title in ((ax, "relative to <f>", "forces of isostatic packings, "
+                                 "residual and error"), (bx, "seconds", "what it costs")):
+        axis.set_xlabel("N")
+        axis.set_ylabel(ylabel)
+        axis.set_xscale("log", base=2)
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=6)
+        axis.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 
