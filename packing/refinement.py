@@ -195,7 +195,8 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     ----------
     packing : packing.Packing
         A periodic packing without gravity (others give ``UNSUPPORTED``), normally one
-        :func:`packing.jam` converged.
+        :func:`packing.jam` converged.  Refinement starts from its double-double centres
+        ``positions + positions_lo`` where it has them (a decompressed packing).
     target : float
         The max|F|/⟨f⟩ to reach, in (0, 1) (default 1e-20; double-double resolves about
         1e-32 of a force, so the floor is ~1e-32 times the condition of H).
@@ -205,7 +206,8 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     Returns
     -------
     Refinement
-        The packing itself is never changed; a fallback returns its positions bitwise.
+        The packing itself is never changed; a fallback returns its positions (and low
+        parts) bitwise.
 
     Raises
     ------
@@ -231,8 +233,9 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     net = _network(x0, rad, L)
     if net[0].size == 0:
         raise InputError("the packing has no backbone contact to refine")
-    code, best, history = _polish(x0.copy(), np.zeros_like(x0), rad, L, net, law, target,
-                                  max_iter)
+    lo0 = (np.zeros_like(x0) if packing.positions_lo is None
+           else np.array(packing.positions_lo, dtype=float))
+    code, best, history = _polish(x0.copy(), lo0, rad, L, net, law, target, max_iter)
     if code != KD.OK:
         return _fallback(packing, x0, net, best[3], best[4], history[0], history,
                          RefineStatus.NETWORK_CHANGED, rad, L, t0)
@@ -361,8 +364,10 @@ def _relax_caged(xh, rad, L, rattler) -> None:
 
 
 def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Refinement:
+    lo = (np.zeros_like(x0) if packing.positions_lo is None
+          else np.array(packing.positions_lo, dtype=float))
     return Refinement(positions=frozen(np.array(packing.positions, dtype=float)),
-                      positions_lo=frozen(np.zeros_like(x0)), residual=res, residual_start=res,
+                      positions_lo=frozen(lo), residual=res, residual_start=res,
                       history=frozen(np.array(history)), forces=frozen(ch),
                       forces_lo=frozen(cl), a=frozen(net[0]), b=frozen(net[1]),
                       pressure=_virial(x0, rad, L, net, ch), status=status,

@@ -109,3 +109,16 @@ def test_a_rattler_the_backbone_moved_into_is_moved_out():
     moved = np.abs(np.asarray(r.positions) - np.asarray(p.positions))
     assert np.any(moved[c0.rattler] > 0)           # some rattler had to move ...
     assert np.max(moved) < 1e-6                     # ... by far less than an overlap
+
+
+def test_refine_starts_from_the_low_parts_of_a_decompressed_packing():
+    # a decompressed packing is already balanced in double-double: refining it from its own
+    # centres keeps them (a Newton step of ~residual size), where starting from the high parts
+    # alone would move every centre by up to half an ulp and re-solve
+    start = packing.jam(packing.Scene(n=64, pressure=1e-7, seed=1))
+    q = packing.decompress(start, 1e-10).packing
+    r = packing.refine(q)
+    assert r.status is packing.RefineStatus.CONVERGED
+    assert r.residual_start <= 10.0 * q.residual     # it started where the packing is
+    moved = np.abs((r.positions - q.positions) + (r.positions_lo - q.positions_lo))
+    assert moved.max() < 1e-25
