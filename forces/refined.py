@@ -292,7 +292,7 @@ def _iterate(geo, sys_, solver, fh, fl, max_steps):
         if step == max_steps:
             break
         KR.add(fh, fl, solver.correct(r))
-    return best[1:], tuple(history[: len(history)]), status
+    return best[1:], tuple(history), status
 
 
 def _backward(r, t):
