@@ -254,9 +254,12 @@ def _event_step(saved, tension, p_cur, p_t) -> float:
     """The rung, in decades, that lands on the pressure where the contact in tension at p_t
     opens: the secant between its force at p_cur and at p_t (forces are nearly linear in p
     over a rung), a hair beyond so that it opens there; half the rung where the secant
-    fails."""
-    f_cur = _forces(saved)[tension.index]
+    fails, or where the contact was closed inside the rung (it has no force at p_cur)."""
     step = math.log10(p_cur / p_t)
+    i = tension.index_in(saved.net)
+    if i is None:
+        return step / 2.0
+    f_cur = _forces(saved)[i]
     if not (f_cur > 0.0 and tension.force < 0.0):
         return step / 2.0
     p_s = p_cur + (p_t - p_cur) * f_cur / (f_cur - tension.force)
@@ -308,10 +311,20 @@ def _excess(net) -> int:
 
 @dataclass(frozen=True)
 class _Tension:
-    """A contact of the network (its index) found in a tension (its force) beyond EVENT_TOL."""
+    """A contact found in a tension (its force) beyond EVENT_TOL: its disks and image, which
+    name it in any network (the rung may have closed contacts before it was found)."""
 
-    index: int
+    a: int
+    b: int
+    shift: tuple
     force: float
+
+    def index_in(self, net):
+        """Its index in the network ``net``, or None where ``net`` does not hold it."""
+        a, b, shift, _ = net
+        hit = np.flatnonzero((a == self.a) & (b == self.b) & (shift[:, 0] == self.shift[0])
+                             & (shift[:, 1] == self.shift[1]))
+        return int(hit[0]) if hit.size else None
 
 
 def _settle(run, p_t, *, may_open):
@@ -330,7 +343,9 @@ def _settle(run, p_t, *, may_open):
         if f.size and f.min() < 0.0:
             i = int(np.argmin(f))
             if not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
-                return _Tension(index=i, force=float(f[i]))
+                return _Tension(a=int(run.net[0][i]), b=int(run.net[1][i]),
+                                shift=(int(run.net[2][i, 0]), int(run.net[2][i, 1])),
+                                force=float(f[i]))
             opened.add(_open_one(run, i))
             if _excess(run.net) < 0:
                 return DecompressStatus.UNJAMMED, (

@@ -11,6 +11,7 @@ round trip bitwise; the fallbacks against the packing itself.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -275,3 +276,25 @@ def test_a_rattler_held_in_its_cage_is_said_not_hidden():
     assert p.status is packing.JamStatus.DECOMPRESSION and not p.converged
     assert "rattlers: rattler 1695 overlaps disk" in p.message
     assert "it could not be moved out of its cage" in p.message
+
+
+def test_the_event_step_finds_the_contact_in_tension_by_its_disks_not_its_index(start):
+    # a rung can close contacts before it finds one in tension, so the contact is named by its
+    # disks and image: in the saved network it may sit at another index, or not be there at all
+    # (closed inside the rung: no force at p_cur, the rung is halved)
+    from packing import decompression as D
+
+    saved = D._start(start)
+    f = D._forces(saved)
+    a, b, shift, _ = saved.net
+    k = int(np.argmin(f))                       # the weakest contact, at index k
+    p_cur, p_t = float(start.pressure), float(start.pressure) * 10 ** -0.5
+    tension = D._Tension(a=int(a[k]), b=int(b[k]), shift=(int(shift[k, 0]), int(shift[k, 1])),
+                         force=-0.5 * float(f[k]))
+    assert tension.index_in(saved.net) == k
+    p_s = p_cur + (p_t - p_cur) * f[k] / (f[k] - tension.force)   # the secant, by hand
+    expected = math.log10(p_cur / p_s) * (1.0 + D.EVENT_OVERSHOOT)
+    assert D._event_step(saved, tension, p_cur, p_t) == pytest.approx(expected, rel=1e-12)
+    absent = dataclasses.replace(tension, b=int(a[k]))   # a pair the network does not hold
+    assert absent.index_in(saved.net) is None
+    assert D._event_step(saved, absent, p_cur, p_t) == pytest.approx(0.25)
