@@ -15,7 +15,8 @@ f* = (count per packing)^(−1/(1+θ)); per N the exponents of the window rule
 decade of the cumulative distribution, all that is left above it); and the
 exponents of the collapse (:func:`stats.jamming.size_collapse`) of the extended forces, the
 localized forces and the gaps across all N, with 95 % bootstrap intervals over packings, beside
-the mean-field values.  Figure: the collapsed curves.
+the mean-field values; then the collapse of each pair of adjacent sizes and of all but the
+smallest, whose drift with N shows the corrections to scaling.  Figure: the collapsed curves.
 """
 
 from __future__ import annotations
@@ -139,7 +140,33 @@ def main(argv=None):
     print(table(crows, [("sample", "{}"), ("exponent [95 %]", "{}"), ("half width", "{}"),
                         ("mean field", "{:.5f}"), ("mean field is", "{}"),
                         ("x = v N^(1/alpha) range", "{}"), ("spread ln x", "{}")]))
+    print("\n4. Corrections to scaling: the collapse of adjacent sizes, and without the smallest")
+    print(table(_pairs(ens, args.sizes, args.boot),
+                [("sizes", "{}"), ("theta_e", "{}"), ("theta_l", "{}"), ("gamma", "{}")]))
     figure(args.fig, ens, coll)
+
+
+def _pairs(ens, sizes, n_boot):
+    """Rows of table 4: the collapse of each pair of adjacent sizes, and of all but the
+    smallest (where there are three or more): an exponent that drifts with N is a correction
+    to scaling the all-N collapse averages over."""
+    import stats
+
+    groups = [tuple(sizes[k:k + 2]) for k in range(len(sizes) - 1)]
+    if len(sizes) > 2:
+        groups.append(tuple(sizes[1:]))
+    rows = []
+    for group in groups:
+        row = ["/".join(map(str, group))]
+        for kind in ("extended", "localized", "gaps"):
+            try:
+                c = stats.jamming.size_collapse({n: ens[n] for n in group}, kind=kind,
+                                                v_hi=CAPS[kind], n_boot=n_boot)
+                row.append(_ci(c.exponent, c.exponent_ci))
+            except stats.InputError:
+                row.append("no collapse")
+        rows.append(row)
+    return rows
 
 
 def figure(path, ens, coll):
@@ -178,7 +205,7 @@ def _draw(plt, ens, coll):
         ax.set_ylabel("count per packing below")
         ax.set_title(f"{kind}: {c.exponent:.3f} [{c.exponent_ci[0]:.3f}, "
                      f"{c.exponent_ci[1]:.3f}]", fontsize=8)
-        ax.legend(fontsize=6)
+        ax.legend(fontsize=6, loc="upper left")
         ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
