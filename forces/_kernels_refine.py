@@ -1,5 +1,5 @@
 """Kernel of the refined force solve: the residual of the equilibrium equations in
-double-double (docs/physics.md §5, Eq. 5.9).
+double-double (docs/physics.md §5.3, Eq. 5.11).
 
 Plain arrays in and out; the arithmetic is :mod:`packing.double_double`.
 """

@@ -186,10 +186,10 @@ def refine_forces(network, *, method="auto", pressure=None,
     fh = np.ascontiguousarray(sol.backbone_forces, dtype=float)
     fl = np.zeros_like(fh)
     best, history, status = _iterate(geo, sys_, solver, fh, fl, max_steps)
-    fh, fl, r, t = best
+    fh, fl, r, t = best[:4]
     fbar = float(np.mean(np.abs(fh))) if fh.size else 1.0
     bound = solver.error_bound(np.abs(r) + ROUNDING * U_DD * t) / fbar if square else math.nan
-    return _result(net, sol, fh, fl, r, t, fbar, bound, history, status, sys_, t0)
+    return _result(net, sol, best, fbar, bound, history, status, t0)
 
 
 def _refuse_unsupported(net):
@@ -268,24 +268,24 @@ def _residual(geo, sys_, fh, fl):
     r = np.concatenate([-balance[:keep], -vir[rows] * factor])
     target = sys_.targets[rows // 2]
     t = np.concatenate([babs[:keep], (vir[rows + 1] + np.abs(target)) * factor])
-    scale = float(np.max(np.abs(vir[rows])) / np.max(np.abs(sys_.targets[rows // 2])))
+    scale = float(np.max(np.abs(vir[rows])) / np.max(np.abs(target)))
     return r, t, balance, scale
 
 
 def _iterate(geo, sys_, solver, fh, fl, max_steps):
-    """Refine (fh, fl) in place: (best, history, status), best = (fh, fl, r, t) of the
-    iterate with the smallest residual."""
+    """Refine (fh, fl) in place: (best, history, status), best = (fh, fl, r, t, balance,
+    scale) of the iterate with the smallest residual (:func:`_residual`'s terms)."""
     history = []
     best = None
     status = RefinedStatus.MAX_STEPS
     for step in range(max_steps + 1):
-        r, t, balance, _ = _residual(geo, sys_, fh, fl)
+        r, t, balance, scale = _residual(geo, sys_, fh, fl)
         omega = _backward(r, t)
         history.append(float(np.max(np.abs(balance))) / max(float(np.mean(np.abs(fh))), 1e-300))
         if best is not None and not omega < 0.5 * best[0]:
             status = RefinedStatus.STAGNATED
             break
-        best = (omega, fh.copy(), fl.copy(), r, t)
+        best = (omega, fh.copy(), fl.copy(), r, t, balance, scale)
         if omega <= RESIDUAL_GOAL * U_DD:
             status = RefinedStatus.CONVERGED
             break
@@ -325,15 +325,15 @@ class _Corrector:
         return _onenormest(op) if n else 0.0
 
 
-def _result(net, sol, fh, fl, r, t, fbar, bound, history, status, sys_, t0):
-    """The RefinedForces of the refined backbone forces (fh, fl)."""
+def _result(net, sol, best, fbar, bound, history, status, t0):
+    """The RefinedForces of the best iterate of :func:`_iterate`."""
+    fh, fl, r, t, balance, scale_residual = best
     m = net.i.shape[0]
     full_h = np.zeros(m)
     full_l = np.zeros(m)
     bc = net.backbone_contacts
     full_h[bc] = fh
     full_l[bc] = fl
-    _, _, balance, scale_residual = _residual(_geometry(net), sys_, fh, fl)
     residual = float(np.max(np.abs(balance))) / fbar if balance.size else 0.0
     backward = _backward(r, t)
     double_error = float(np.max(np.abs((sol.backbone_forces - fh) - fl))) / fbar

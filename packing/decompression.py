@@ -297,7 +297,7 @@ def _unsupported(p) -> str:
 
 def _start(p) -> _Run:
     x = np.array(p.positions, dtype=float)
-    lo = np.zeros_like(x) if p.positions_lo is None else np.array(p.positions_lo, dtype=float)
+    lo = R._low_parts(p)
     rad = np.asarray(p.radii, dtype=float)
     L = np.array([p.box.Lx, p.box.Ly], dtype=float)
     net = R._network_of(p.contacts)

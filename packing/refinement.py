@@ -233,9 +233,8 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     net = _network(x0, rad, L)
     if net[0].size == 0:
         raise InputError("the packing has no backbone contact to refine")
-    lo0 = (np.zeros_like(x0) if packing.positions_lo is None
-           else np.array(packing.positions_lo, dtype=float))
-    code, best, history = _polish(x0.copy(), lo0, rad, L, net, law, target, max_iter)
+    code, best, history = _polish(x0.copy(), _low_parts(packing), rad, L, net, law, target,
+                                  max_iter)
     if code != KD.OK:
         return _fallback(packing, x0, net, best[3], best[4], history[0], history,
                          RefineStatus.NETWORK_CHANGED, rad, L, t0)
@@ -363,11 +362,17 @@ def _relax_caged(xh, rad, L, rattler) -> None:
         xh += vel
 
 
+def _low_parts(packing) -> np.ndarray:
+    """A copy of a packing's low parts of its centres (zeros where it has none)."""
+    if packing.positions_lo is None:
+        return np.zeros((packing.n, 2))
+    return np.array(packing.positions_lo, dtype=float)
+
+
 def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Refinement:
-    lo = (np.zeros_like(x0) if packing.positions_lo is None
-          else np.array(packing.positions_lo, dtype=float))
     return Refinement(positions=frozen(np.array(packing.positions, dtype=float)),
-                      positions_lo=frozen(lo), residual=res, residual_start=res,
+                      positions_lo=frozen(_low_parts(packing)), residual=res,
+                      residual_start=res,
                       history=frozen(np.array(history)), forces=frozen(ch),
                       forces_lo=frozen(cl), a=frozen(net[0]), b=frozen(net[1]),
                       pressure=_virial(x0, rad, L, net, ch), status=status,
