@@ -28,6 +28,11 @@ by the same verdict as a jam (:func:`packing.convergence.verdict`) on contacts f
 double-double.  Where the network cannot go on (it would rearrange: ``UNJAMMED``), a rung does
 not settle (``STALLED``) or a rattler stays squeezed in its cage (``RATTLERS``), the packing
 itself comes back unchanged, with the last rung settled (``Decompression.last_settled``).
+
+The same rung, at the pressure FIRE was asked for, settles a packing FIRE left at its own
+double-precision floor short of its tolerances (``_settle_fire_stop``): this is how a
+``double-double`` jam goes on where FIRE's stage, or a rearrangement, ends within a decade or
+two of that floor.
 """
 
 from __future__ import annotations
@@ -248,6 +253,26 @@ def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER
         rungs.append(dict(settled, pressure=p_t, seconds=time.perf_counter() - t1))
         p_cur, step, tries = p_t, full, 0
     return _finish(packing, run, rungs, status, target, t0)
+
+
+def _settle_fire_stop(packing, target=1e-20) -> Decompression:
+    """Settle in double-double, at the pressure FIRE was asked for, a periodic packing FIRE
+    stopped at its double-precision floor short of its tolerances (``JamStatus.FLOOR``,
+    ``STAGNATED`` or ``RESIDUAL``): one rung of :func:`decompress` at that pressure on the
+    packing's own contacts, contacts in tension opened as found, then refined to ``target`` and
+    judged by the verdict.  ``REACHED`` with the settled packing, or the packing unchanged and
+    why not."""
+    t0 = time.perf_counter()
+    if packing.boundary != "periodic" or packing.gravity != 0.0 or packing.scene is None:
+        return _failed(packing, DecompressStatus.UNSUPPORTED,
+                       "a FIRE stop is settled in a periodic box without gravity", [], t0)
+    p_t = float(packing.scene.pressure)
+    run = _start(packing)
+    settled = _settle(run, p_t, may_open=True)
+    if isinstance(settled, tuple):
+        return _failed(packing, *settled, [], t0, at=p_t)
+    rungs = [dict(settled, pressure=p_t, seconds=time.perf_counter() - t0)]
+    return _finish(packing, run, rungs, DecompressStatus.REACHED, target, t0)
 
 
 def _event_step(saved, tension, p_cur, p_t) -> float:

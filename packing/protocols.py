@@ -36,7 +36,8 @@ from packing.convergence import (FloorWarning, JamStatus, check_resolvable, fire
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
-from packing.decompression import RUNGS_PER_DECADE, DecompressStatus, decompress
+from packing.decompression import (RUNGS_PER_DECADE, DecompressStatus, _settle_fire_stop,
+                                   decompress)
 from packing.fire import (UNJAM_ENERGY, fire_parameters, fire_units, form_settings,
                           resolve_integrator)
 from packing.timestep import stage_fire
@@ -398,8 +399,9 @@ def _jam_and_decompress(scene, options):
     :func:`packing.convergence.dd_start_pressure`, then :func:`packing.decompress` to p_t.
     Where the network would rearrange (``UNJAMMED``), FIRE rearranges it from the last rung
     settled (:func:`_rearranged`), and the decompression goes on (up to REARRANGEMENTS
-    times).  The packing carries ``scene``; a failure says which stage failed, with the packing
-    of the last FIRE stage."""
+    times).  A FIRE stage that stops at its double-precision floor short of its tolerances is
+    settled in double-double at its pressure (:func:`_floor_settled`).  The packing carries
+    ``scene``; a failure says which stage failed, with the packing of the last FIRE stage."""
     from packing.convergence import floor_warnings
 
     t0 = time.perf_counter()
@@ -409,7 +411,7 @@ def _jam_and_decompress(scene, options):
                                                   options["max_steps"], options["stall_steps"])
         for msg in floor_warnings(scene, ftol, ftol_given=ftol_given, ptol=options["ptol"]):
             warnings.warn(msg, FloorWarning, stacklevel=3)
-    here = jam(start, **dict(options, warn=False))
+    here = _floor_settled(jam(start, **dict(options, warn=False)))
     prior, steps = (), here.steps
     for _ in range(REARRANGEMENTS + 1):
         if not here.converged:
@@ -441,7 +443,9 @@ def _rearranged(start, d, here, options):
     minimisation without a ladder: the packing after the rearrangement the network could not
     make.  Tried in turn, until one converges (else the last): a rung below the last rung
     settled, a rung below the pressure where the network failed, and that pressure itself
-    (below the event it is passed; at it FIRE may stop on the marginal state itself)."""
+    (below the event it is passed; at it FIRE may stop on the marginal state itself).  Below a
+    few times FIRE's floor a try stops there; that stop is settled in double-double
+    (:func:`_floor_settled`)."""
     last = here if d.last_settled is None else d.last_settled
     rung = 10.0 ** (-1.0 / RUNGS_PER_DECADE)
     tries = [float(last.pressure) * rung, float(d.failed_at) * rung, float(d.failed_at)]
@@ -449,9 +453,24 @@ def _rearranged(start, d, here, options):
         here = jam(start.replace(pressure=p_next), **dict(
             options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
             ladder_from=p_next))
+        here = _floor_settled(here)
         if here.converged:
             break
     return here
+
+
+#: how FIRE ends at its double-precision floor, short of its tolerances: such a stop is settled
+#: in double-double (:func:`_floor_settled`)
+AT_FLOOR = (JamStatus.FLOOR, JamStatus.STAGNATED, JamStatus.RESIDUAL)
+
+
+def _floor_settled(here):
+    """``here`` as it is, unless FIRE stopped at its floor (AT_FLOOR): then that stop settled
+    in double-double at FIRE's pressure, where that gives a converged jam (else ``here``)."""
+    if here.status not in AT_FLOOR:
+        return here
+    d = _settle_fire_stop(here)
+    return d.packing if d.converged else here
 
 
 def _failed_stage(scene, here, prior, steps, t0, message, status=None):

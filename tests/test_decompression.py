@@ -298,3 +298,43 @@ def test_the_event_step_finds_the_contact_in_tension_by_its_disks_not_its_index(
     absent = dataclasses.replace(tension, b=int(a[k]))   # a pair the network does not hold
     assert absent.index_in(saved.net) is None
     assert D._event_step(saved, absent, p_cur, p_t) == pytest.approx(0.25)
+
+
+@pytest.fixture(scope="module")
+def fire_floor():
+    """``start``'s scene asked for ftol = 1e-13, four decades below FIRE's floor there (~1e-8):
+    FIRE stagnates at the floor (``JamStatus.FLOOR``)."""
+    return packing.jam(packing.Scene(n=128, pressure=1e-6, seed=5), ftol=1e-13, warn=False)
+
+
+def test_a_fire_stop_at_its_floor_is_settled_in_double_double(fire_floor, start):
+    from packing import decompression as D
+
+    assert fire_floor.status is packing.JamStatus.FLOOR and not fire_floor.converged
+    d = D._settle_fire_stop(fire_floor)
+    q = d.packing
+    assert d.status is DecompressStatus.REACHED and d.converged and q.converged, d.message
+    # refined to decompress's target (1e-20) on the stop's own network, at FIRE's pressure
+    # (the box's rounding: 4 eps / p_t ~ 1e-9)
+    assert q.residual < 1e-20 and np.array_equal(_keys(q), _keys(fire_floor))
+    assert abs(q.pressure / 1e-6 - 1.0) < 1e-8
+    # the independent route: the same scene jammed by FIRE to the default ftol (1e-9), where
+    # FIRE converges.  A residual r <f> moves the disks by ~ r <f> / lambda_min, about 1e-11
+    # here (measured 1e-11); 1e-9 is a hundred times that, and 1e-3 of the overlaps
+    assert np.array_equal(_keys(q), _keys(start))
+    assert np.max(np.abs(np.asarray(q.positions) - np.asarray(start.positions))) < 1e-9
+    # the contact-law forces, summed in double from the double-double overlaps, balance
+    assert q.law_balance.balanced and q.law_balance.residual < 1e-12
+
+
+def test_only_a_fire_stop_at_its_floor_is_handed_to_double_double(fire_floor, start, walls_128):
+    from packing import decompression as D
+    from packing import protocols as P
+
+    assert P._floor_settled(start) is start                 # converged: as it is
+    settled = P._floor_settled(fire_floor)
+    assert settled.converged and settled.positions_lo is not None
+    not_rigid = dataclasses.replace(fire_floor, status=packing.JamStatus.NOT_RIGID)
+    assert P._floor_settled(not_rigid) is not_rigid        # not a floor status: as it is
+    d = D._settle_fire_stop(walls_128)                       # walls: the packing itself
+    assert d.status is DecompressStatus.UNSUPPORTED and d.packing is walls_128
