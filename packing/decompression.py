@@ -27,7 +27,8 @@ The result is a :class:`packing.Packing` that carries its low parts (``positions
 by the same verdict as a jam (:func:`packing.convergence.verdict`) on contacts found in
 double-double.  Where the network cannot go on (it would rearrange: ``UNJAMMED``), a rung does
 not settle (``STALLED``) or a rattler stays squeezed in its cage (``RATTLERS``), the packing
-itself comes back unchanged, with the last rung settled (``Decompression.last_settled``).
+itself comes back unchanged, with the last rung settled (``Decompression.last_settled``; for
+``RATTLERS`` the last rung before the one that caged the rattler).
 
 The same rung, at the pressure FIRE was asked for, settles a packing FIRE left at its own
 double-precision floor short of its tolerances (``_settle_fire_stop``): this is how a
@@ -130,10 +131,12 @@ class Decompression:
     last_settled : packing.Packing or None
         Where a decompression failed after settling some rung: the packing at the last rung
         settled (double-double, judged; at ``pressures[-1]``, not refined to the target), from
-        which a rearrangement can be sought (:func:`packing.jam` with ``positions``).  None
-        otherwise.
+        which a rearrangement can be sought (:func:`packing.jam` with ``positions``).  For
+        ``RATTLERS``, the last rung before the one that first caged a rattler (``pressures``
+        and the counts end there too).  None otherwise.
     failed_at : float
-        The target pressure of the rung that failed (NaN where none did).
+        The target pressure of the rung that failed, for ``RATTLERS`` the rung that first caged
+        the rattler (NaN where none did).
     """
 
     packing: Packing
@@ -236,7 +239,7 @@ def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER
     run = _start(packing)
     p_cur, rungs, status = float(packing.pressure), [], DecompressStatus.REACHED
     full = step = 1.0 / rungs_per_decade          # the rung, in decades
-    tries = 0
+    tries, caged = 0, None
     while True:
         status = _done(p_cur, pressure, lowest, isostatic, rungs)
         if status is not None:
@@ -251,8 +254,10 @@ def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER
         if isinstance(settled, tuple):
             return _failed(packing, *settled, rungs, t0, last=saved, at=p_t)
         rungs.append(dict(settled, pressure=p_t, seconds=time.perf_counter() - t1))
+        if caged is None and _stuck_rattler(run):    # the first rung to cage a rattler
+            caged = (saved, len(rungs) - 1, p_t)
         p_cur, step, tries = p_t, full, 0
-    return _finish(packing, run, rungs, status, target, t0)
+    return _finish(packing, run, rungs, status, target, t0, caged)
 
 
 def _settle_fire_stop(packing, target=1e-20) -> Decompression:
@@ -502,14 +507,22 @@ def _images(run, a, b, shift_wrapped):
     return np.ascontiguousarray(shift_wrapped - wrap[b] + wrap[a])
 
 
-def _finish(packing, run, rungs, status, target, t0) -> Decompression:
-    """Refine the last rung at its box, wrap, judge; the Decompression."""
+def _finish(packing, run, rungs, status, target, t0, caged=None) -> Decompression:
+    """Refine the last rung at its box, wrap, judge; the Decompression.  Where a rattler is
+    still caged at the end, ``caged`` (the run before the first rung that caged one, that
+    rung's index and pressure) is the last state settled and the pressure that failed: a
+    rearrangement is sought from there, before the cage closed."""
     _, best, history = R._polish(run.xh, run.xl, run.rad, run.L, run.net, run.law, target,
                                  R.MAX_ITER)
     run.xh, run.xl = best[1], best[2]
     run.steps += len(history) - 1
     R._free_rattlers(run.xh, run.rad, run.L, run.net[3])
     stuck = _stuck_rattler(run)
+    if stuck and caged is not None:
+        saved, k, p_caged = caged
+        return _failed(packing, DecompressStatus.RATTLERS,
+                       f"{stuck}; caged from p = {p_caged:.3g}", rungs[:k], t0, last=saved,
+                       at=p_caged)
     if stuck:
         return _failed(packing, DecompressStatus.RATTLERS, stuck, rungs, t0, last=run,
                        at=rungs[-1]["pressure"])

@@ -397,11 +397,12 @@ REARRANGEMENTS = 4
 def _jam_and_decompress(scene, options):
     """A ``double-double`` scene below its start pressure: FIRE at
     :func:`packing.convergence.dd_start_pressure`, then :func:`packing.decompress` to p_t.
-    Where the network would rearrange (``UNJAMMED``), FIRE rearranges it from the last rung
-    settled (:func:`_rearranged`), and the decompression goes on (up to REARRANGEMENTS
-    times).  A FIRE stage that stops at its double-precision floor short of its tolerances is
-    settled in double-double at its pressure (:func:`_floor_settled`).  The packing carries
-    ``scene``; a failure says which stage failed, with the packing of the last FIRE stage."""
+    Where the network would rearrange (``UNJAMMED``), or a rattler is left caged by the disks
+    around it (``RATTLERS``), FIRE rearranges it from the last rung settled (before the cage
+    closed; :func:`_rearranged`), and the decompression goes on (up to REARRANGEMENTS times).
+    A FIRE stage that stops at its double-precision floor short of its tolerances is settled
+    in double-double at its pressure (:func:`_floor_settled`).  The packing carries ``scene``;
+    a failure says which stage failed, with the packing of the last FIRE stage."""
     from packing.convergence import floor_warnings
 
     t0 = time.perf_counter()
@@ -419,7 +420,7 @@ def _jam_and_decompress(scene, options):
                                  f"jammed by FIRE at p = {here.pressure:.3g} before the "
                                  f"decompression: {here.message}")
         d = decompress(here, scene.pressure)
-        if d.status is not DecompressStatus.UNJAMMED:
+        if d.status not in (DecompressStatus.UNJAMMED, DecompressStatus.RATTLERS):
             break
         prior += here.stages if d.last_settled is None else d.last_settled.stages
         here = _rearranged(start, d, here, options)

@@ -268,14 +268,27 @@ def test_a_rattler_the_pushes_leave_caged_is_moved_out_sideways():
     assert not np.any((r[a] | r[b]) & (a != b) & (np.asarray(c.overlap) > 0))
 
 
-@pytest.mark.slow     # an N = 2048 jam (~12 s)
-def test_a_rattler_held_in_its_cage_is_said_not_hidden():
-    # N = 2048, seed 31: a rattler left with three overlapping contacts in a cage with no room
-    # (it would bear load): the packing is not called converged, the message says why
-    p = packing.jam(packing.Scene(n=2048, pressure=1e-10, seed=31, precision="double-double"))
-    assert p.status is packing.JamStatus.DECOMPRESSION and not p.converged
-    assert "rattlers: rattler 1695 overlaps disk" in p.message
-    assert "it could not be moved out of its cage" in p.message
+@pytest.mark.slow     # an N = 2048 FIRE stage and its decompression, then the jam (~100 s)
+def test_a_rattler_caged_by_the_decompression_is_said_and_fire_rearranges_it():
+    # N = 2048, seed 31: the first rung below FIRE's 4.2e-8 leaves a rattler with three
+    # overlapping contacts in a cage with no room (it would bear load).  decompress says so
+    # and names the rung that caged it; the jam hands that state to FIRE and converges
+    from packing.convergence import fire_scene
+
+    scene = packing.Scene(n=2048, pressure=1e-10, seed=31, precision="double-double")
+    start = packing.jam(fire_scene(scene))
+    d = decompress(start, 1e-10)
+    assert d.status is DecompressStatus.RATTLERS and not d.converged and d.packing is start
+    assert "rattlers: rattler 1695 overlaps disk" in d.message
+    assert "it could not be moved out of its cage; caged from p = 1.33e-08" in d.message
+    assert d.last_settled is None and d.failed_at == pytest.approx(1.33e-8, rel=1e-2)
+    p = packing.jam(scene)
+    assert p.converged, p.message
+    fire = [s.pressure for s in p.stages if s.status != "settled"]
+    assert any(abs(f / 1.33e-8 - 1.0) < 1e-2 for f in fire)    # FIRE again, where caged
+    c = p.contacts
+    a, b, r = np.asarray(c.a), np.asarray(c.b), np.asarray(c.rattler)
+    assert not np.any((r[a] | r[b]) & (a != b) & (np.asarray(c.overlap) > 0))
 
 
 def test_the_event_step_finds_the_contact_in_tension_by_its_disks_not_its_index(start):
