@@ -148,13 +148,12 @@ def main(argv=None):
 
 def _pairs(ens, sizes, n_boot):
     """Rows of table 4: the collapse of each pair of adjacent sizes, and of all but the
-    smallest (where there are three or more): an exponent that drifts with N is a correction
-    to scaling the all-N collapse averages over."""
+    smallest sizes (each set of three or more that leaves out one more): an exponent that
+    drifts with N is a correction to scaling the all-N collapse averages over."""
     import stats
 
     groups = [tuple(sizes[k:k + 2]) for k in range(len(sizes) - 1)]
-    if len(sizes) > 2:
-        groups.append(tuple(sizes[1:]))
+    groups += [tuple(sizes[k:]) for k in range(1, len(sizes) - 2)]
     rows = []
     for group in groups:
         row = ["/".join(map(str, group))]

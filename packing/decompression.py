@@ -260,18 +260,19 @@ def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER
     return _finish(packing, run, rungs, status, target, t0, caged)
 
 
-def _settle_fire_stop(packing, target=1e-20) -> Decompression:
-    """Settle in double-double, at the pressure FIRE was asked for, a periodic packing FIRE
-    stopped at its double-precision floor short of its tolerances (``JamStatus.FLOOR``,
-    ``STAGNATED`` or ``RESIDUAL``): one rung of :func:`decompress` at that pressure on the
-    packing's own contacts, contacts in tension opened as found, then refined to ``target`` and
-    judged by the verdict.  ``REACHED`` with the settled packing, or the packing unchanged and
-    why not."""
+def _settle_fire_stop(packing, pressure=None, target=1e-20) -> Decompression:
+    """Settle in double-double a periodic packing FIRE stopped, at ``pressure`` (default the
+    pressure FIRE was asked for): one rung of :func:`decompress` there on the packing's own
+    contacts, contacts in tension opened as found, then refined to ``target`` and judged by
+    the verdict.  For a stop at FIRE's double-precision floor short of its tolerances
+    (``JamStatus.FLOOR``, ``STAGNATED`` or ``RESIDUAL``), and for one FIRE made at or below
+    the target of a decompression.  ``REACHED`` with the settled packing, or the packing
+    unchanged and why not."""
     t0 = time.perf_counter()
     if packing.boundary != "periodic" or packing.gravity != 0.0 or packing.scene is None:
         return _failed(packing, DecompressStatus.UNSUPPORTED,
                        "a FIRE stop is settled in a periodic box without gravity", [], t0)
-    p_t = float(packing.scene.pressure)
+    p_t = float(packing.scene.pressure if pressure is None else pressure)
     run = _start(packing)
     settled = _settle(run, p_t, may_open=True)
     if isinstance(settled, tuple):

@@ -36,8 +36,8 @@ from packing.convergence import (FloorWarning, JamStatus, check_resolvable, fire
                                   double_precision_floor, floor_warnings, predicted_floor,
                                   status_from_text, verdict)
 from packing.scene import Scene, box_for
-from packing.decompression import (RUNGS_PER_DECADE, DecompressStatus, _settle_fire_stop,
-                                   decompress)
+from packing.decompression import (_ABOVE, RUNGS_PER_DECADE, DecompressStatus,
+                                   _settle_fire_stop, decompress)
 from packing.fire import (UNJAM_ENERGY, fire_parameters, fire_units, form_settings,
                           resolve_integrator)
 from packing.timestep import stage_fire
@@ -419,7 +419,10 @@ def _jam_and_decompress(scene, options):
             return _failed_stage(scene, here, prior, steps, t0,
                                  f"jammed by FIRE at p = {here.pressure:.3g} before the "
                                  f"decompression: {here.message}")
-        d = decompress(here, scene.pressure)
+        if here.pressure > _ABOVE * scene.pressure:
+            d = decompress(here, scene.pressure)
+        else:          # FIRE rearranged it at or below p_t (a failure near p_t): settle it there
+            d = _settle_fire_stop(here, scene.pressure)
         if d.status not in (DecompressStatus.UNJAMMED, DecompressStatus.RATTLERS):
             break
         prior += here.stages if d.last_settled is None else d.last_settled.stages

@@ -351,3 +351,30 @@ def test_only_a_fire_stop_at_its_floor_is_handed_to_double_double(fire_floor, st
     assert P._floor_settled(not_rigid) is not_rigid        # not a floor status: as it is
     d = D._settle_fire_stop(walls_128)                       # walls: the packing itself
     assert d.status is DecompressStatus.UNSUPPORTED and d.packing is walls_128
+
+
+def test_a_rearrangement_fire_made_below_the_target_is_settled_at_it(monkeypatch):
+    import packing.convergence as conv
+    from packing import protocols as P
+
+    # a rearrangement's first try is a rung below the last rung settled: where the network
+    # fails within a rung of p_t, FIRE's packing is below p_t.  decompress refuses to go up;
+    # the jam settles that packing at p_t instead.  Here FIRE jams at 1e-6, the decompression
+    # is told it unjammed, and the "rearrangement" is the scene jammed by FIRE at 1e-7 < p_t
+    scene = packing.Scene(n=128, pressure=3e-7, seed=5, precision="double-double")
+    below = packing.jam(packing.Scene(n=128, pressure=1e-7, seed=5))
+    real, calls = P.decompress, []
+
+    def unjams_once(p, pressure, **kw):
+        calls.append(pressure)
+        d = real(p, pressure, **kw)
+        return dataclasses.replace(d, status=DecompressStatus.UNJAMMED) if len(calls) == 1 else d
+
+    monkeypatch.setattr(conv, "dd_start_pressure", lambda s: max(s.pressure, 1e-6))
+    monkeypatch.setattr(P, "decompress", unjams_once)
+    monkeypatch.setattr(P, "_rearranged", lambda *args: below)
+    p = packing.jam(scene)
+    assert calls == [3e-7]                          # decompressed once, then settled at p_t
+    assert p.converged and p.positions_lo is not None, p.message
+    # at p_t to the box's rounding (4 eps / p_t ~ 3e-9), refined to decompress's target
+    assert abs(p.pressure / 3e-7 - 1.0) < 1e-8 and p.residual < 1e-20
