@@ -8,11 +8,12 @@ Ensembles ``DIR/dd-{N}`` of periodic bidisperse packings at ``--pressure`` with
 ``Scene(precision="double-double")`` (jammed by FIRE above the floor and decompressed in
 double-double, :func:`packing.decompress`), made with :func:`packing.ensemble` where missing
 (resumable).  Per packing the forces are solved from geometry (:func:`stats.packing_sample`).
-Printed: per N the cost, the precision (the largest force error) and the finite-size scale
-f* = (count per packing)^(−1/(1+θ)); per N the exponents of the window rule
-(:func:`stats.criticality`) with its default floors and with the finite-size floor
-(``per_packing=1``: no window below the force where a packing holds one sample, over one
-decade of the cumulative distribution, all that is left above it); and the
+Printed: per N the cost, the precision (the largest force error), the finite-size scale
+f* = (count per packing)^(−1/(1+θ)) of the extended and the localized forces (θ mean-field), and
+the decades from the localized f* to the collapse's cap (the range a power law has); per N the
+exponents of the window rule (:func:`stats.criticality`) with its default floors and with the
+finite-size floor (``per_packing=1``: no window below the force where a packing holds one
+sample, over one decade of the cumulative distribution, all that is left above it); and the
 exponents of the collapse (:func:`stats.jamming.size_collapse`) of the extended forces, the
 localized forces and the gaps across all N, with 95 % bootstrap intervals over packings, beside
 the mean-field values; then the collapse of each pair of adjacent sizes and of all but the
@@ -99,9 +100,11 @@ def main(argv=None):
         out, wall = _ensemble(args.data, n, count, args.pressure, args.workers)
         got, skipped, t_an = _samples(out, count)
         ens[n] = got
-        per = np.mean([s.extended.size for s in got])
+        f_star = {kind: np.mean([getattr(s, kind).size for s in got])
+                  ** (-1 / (1 + MEAN_FIELD[kind])) for kind in ("extended", "localized")}
         rows.append([n, len(got), skipped, _jam_seconds(out), t_an / max(len(got), 1),
-                     max(s.precision for s in got), per ** (-1 / (1 + MEAN_FIELD["extended"])),
+                     max(s.precision for s in got), f_star["extended"], f_star["localized"],
+                     math.log10(CAPS["localized"] / f_star["localized"]),
                      float(np.mean([s.pressure for s in got]))])
         print(f"  N = {n}: {len(got)} packings ({skipped} left out), {wall:.0f} s to make, "
               f"{t_an:.0f} s to solve", flush=True)
@@ -110,6 +113,7 @@ def main(argv=None):
     print(table(rows, [("N", "{}"), ("packings", "{}"), ("left out", "{}"),
                        ("jam s/pk", "{:.2f}"), ("solve s/pk", "{:.3f}"),
                        ("largest force error", "{:.1e}"), ("f* (extended)", "{:.1e}"),
+                       ("f* (localized)", "{:.1e}"), ("decades f*-cap (loc)", "{:.2f}"),
                        ("p", "{:.3g}")]))
     per_n = []
     for n in args.sizes:

@@ -392,14 +392,18 @@ def jam(scene: Scene | None = None, *, ftol: float | None = None, ptol: float = 
 
 #: FIRE rearrangements a ``double-double`` jam lets happen during its decompression, at most
 REARRANGEMENTS = 4
+#: how a decompression ends where the network must rearrange: it unjams, a rattler is caged, or
+#: a rung's Newton iteration does not settle (the rung's state is far from the last one's)
+REARRANGE = (DecompressStatus.UNJAMMED, DecompressStatus.RATTLERS, DecompressStatus.STALLED)
 
 
 def _jam_and_decompress(scene, options):
     """A ``double-double`` scene below its start pressure: FIRE at
     :func:`packing.convergence.dd_start_pressure`, then :func:`packing.decompress` to p_t.
-    Where the network would rearrange (``UNJAMMED``), or a rattler is left caged by the disks
-    around it (``RATTLERS``), FIRE rearranges it from the last rung settled (before the cage
-    closed; :func:`_rearranged`), and the decompression goes on (up to REARRANGEMENTS times).
+    Where the network would rearrange (``UNJAMMED``), a rattler is left caged by the disks
+    around it (``RATTLERS``) or a rung does not settle (``STALLED``), FIRE rearranges it from
+    the last rung settled (before the cage closed; :func:`_rearranged`), and the decompression
+    goes on (up to REARRANGEMENTS times).
     A FIRE stage that stops at its double-precision floor short of its tolerances is settled
     in double-double at its pressure (:func:`_floor_settled`).  The packing carries ``scene``;
     a failure says which stage failed, with the packing of the last FIRE stage."""
@@ -423,7 +427,7 @@ def _jam_and_decompress(scene, options):
             d = decompress(here, scene.pressure)
         else:          # FIRE rearranged it at or below p_t (a failure near p_t): settle it there
             d = _settle_fire_stop(here, scene.pressure)
-        if d.status not in (DecompressStatus.UNJAMMED, DecompressStatus.RATTLERS):
+        if d.status not in REARRANGE:
             break
         prior += here.stages if d.last_settled is None else d.last_settled.stages
         here = _rearranged(start, d, here, options)

@@ -353,28 +353,62 @@ def test_only_a_fire_stop_at_its_floor_is_handed_to_double_double(fire_floor, st
     assert d.status is DecompressStatus.UNSUPPORTED and d.packing is walls_128
 
 
-def test_a_rearrangement_fire_made_below_the_target_is_settled_at_it(monkeypatch):
+@pytest.fixture(scope="module")
+def jammed_below():
+    """``start``'s scene jammed by FIRE at 1e-7 (the stand-in for a rearrangement below p_t)."""
+    return packing.jam(packing.Scene(n=128, pressure=1e-7, seed=5))
+
+
+def _fail_first_decompression(monkeypatch, status, rearranged):
+    """Make FIRE jam a double-double scene at 1e-6, its first decompression end ``status``, and
+    every rearrangement return ``rearranged``; the calls to decompress and to _rearranged."""
     import packing.convergence as conv
     from packing import protocols as P
 
-    # a rearrangement's first try is a rung below the last rung settled: where the network
-    # fails within a rung of p_t, FIRE's packing is below p_t.  decompress refuses to go up;
-    # the jam settles that packing at p_t instead.  Here FIRE jams at 1e-6, the decompression
-    # is told it unjammed, and the "rearrangement" is the scene jammed by FIRE at 1e-7 < p_t
-    scene = packing.Scene(n=128, pressure=3e-7, seed=5, precision="double-double")
-    below = packing.jam(packing.Scene(n=128, pressure=1e-7, seed=5))
-    real, calls = P.decompress, []
+    real, calls = P.decompress, {"decompress": [], "rearranged": 0}
 
-    def unjams_once(p, pressure, **kw):
-        calls.append(pressure)
+    def fails_once(p, pressure, **kw):
+        calls["decompress"].append(pressure)
         d = real(p, pressure, **kw)
-        return dataclasses.replace(d, status=DecompressStatus.UNJAMMED) if len(calls) == 1 else d
+        return dataclasses.replace(d, status=status) if len(calls["decompress"]) == 1 else d
+
+    def rearrange(*args):
+        calls["rearranged"] += 1
+        return rearranged
 
     monkeypatch.setattr(conv, "dd_start_pressure", lambda s: max(s.pressure, 1e-6))
-    monkeypatch.setattr(P, "decompress", unjams_once)
-    monkeypatch.setattr(P, "_rearranged", lambda *args: below)
-    p = packing.jam(scene)
-    assert calls == [3e-7]                          # decompressed once, then settled at p_t
+    monkeypatch.setattr(P, "decompress", fails_once)
+    monkeypatch.setattr(P, "_rearranged", rearrange)
+    return calls
+
+
+@pytest.mark.parametrize("status", [DecompressStatus.UNJAMMED, DecompressStatus.RATTLERS,
+                                    DecompressStatus.STALLED])
+def test_a_decompression_that_must_rearrange_hands_the_state_to_fire(monkeypatch, start,
+                                                                    status):
+    # ``start`` (FIRE at 1e-6) is the rearrangement: decompressed again from there to 3e-7
+    calls = _fail_first_decompression(monkeypatch, status, start)
+    p = packing.jam(packing.Scene(n=128, pressure=3e-7, seed=5, precision="double-double"))
+    assert calls == {"decompress": [3e-7, 3e-7], "rearranged": 1}
+    assert p.converged and p.positions_lo is not None, p.message
+
+
+def test_a_decompression_that_cannot_go_on_is_not_rearranged(monkeypatch, start):
+    calls = _fail_first_decompression(monkeypatch, DecompressStatus.NOT_ISOSTATIC, start)
+    p = packing.jam(packing.Scene(n=128, pressure=3e-7, seed=5, precision="double-double"))
+    assert calls == {"decompress": [3e-7], "rearranged": 0}
+    assert p.status is packing.JamStatus.DECOMPRESSION and not p.converged
+
+
+def test_a_rearrangement_fire_made_below_the_target_is_settled_at_it(monkeypatch,
+                                                                     jammed_below):
+    # a rearrangement's first try is a rung below the last rung settled: where the network
+    # fails within a rung of p_t, FIRE's packing is below p_t.  decompress refuses to go up;
+    # the jam settles that packing at p_t instead (here the "rearrangement" is the scene
+    # jammed by FIRE at 1e-7 < p_t = 3e-7)
+    calls = _fail_first_decompression(monkeypatch, DecompressStatus.UNJAMMED, jammed_below)
+    p = packing.jam(packing.Scene(n=128, pressure=3e-7, seed=5, precision="double-double"))
+    assert calls == {"decompress": [3e-7], "rearranged": 1}   # then settled at p_t
     assert p.converged and p.positions_lo is not None, p.message
     # at p_t to the box's rounding (4 eps / p_t ~ 3e-9), refined to decompress's target
     assert abs(p.pressure / 3e-7 - 1.0) < 1e-8 and p.residual < 1e-20
