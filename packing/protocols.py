@@ -411,11 +411,14 @@ def _jam_and_decompress(scene, options):
 
     t0 = time.perf_counter()
     start = fire_scene(scene)
-    if options["warn"]:
-        ftol, ftol_given, _ = resolved_tolerances(scene, options["ftol"], options["ptol"],
+    ftol, ftol_given, stall = resolved_tolerances(scene, options["ftol"], options["ptol"],
                                                   options["max_steps"], options["stall_steps"])
+    if options["warn"]:
         for msg in floor_warnings(scene, ftol, ftol_given=ftol_given, ptol=options["ptol"]):
             warnings.warn(msg, FloorWarning, stacklevel=3)
+    # every FIRE stage, the rearrangements too, with the tolerances of the first (those that
+    # packing.ensemble resolves and passes: a member is the jam of its scene, bitwise)
+    options = dict(options, ftol=ftol, stall_steps=stall)
     here = _floor_settled(jam(start, **dict(options, warn=False)))
     prior, steps = (), here.steps
     for _ in range(REARRANGEMENTS + 1):

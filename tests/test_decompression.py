@@ -225,25 +225,62 @@ def test_a_network_that_must_rearrange_stops_unjammed_with_its_last_state(unjams
     assert "opened with none in excess" in d.message or "rearranges" in d.message
 
 
-def test_a_double_double_jam_hands_the_rearrangement_to_fire_and_says_when_fire_fails(
-        unjams, monkeypatch):
+def _unjams_at_8e9(monkeypatch):
+    """Start the FIRE stage of a double-double scene at 1e-7 instead of 100 x the floor, so
+    that the decompression of N = 1024, seed 5 meets the event at 8.2e-9."""
     import packing.convergence as conv
 
-    # start the FIRE stage at 1e-7 (the packing above) instead of 100 x the floor, so that the
-    # decompression meets the event at 8.2e-9; FIRE asked to rearrange there, 56 x its floor,
-    # leaves a state one contact short (the floor table's failure): the jam must say so
     monkeypatch.setattr(conv, "dd_start_pressure", lambda s: max(s.pressure, 1e-7))
-    p = packing.jam(packing.Scene(n=1024, pressure=1e-9, seed=5, precision="double-double"))
-    assert not p.converged and p.status is packing.JamStatus.NOT_RIGID
-    assert p.message.startswith("jammed by FIRE at p = 8.22e-09 before the decompression")
+    return packing.Scene(n=1024, pressure=1e-9, seed=5, precision="double-double")
+
+
+def test_a_double_double_jam_settles_the_rearrangement_fire_leaves_at_its_floor(monkeypatch):
+    # FIRE, asked to rearrange a rung below the last rung settled (3.2e-9) with the first
+    # stage's ftol (2.9e-7, its floor at 1e-7; 30 x below its floor there), stagnates at its
+    # floor; that stop, settled in double-double, is decompressed on to p_t
+    p = packing.jam(_unjams_at_8e9(monkeypatch))
+    assert p.converged and p.residual < 1e-20, p.message
+    assert abs(p.pressure / 1e-9 - 1.0) < 1e-4
+    i = next(k for k, s in enumerate(p.stages) if s.status == "stagnated")
+    assert p.stages[i + 1].status == "settled"
+    assert p.stages[i + 1].pressure == p.stages[i].pressure == pytest.approx(3.16e-9, rel=1e-2)
+
+
+def test_a_double_double_jam_says_when_fire_fails_before_the_decompression(monkeypatch):
+    from packing import protocols as P
+
+    # without the settle in double-double, the FIRE stops at the floor end the jam: the last
+    # try, at the pressure where the network failed, says so
+    monkeypatch.setattr(P, "_floor_settled", lambda here: here)
+    p = packing.jam(_unjams_at_8e9(monkeypatch))
+    assert not p.converged and p.status is packing.JamStatus.FLOOR
+    assert p.message.startswith("jammed by FIRE at p = 8.22e-09 before the decompression: "
+                                "stagnated at the double-precision floor")
     assert p.scene.pressure == 1e-9                  # the scene asked for, the state it reached
     assert any(s.status == "settled" for s in p.stages)
+
+
+def test_an_ensemble_member_is_the_jam_of_its_scene_through_a_rearrangement(monkeypatch,
+                                                                              tmp_path):
+    import concurrent.futures as cf
+
+    # the ensemble resolves the tolerances once and passes them; the jam's rearrangements use
+    # the first stage's too, so the member is the jam, bitwise
+    scene = _unjams_at_8e9(monkeypatch)
+    with cf.ThreadPoolExecutor(1) as pool:          # in this process: the patch holds
+        packing.ensemble(scene.replace(seed=0), [5], tmp_path, executor=pool, progress=False)
+    member = next(iter(packing.iter_packings(tmp_path)))
+    p = packing.jam(scene)
+    assert member.converged and p.converged
+    assert np.array_equal(member.positions, p.positions)
+    assert np.array_equal(member.positions_lo, p.positions_lo)
 
 
 @pytest.mark.slow     # two N = 4096 jams (~90 s)
 def test_a_double_double_jam_goes_on_after_fire_rearranged_it():
     # N = 4096, seed 0: its network unjams at 7.9e-8 on the way from 1.2e-7 to 1e-10; FIRE
-    # rearranges it there (66 x its floor) and the decompression goes on
+    # rearranges it there (its stop at its floor settled in double-double) and the
+    # decompression goes on
     p = packing.jam(packing.Scene(n=4096, pressure=1e-10, seed=0, precision="double-double"))
     assert p.converged, p.message
     kinds = [s.status for s in p.stages]
