@@ -395,6 +395,8 @@ REARRANGEMENTS = 4
 #: how a decompression ends where the network must rearrange: it unjams, a rattler is caged, or
 #: a rung's Newton iteration does not settle (the rung's state is far from the last one's)
 REARRANGE = (DecompressStatus.UNJAMMED, DecompressStatus.RATTLERS, DecompressStatus.STALLED)
+#: decades the first FIRE stage of a ``double-double`` jam goes up where it is not converged
+START_RETRIES = 2
 
 
 def _jam_and_decompress(scene, options):
@@ -405,8 +407,9 @@ def _jam_and_decompress(scene, options):
     the last rung settled (before the cage closed; :func:`_rearranged`), and the decompression
     goes on (up to REARRANGEMENTS times).
     A FIRE stage that stops at its double-precision floor short of its tolerances is settled
-    in double-double at its pressure (:func:`_floor_settled`).  The packing carries ``scene``;
-    a failure says which stage failed, with the packing of the last FIRE stage."""
+    in double-double at its pressure (:func:`_floor_settled`); a first stage that is not a
+    converged jam is made again a decade higher (:func:`_first_stage`).  The packing carries
+    ``scene``; a failure says which stage failed, with the packing of the last FIRE stage."""
     from packing.convergence import floor_warnings
 
     t0 = time.perf_counter()
@@ -419,8 +422,8 @@ def _jam_and_decompress(scene, options):
     # every FIRE stage, the rearrangements too, with the tolerances of the first (those that
     # packing.ensemble resolves and passes: a member is the jam of its scene, bitwise)
     options = dict(options, ftol=ftol, stall_steps=stall)
-    here = _floor_settled(jam(start, **dict(options, warn=False)))
-    prior, steps = (), here.steps
+    start, here, steps = _first_stage(start, options)
+    prior = ()
     for _ in range(REARRANGEMENTS + 1):
         if not here.converged:
             return _failed_stage(scene, here, prior, steps, t0,
@@ -447,6 +450,22 @@ def _jam_and_decompress(scene, options):
                          f"|p/p_t - 1| = {off:.1e} > ptol = {options['ptol']:g}",
                          seconds=time.perf_counter() - t0)
     return q._judged(q.status, q.message, seconds=time.perf_counter() - t0)
+
+
+def _first_stage(start, options):
+    """(the scene FIRE jammed, its packing, FIRE steps in all): FIRE at ``start``'s pressure,
+    and where that packing is not a converged jam (FIRE near its floor can stop a contact
+    short), again a decade higher, up to START_RETRIES times, with ftol the lower of the
+    stage's and the default there (:func:`default_ftol`: the floor falls as 1/p)."""
+    steps = 0
+    for k in range(START_RETRIES + 1):
+        scene = start if k == 0 else start.replace(pressure=10.0 ** k * start.pressure)
+        ftol = min(options["ftol"], default_ftol(scene))
+        here = _floor_settled(jam(scene, **dict(options, ftol=ftol, warn=False)))
+        steps += here.steps
+        if here.converged:
+            break
+    return scene, here, steps
 
 
 def _rearranged(start, d, here, options):

@@ -276,6 +276,21 @@ def test_an_ensemble_member_is_the_jam_of_its_scene_through_a_rearrangement(monk
     assert np.array_equal(member.positions_lo, p.positions_lo)
 
 
+def test_a_first_fire_stage_that_is_not_rigid_is_made_again_a_decade_higher():
+    from packing.convergence import dd_start_pressure
+
+    # N = 256, seed 9: FIRE at the start pressure (1.86e-9, 100 x the lowest it resolves)
+    # stops a contact short, with one unstable mode; a decade higher it jams, and the
+    # decompression takes that packing to p_t
+    scene = packing.Scene(n=256, pressure=1e-10, seed=9, precision="double-double")
+    first = packing.jam(packing.convergence.fire_scene(scene))
+    assert first.status is packing.JamStatus.NOT_RIGID
+    p = packing.jam(scene)
+    assert p.converged and p.residual < 1e-20, p.message
+    i = next(k for k, s in enumerate(p.stages) if s.status == "settled")
+    assert p.stages[i - 1].pressure == pytest.approx(10 * dd_start_pressure(scene), rel=1e-4)
+
+
 @pytest.mark.slow     # two N = 4096 jams (~90 s)
 def test_a_double_double_jam_goes_on_after_fire_rearranged_it():
     # N = 4096, seed 0: its network unjams at 7.9e-8 on the way from 1.2e-7 to 1e-10; FIRE
