@@ -15,7 +15,7 @@ from packing.fire import INTEGRATORS
 from packing.protocols import jam
 from packing.packing import Box, JamStage, Packing
 from packing.scene import Scene
-from packing.hessian import Stability, StabilityStatus, stability
+from packing.hessian import Stability, StabilityStatus, stability, unstable_direction
 from packing.refinement import Refinement, RefineStatus, refine
 from packing.decompression import Decompression, DecompressStatus, decompress
 
@@ -24,4 +24,5 @@ __all__ = ["CONTACT_LAWS", "INTEGRATORS", "BalanceStatus", "Box", "Contacts", "D
            "FloorWarning", "InputError", "JamStage", "JamStatus", "LawBalance", "LawWarning",
            "Packing", "Psi6", "RefineStatus", "Refinement", "Scene", "Stability",
            "StabilityStatus", "decompress", "ensemble", "find_contacts", "isostatic_count",
-           "iter_items", "iter_packings", "jam", "psi6", "refine", "stability"]
+           "iter_items", "iter_packings", "jam", "psi6", "refine", "stability",
+           "unstable_direction"]

@@ -185,14 +185,7 @@ def stability(packing) -> Stability:
         raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
     t0 = time.perf_counter()
     p = packing
-    L = np.array([p.box.Lx, p.box.Ly], dtype=float)
-    rad = np.asarray(p.radii, dtype=float)
-    periodic = p.boundary == "periodic"
-    mode = energy_dofs(p.scene, p.boundary)
-    rows = stress_rows(p.scene, p.boundary)
-    c = find_contacts(p.positions, rad, tuple(L), p.boundary, gravity=p.gravity,
-                      stress_rows=rows, positions_lo=getattr(p, "positions_lo", None))
-    f, floor, load, held = load_bearing(p, c)
+    L, rad, periodic, mode, c, f, floor, load, held = _setup(p)
     base = dict(energy=_ENERGY[mode], box_dofs=mode, load_floor=floor,
                 rule_rattlers=int(np.count_nonzero(c.rattler)))
     if not held.any():
@@ -214,6 +207,64 @@ def stability(packing) -> Stability:
                    eigenvalues=cls["vals"], lowest=cls["lowest"],
                    n_negative=cls["n_negative"], n_zero=cls["n_zero"],
                    n_rattler_modes=cls["n_rattler_modes"], stress_scale=lam_sigma, **base)
+
+
+def _setup(p):
+    """What the Hessian of a packing is built from: (L, radii, periodic, box dofs, contacts,
+    their forces, the load floor, the load-bearing contacts, the held disks)."""
+    L = np.array([p.box.Lx, p.box.Ly], dtype=float)
+    rad = np.asarray(p.radii, dtype=float)
+    periodic = p.boundary == "periodic"
+    mode = energy_dofs(p.scene, p.boundary)
+    rows = stress_rows(p.scene, p.boundary)
+    c = find_contacts(p.positions, rad, tuple(L), p.boundary, gravity=p.gravity,
+                      stress_rows=rows, positions_lo=getattr(p, "positions_lo", None))
+    f, floor, load, held = load_bearing(p, c)
+    return L, rad, periodic, mode, c, f, floor, load, held
+
+
+def unstable_direction(packing):
+    """The disks' displacement along a packing's lowest extended unstable mode, or None.
+
+    Parameters
+    ----------
+    packing : packing.Packing
+
+    Returns
+    -------
+    ndarray, shape (n, 2), or None
+        The eigenvector of the lowest eigenvalue of the Hessian of :func:`stability` (the
+        protocol's energy; periodic translations projected out), where that eigenvalue is
+        below −SOFT·λ_σ (an instability no rattler carries), its disk components scaled to
+        max_i |u_i| = 1 (rattlers and the box components dropped); None where there is none
+        or the eigensolver fails.  A minimiser that stopped on a saddle goes downhill along it.
+
+    Raises
+    ------
+    InputError
+        ``packing`` is not a :class:`packing.Packing`.
+    """
+    if not all(hasattr(packing, a) for a in _PACKING_ATTRS):
+        raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
+    p = packing
+    L, rad, periodic, mode, c, f, floor, load, held = _setup(p)
+    if not held.any():
+        return None
+    lam_sigma = _stress_scale(c, f, load)
+    H, dof = _hessian(p, L, rad, periodic, mode, floor, c, f, load, held)
+    try:
+        vals, vecs = _lowest_modes(H, lam_sigma)
+    except RuntimeError:
+        return None
+    if periodic:
+        vals, vecs = _without_translations(H, vals, vecs, dof)
+    k = int(np.argmin(vals)) if vals.size else -1
+    if k < 0 or not vals[k] < -SOFT * lam_sigma:
+        return None
+    idx = np.flatnonzero(dof >= 0)
+    u = np.zeros((p.n, 2))
+    u[idx, 0], u[idx, 1] = vecs[dof[idx], k], vecs[dof[idx] + 1, k]
+    return u / float(np.max(np.hypot(u[:, 0], u[:, 1])))
 
 
 def load_bearing(packing, contacts):

@@ -38,6 +38,7 @@ from packing.convergence import (FloorWarning, JamStatus, check_resolvable, fire
 from packing.scene import Scene, box_for
 from packing.decompression import (_ABOVE, RUNGS_PER_DECADE, DecompressStatus,
                                    _settle_fire_stop, decompress)
+from packing.hessian import unstable_direction
 from packing.fire import (UNJAM_ENERGY, fire_parameters, fire_units, form_settings,
                           resolve_integrator)
 from packing.timestep import stage_fire
@@ -483,9 +484,36 @@ def _rearranged(start, d, here, options):
         here = jam(start.replace(pressure=p_next), **dict(
             options, warn=False, positions=np.asarray(last.positions), box=tuple(last.box),
             ladder_from=p_next))
-        here = _floor_settled(here)
+        here = _descended(_floor_settled(here), start.replace(pressure=p_next), options)
         if here.converged:
             break
+    return here
+
+
+#: a FIRE stop on a saddle is moved along its unstable mode by each of DESCENTS × its mean
+#: overlap in turn (measured: N = 512, seed 235, p = 3.4e-9: 10 stays on the saddle, 1000
+#: leaves it and converges)
+DESCENTS = (10.0, 1000.0)
+
+
+def _descended(here, scene, options):
+    """``here`` as it is, unless FIRE stopped on a saddle (``NOT_RIGID``, or at its floor and
+    not settled, with an unstable mode, :func:`packing.hessian.unstable_direction`): then FIRE
+    at ``scene`` again from ``here`` moved along that mode by DESCENTS mean overlaps, until
+    one converges."""
+    if here.status not in (JamStatus.NOT_RIGID,) + AT_FLOOR:
+        return here
+    u = unstable_direction(here)
+    c = here.contacts
+    overlap = np.asarray(c.overlap)[np.asarray(c.backbone)]
+    if u is None or not overlap.size:
+        return here
+    for amplitude in DESCENTS:
+        x = np.asarray(here.positions) + amplitude * float(np.mean(overlap)) * u
+        q = _floor_settled(jam(scene, **dict(options, warn=False, positions=x,
+                                             box=tuple(here.box), ladder_from=scene.pressure)))
+        if q.converged:
+            return q
     return here
 
 

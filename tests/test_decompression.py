@@ -291,6 +291,20 @@ def test_a_first_fire_stage_that_is_not_rigid_is_made_again_a_decade_higher():
     assert p.stages[i - 1].pressure == pytest.approx(10 * dd_start_pressure(scene), rel=1e-4)
 
 
+def test_a_rearrangement_fire_leaves_on_a_saddle_is_moved_off_it(monkeypatch):
+    from packing import protocols as P
+
+    # N = 512, seed 235: FIRE's rearrangements stop on a saddle (one unstable mode, -1.6
+    # <f>/<d>); moved along it (1000 mean overlaps at 3.4e-9) FIRE jams and the decompression
+    # reaches p_t.  Without the move every try stays on the saddle
+    scene = packing.Scene(n=512, pressure=1e-10, seed=235, precision="double-double")
+    p = packing.jam(scene)
+    assert p.converged and p.residual < 1e-20, p.message
+    monkeypatch.setattr(P, "DESCENTS", ())
+    q = packing.jam(scene)
+    assert q.status is packing.JamStatus.NOT_RIGID and "1 negative mode" in q.message
+
+
 @pytest.mark.slow     # two N = 4096 jams (~90 s)
 def test_a_double_double_jam_goes_on_after_fire_rearranged_it():
     # N = 4096, seed 0: its network unjams at 7.9e-8 on the way from 1.2e-7 to 1e-10; FIRE

@@ -234,3 +234,31 @@ def test_spectrum_is_translation_invariant(small_jams, dx, dy):
     assert b.status is a.status and b.n_rattler_modes == a.n_rattler_modes
     # rounding of the shifted positions moves overlaps by ~1e-16 L: eigenvalues ~1e-10 relative
     np.testing.assert_allclose(b.eigenvalues, a.eigenvalues, rtol=1e-8)
+
+
+def test_the_unstable_direction_is_the_dense_reference_s_lowest_mode(periodic_256):
+    # N = 256, seed 9: FIRE at 1.86e-9 (the first stage of a double-double jam) stops on a
+    # saddle, one mode at -1.44 <f>/<d>.  The direction is the lowest eigenvector of the
+    # complex-step Hessian of the plain-numpy enthalpy (box weighted as the module does),
+    # disk components compared up to sign: |cos| = 1 to rounding (measured 1 - 1e-15; the mode
+    # is four decades below the next, so no mixing tilts it)
+    scene = packing.Scene(n=256, pressure=1e-10, seed=9, precision="double-double")
+    p = packing.jam(packing.convergence.fire_scene(scene))
+    st = p.stability()
+    assert p.status is JamStatus.NOT_RIGID and st.n_negative == 1
+    u = packing.unstable_direction(p)
+    assert u.shape == (256, 2) and np.max(np.hypot(u[:, 0], u[:, 1])) == pytest.approx(1.0)
+    L = np.array(tuple(p.box))
+    alpha, kexp = force_exponents(p.contact_law)
+    H, disks = NH.dense_hessian(np.asarray(p.positions), np.asarray(p.radii), L,
+                                periodic=True, scale_mode=1, pressure=p.scene.pressure,
+                                alpha=alpha, kexp=kexp, fmin=st.load_floor)
+    w = np.ones(H.shape[0])
+    w[-1] = len(disks) * (L[0] ** 2 + L[1] ** 2) / 12.0
+    vals, vecs = np.linalg.eigh(H / np.sqrt(np.outer(w, w)))
+    assert vals[0] / st.stress_scale == pytest.approx(st.lowest, rel=1e-6)
+    ref = np.zeros((256, 2))
+    ref[disks, 0], ref[disks, 1] = vecs[0:-1:2, 0], vecs[1:-1:2, 0]
+    cos = abs(np.sum(ref * u)) / (np.linalg.norm(ref) * np.linalg.norm(u))
+    assert cos > 1.0 - 1e-9
+    assert packing.unstable_direction(periodic_256) is None      # a converged jam: none

@@ -538,6 +538,7 @@ LIB_CASES = [
     ("isostatic_count n -1", lambda c: packing.isostatic_count(-1, True), r"n_backbone must be >= 0, got -1", None),
     ("isostatic_count stress_rows 0", lambda c: packing.isostatic_count(10, False, 0), r"stress_rows must be 1 or 2, got 0", None),
     ("stability not a packing", lambda c: packing.stability("p.npz"), r"packing must be a packing.Packing, got str", None),
+    ("unstable_direction not a packing", lambda c: packing.unstable_direction("p.npz"), r"packing must be a packing.Packing, got str", None),
     ("find_contacts gravity periodic", lambda c: packing.find_contacts([[1, 1], [2, 1]], [.5, .5], (3, 3), gravity=1e-3), r"gravity needs boundary='walls'", None),
     ("solve gravity periodic", lambda c: forces.solve_forces(dataclasses.replace(c["net"], gravity=1e-5)), r"needs a walled network", None),
     ("solve gravity contact_law pressure", lambda c: forces.solve_forces(forces.contact_network(c["walls"], gravity=1e-7), method="contact_law", pressure=1.0), r"contact_law.* under gravity", None),
