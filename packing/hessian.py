@@ -181,8 +181,6 @@ def stability(packing) -> Stability:
     InputError
         ``packing`` is not a :class:`packing.Packing`.
     """
-    if not all(hasattr(packing, a) for a in _PACKING_ATTRS):
-        raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
     t0 = time.perf_counter()
     p = packing
     L, rad, periodic, mode, c, f, floor, load, held = _setup(p)
@@ -211,7 +209,10 @@ def stability(packing) -> Stability:
 
 def _setup(p):
     """What the Hessian of a packing is built from: (L, radii, periodic, box dofs, contacts,
-    their forces, the load floor, the load-bearing contacts, the held disks)."""
+    their forces, the load floor, the load-bearing contacts, the held disks).  InputError
+    where ``p`` is not a Packing."""
+    if not all(hasattr(p, a) for a in _PACKING_ATTRS):
+        raise InputError(f"packing must be a packing.Packing, got {type(p).__name__}")
     L = np.array([p.box.Lx, p.box.Ly], dtype=float)
     rad = np.asarray(p.radii, dtype=float)
     periodic = p.boundary == "periodic"
@@ -244,8 +245,6 @@ def unstable_direction(packing):
     InputError
         ``packing`` is not a :class:`packing.Packing`.
     """
-    if not all(hasattr(packing, a) for a in _PACKING_ATTRS):
-        raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
     p = packing
     L, rad, periodic, mode, c, f, floor, load, held = _setup(p)
     if not held.any():
