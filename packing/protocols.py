@@ -427,7 +427,7 @@ def _jam_and_decompress(scene, options):
     prior = ()
     for _ in range(REARRANGEMENTS + 1):
         if not here.converged:
-            return _failed_stage(scene, here, prior, steps, t0,
+            return _failed_stage(scene, ftol, here, prior, steps, t0,
                                  f"jammed by FIRE at p = {here.pressure:.3g} before the "
                                  f"decompression: {here.message}")
         if here.pressure > _ABOVE * scene.pressure:
@@ -440,11 +440,11 @@ def _jam_and_decompress(scene, options):
         here = _rearranged(start, d, here, options)
         steps += here.steps
     if d.status is not DecompressStatus.REACHED:
-        return _failed_stage(scene, here, prior, steps, t0,
+        return _failed_stage(scene, ftol, here, prior, steps, t0,
                              f"decompression from p = {here.pressure:.3g}: {d.message}",
                              JamStatus.DECOMPRESSION)
-    q = dataclasses.replace(d.packing, scene=scene, ptol=options["ptol"], steps=steps,
-                            stages=prior + d.packing.stages)
+    q = dataclasses.replace(d.packing, scene=scene, ftol=ftol, ptol=options["ptol"],
+                            steps=steps, stages=prior + d.packing.stages)
     off = abs(q.pressure / scene.pressure - 1.0)
     if q.converged and not off <= options["ptol"]:
         return q._judged(JamStatus.PRESSURE, f"pressure off target after the decompression: "
@@ -531,9 +531,10 @@ def _floor_settled(here):
     return d.packing if d.converged else here
 
 
-def _failed_stage(scene, here, prior, steps, t0, message, status=None):
-    """The packing of the last FIRE stage, carrying ``scene``, with a failure's status."""
-    return dataclasses.replace(here, scene=scene, steps=steps,
+def _failed_stage(scene, ftol, here, prior, steps, t0, message, status=None):
+    """The packing of the last FIRE stage, carrying ``scene`` and the jam's tolerances (a stage
+    may have run with a lower ftol), with a failure's status."""
+    return dataclasses.replace(here, scene=scene, steps=steps, ftol=ftol,
                                stages=prior + here.stages)._judged(
         here.status if status is None else status, message, seconds=time.perf_counter() - t0)
 

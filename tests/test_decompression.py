@@ -289,6 +289,8 @@ def test_a_first_fire_stage_that_is_not_rigid_is_made_again_a_decade_higher():
     assert p.converged and p.residual < 1e-20, p.message
     i = next(k for k, s in enumerate(p.stages) if s.status == "settled")
     assert p.stages[i - 1].pressure == pytest.approx(10 * dd_start_pressure(scene), rel=1e-4)
+    # the packing carries the jam's ftol (an ensemble's identity), not the retry's lower one
+    assert p.ftol == first.ftol
 
 
 def test_a_rearrangement_fire_leaves_on_a_saddle_is_moved_off_it(monkeypatch):
