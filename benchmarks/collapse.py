@@ -2,7 +2,7 @@
 above the finite-size scale of each N, and the finite-size collapse across N as the estimator.
 
 ``python -m benchmarks.collapse --data DIR [--sizes 256 512 1024 2048 4096]
-[--count 1000 750 450 170 61] [--pressure 1e-10] [--boot 200] [--workers 1]
+[--count 1000 750 450 170 41] [--pressure 1e-10] [--boot 200] [--workers 1]
 [--fig docs/bench_collapse.png]``
 
 Ensembles ``DIR/dd-{N}`` of periodic bidisperse packings at ``--pressure`` with
@@ -84,7 +84,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="folder of the ensembles (created)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024, 2048, 4096])
-    ap.add_argument("--count", type=int, nargs="+", default=[1000, 750, 450, 170, 61])
+    ap.add_argument("--count", type=int, nargs="+", default=[1000, 750, 450, 170, 41])
     ap.add_argument("--pressure", type=float, default=1e-10)
     ap.add_argument("--boot", type=int, default=200)
     ap.add_argument("--workers", type=int, default=1)
