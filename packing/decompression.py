@@ -269,9 +269,11 @@ def _settle_fire_stop(packing, pressure=None, target=1e-20) -> Decompression:
     the target of a decompression.  ``REACHED`` with the settled packing, or the packing
     unchanged and why not."""
     t0 = time.perf_counter()
-    if packing.boundary != "periodic" or packing.gravity != 0.0 or packing.scene is None:
-        return _failed(packing, DecompressStatus.UNSUPPORTED,
-                       "a FIRE stop is settled in a periodic box without gravity", [], t0)
+    why = _unsupported(packing, converged=False)
+    if not why and pressure is None and packing.scene is None:
+        why = "a FIRE stop without its scene names no pressure to settle at"
+    if why:
+        return _failed(packing, DecompressStatus.UNSUPPORTED, why, [], t0)
     p_t = float(packing.scene.pressure if pressure is None else pressure)
     run = _start(packing)
     settled = _settle(run, p_t, may_open=True)
@@ -316,12 +318,14 @@ def _done(p_cur, pressure, lowest, isostatic, rungs):
     return None
 
 
-def _unsupported(p) -> str:
+def _unsupported(p, *, converged=True) -> str:
+    """Why the decompression cannot hold packing ``p`` ('' where it can); a packing that is not
+    a converged jam only where ``converged``."""
     if p.boundary != "periodic" or p.gravity != 0.0:
         return "decompression holds a periodic box without gravity"
     if p.scene is not None and p.scene.stress_ratio != 1.0:
         return "decompression holds an isotropic pressure"
-    if not p.converged:
+    if converged and not p.converged:
         return f"the packing is not a converged jam ({p.message})"
     return ""
 
