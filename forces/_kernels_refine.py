@@ -6,27 +6,12 @@ Plain arrays in and out; the arithmetic is :mod:`packing.double_double`.
 
 from __future__ import annotations
 
-from packing.double_double import branch, dd_add, dd_div, dd_mul, two_prod
+from packing.double_double import branch, dd_add, dd_div, dd_mul, two_prod, wall_branch
 from packing.jit import njit
 
 OK = 0
 #: a contact's branch vector has length 0 (coincident centres): no normal
 DEGENERATE = 1
-
-
-@njit(inline="always")
-def _wall_branch(xh, xl, L, i, w):
-    """(n_x, n_y, h_hi, h_lo): the normal towards wall w (0 left, 1 right, 2 bottom, 3 top) and
-    the centre–wall distance in double-double (walls at 0 and L)."""
-    if w == 0:
-        return -1.0, 0.0, xh[i, 0], xl[i, 0]
-    if w == 1:
-        hh, hl = dd_add(L[0], 0.0, -xh[i, 0], -xl[i, 0])
-        return 1.0, 0.0, hh, hl
-    if w == 2:
-        return 0.0, -1.0, xh[i, 1], xl[i, 1]
-    hh, hl = dd_add(L[1], 0.0, -xh[i, 1], -xl[i, 1])
-    return 0.0, 1.0, hh, hl
 
 
 @njit
@@ -91,7 +76,7 @@ def balance(xh, xl, L, a, b, shift, ra, rb, fh, fl, targets, bh, bl, babs, vir):
             vxh, vxl = dd_mul(uh, ul, dxh, dxl)
             vyh, vyl = dd_mul(uh, ul, dyh, dyl)
         else:
-            nx, ny, dh, dl = _wall_branch(xh, xl, L, i, -1 - j)
+            nx, ny, dh, dl = wall_branch(xh, xl, L, i, -1 - j)
             vxh, vxl = two_prod(fh[c], nx)
             vyh, vyl = two_prod(fh[c], ny)
             vxl += fl[c] * nx

@@ -3,8 +3,9 @@
 Positions are double-double numbers hi + lo, and every force, overlap and virial is computed
 with the arithmetic of :mod:`packing.double_double` (about 106 significant bits).
 
-Status codes of :func:`net_forces`: 0 ok; 1 a contact of the given network has no overlap in
-double-double (its force is then the law continued to δ <= 0 with its sign: a tension).
+Status codes of :func:`net_forces` and :func:`wall_forces`: 0 ok; 1 a contact of the given
+network has no overlap in double-double (its force is then the law continued to δ <= 0 with its
+sign: a tension).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import math
 
 from packing.double_double import (branch, dd_add, dd_div, dd_mul, dd_sqrt, two_prod,
-                                   two_sum)
+                                   two_sum, wall_branch)
 from packing.jit import njit
 
 OK = 0
@@ -142,3 +143,66 @@ def add_step(xh, xl, step):
         for k in range(2):
             xh[i, k], xl[i, k] = dd_add(xh[i, k], xl[i, k], step[i, k], 0.0)
 
+
+@njit
+def wall_forces(xh, xl, rad, L, disk, wall, alpha, kexp, fh, fl, ch, cl, load):
+    """Add the forces of given disk–wall contacts to the net forces, in double-double.
+
+    A disk–wall contact has the law of a pair with σ = 2r (the disk's *diameter*) and overlap
+    δ = r − h, h the centre–wall distance; the wall pushes the disk along −n, n the normal
+    towards the wall (:func:`packing.double_double.wall_branch`).
+
+    Parameters
+    ----------
+    xh, xl : (n, 2) float64
+        Positions, high and low parts (inside the walls x = 0, L_x, y = 0, L_y).
+    rad : (n,) float64
+        Radii.
+    L : (2,) float64
+        Box lengths.
+    disk, wall : (m,) int64
+        The disk of each contact and its wall (0 left, 1 right, 2 bottom, 3 top).
+    alpha, kexp : float
+        The law, as in :func:`net_forces`.
+    fh, fl : (n, 2) float64, in and out
+        Net forces, added to (not zeroed: call after :func:`net_forces`).
+    ch, cl : (m,) float64, out
+        Force of each contact.
+    load : (4, 2) float64, out
+        High and low parts of each wall's total load Σ f (zeroed here).
+
+    Returns
+    -------
+    int
+        OK, or OPENED where some contact's overlap is not positive.
+    """
+    for w in range(4):
+        load[w, 0] = 0.0
+        load[w, 1] = 0.0
+    status = OK
+    for c in range(disk.shape[0]):
+        i = disk[c]
+        w = wall[c]
+        nx, ny, hh, hl = wall_branch(xh, xl, L, i, w)
+        dh, dl = dd_add(rad[i], 0.0, -hh, -hl)
+        if not dh > 0.0:
+            status = OPENED
+        gh, gl = _law(dh, dl, 2.0 * rad[i], 0.0, alpha, kexp)
+        ch[c] = gh
+        cl[c] = gl
+        load[w, 0], load[w, 1] = dd_add(load[w, 0], load[w, 1], gh, gl)
+        # n is ±1 along one axis: the force −f n is exact in double-double
+        k = 0 if ny == 0.0 else 1
+        sg = nx + ny
+        fh[i, k], fl[i, k] = dd_add(fh[i, k], fl[i, k], -sg * gh, -sg * gl)
+    return status
+
+
+@njit
+def wall_overlaps(xh, xl, rad, L, disk, wall, dh_out, dl_out):
+    """The overlap δ = r − h of each disk–wall pair in double-double (h the centre–wall
+    distance; high and low parts into ``dh_out``, ``dl_out``, shape (m,))."""
+    for c in range(disk.shape[0]):
+        i = disk[c]
+        nx, ny, hh, hl = wall_branch(xh, xl, L, i, wall[c])
+        dh_out[c], dl_out[c] = dd_add(rad[i], 0.0, -hh, -hl)

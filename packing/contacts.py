@@ -168,11 +168,12 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
         Imposed stress rows of the isostatic count (:func:`isostatic_count`): 2 for a walled
         packing held by two pistons, default 1.
     positions_lo : array_like, shape (n, 2), optional
-        Low parts of double-double positions (periodic box only; :func:`packing.refine`,
+        Low parts of double-double positions (:func:`packing.refine`,
         :func:`packing.decompress`): the centres are ``positions + positions_lo``, and each
-        pair's overlap and distance are computed in double-double and then rounded, so an
-        overlap keeps its relative precision however small it is against L (docs/physics.md
-        (3.11)).  Pairs within ``DD_MARGIN`` of touching in double are the candidates.
+        contact's overlap and distance (pair or disk–wall) are computed in double-double and
+        then rounded, so an overlap keeps its relative precision however small it is against
+        L (docs/physics.md (3.11)).  Contacts within ``DD_MARGIN`` of touching in double are
+        the candidates.
     """
     x = v.array("positions", positions, shape=(None, 2))
     n = x.shape[0]
@@ -196,9 +197,6 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
     lo = None
     if positions_lo is not None:
         lo = v.array("positions_lo", positions_lo, shape=(n, 2))
-        if not periodic:
-            raise v.InputError("positions_lo (double-double positions) needs "
-                               "boundary='periodic', got boundary='walls'")
     cap = 16 * n + 64
     while True:
         nl = np.empty((cap, 4), dtype=np.int64)
@@ -211,7 +209,8 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
         rb = np.where(b >= 0, r[np.maximum(b, 0)], 0.0)
         overlap = r[a] + rb - dist
     else:
-        a, b, shift, normal, dist, overlap = _dd_contacts(x, lo, s, L, r, gap_tol, nl, count)
+        a, b, shift, normal, dist, overlap = _dd_contacts(x, lo, s, L, r, periodic, gap_tol, nl,
+                                                          count)
     if gravity > 0:
         rattler = gravity_rattlers(n, a, b, normal)
     else:
@@ -229,20 +228,33 @@ def find_contacts(positions, radii, box, boundary="periodic", *, gap_tol=0.0,
 DD_MARGIN = 1e-10
 
 
-def _dd_contacts(x, lo, s, L, r, gap_tol, nl, count):
-    """The contact list of double-double positions x + lo (periodic): candidates within
-    DD_MARGIN in double, overlaps and distances recomputed in double-double."""
-    a, b, shift, normal, _ = K.contact_list(s, L, r, True, gap_tol + DD_MARGIN, nl, count)
-    # the neighbour search wrapped s = x/L into [0, 1): the images refer to the wrapped centres
-    wrap = np.floor(x / L).astype(np.int64)
-    wrap[(x / L - np.floor(x / L)) >= 1.0] += 1
-    image = np.ascontiguousarray(shift - wrap[b] + wrap[a])
-    dh, dl = np.empty(a.size), np.empty(a.size)
-    KD.overlaps(np.ascontiguousarray(x), np.ascontiguousarray(lo), r, L, a, b, image, dh, dl)
+def _dd_contacts(x, lo, s, L, r, periodic, gap_tol, nl, count):
+    """The contact list of double-double positions x + lo: candidates within DD_MARGIN in
+    double, overlaps and distances recomputed in double-double (pairs and disk–wall
+    contacts)."""
+    a, b, shift, normal, _ = K.contact_list(s, L, r, periodic, gap_tol + DD_MARGIN, nl, count)
+    x, lo = np.ascontiguousarray(x), np.ascontiguousarray(lo)
+    image = shift
+    if periodic:
+        # the neighbour search wrapped s = x/L into [0, 1): the images refer to the wrapped
+        # centres
+        wrap = np.floor(x / L).astype(np.int64)
+        wrap[(x / L - np.floor(x / L)) >= 1.0] += 1
+        image = np.ascontiguousarray(shift - wrap[np.maximum(b, 0)] + wrap[a])
+    pair = b >= 0
+    ph, pl = np.empty(int(pair.sum())), np.empty(int(pair.sum()))
+    KD.overlaps(x, lo, r, L, np.ascontiguousarray(a[pair]), np.ascontiguousarray(b[pair]),
+                np.ascontiguousarray(image[pair]), ph, pl)
+    wh, wl = np.empty(a.size - ph.size), np.empty(a.size - ph.size)
+    KD.wall_overlaps(x, lo, r, L, np.ascontiguousarray(a[~pair]),
+                     np.ascontiguousarray(-1 - b[~pair]), wh, wl)
+    dh = np.empty(a.size)
+    dh[pair], dh[~pair] = ph, wh
     keep = dh > -gap_tol
     a, b, shift, normal = a[keep], b[keep], np.ascontiguousarray(shift[keep]), normal[keep]
     overlap = dh[keep]           # the double-double overlap rounded (|lo| <= ulp(hi)/2)
-    dist = (r[a] + r[b]) - overlap
+    rb = np.where(b >= 0, r[np.maximum(b, 0)], 0.0)
+    dist = (r[a] + rb) - overlap
     return a, b, shift, np.ascontiguousarray(normal), dist, overlap
 
 

@@ -182,12 +182,12 @@ class _Run:
     L: np.ndarray
     rad: np.ndarray
     law: tuple
-    net: tuple
+    net: R._Network
     steps: int = 0
 
     def copy(self) -> "_Run":
         return dataclasses.replace(self, xh=self.xh.copy(), xl=self.xl.copy(), L=self.L.copy(),
-                                   net=tuple(x.copy() for x in self.net))
+                                   net=self.net.copy())
 
 
 def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER_DECADE,
@@ -340,8 +340,7 @@ def _start(p) -> _Run:
 
 
 def _excess(net) -> int:
-    a, _, _, rattler = net
-    return int(a.size - isostatic_count(int(np.count_nonzero(~rattler)), True))
+    return int(net.a.size - isostatic_count(int(np.count_nonzero(~net.rattler)), True))
 
 
 @dataclass(frozen=True)
@@ -356,7 +355,7 @@ class _Tension:
 
     def index_in(self, net):
         """Its index in the network ``net``, or None where ``net`` does not hold it."""
-        a, b, shift, _ = net
+        a, b, shift = net.a, net.b, net.shift
         hit = np.flatnonzero((a == self.a) & (b == self.b) & (shift[:, 0] == self.shift[0])
                              & (shift[:, 1] == self.shift[1]))
         return int(hit[0]) if hit.size else None
@@ -378,8 +377,8 @@ def _settle(run, p_t, *, may_open):
         if f.size and f.min() < 0.0:
             i = int(np.argmin(f))
             if not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
-                return _Tension(a=int(run.net[0][i]), b=int(run.net[1][i]),
-                                shift=(int(run.net[2][i, 0]), int(run.net[2][i, 1])),
+                return _Tension(a=int(run.net.a[i]), b=int(run.net.b[i]),
+                                shift=(int(run.net.shift[i, 0]), int(run.net.shift[i, 1])),
                                 force=float(f[i]))
             opened.add(_open_one(run, i))
             if _excess(run.net) < 0:
@@ -399,7 +398,7 @@ def _settle(run, p_t, *, may_open):
             closed += len(new)
             continue
         return dict(excess=_excess(run.net), opened=len(opened), closed=closed, steps=steps,
-                    contacts=int(run.net[0].size))
+                    contacts=int(run.net.a.size))
     return DecompressStatus.STALLED, f"at p_t = {p_t:.3g}: the network kept changing"
 
 
@@ -448,9 +447,9 @@ def _key(run, a, b):
 def _open_one(run, i) -> int:
     """Remove contact ``i`` of the network (the one in the largest tension), and the rattlers
     it leaves; its pair key."""
-    keep = np.ones(run.net[0].size, dtype=bool)
+    keep = np.ones(run.net.a.size, dtype=bool)
     keep[i] = False
-    key = int(_key(run, run.net[0][i], run.net[1][i]))
+    key = int(_key(run, run.net.a[i], run.net.b[i]))
     _restrict(run, keep)
     return key
 
@@ -458,7 +457,7 @@ def _open_one(run, i) -> int:
 def _restrict(run, keep) -> None:
     """Keep the network's contacts ``keep``; disks no longer held become rattlers (their
     contacts leave, they are moved out of their overlaps)."""
-    a, b, shift, rattler = run.net
+    a, b, shift, rattler = run.net.a, run.net.b, run.net.shift, run.net.rattler
     a, b, shift = a[keep], b[keep], shift[keep]
     while True:
         normal = _normals(run, a, b, shift)
@@ -469,8 +468,8 @@ def _restrict(run, keep) -> None:
             break
         stay = ~rattler[a] & ~rattler[b]
         a, b, shift = a[stay], b[stay], shift[stay]
-    run.net = (np.ascontiguousarray(a), np.ascontiguousarray(b), np.ascontiguousarray(shift),
-               rattler)
+    run.net = R._Network(np.ascontiguousarray(a), np.ascontiguousarray(b),
+                         np.ascontiguousarray(shift), rattler)
     R._free_rattlers(run.xh, run.rad, run.L, rattler)
 
 
@@ -482,9 +481,9 @@ def _normals(run, a, b, shift):
 def _close_new(run) -> set:
     """Add the backbone pairs that overlap in double-double and are not in the network; push
     the rattlers out of any overlap.  The pair keys added."""
-    R._free_rattlers(run.xh, run.rad, run.L, run.net[3])
+    R._free_rattlers(run.xh, run.rad, run.L, run.net.rattler)
     c = _dd_contacts(run)
-    a, b, shift, rattler = run.net
+    a, b, shift, rattler = run.net.a, run.net.b, run.net.shift, run.net.rattler
     keys = set(_key(run, a, b).tolist())
     ca, cb = np.asarray(c.a), np.asarray(c.b)
     ck = _key(run, ca, cb)
@@ -493,8 +492,8 @@ def _close_new(run) -> set:
     if not new.any():
         return set()
     image = _images(run, ca[new], cb[new], np.asarray(c.shift)[new])
-    run.net = (np.concatenate([a, ca[new]]), np.concatenate([b, cb[new]]),
-               np.concatenate([shift, image]), rattler)
+    run.net = R._Network(np.concatenate([a, ca[new]]), np.concatenate([b, cb[new]]),
+                         np.concatenate([shift, image]), rattler)
     return set(ck[new].tolist())
 
 
@@ -521,7 +520,7 @@ def _finish(packing, run, rungs, status, target, t0, caged=None) -> Decompressio
                                  R.MAX_ITER)
     run.xh, run.xl = best[1], best[2]
     run.steps += len(history) - 1
-    R._free_rattlers(run.xh, run.rad, run.L, run.net[3])
+    R._free_rattlers(run.xh, run.rad, run.L, run.net.rattler)
     stuck = _stuck_rattler(run)
     if stuck and caged is not None:
         saved, k, p_caged = caged
@@ -541,7 +540,7 @@ def _stuck_rattler(run) -> str:
     rattler squeezed between backbone disks that moved toward each other: pushing it out along
     its normals cannot free it)."""
     c = _dd_contacts(run)
-    a, b, rattler = np.asarray(c.a), np.asarray(c.b), run.net[3]
+    a, b, rattler = np.asarray(c.a), np.asarray(c.b), run.net.rattler
     hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
     if not hit.any():
         return ""

@@ -113,3 +113,18 @@ def branch(xh, xl, L, i, j, sx, sy):
     r2h, r2l = dd_add(r2h, r2l, qh, ql)
     rh, rl = dd_sqrt(r2h, r2l)
     return dxh, dxl, dyh, dyl, rh, rl
+
+
+@njit(inline="always")
+def wall_branch(xh, xl, L, i, w):
+    """(n_x, n_y, h_hi, h_lo): the unit normal from disk i towards wall w (0 left, 1 right,
+    2 bottom, 3 top; the walls at 0 and L) and the centre–wall distance h in double-double."""
+    if w == 0:
+        return -1.0, 0.0, xh[i, 0], xl[i, 0]
+    if w == 1:
+        hh, hl = dd_add(L[0], 0.0, -xh[i, 0], -xl[i, 0])
+        return 1.0, 0.0, hh, hl
+    if w == 2:
+        return 0.0, -1.0, xh[i, 1], xl[i, 1]
+    hh, hl = dd_add(L[1], 0.0, -xh[i, 1], -xl[i, 1])
+    return 0.0, 1.0, hh, hl

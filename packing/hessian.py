@@ -348,11 +348,13 @@ def _hessian(p, L, rad, periodic, mode, floor, c, f, load, held):
     return (D @ H @ D).tocsc(), dof
 
 
-def network_hessian(x, rad, L, a, b, shift, law, f, *, delta=None, pressure=None):
-    """The sparse Hessian of a given contact network in a periodic box (CSC, double).
+def network_hessian(x, rad, L, a, b, shift, law, f, *, delta=None, pressure=None, walls=None):
+    """The sparse Hessian of a given contact network (CSC, double).
 
-    Every contact (a_c, b_c) is held, also where it has opened (the law continued, stiffness
-    from |δ|): the Hessian of a network, not of the contacts the geometry has now.
+    Every contact is held, also where it has opened (the law continued, stiffness from |δ|):
+    the Hessian of a network, not of the contacts the geometry has now.  The degrees of
+    freedom are the displacements u and the log box scales λ of :mod:`packing.newton`
+    (x ← (x + u) e^λ, docs/physics.md (3.9)).
 
     Parameters
     ----------
@@ -362,23 +364,31 @@ def network_hessian(x, rad, L, a, b, shift, law, f, *, delta=None, pressure=None
         Radii.
     L : ndarray, shape (2,)
     a, b : ndarray of int64, shape (m,)
-        The disks of each contact (a != b).
+        The disks of each pair contact (a != b).
     shift : ndarray of int64, shape (m, 2)
     law : (float, float)
         (α, k) of f = σ^(−k) (δ/σ)^(α−1) (:func:`packing.law.force_exponents`).
     f : ndarray, shape (m,)
-        Each contact's force (its tension term −f/r (1 − n nᵀ)).
+        Each pair contact's force (its tension term −f/r (1 − n nᵀ)).
     delta : ndarray, shape (m,), optional
-        Each contact's overlap, for its stiffness; default σ − r from ``x`` (pass the
+        Each pair contact's overlap, for its stiffness; default σ − r from ``x`` (pass the
         double-double overlap where δ is too small for the double distance to resolve).
-    pressure : float, optional
-        p_t of ℋ = U + p_t A: one more row and column, the common log box scale λ
-        (x ← (x + u) e^λ, docs/physics.md (3.12)); default None, a fixed box.
+    pressure : float or (float, float), optional
+        Default None, a fixed box.  A float p_t: ℋ = U + p_t A with one common log box
+        scale λ, one more row and column.  A pair (σ_xx, σ_yy): one scale per axis (two
+        pistons, walls), two more rows and columns; row λ_a is ∂/∂λ of σ_aa A, so the matrix
+        is the Jacobian of the generalised forces, not symmetric where σ_xx ≠ σ_yy
+        (docs/physics.md (3.2a)).
+    walls : (disk, wall, f, delta), optional
+        Disk–wall contacts (walls x = 0, L_x, y = 0, L_y): arrays of shape (m_w,) of the disk,
+        its wall (0 left, 1 right, 2 bottom, 3 top), the force and the overlap δ = r − h
+        (stiffness from σ = 2r; None: from ``x``, as ``delta``).  A flat wall adds k_n along
+        its normal only.
 
     Returns
     -------
-    scipy.sparse.csc_matrix, shape (2n, 2n), or (2n + 1, 2n + 1) with ``pressure``
-        Disk i's rows 2i, 2i + 1; λ last.
+    scipy.sparse.csc_matrix, shape (2n + s, 2n + s)
+        Disk i's rows 2i, 2i + 1; the s = 0, 1 or 2 scales last (λ_x before λ_y).
     """
     import scipy.sparse as sp
 
@@ -388,9 +398,9 @@ def network_hessian(x, rad, L, a, b, shift, law, f, *, delta=None, pressure=None
     nrm = d / r[:, None]
     sig = rad[a] + rad[b]
     dl = np.abs(sig - r if delta is None else np.asarray(delta, dtype=float))
-    k = sig ** (-kexp) * (alpha - 1.0) * (dl / sig) ** (alpha - 2.0) / sig
+    k = _stiffness(dl, sig, alpha, kexp)
     outer = nrm[:, :, None] * nrm[:, None, :]
-    blocks = k[:, None, None] * outer - (f / r)[:, None, None] * (np.eye(2) - outer)
+    K = k[:, None, None] * outer - (f / r)[:, None, None] * (np.eye(2) - outer)
     n = x.shape[0]
     rows, cols, vals = [], [], []
     for p, q, sgn in ((a, a, 1.0), (b, b, 1.0), (a, b, -1.0), (b, a, -1.0)):
@@ -398,22 +408,88 @@ def network_hessian(x, rad, L, a, b, shift, law, f, *, delta=None, pressure=None
             for v in range(2):
                 rows.append(2 * p + u)
                 cols.append(2 * q + v)
-                vals.append(sgn * blocks[:, u, v])
+                vals.append(sgn * K[:, u, v])
+    wall = _wall_terms(x, rad, L, law, walls)
+    rows.append(2 * wall["disk"] + wall["axis"])
+    cols.append(2 * wall["disk"] + wall["axis"])
+    vals.append(wall["k"])
     m = 2 * n
     if pressure is not None:
-        # ∂²ℋ/∂λ∂u_b = (k r − f) n = −∂²ℋ/∂λ∂u_a;  ∂²ℋ/∂λ² = Σ (k r² − f r) + 4 p_t A
-        mix = (k * r - f)[:, None] * nrm
-        for p, sgn in ((b, 1.0), (a, -1.0)):
-            for u in range(2):
-                rows += [2 * p + u, np.full(p.size, m)]
-                cols += [np.full(p.size, m), 2 * p + u]
-                vals += [sgn * mix[:, u], sgn * mix[:, u]]
-        rows.append(np.array([m]))
-        cols.append(np.array([m]))
-        vals.append(np.array([np.sum(k * r * r - f * r) + 4.0 * pressure * L[0] * L[1]]))
-        m += 1
+        m = _add_scales(rows, cols, vals, m, f, d, nrm, K, k, a, b, wall, pressure, L)
     return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(m, m))
+
+
+def _stiffness(delta, sig, alpha, kexp):
+    """k_n = df/dδ of the law f = σ^(−k) (δ/σ)^(α−1) at overlaps |δ| (arrays)."""
+    return sig ** (-kexp) * (alpha - 1.0) * (delta / sig) ** (alpha - 2.0) / sig
+
+
+def _wall_terms(x, rad, L, law, walls):
+    """The disk–wall contacts of :func:`network_hessian` as arrays: disk, axis, the sign
+    ∂h/∂u (+1 left and bottom), the distance h, the force and the stiffness."""
+    if walls is None:
+        none = np.zeros(0)
+        return dict(disk=np.zeros(0, np.int64), axis=np.zeros(0, np.int64), sign=none,
+                    h=none, f=none, k=none)
+    disk, wall, fw, dw = walls
+    disk, wall = np.asarray(disk, dtype=np.int64), np.asarray(wall, dtype=np.int64)
+    axis = wall // 2
+    sign = np.where(wall % 2 == 0, 1.0, -1.0)
+    pos = x[disk, axis]
+    h = np.where(wall % 2 == 0, pos, L[axis] - pos)
+    dw = rad[disk] - h if dw is None else np.asarray(dw, dtype=float)
+    k = _stiffness(np.abs(dw), 2.0 * rad[disk], *law)
+    return dict(disk=disk.astype(np.int64), axis=axis.astype(np.int64), sign=sign, h=h,
+                f=np.asarray(fw, dtype=float), k=k)
+
+
+def _add_scales(rows, cols, vals, m, f, d, nrm, K, k, a, b, wall, pressure, L):
+    """Append the box-scale rows and columns of :func:`network_hessian` (one common scale
+    for a float ``pressure``, one per axis for a pair); returns the new size.
+
+    Per pair, with C_ab = ∂²U/∂u_a∂λ_b at disk b (minus at disk a) and S_ab = ∂²U/∂λ_a∂λ_b
+    (docs/physics.md (3.10)): C_ab = −f n_a δ_ab + K_ab d_b, S_ab = K_ab d_a d_b − f n_a d_a δ_ab;
+    one common scale sums them, C = (k_n r − f) n and S = k_n r² − f r.  Per wall contact on
+    axis a at distance h: ∂²U/∂u_a∂λ_a = ±(k_n h − f), ∂²U/∂λ_a² = k_n h² − f h.  σ_aa A adds
+    to every entry of row λ_a."""
+    two = not np.isscalar(pressure)
+    if two:
+        eye = np.eye(2)
+        C = -f[:, None, None] * nrm[:, :, None] * eye + K * d[:, None, :]
+        S = K * d[:, :, None] * d[:, None, :] - (f[:, None, None] * nrm[:, :, None]
+                                                 * d[:, :, None] * eye)
+    else:
+        r = np.hypot(d[:, 0], d[:, 1])
+        C = ((k * r - f)[:, None] * nrm)[:, :, None]
+        S = (k * r * r - f * r)[:, None, None]
+    box = (m, m + 1) if two else (m,)
+    for p, sgn in ((b, 1.0), (a, -1.0)):
+        for u in range(2):
+            for s_, col in enumerate(box):
+                rows += [2 * p + u, np.full(p.size, col)]
+                cols += [np.full(p.size, col), 2 * p + u]
+                vals += [sgn * C[:, u, s_], sgn * C[:, u, s_]]
+    wmix = wall["sign"] * (wall["k"] * wall["h"] - wall["f"])
+    wbox = np.asarray(box)[wall["axis"] if two else np.zeros_like(wall["axis"])]
+    rows += [2 * wall["disk"] + wall["axis"], wbox]
+    cols += [wbox, 2 * wall["disk"] + wall["axis"]]
+    vals += [wmix, wmix]
+    rows.append(wbox)
+    cols.append(wbox)
+    vals.append(wall["k"] * wall["h"] ** 2 - wall["f"] * wall["h"])
+    if not two:
+        rows.append(np.array([m]))
+        cols.append(np.array([m]))
+        vals.append(np.array([np.sum(S[:, 0, 0]) + 4.0 * pressure * L[0] * L[1]]))
+        return m + 1
+    area = L[0] * L[1]
+    for u in range(2):
+        for s_ in range(2):
+            rows.append(np.array([box[u]]))
+            cols.append(np.array([box[s_]]))
+            vals.append(np.array([np.sum(S[:, u, s_]) + float(pressure[u]) * area]))
+    return m + 2
 
 
 def _dd_hessian(p, L, rad, mode, pt, c, f, load, held):
@@ -421,16 +497,21 @@ def _dd_hessian(p, L, rad, mode, pt, c, f, load, held):
     load-bearing contacts ``c`` found in double-double, their overlaps and forces as found
     (the double distances cannot resolve δ there); the dof layout of :func:`newton.system`."""
     sel = load & (c.b >= 0) & (c.a != c.b)
+    wall = load & (c.b < 0)
+    pressure = None if mode == 0 else (pt if mode == 1 else np.broadcast_to(pt, 2))
     H = network_hessian(np.asarray(p.positions, dtype=float), rad, L, c.a[sel], c.b[sel],
                         c.shift[sel], force_exponents(p.contact_law), f[sel],
-                        delta=c.overlap[sel], pressure=pt if mode else None)
+                        delta=c.overlap[sel], pressure=pressure,
+                        walls=(c.a[wall], -1 - c.b[wall], f[wall], c.overlap[wall]))
     live = np.flatnonzero(held)
     dof = np.full(p.n, -1, dtype=np.int64)
     dof[live] = 2 * np.arange(live.size)
     idx = np.column_stack([2 * live, 2 * live + 1]).ravel()
+    box_dof = np.full(2, -1)
     if mode:
-        idx = np.append(idx, 2 * p.n)
-    return H[idx][:, idx].tocsc(), dof, np.full(2, idx.size - 1 if mode else -1)
+        box_dof[:] = idx.size + np.arange(2) if mode == 2 else idx.size
+        idx = np.append(idx, 2 * p.n + np.arange(mode))
+    return H[idx][:, idx].tocsc(), dof, box_dof
 
 
 def _lowest_modes(H, lam_sigma):

@@ -33,7 +33,8 @@ FORMAT = "hgrain-packing"
 #: Files of version 1 were written when those names meant the σ-scaled law: they load as
 #: ``harmonic_scaled``/``hertz_scaled`` (packing.law.FORMAT1_NAMES), with their own forces.
 #: 3: an optional ``positions_lo`` array, the low parts of double-double centres
-#: (:func:`packing.decompress`); files without it load with ``positions_lo = None``.
+#: (:func:`packing.decompress`, :func:`packing.refine`; periodic or walled); files without it
+#: load with ``positions_lo = None``.
 VERSION = 3
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -211,7 +212,7 @@ def load_packing(path):
     wl = meta.get("wall_loads")
     if wl is not None:
         wl = v.array(f"wall_loads in {path!r}", _numbers(wl, "wall_loads", path), shape=(4,))
-    lo = _low_parts(data, path, x, boundary)
+    lo = _low_parts(data, path, x)
     p = Packing(
         positions=_frozen(x), radii=_frozen(r), box=Box(float(L[0]), float(L[1])),
         boundary=boundary, scene=scene, contact_law=law, pressure=num("pressure"),
@@ -229,7 +230,7 @@ def load_packing(path):
     return p
 
 
-def _low_parts(data, path, x, boundary):
+def _low_parts(data, path, x):
     """The file's ``positions_lo`` (format 3), checked against its positions, or None."""
     if "positions_lo" not in data:
         return None
@@ -237,9 +238,6 @@ def _low_parts(data, path, x, boundary):
     if lo.dtype.kind != "f":
         raise v.InputError(f"positions_lo in {path!r} must be real numbers, got dtype {lo.dtype}")
     lo = v.array(f"positions_lo in {path!r}", lo, shape=x.shape)
-    if boundary != "periodic":
-        raise v.InputError(f"positions_lo in {path!r} needs boundary 'periodic', got "
-                           f"{boundary!r}")
     # a low part is at most half an ulp of its high part (a rounded double-double)
     big = np.abs(lo) > np.spacing(np.abs(x))
     if big.any():

@@ -129,7 +129,8 @@ class Packing:
         wall times would make the same seed's files differ); () for loaded packings.
     positions_lo : ndarray, shape (n, 2), or None
         Low parts of double-double centres, ``positions + positions_lo`` (a packing taken below
-        the double-precision floor by :func:`packing.decompress`; periodic only), or None.
+        the double-precision floor by :func:`packing.decompress`; periodic or walled), or
+        None.
         Where set, :attr:`contacts` computes every overlap in double-double
         (:func:`packing.find_contacts`), and so do the forces and statistics built on it.
     """
@@ -157,9 +158,10 @@ class Packing:
     def __post_init__(self):
         if not isinstance(self.status, JamStatus):
             raise v.InputError(f"status must be a packing.JamStatus, got {self.status!r}")
-        if self.positions_lo is not None and self.boundary != "periodic":
-            raise v.InputError("positions_lo (double-double positions) needs boundary="
-                               f"'periodic', got boundary={self.boundary!r}")
+        if self.positions_lo is not None and self.gravity != 0.0:
+            raise v.InputError("positions_lo (double-double positions) needs gravity 0 (the "
+                               f"weights are not carried in double-double), got gravity="
+                               f"{self.gravity!r}")
 
     @property
     def converged(self) -> bool:

@@ -11,14 +11,15 @@ correction solves H Δx = F in double with the sparse Hessian H of the backbone 
 and Δx is added in double-double.  Each step gains the digits the condition of H allows,
 until the force residual reaches ``target`` or stops falling.
 
-What is held fixed: the box (periodic) and the contact network: every backbone contact must
-keep a positive overlap (checked after every step), and at the end the rattlers and the
-backbone's contacts are the packing's, pair for pair.  The rattlers carry no force and do not
-take part; where the refined backbone has moved into one (by ~1e-9 of a diameter), the rattler
-is moved out along the contact normal, and a rattler's touching contact may open, but none may
-appear.  A
+What is held fixed: the box (periodic, or the four walls where the pistons stopped) and the
+contact network, disk–wall contacts included: every backbone contact must keep a positive
+overlap (checked after every step), and at the end the rattlers and the backbone's contacts
+are the packing's, pair for pair.  The rattlers carry no force and do not take part; where the
+refined backbone has moved into one (by ~1e-9 of a diameter), the rattler is moved out along
+the contact normal, and a rattler's touching contact may open, but none may appear.  A
 refinement that cannot keep the network returns the packing's own positions, bitwise as they
-were.  Walls, pistons and gravity are not refined here (:class:`RefineStatus.UNSUPPORTED`).
+were.  Gravity is not refined here (:class:`RefineStatus.UNSUPPORTED`): the weights are not
+carried in double-double.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import enum
 import math
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -54,7 +56,7 @@ class RefineStatus(enum.Enum):
     STALLED = "stalled"
     #: a contact opened or a new pair touched: the packing's own positions are returned
     NETWORK_CHANGED = "network_changed"
-    #: walls, pistons or gravity (not refined here): the packing's own positions are returned
+    #: gravity (not refined here): the packing's own positions are returned
     UNSUPPORTED = "unsupported"
 
 
@@ -77,9 +79,12 @@ class Refinement:
     forces, forces_lo : (m,) ndarray
         The backbone contacts' forces in double-double (law units), in the order of ``a``, ``b``.
     a, b : (m,) ndarray of int64
-        Disks of each backbone contact.
+        The bodies of each backbone contact: disks a != b, the disk–disk contacts first, then
+        the disk–wall ones with b = −1 − w (wall w: 0 left, 1 right, 2 bottom, 3 top), as in
+        :class:`packing.Contacts`.
     pressure : float
-        The virial pressure of the refined positions, (1/2A) Σ_c f_c r_c (law units).
+        The virial pressure of the refined positions, (1/2A) Σ_c f_c r_c, r_c the centre
+        distance (the centre–wall distance for a wall contact; law units).
     status : RefineStatus
     iterations : int
     seconds : float
@@ -98,6 +103,9 @@ class Refinement:
     status: RefineStatus
     iterations: int
     seconds: float = 0.0
+    #: walls: the load per length on the left, right, bottom and top walls of the refined
+    #: positions (as :attr:`packing.Packing.wall_loads`); None in a periodic box
+    wall_loads: np.ndarray | None = None
 
     @property
     def converged(self) -> bool:
@@ -113,37 +121,88 @@ class Refinement:
                 RefineStatus.STALLED: f"stalled: {at} (the residual stopped falling)",
                 RefineStatus.NETWORK_CHANGED: "the contact network changed during refinement; "
                                               "the packing's own positions are kept",
-                RefineStatus.UNSUPPORTED: "refinement holds a periodic box without gravity; "
-                                          "walls, pistons and gravity are not refined"
+                RefineStatus.UNSUPPORTED: "refinement holds packings without gravity; the "
+                                          "weights are not carried in double-double"
                 }[self.status]
 
 
-def _network(positions, rad, L):
-    """Backbone contacts (a, b, shift) between distinct disks, and the rattler mask."""
-    return _network_of(find_contacts(positions, rad, tuple(L), "periodic"))
+_NONE = np.zeros(0, dtype=np.int64)
+
+
+class _Network(NamedTuple):
+    """A contact network held fixed: the disk–disk backbone contacts (a, b, shift: the branch
+    vector x_b + shift ∘ L − x_a), the rattler mask, and the disk–wall backbone contacts
+    (their disk and wall, none in a periodic box)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    shift: np.ndarray
+    rattler: np.ndarray
+    wall_disk: np.ndarray = _NONE
+    wall: np.ndarray = _NONE
+    periodic: bool = True
+
+    def copy(self) -> "_Network":
+        """A copy with its own arrays."""
+        return _Network(self.a.copy(), self.b.copy(), self.shift.copy(), self.rattler.copy(),
+                        self.wall_disk.copy(), self.wall.copy(), self.periodic)
+
+    @property
+    def size(self) -> int:
+        """Contacts held, walls included."""
+        return self.a.size + self.wall_disk.size
+
+
+def _boundary(net) -> str:
+    return "periodic" if net.periodic else "walls"
 
 
 def _network_of(c):
-    """The network of :func:`_network` from contacts already found (:class:`Contacts`)."""
-    keep = np.asarray(c.backbone) & (np.asarray(c.a) != np.asarray(c.b))
-    return (np.ascontiguousarray(c.a[keep], dtype=np.int64),
-            np.ascontiguousarray(c.b[keep], dtype=np.int64),
-            np.ascontiguousarray(c.shift[keep], dtype=np.int64), np.array(c.rattler))
+    """The network of contacts already found (:class:`Contacts`): its backbone's disk–disk
+    contacts between distinct disks, its disk–wall contacts (walls), and its rattlers."""
+    bb = np.asarray(c.backbone)
+    a, b = np.asarray(c.a), np.asarray(c.b)
+    keep = bb & (a != b) & (b >= 0)
+    pairs = (np.ascontiguousarray(a[keep], dtype=np.int64),
+             np.ascontiguousarray(b[keep], dtype=np.int64),
+             np.ascontiguousarray(c.shift[keep], dtype=np.int64), np.array(c.rattler))
+    if c.periodic:
+        return _Network(*pairs)
+    wall = bb & (b < 0)
+    return _Network(*pairs, wall_disk=np.ascontiguousarray(a[wall], dtype=np.int64),
+                    wall=np.ascontiguousarray(-1 - b[wall], dtype=np.int64), periodic=False)
 
 
 def _state(xh, xl, rad, L, net, law):
     """The network's forces at (xh, xl) in double-double: (status, net forces rounded, contact
-    forces hi, lo, residual max|F|/⟨f⟩ over the backbone, virial Σ f r rounded)."""
-    a, b, shift, rattler = net
+    forces hi, lo (the pairs, then the walls), residual max|F|/⟨f⟩ over the backbone, virial
+    Σ f r rounded (the centre–wall distance h for a wall))."""
+    a, b, shift, rattler = net.a, net.b, net.shift, net.rattler
     n, m = xh.shape[0], a.size
     fh, fl = np.empty((n, 2)), np.empty((n, 2))
     ch, cl = np.empty(m), np.empty(m)
     vir = np.empty(2)
     code = KD.net_forces(xh, xl, rad, L, a, b, shift, law[0], law[1], fh, fl, ch, cl, vir)
+    virial = float(vir[0] + vir[1])
+    if not net.periodic:
+        wh, wl = np.empty(net.wall.size), np.empty(net.wall.size)
+        load = np.empty((4, 2))
+        code = max(code, KD.wall_forces(xh, xl, rad, L, net.wall_disk, net.wall, law[0],
+                                        law[1], fh, fl, wh, wl, load))
+        virial += float(np.sum(wh * _wall_distance(xh, L, net)))
+        ch, cl = np.concatenate([ch, wh]), np.concatenate([cl, wl])
     net_f = fh + fl
-    mean = float(np.mean(ch)) if m else math.nan
-    res = float(np.max(np.hypot(net_f[~rattler, 0], net_f[~rattler, 1]))) / mean if m else 0.0
-    return code, net_f, ch, cl, res, float(vir[0] + vir[1])
+    mean = float(np.mean(ch)) if ch.size else math.nan
+    res = float(np.max(np.hypot(net_f[~rattler, 0], net_f[~rattler, 1]))) / mean \
+        if ch.size else 0.0
+    return code, net_f, ch, cl, res, virial
+
+
+def _wall_distance(x, L, net) -> np.ndarray:
+    """h, the centre–wall distance of each disk–wall contact of ``net`` (double)."""
+    axis = net.wall // 2
+    pos = x[net.wall_disk, axis]
+    return np.where(net.wall % 2 == 0, pos, L[axis] - pos)
 
 
 def _step(x, rad, L, net, law, force, contact_f, pressure=None, virial=0.0):
@@ -152,10 +211,14 @@ def _step(x, rad, L, net, law, force, contact_f, pressure=None, virial=0.0):
     None).  None where the Hessian is singular (a floppy network)."""
     import scipy.sparse.linalg as spla
 
-    a, b, shift, rattler = net
-    H = network_hessian(x, rad, L, a, b, shift, law, contact_f, pressure=pressure)
-    free = np.flatnonzero(~rattler)
-    dofs = np.column_stack([2 * free, 2 * free + 1]).ravel()[2:]   # pin the first disk
+    m = net.a.size
+    walls = None if net.periodic else (net.wall_disk, net.wall, contact_f[m:], None)
+    H = network_hessian(x, rad, L, net.a, net.b, net.shift, law, contact_f[:m],
+                        pressure=pressure, walls=walls)
+    free = np.flatnonzero(~net.rattler)
+    dofs = np.column_stack([2 * free, 2 * free + 1]).ravel()
+    if net.periodic:
+        dofs = dofs[2:]                                      # pin the first disk
     grad = -force.ravel()
     if pressure is not None:
         dofs = np.append(dofs, 2 * x.shape[0])
@@ -181,11 +244,14 @@ def _moved(xh, xl, L, step, lam):
 
 
 def _virial(xh, rad, L, net, ch):
-    a, b, shift, _ = net
-    if a.size == 0:
+    """(1/2A) Σ_c f_c r_c over the network (r_c = h for a wall contact); NaN for none."""
+    if net.size == 0 or ch.size == 0:
         return math.nan
-    d = xh[b] + shift * L - xh[a]
-    return float(np.sum(ch * np.hypot(d[:, 0], d[:, 1]))) / (2.0 * L[0] * L[1])
+    d = xh[net.b] + net.shift * L - xh[net.a]
+    w = float(np.sum(ch[net.a.size:] * _wall_distance(xh, L, net))) if ch.size > net.a.size \
+        else 0.0
+    return (float(np.sum(ch[:net.a.size] * np.hypot(d[:, 0], d[:, 1]))) + w) \
+        / (2.0 * L[0] * L[1])
 
 
 def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
@@ -194,8 +260,9 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     Parameters
     ----------
     packing : packing.Packing
-        A periodic packing without gravity (others give ``UNSUPPORTED``), normally one
-        :func:`packing.jam` converged.  Refinement starts from its double-double centres
+        A packing without gravity (with gravity ``UNSUPPORTED``), periodic or walled, normally
+        one :func:`packing.jam` converged.  The box, or the walls where the pistons stopped,
+        is held.  Refinement starts from its double-double centres
         ``positions + positions_lo`` where it has them (a decompressed packing).
     target : float
         The max|F|/⟨f⟩ to reach, in (0, 1) (default 1e-20; double-double resolves about
@@ -225,31 +292,49 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     rad = np.asarray(packing.radii, dtype=float)
     L = np.array([packing.box.Lx, packing.box.Ly], dtype=float)
     law = force_exponents(packing.contact_law)
-    if packing.boundary != "periodic" or packing.gravity != 0.0:
-        none = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2), np.int64),
-                np.zeros(x0.shape[0], bool))
+    if packing.gravity != 0.0:
+        none = _Network(_NONE, _NONE, np.zeros((0, 2), np.int64), np.zeros(x0.shape[0], bool))
         return _fallback(packing, x0, none, np.zeros(0), np.zeros(0), math.nan, [math.nan],
                          RefineStatus.UNSUPPORTED, rad, L, t0)
-    net = _network(x0, rad, L)
-    if net[0].size == 0:
+    net = _network_of(find_contacts(x0, rad, tuple(L), packing.boundary))
+    if net.size == 0:
         raise InputError("the packing has no backbone contact to refine")
     code, best, history = _polish(x0.copy(), _low_parts(packing), rad, L, net, law, target,
                                   max_iter)
     if code != KD.OK:
         return _fallback(packing, x0, net, best[3], best[4], history[0], history,
                          RefineStatus.NETWORK_CHANGED, rad, L, t0)
-    pairs = _pairs(x0, rad, L)
+    pairs = _pairs(x0, rad, L, net)
     status = RefineStatus.CONVERGED if best[0] <= target else RefineStatus.STALLED
     res, xh, xl, ch, cl = best
-    _free_rattlers(xh, rad, L, net[3])
-    if not _kept(pairs, _pairs(xh, rad, L)):
+    _free_rattlers(xh, rad, L, net.rattler, _boundary(net))
+    if not _kept(pairs, _pairs(xh, rad, L, net)):
         return _fallback(packing, x0, net, ch, cl, history[0], history,
                          RefineStatus.NETWORK_CHANGED, rad, L, t0)
+    a, b = _bodies(net)
     return Refinement(positions=frozen(xh), positions_lo=frozen(xl), residual=res,
                       residual_start=history[0], history=frozen(np.array(history)),
-                      forces=frozen(ch), forces_lo=frozen(cl), a=frozen(net[0]),
-                      b=frozen(net[1]), pressure=_virial(xh, rad, L, net, ch), status=status,
-                      iterations=len(history) - 1, seconds=time.perf_counter() - t0)
+                      forces=frozen(ch), forces_lo=frozen(cl), a=frozen(a), b=frozen(b),
+                      pressure=_virial(xh, rad, L, net, ch), status=status,
+                      iterations=len(history) - 1, seconds=time.perf_counter() - t0,
+                      wall_loads=_wall_loads(L, net, ch))
+
+
+def _bodies(net):
+    """(a, b) of every contact of ``net`` in the order of its forces: the pairs, then the
+    disk–wall contacts with b = −1 − w."""
+    return (np.concatenate([net.a, net.wall_disk]),
+            np.concatenate([net.b, -1 - net.wall]))
+
+
+def _wall_loads(L, net, ch):
+    """Load per length on each wall (left, right, bottom, top) from the contact forces ``ch``
+    (pairs, then walls); None in a periodic box."""
+    if net.periodic:
+        return None
+    load = np.zeros(4)
+    np.add.at(load, net.wall, ch[net.a.size:])
+    return frozen(load / np.array([L[1], L[1], L[0], L[0]]))
 
 
 def _polish(xh, xl, rad, L, net, law, target, max_iter):
@@ -273,12 +358,13 @@ def _polish(xh, xl, rad, L, net, law, target, max_iter):
     return code, best, history
 
 
-def _pairs(x, rad, L) -> tuple:
-    """The contacts at positions x: (the backbone's sorted pair keys, the set of the other
-    contacts' keys, the rattler mask)."""
-    c = find_contacts(x, rad, tuple(L), "periodic")
+def _pairs(x, rad, L, net) -> tuple:
+    """The contacts at positions x in the boundary of ``net``: (the backbone's sorted pair
+    keys, the set of the other contacts' keys, the rattler mask); a wall w is body n + w."""
+    c = find_contacts(x, rad, tuple(L), _boundary(net))
     a, b = np.asarray(c.a), np.asarray(c.b)
-    keys = np.minimum(a, b) * (rad.size + 1) + np.maximum(a, b)
+    b = np.where(b >= 0, b, rad.size - 1 - b)
+    keys = np.minimum(a, b) * (rad.size + 5) + np.maximum(a, b)
     bb = np.asarray(c.backbone)
     return np.sort(keys[bb]), set(keys[~bb].tolist()), np.asarray(c.rattler)
 
@@ -290,20 +376,21 @@ def _kept(before, after) -> bool:
             and after[1] <= before[1])
 
 
-def _free_rattlers(xh, rad, L, rattler) -> None:
-    """Move each rattler out of the overlaps the refined backbone made with it, in place: by
-    twice its overlap along each such contact's normal (a rattler carries no force, so this
-    changes no balance), at most RATTLER_STEPS times.  A rattler pushed back and forth in a cage
-    too narrow for it would see its overlaps grow round by round: where the largest overlap
-    has grown past twice the first one, the last round is undone and the pushing stops (the
-    caller finds the overlap left)."""
+def _free_rattlers(xh, rad, L, rattler, boundary="periodic") -> None:
+    """Move each rattler out of the overlaps the refined backbone made with it (or a wall),
+    in place: by twice its overlap along each such contact's normal (a rattler carries no
+    force, so this changes no balance), at most RATTLER_STEPS times.  A rattler pushed back and
+    forth in a cage too narrow for it would see its overlaps grow round by round: where the
+    largest overlap has grown past twice the first one, the last round is undone and the
+    pushing stops (the caller finds the overlap left)."""
     if not rattler.any():
         return
     first, last = None, None
     for _ in range(RATTLER_STEPS):
-        c = find_contacts(xh, rad, tuple(L), "periodic")
+        c = find_contacts(xh, rad, tuple(L), boundary)
         a, b = np.asarray(c.a), np.asarray(c.b)
-        hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
+        rb = (b >= 0) & rattler[np.maximum(b, 0)]
+        hit = (rattler[a] | rb) & (a != b) & (np.asarray(c.overlap) > 0)
         if not hit.any():
             return
         worst = float(np.max(np.asarray(c.overlap)[hit]))
@@ -311,42 +398,47 @@ def _free_rattlers(xh, rad, L, rattler) -> None:
         if worst > 2.0 * first:
             xh -= last
             break
-        a, b = a[hit], b[hit]
+        a, b, rb = a[hit], b[hit], rb[hit]
         # twice the overlap: out to a gap as wide as the overlap was (an exact push would
         # leave the pair touching to rounding half the time)
         push = 2.0 * np.asarray(c.overlap)[hit][:, None] * np.asarray(c.normal)[hit]
-        both = rattler[a] & rattler[b]
+        both = rattler[a] & rb
         share = np.where(both, 0.5, 1.0)[:, None] * push
         move = np.zeros_like(xh)
         np.add.at(move, a[rattler[a]], -share[rattler[a]])
-        np.add.at(move, b[rattler[b]], share[rattler[b]])
+        np.add.at(move, b[rb], share[rb])
         xh += move
         last = move
-    _relax_caged(xh, rad, L, rattler)
+    _relax_caged(xh, rad, L, rattler, boundary)
 
 
 #: gradient steps of :func:`_relax_caged`, at most, and their step and momentum
 CAGE_STEPS, CAGE_STEP, CAGE_MOMENTUM = 4000, 0.25, 0.9
 
 
-def _relax_caged(xh, rad, L, rattler) -> None:
+def _relax_caged(xh, rad, L, rattler, boundary="periodic") -> None:
     """Rattlers that pushing along their normals left overlapping: move them (the others held)
     down the overlap energy ½ Σ (δ + PUSH)² of their contacts by gradient steps with momentum,
     in place, until none overlaps.  Pushing cannot leave a cage sideways; this can, where the
-    cage has room.  Pairs are those within CAGE_REACH of touching at the start."""
-    c = find_contacts(xh, rad, tuple(L), "periodic", gap_tol=CAGE_REACH)
+    cage has room.  Pairs are those within CAGE_REACH of touching at the start; with walls a
+    rattler is also held CAGE_GAP inside them after every step."""
+    c = find_contacts(xh, rad, tuple(L), boundary, gap_tol=CAGE_REACH)
     a, b = np.asarray(c.a), np.asarray(c.b)
-    hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
+    rb = (b >= 0) & rattler[np.maximum(b, 0)]
+    hit = (rattler[a] | rb) & (a != b) & (np.asarray(c.overlap) > 0)
     if not hit.any():
         return
     stuck = np.zeros(rattler.size, dtype=bool)
     stuck[a[hit][rattler[a[hit]]]] = True
-    stuck[b[hit][rattler[b[hit]]]] = True
-    near = (stuck[a] | stuck[b]) & (a != b)
+    stuck[b[hit][rb[hit]]] = True
+    near = (stuck[a] | ((b >= 0) & stuck[np.maximum(b, 0)])) & (a != b) & (b >= 0)
     a, b, shift = a[near], b[near], np.asarray(c.shift)[near] * L
     sig = rad[a] + rad[b]
+    inside = (rad + CAGE_GAP)[stuck, None], L - (rad + CAGE_GAP)[stuck, None]
     vel = np.zeros_like(xh)
     for _ in range(CAGE_STEPS):
+        if boundary == "walls":
+            xh[stuck] = np.clip(xh[stuck], *inside)
         d = xh[b] + shift - xh[a]
         r = np.hypot(d[:, 0], d[:, 1])
         over = sig + CAGE_GAP - r
@@ -374,6 +466,8 @@ def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Ref
                       positions_lo=frozen(_low_parts(packing)), residual=res,
                       residual_start=res,
                       history=frozen(np.array(history)), forces=frozen(ch),
-                      forces_lo=frozen(cl), a=frozen(net[0]), b=frozen(net[1]),
-                      pressure=_virial(x0, rad, L, net, ch), status=status,
-                      iterations=len(history) - 1, seconds=time.perf_counter() - t0)
+                      forces_lo=frozen(cl), a=frozen(_bodies(net)[0]),
+                      b=frozen(_bodies(net)[1]), pressure=_virial(x0, rad, L, net, ch),
+                      status=status, iterations=len(history) - 1,
+                      seconds=time.perf_counter() - t0,
+                      wall_loads=None if ch.size < net.size else _wall_loads(L, net, ch))

@@ -515,6 +515,36 @@ def decimal_net_forces(xh, xl, radii, box, a, b, shift, alpha, kexp, digits=60):
         return net, fc
 
 
+def decimal_wall_forces(xh, xl, radii, box, disk, wall, alpha, kexp, digits=60):
+    """Disk–wall contact forces in ``decimal`` arithmetic, as :func:`decimal_net_forces`:
+    walls x = 0, L_x, y = 0, L_y (wall 0 left, 1 right, 2 bottom, 3 top), σ = 2r,
+    δ = r − h with h the centre–wall distance; the wall pushes the disk away from it.
+
+    Returns (the forces' contribution to the net force (n, 2) as Decimal lists, contact
+    forces (m,) as Decimals)."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = digits
+        L = [Decimal(float(v)) for v in box]
+        net = [[Decimal(0), Decimal(0)] for _ in range(len(xh))]
+        fc = []
+        for c in range(len(disk)):
+            i, w = int(disk[c]), int(wall[c])
+            axis = w // 2
+            x = Decimal(float(xh[i, axis])) + Decimal(float(xl[i, axis]))
+            h = x if w % 2 == 0 else L[axis] - x
+            rad = Decimal(float(radii[i]))
+            sig = 2 * rad
+            q = (rad - h) / sig
+            f = q if alpha == 2.0 else q * q.sqrt()
+            if kexp == 1.0:
+                f = f / sig
+            fc.append(f)
+            net[i][axis] += f if w % 2 == 0 else -f
+        return net, fc
+
+
 def decimal_geometric_forces(xh, xl, box, a, b, shift, backbone, pressure, digits=60):
     """Contact forces of an isostatic periodic backbone from its geometry alone, in Python's
     ``decimal`` arithmetic: the balance rows of every backbone disk but the last, the virial

@@ -162,12 +162,6 @@ def test_fallbacks_return_the_packing_itself(walls_128, start):
     assert d.status is DecompressStatus.UNSUPPORTED and d.packing is unconverged
 
 
-def test_walls_refuse_low_parts(walls_128):
-    with pytest.raises(InputError, match=r"positions_lo \(double-double positions\) needs "
-                                         r"boundary='periodic', got boundary='walls'"):
-        dataclasses.replace(walls_128, positions_lo=np.zeros_like(walls_128.positions))
-
-
 def test_a_double_double_scene_below_the_floor_is_jammed_converged_and_reproducibly():
     from packing.convergence import dd_start_pressure, lowest_pressure
 
@@ -367,7 +361,7 @@ def test_the_event_step_finds_the_contact_in_tension_by_its_disks_not_its_index(
 
     saved = D._start(start)
     f = D._forces(saved)
-    a, b, shift, _ = saved.net
+    a, b, shift = saved.net.a, saved.net.b, saved.net.shift
     k = int(np.argmin(f))                       # the weakest contact, at index k
     p_cur, p_t = float(start.pressure), float(start.pressure) * 10 ** -0.5
     tension = D._Tension(a=int(a[k]), b=int(b[k]), shift=(int(shift[k, 0]), int(shift[k, 1])),

@@ -262,3 +262,22 @@ def test_the_unstable_direction_is_the_dense_reference_s_lowest_mode(periodic_25
     cos = abs(np.sum(ref * u)) / (np.linalg.norm(ref) * np.linalg.norm(u))
     assert cos > 1.0 - 1e-9
     assert packing.unstable_direction(periodic_256) is None      # a converged jam: none
+
+
+@pytest.mark.parametrize("protocol, stress_ratio", [("enthalpy", 1.0), ("enthalpy", 1.1),
+                                                     ("grow", 1.0)])
+def test_the_network_hessian_with_walls_and_pistons_is_the_kernel_hessian(protocol,
+                                                                         stress_ratio):
+    # a walled packing with low parts takes its Hessian from hessian.network_hessian (numpy,
+    # the disk-wall contacts and the box scales added there) instead of the numba kernel of
+    # packing.newton.system: two assemblies of one matrix, so one spectrum.  Two pistons
+    # (enthalpy) and one common scale (grow); with sigma_xx != sigma_yy it is the Jacobian's
+    # symmetric part in both.
+    p = packing.jam(packing.Scene(n=128, pressure=1e-4, seed=13, boundary="walls",
+                                  protocol=protocol, stress_ratio=stress_ratio))
+    q = dataclasses.replace(p, positions_lo=np.zeros_like(p.positions))
+    s0, s1 = p.stability(), q.stability()
+    assert s0.status is s1.status is packing.StabilityStatus.STABLE
+    k = min(10, s0.eigenvalues.size)
+    # eigenvalues in units of <f>/<d>, O(1-100): Lanczos to ~1e-10 of the largest
+    np.testing.assert_allclose(s1.eigenvalues[:k], s0.eigenvalues[:k], rtol=1e-8, atol=1e-8)

@@ -8,6 +8,8 @@ positions, bitwise.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -82,12 +84,14 @@ def test_refinement_goes_below_the_double_floor(periodic_256_low):
     assert np.all(np.diff(r.history) < 0)             # every step gained
 
 
-def test_refinement_leaves_the_packing_alone_where_it_cannot(walls_128, periodic_256):
-    before = np.array(walls_128.positions, copy=True)
-    r = refine(walls_128)
-    assert r.status is RefineStatus.UNSUPPORTED and "walls" in r.message
+def test_refinement_leaves_the_packing_alone_where_it_cannot(periodic_256):
+    heavy = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=2, boundary="walls",
+                                      gravity=1e-3))
+    before = np.array(heavy.positions, copy=True)
+    r = refine(heavy)
+    assert r.status is RefineStatus.UNSUPPORTED and "gravity" in r.message
     assert r.positions.tobytes() == before.tobytes() and not np.any(r.positions_lo)
-    assert np.asarray(walls_128.positions).tobytes() == before.tobytes()
+    assert np.asarray(heavy.positions).tobytes() == before.tobytes()
     with pytest.raises(InputError, match="packing must be a packing.Packing"):
         refine("p.npz")
     with pytest.raises(InputError, match="target"):
@@ -122,3 +126,114 @@ def test_refine_starts_from_the_low_parts_of_a_decompressed_packing():
     assert r.residual_start <= 10.0 * q.residual     # it started where the packing is
     moved = np.abs((r.positions - q.positions) + (r.positions_lo - q.positions_lo))
     assert moved.max() < 1e-25
+
+
+# --- walls: the disk–wall contacts in double-double, the walls held where the pistons stopped
+
+
+@pytest.fixture(scope="module")
+def walls_low():
+    """256 bidisperse disks between walls, each piston at p = 1e-7 (converged, 0.2 s)."""
+    return packing.jam(packing.Scene(n=256, pressure=1e-7, seed=3, boundary="walls"))
+
+
+def _walls(c):
+    wall = np.asarray(c.backbone) & (np.asarray(c.b) < 0)
+    return (np.ascontiguousarray(c.a[wall], dtype=np.int64),
+            np.ascontiguousarray(-1 - c.b[wall], dtype=np.int64))
+
+
+@pytest.mark.parametrize("alpha, kexp", [(2.0, 1.0), (2.5, 0.0)])
+def test_double_double_wall_forces_agree_with_decimal_arithmetic(walls_low, alpha, kexp):
+    from decimal import Decimal
+
+    p = walls_low
+    rng = np.random.default_rng(5)
+    xh = np.array(p.positions, dtype=float)
+    xl = rng.uniform(-1, 1, xh.shape) * np.spacing(xh) * 0.5
+    rad = np.asarray(p.radii, dtype=float)
+    L = np.array(tuple(p.box), dtype=float)
+    disk, wall = _walls(p.contacts)
+    assert set(wall.tolist()) == {0, 1, 2, 3}
+    n = xh.shape[0]
+    fh, fl = np.zeros((n, 2)), np.zeros((n, 2))
+    ch, cl, load = np.empty(disk.size), np.empty(disk.size), np.empty((4, 2))
+    assert KD.wall_forces(xh, xl, rad, L, disk, wall, alpha, kexp, fh, fl, ch, cl,
+                          load) == KD.OK
+    net, fc = naive.decimal_wall_forces(xh, xl, rad, L, disk, wall, alpha, kexp)
+    scale = max(abs(f) for f in fc)
+    # the overlap r - h loses log10(L / delta) ~ 9 digits to cancellation at p = 1e-7 and
+    # L ~ 20: double-double's 32 leave ~23, double's 16 leave ~7 (told apart below)
+    err_c = max(abs(Decimal(float(h)) + Decimal(float(lo)) - f) for h, lo, f in zip(ch, cl, fc))
+    err_n = max(abs(Decimal(float(fh[i, k])) + Decimal(float(fl[i, k])) - net[i][k])
+                for i in range(n) for k in range(2))
+    assert float(err_c / scale) < 1e-20 and float(err_n / scale) < 1e-20
+    for w in range(4):                                    # each wall's load is its forces' sum
+        ref = sum(f for f, q in zip(fc, wall) if q == w)
+        assert float(abs(Decimal(load[w, 0]) + Decimal(load[w, 1]) - ref) / scale) < 1e-20
+    # the same forces from the doubles alone (the low parts dropped) are ~1e-8 off
+    axis = wall // 2
+    h = np.where(wall % 2 == 0, xh[disk, axis], L[axis] - xh[disk, axis])
+    q = (rad[disk] - h) / (2 * rad[disk])
+    f_double = (q if alpha == 2.0 else q * np.sqrt(q)) / (2 * rad[disk]) ** kexp
+    err_double = max(abs(Decimal(float(g)) - f) for g, f in zip(f_double, fc))
+    assert float(err_double / scale) > 1e-12
+
+
+def test_a_walled_packing_is_refined_below_the_double_floor(walls_low):
+    from decimal import Decimal
+
+    p = walls_low
+    r = refine(p, target=1e-20)
+    assert r.converged, r.message
+    assert r.residual <= 1e-20 < 1e-10 * r.residual_start
+    # the same network, wall contacts included, pair for pair
+    c0 = p.contacts
+    c1 = packing.find_contacts(r.positions, p.radii, tuple(p.box), "walls",
+                               positions_lo=r.positions_lo)
+    assert np.array_equal(c0.rattler, c1.rattler)
+    key = lambda c: sorted(zip(c.a[c.backbone].tolist(), c.b[c.backbone].tolist()))  # noqa: E731
+    assert key(c0) == key(c1)
+    assert np.sum(r.b < 0) == np.sum(c0.backbone & (c0.b < 0)) > 0
+    # the independent route: every backbone disk's net force from the refined centres in
+    # 60-digit decimal arithmetic, pairs and walls (the refinement's own residual is
+    # computed in double-double; the two must agree on max|F|/<f> <= 1e-20)
+    xh, xl = np.asarray(r.positions), np.asarray(r.positions_lo)
+    rad, L = np.asarray(p.radii), np.array(tuple(p.box), dtype=float)
+    pair = r.b >= 0
+    shift = np.asarray(c0.shift)[c0.backbone & (c0.b >= 0)]
+    net_p, fp = naive.decimal_net_forces(xh, xl, rad, L, r.a[pair], r.b[pair], shift, 2.0, 1.0)
+    net_w, fw = naive.decimal_wall_forces(xh, xl, rad, L, r.a[~pair], -1 - r.b[~pair], 2.0, 1.0)
+    mean = (sum(fp) + sum(fw)) / (len(fp) + len(fw))
+    worst = max(float(((net_p[i][0] + net_w[i][0]) ** 2 + (net_p[i][1] + net_w[i][1]) ** 2)
+                      .sqrt() / mean) for i in np.flatnonzero(~c0.rattler))
+    assert worst <= 1e-20
+    assert Decimal(float(r.forces[0])) + Decimal(float(r.forces_lo[0])) == pytest.approx(fp[0])
+    # balance makes opposite walls carry the same load; the pistons are held where they
+    # stopped, so the load is the target to the jam's ptol, not better
+    wl = np.asarray(r.wall_loads)
+    assert abs(wl[0] - wl[1]) <= 1e-12 * wl[0] and abs(wl[2] - wl[3]) <= 1e-12 * wl[2]
+    np.testing.assert_allclose(wl, 1e-7, rtol=10 * p.ptol)
+    assert r.pressure == pytest.approx(1e-7, rel=10 * p.ptol)
+
+
+def test_a_refined_walled_packing_keeps_its_low_parts_in_its_file(walls_low, tmp_path):
+    r = refine(walls_low)
+    q = dataclasses.replace(walls_low, positions=r.positions, positions_lo=r.positions_lo)
+    path = tmp_path / "walls.npz"
+    q.save(path)
+    back = packing.Packing.load(path)
+    assert np.array_equal(back.positions_lo, q.positions_lo)
+    assert back.contacts.n_contacts == walls_low.contacts.n_contacts
+    assert back.stability().status is packing.StabilityStatus.STABLE
+    # refined again from its own centres: already balanced, so it stays where it is
+    again = refine(back)
+    assert again.residual_start <= 10 * r.residual
+
+
+def test_double_double_positions_refuse_gravity():
+    heavy = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=2, boundary="walls",
+                                      gravity=1e-3))
+    with pytest.raises(InputError, match=r"positions_lo \(double-double positions\) needs "
+                                         r"gravity 0"):
+        dataclasses.replace(heavy, positions_lo=np.zeros_like(heavy.positions))
