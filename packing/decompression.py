@@ -55,12 +55,10 @@ from packing.law import force_exponents, law_energy
 from packing.packing import Box, JamStage, Packing
 from packing.validation import InputError, frozen, integer, real
 
-#: a rung is settled when max|F|/⟨f⟩ and |p_v/p_t − 1| are below these (the last rung is then
-#: refined at its box to the target); the box's own rounding sets |p_v/p_t − 1| ~ ε σ/δ
+#: a rung is settled when max|F|/⟨f⟩ is below this and |p_v/p_t − 1| below
+#: :func:`packing.refinement.stress_tolerance` (the last rung is then refined at its box to
+#: the target); the box's own rounding sets |p_v/p_t − 1| ~ ε σ/δ
 RUNG_RESIDUAL = 1e-12
-RUNG_PRESSURE = 1e-10
-#: the box's rounding sets |p/p_t − 1| to about ε/p_t; a rung asks this many times that
-PRESSURE_ROUNDING = 4.0
 #: what _newton says when the network's Hessian is singular
 SINGULAR = "the network's Hessian is singular (floppy)"
 #: rungs per decade of pressure (default of :func:`decompress`)
@@ -430,9 +428,8 @@ def _newton(run, p_t) -> tuple[str, int]:
 
 
 def _pressure_tol(p_t) -> float:
-    """|p/p_t − 1| a rung settles to: RUNG_PRESSURE, or the box's rounding ε σ/δ ~ ε/p_t
-    (times PRESSURE_ROUNDING) where that is larger."""
-    return max(RUNG_PRESSURE, PRESSURE_ROUNDING * np.finfo(float).eps / p_t)
+    """|p/p_t − 1| a rung settles to (:func:`packing.refinement.stress_tolerance`)."""
+    return R.stress_tolerance(p_t)
 
 
 def _forces(run) -> np.ndarray:

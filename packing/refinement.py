@@ -37,7 +37,7 @@ from packing.contacts import find_contacts
 from packing.hessian import network_hessian
 from packing.law import force_exponents
 from packing.newton import _solve
-from packing.validation import InputError, frozen, integer, real
+from packing.validation import InputError, frozen, integer, pressure_pair, real
 
 STALL_FACTOR = 0.5     # a step must cut the residual at least this much to count as progress
 PATIENCE = 2           # steps without progress before the refinement stops
@@ -45,6 +45,14 @@ RATTLER_STEPS = 8      # rounds of moving the rattlers out of new overlaps, at m
 CAGE_REACH = 0.05      # pairs within this gap of a caged rattler are watched (small diameters)
 CAGE_GAP = 1e-12       # a caged rattler is moved out to this gap (rounding is ~1e-14)
 MAX_ITER = 30          # Newton steps of a refinement, at most (default)
+#: with a target stress the box scales move until each |σ_aa/σ_target − 1| is below
+#: STRESS_TOL, or STRESS_ROUNDING ε/p_t where that is larger: a box length is a double, so a
+#: box step unbalances the disks by ~ε σ/δ ≈ ε/p_t, and the balance at that box moves the
+#: stress by as much
+STRESS_TOL = 1e-10
+STRESS_ROUNDING = 4.0
+BOX_STEPS = 12         # Newton steps with the box scales, at most, per round
+BOX_CYCLES = 3         # rounds of box steps, then steps at that box, at most
 
 
 class RefineStatus(enum.Enum):
@@ -106,6 +114,12 @@ class Refinement:
     #: walls: the load per length on the left, right, bottom and top walls of the refined
     #: positions (as :attr:`packing.Packing.wall_loads`); None in a periodic box
     wall_loads: np.ndarray | None = None
+    #: (L_x, L_y) of the refined positions: the packing's own unless a target ``pressure``
+    #: moved the box or the pistons
+    box: tuple = ()
+    #: with a target ``pressure``, max over the scales of |σ_aa/σ_target − 1| at the end
+    #: (σ_aa = W_aa/A; one common scale: p_v/p_t − 1); NaN where the box was held
+    stress_error: float = math.nan
 
     @property
     def converged(self) -> bool:
@@ -206,8 +220,10 @@ def _wall_distance(x, L, net) -> np.ndarray:
 
 
 def _step(x, rad, L, net, law, force, contact_f, pressure=None, virial=0.0):
-    """The Newton correction of the network, one backbone disk pinned (the translations):
-    (Δx (n, 2), λ) with H (Δx, λ) = (F, p_v·2A − p_t·2A); λ = 0 at a fixed box (``pressure``
+    """The Newton correction of the network, one backbone disk pinned in a periodic box (the
+    translations): (Δx (n, 2), λ) with H (Δx, λ) = (F, p_v·2A − p_t·2A) for one common scale
+    (``pressure`` p_t, ``virial`` Σ f r), H (Δx, λ_x, λ_y) = (F, W_aa − σ_aa A) for two
+    (``pressure`` (σ_xx, σ_yy), ``virial`` (W_xx, W_yy)); λ = 0 at a fixed box (``pressure``
     None).  None where the Hessian is singular (a floppy network)."""
     import scipy.sparse.linalg as spla
 
@@ -220,25 +236,34 @@ def _step(x, rad, L, net, law, force, contact_f, pressure=None, virial=0.0):
     if net.periodic:
         dofs = dofs[2:]                                      # pin the first disk
     grad = -force.ravel()
-    if pressure is not None:
-        dofs = np.append(dofs, 2 * x.shape[0])
+    nbox = 0
+    if pressure is not None and np.isscalar(pressure):
+        nbox = 1
         grad = np.append(grad, 2.0 * L[0] * L[1] * pressure - virial)
+    elif pressure is not None:
+        nbox = 2
+        grad = np.append(grad, L[0] * L[1] * np.asarray(pressure) - np.asarray(virial))
+    dofs = np.append(dofs, 2 * x.shape[0] + np.arange(nbox))
     sub = H[dofs][:, dofs].tocsc()
-    sol, _ = _solve(spla, sub, grad[dofs], nbox=0 if pressure is None else 1)
+    sol, _ = _solve(spla, sub, grad[dofs], nbox=nbox)
     if sol is None:
         return None
-    step = np.zeros(2 * x.shape[0] + 1)
+    step = np.zeros(2 * x.shape[0] + max(nbox, 1))
     step[dofs] = sol
-    return step[:-1].reshape(-1, 2), float(step[-1])
+    u = step[:2 * x.shape[0]].reshape(-1, 2)
+    return u, (step[-2:].copy() if nbox == 2 else float(step[-1]))
 
 
 def _moved(xh, xl, L, step, lam):
     """The state after a Newton step, in place on (xh, xl): x ← (x + Δx) L'/L with the box
     L' = fl(L e^λ) a double, the reduced coordinates kept in double-double; returns L'."""
     KD.add_step(xh, xl, step)
-    if lam == 0.0:
-        return L
-    L_new = L * math.exp(lam)
+    if np.isscalar(lam):
+        if lam == 0.0:
+            return L
+        L_new = L * math.exp(lam)
+    else:
+        L_new = L * np.exp(lam)                      # one scale per axis (two pistons)
     KD.rescale(xh, xl, L, L_new)
     return L_new
 
@@ -254,7 +279,13 @@ def _virial(xh, rad, L, net, ch):
         / (2.0 * L[0] * L[1])
 
 
-def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
+def stress_tolerance(pressure) -> float:
+    """|σ/σ_target − 1| a box scale is moved to at target pressure p_t: STRESS_TOL, or the
+    box's rounding STRESS_ROUNDING ε/p_t where that is larger."""
+    return max(STRESS_TOL, STRESS_ROUNDING * np.finfo(float).eps / float(pressure))
+
+
+def refine(packing, *, target=1e-20, max_iter=MAX_ITER, pressure=None) -> Refinement:
     """Refine a jammed packing's positions in double-double at its fixed contact network.
 
     Parameters
@@ -268,7 +299,15 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
         The max|F|/⟨f⟩ to reach, in (0, 1) (default 1e-20; double-double resolves about
         1e-32 of a force, so the floor is ~1e-32 times the condition of H).
     max_iter : int
-        Most Newton steps (>= 1).
+        Most Newton steps at the final box (>= 1).
+    pressure : float or (float, float), optional
+        Default None: the box (or the walls) is held.  A target p_t > 0: first, Newton
+        steps on ℋ = U + p_t V with the box scales as in the enthalpy protocol (periodic: one
+        common scale; walls: the two pistons, each at p_t, or at (σ_xx, σ_yy) given as a
+        pair), at most BOX_STEPS, until the stress is on target to
+        :func:`stress_tolerance`; then the positions at that box, to ``target``.  The box
+        lengths are doubles, so the stress reaches p_t to about ε/p_t, not to ``target``
+        (``stress_error``).
 
     Returns
     -------
@@ -279,7 +318,8 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     Raises
     ------
     InputError
-        If ``packing`` is not a Packing, has no backbone contact, or an option is out of range.
+        If ``packing`` is not a Packing, has no backbone contact, or an option is out of range
+        (a pair ``pressure`` in a periodic box, which has one common scale).
     """
     from packing.packing import Packing
 
@@ -288,6 +328,7 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
         raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
     target = real("target", target, positive=True, maximum=1.0)
     max_iter = integer("max_iter", max_iter, minimum=1, maximum=1000)
+    stress = _stress_target(pressure, packing.boundary)
     x0 = np.array(packing.positions, dtype=float)
     rad = np.asarray(packing.radii, dtype=float)
     L = np.array([packing.box.Lx, packing.box.Ly], dtype=float)
@@ -299,25 +340,104 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER) -> Refinement:
     net = _network_of(find_contacts(x0, rad, tuple(L), packing.boundary))
     if net.size == 0:
         raise InputError("the packing has no backbone contact to refine")
-    code, best, history = _polish(x0.copy(), _low_parts(packing), rad, L, net, law, target,
-                                  max_iter)
+    code, best, history, L_r = _refined(x0.copy(), _low_parts(packing), rad, L, net, law,
+                                        target, max_iter, stress)
     if code != KD.OK:
         return _fallback(packing, x0, net, best[3], best[4], history[0], history,
                          RefineStatus.NETWORK_CHANGED, rad, L, t0)
     pairs = _pairs(x0, rad, L, net)
     status = RefineStatus.CONVERGED if best[0] <= target else RefineStatus.STALLED
     res, xh, xl, ch, cl = best
-    _free_rattlers(xh, rad, L, net.rattler, _boundary(net))
-    if not _kept(pairs, _pairs(xh, rad, L, net)):
+    _free_rattlers(xh, rad, L_r, net.rattler, _boundary(net))
+    if not _kept(pairs, _pairs(xh, rad, L_r, net)):
         return _fallback(packing, x0, net, ch, cl, history[0], history,
                          RefineStatus.NETWORK_CHANGED, rad, L, t0)
     a, b = _bodies(net)
     return Refinement(positions=frozen(xh), positions_lo=frozen(xl), residual=res,
                       residual_start=history[0], history=frozen(np.array(history)),
                       forces=frozen(ch), forces_lo=frozen(cl), a=frozen(a), b=frozen(b),
-                      pressure=_virial(xh, rad, L, net, ch), status=status,
+                      pressure=_virial(xh, rad, L_r, net, ch), status=status,
                       iterations=len(history) - 1, seconds=time.perf_counter() - t0,
-                      wall_loads=_wall_loads(L, net, ch))
+                      wall_loads=_wall_loads(L_r, net, ch), box=(float(L_r[0]), float(L_r[1])),
+                      stress_error=math.nan if stress is None else
+                      _stress_error(xh, L_r, net, ch, stress))
+
+
+def _refined(xh, xl, rad, L, net, law, target, max_iter, stress):
+    """The steps of :func:`refine` from (xh, xl): at the box, or with a target ``stress``
+    up to BOX_CYCLES rounds of box steps then steps at that box, until the balanced state's
+    stress is on target (the balance moves it by about its residual).  (status code, the best
+    iterate (res, xh, xl, ch, cl), the residuals, the box)."""
+    history = []
+    for _ in range(1 if stress is None else BOX_CYCLES):
+        if stress is not None:
+            code, L, steps = _box_steps(xh, xl, rad, L, net, law, stress)
+            history += steps[:-1] if not history else steps[1:-1]   # no state twice
+            if code != KD.OK:
+                return code, (steps[-1], xh, xl, np.zeros(0), np.zeros(0)), history + steps, L
+        code, best, steps = _polish(xh, xl, rad, L, net, law, target, max_iter)
+        history += steps
+        if stress is None or code != KD.OK or \
+                _stress_error(best[1], L, net, best[3], stress) <= _tolerance(stress):
+            break
+        xh, xl = best[1].copy(), best[2].copy()
+    return code, best, history, L
+
+
+def _tolerance(stress) -> float:
+    return stress_tolerance(min(np.atleast_1d(stress)))
+
+
+def _stress_target(pressure, boundary):
+    """None (the box held), p_t (periodic: one common scale) or (σ_xx, σ_yy) (walls)."""
+    if pressure is None:
+        return None
+    if boundary == "periodic":
+        if isinstance(pressure, (tuple, list, np.ndarray)):
+            raise InputError(f"pressure in a periodic box must be one number (one common box "
+                             f"scale), got {pressure!r}")
+        return real("pressure", pressure, positive=True)
+    return pressure_pair("pressure", pressure)
+
+
+def _box_steps(xh, xl, rad, L, net, law, stress):
+    """Newton steps on ℋ = U + σ V with the box scales, in place on (xh, xl), until the stress
+    is within :func:`stress_tolerance` of ``stress`` (at most BOX_STEPS, or a singular
+    Hessian): (status code, the box, the residuals before each step and after the last)."""
+    tol = _tolerance(stress)
+    history = []
+    for _ in range(BOX_STEPS + 1):
+        code, force, ch, _, res, vir = _state(xh, xl, rad, L, net, law)
+        history.append(res)
+        if code != KD.OK or _stress_error(xh, L, net, ch, stress) <= tol:
+            break
+        virial = vir if net.periodic else _axis_virial(xh, L, net, ch)
+        step = _step(xh, rad, L, net, law, force, ch, pressure=stress, virial=virial)
+        if step is None:
+            break
+        L = _moved(xh, xl, L, *step)
+    return code, L, history
+
+
+def _axis_virial(xh, L, net, ch) -> np.ndarray:
+    """(W_xx, W_yy): Σ_c f_c d_a²/r_c over the pairs plus Σ f h over the walls on axis a."""
+    m = net.a.size
+    d = xh[net.b] + net.shift * L - xh[net.a]
+    r = np.hypot(d[:, 0], d[:, 1])
+    w = np.array([np.sum(ch[:m] * d[:, 0] ** 2 / r), np.sum(ch[:m] * d[:, 1] ** 2 / r)])
+    if not net.periodic:
+        np.add.at(w, net.wall // 2, ch[m:] * _wall_distance(xh, L, net))
+    return w
+
+
+def _stress_error(xh, L, net, ch, stress) -> float:
+    """max over the box scales of |σ/σ_target − 1|: p_v against p_t (one common scale), or
+    each W_aa/A against σ_aa (two pistons)."""
+    area = L[0] * L[1]
+    if np.isscalar(stress):
+        return abs(_virial(xh, None, L, net, ch) / stress - 1.0)
+    w = _axis_virial(xh, L, net, ch) / area
+    return float(np.max(np.abs(w / np.asarray(stress) - 1.0)))
 
 
 def _bodies(net):
@@ -470,4 +590,5 @@ def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Ref
                       b=frozen(_bodies(net)[1]), pressure=_virial(x0, rad, L, net, ch),
                       status=status, iterations=len(history) - 1,
                       seconds=time.perf_counter() - t0,
-                      wall_loads=None if ch.size < net.size else _wall_loads(L, net, ch))
+                      wall_loads=None if ch.size < net.size else _wall_loads(L, net, ch),
+                      box=(float(L[0]), float(L[1])))

@@ -237,3 +237,54 @@ def test_double_double_positions_refuse_gravity():
     with pytest.raises(InputError, match=r"positions_lo \(double-double positions\) needs "
                                          r"gravity 0"):
         dataclasses.replace(heavy, positions_lo=np.zeros_like(heavy.positions))
+
+
+@pytest.mark.parametrize("stress_ratio", [1.0, 1.1])
+def test_the_pistons_are_refined_to_their_targets_as_in_the_enthalpy_protocol(stress_ratio):
+    p = packing.jam(packing.Scene(n=256, pressure=1e-7, seed=3, boundary="walls",
+                                  stress_ratio=stress_ratio))
+    sxx, syy = p.scene.stress if stress_ratio != 1.0 else (1e-7, 1e-7)
+    held = refine(p)
+    r = refine(p, pressure=(sxx, syy))
+    assert r.converged and r.residual <= 1e-20, r.message
+    assert r.box != tuple(p.box)                           # the pistons moved ...
+    tol = packing.refinement.stress_tolerance(min(sxx, syy))
+    assert r.stress_error <= tol                           # ... to their targets
+    # the independent route: each wall's load per length from the refined centres and box
+    # in 60-digit decimal arithmetic, against the target (the balance leaves opposite walls
+    # equal to ~1e-20; the box, a double, holds the target to ~eps/p = 2e-9)
+    disk, wall = r.a[r.b < 0], -1 - r.b[r.b < 0]
+    _, fw = naive.decimal_wall_forces(np.asarray(r.positions), np.asarray(r.positions_lo),
+                                      np.asarray(p.radii), r.box, disk, wall, 2.0, 1.0)
+    length = (r.box[1], r.box[1], r.box[0], r.box[0])
+    loads = [float(sum(f for f, q in zip(fw, wall) if q == w)) / length[w] for w in range(4)]
+    np.testing.assert_allclose(loads, [sxx, sxx, syy, syy], rtol=2 * tol)
+    # held pistons miss the target by the stress error the jam and the balance left, which
+    # is beyond the tolerance (measured 3.4e-8 here, against 1.1e-10 with the pistons)
+    missed = max(abs(np.asarray(held.wall_loads) / [sxx, sxx, syy, syy] - 1))
+    assert missed > tol and missed > 10 * r.stress_error
+    # the same network, wall contacts included
+    c1 = packing.find_contacts(r.positions, p.radii, r.box, "walls", positions_lo=r.positions_lo)
+    assert int(c1.backbone.sum()) == int(p.contacts.backbone.sum())
+    assert np.array_equal(c1.rattler, p.contacts.rattler)
+
+
+def test_a_periodic_box_is_refined_to_its_pressure(periodic_256_low):
+    p = periodic_256_low
+    r = refine(p, pressure=1e-6)
+    assert r.converged and r.residual <= 1e-20, r.message
+    assert r.box[0] / r.box[1] == pytest.approx(p.box[0] / p.box[1], rel=1e-15)  # one scale
+    assert r.stress_error <= packing.refinement.stress_tolerance(1e-6)
+    assert abs(r.pressure / 1e-6 - 1) <= packing.refinement.stress_tolerance(1e-6)
+    # the virial pressure from the decimal forces at the refined centres and box
+    c = packing.find_contacts(r.positions, p.radii, r.box, "periodic",
+                              positions_lo=r.positions_lo)
+    keep = c.backbone & (c.a != c.b)
+    _, fc = naive.decimal_net_forces(np.asarray(r.positions), np.asarray(r.positions_lo),
+                                     np.asarray(p.radii), r.box, c.a[keep], c.b[keep],
+                                     c.shift[keep], 2.0, 1.0)
+    pv = sum(float(f) * d for f, d in zip(fc, c.distance[keep])) / (2 * r.box[0] * r.box[1])
+    assert abs(pv / 1e-6 - 1) <= 2 * packing.refinement.stress_tolerance(1e-6)
+    with pytest.raises(InputError, match=r"pressure in a periodic box must be one number"):
+        refine(p, pressure=(1e-6, 2e-6))
+    assert np.isnan(refine(p).stress_error) and refine(p).box == tuple(p.box)

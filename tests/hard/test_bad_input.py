@@ -469,6 +469,8 @@ LIB_CASES = [
     ("compare_loads axis", lambda c: entropy.compare_loads(c["rec"], [c["p"]], axis="z"), r"axis must be one of 'x', 'y', got 'z'", None),
     ("refine packing", lambda c: packing.refine("p.npz"), r"packing must be a packing\.Packing, got str", None),
     ("refine target", lambda c: packing.refine(c["p"], target=-1.0), r"target must be > 0", None),
+    ("refine pressure", lambda c: packing.refine(c["p"], pressure=-1e-6), r"pressure must be > 0", None),
+    ("refine pressure pair", lambda c: packing.refine(c["p"], pressure=(1e-6, 2e-6)), r"pressure in a periodic box must be one number \(one common box scale\), got \(1e-06, 2e-06\)", None),
     ("size_collapse kind", lambda c: stats.jamming.size_collapse({256: [], 1024: []}, kind="big"), r"kind must be one of 'extended', 'localized', 'gaps', got 'big'", None),
     ("size_collapse empty", lambda c: stats.jamming.size_collapse({256: [], 1024: []}), r"every size needs at least one packing", None),
     ("decompress packing", lambda c: packing.decompress("p.npz", 1e-8), r"packing must be a packing\.Packing, got str", None),
