@@ -50,8 +50,8 @@ import packing._kernels_dd as KD
 from packing import _kernels as K
 from packing import refinement as R
 from packing.contacts import find_contacts, isostatic_count
-from packing.convergence import JamStatus, verdict
-from packing.law import force_exponents, law_energy
+from packing.convergence import JamStatus
+from packing.law import force_exponents
 from packing.packing import Box, JamStage, Packing
 from packing.validation import InputError, frozen, integer, real
 
@@ -575,12 +575,7 @@ def _packing(packing, run, rungs, res, vir, ch, t0) -> Packing:
         pressure=vir / (2.0 * run.L[0] * run.L[1]), residual=res,
         steps=packing.steps, seconds=packing.seconds + time.perf_counter() - t0,
         stages=packing.stages + stages, status=JamStatus.IMPORTED, message="decompressed")
-    c = q.contacts
-    sigma = np.where(c.b < 0, 2.0 * q.radii[c.a], q.radii[c.a] + q.radii[np.maximum(c.b, 0)])
-    energy = float(np.sum(law_energy(c.overlap, sigma, q.contact_law)))
-    q = dataclasses.replace(q, energy=energy)
-    status, message = verdict(q, float(np.mean(ch)))
-    return q._judged(status, message)
+    return R._with_verdict(q, float(np.mean(ch)))
 
 
 def _failed(packing, status, why, rungs, t0, last=None, at=math.nan) -> Decompression:

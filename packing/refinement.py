@@ -24,7 +24,9 @@ carried in double-double.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -34,9 +36,11 @@ import numpy as np
 
 import packing._kernels_dd as KD
 from packing.contacts import find_contacts
+from packing.convergence import JamStatus, verdict
 from packing.hessian import network_hessian
-from packing.law import force_exponents
+from packing.law import force_exponents, law_energy
 from packing.newton import _solve
+from packing.packing import Box, Packing
 from packing.validation import InputError, frozen, integer, pressure_pair, real
 
 STALL_FACTOR = 0.5     # a step must cut the residual at least this much to count as progress
@@ -120,6 +124,22 @@ class Refinement:
     #: with a target ``pressure``, max over the scales of |σ_aa/σ_target − 1| at the end
     #: (σ_aa = W_aa/A; one common scale: p_v/p_t − 1); NaN where the box was held
     stress_error: float = math.nan
+    #: the packing refined
+    source: Packing | None = dataclasses.field(default=None, repr=False)
+
+    @functools.cached_property
+    def packing(self) -> Packing:
+        """The refined packing: ``source`` with these positions, low parts, box, pressure,
+        residual and wall loads, judged again by :func:`packing.convergence.verdict` on its
+        double-double contacts; ``source`` itself for a fallback (its positions unchanged)."""
+        if self.status in (RefineStatus.NETWORK_CHANGED, RefineStatus.UNSUPPORTED):
+            return self.source
+        q = dataclasses.replace(
+            self.source, positions=self.positions, positions_lo=self.positions_lo,
+            box=Box(*self.box), pressure=self.pressure, residual=self.residual,
+            wall_loads=self.wall_loads, seconds=self.source.seconds + self.seconds,
+            status=JamStatus.IMPORTED, message="refined")
+        return _with_verdict(q, float(np.mean(self.forces)))
 
     @property
     def converged(self) -> bool:
@@ -279,6 +299,17 @@ def _virial(xh, rad, L, net, ch):
         / (2.0 * L[0] * L[1])
 
 
+def _with_verdict(q, mean_force) -> Packing:
+    """``q`` with its energy from its (double-double) contacts and the verdict of
+    :func:`packing.convergence.verdict`, ``mean_force`` the ⟨f⟩ its residual is relative to."""
+    c = q.contacts
+    sigma = np.where(c.b < 0, 2.0 * q.radii[c.a], q.radii[c.a] + q.radii[np.maximum(c.b, 0)])
+    q = dataclasses.replace(q, energy=float(np.sum(law_energy(c.overlap, sigma,
+                                                              q.contact_law))))
+    status, message = verdict(q, mean_force)
+    return q._judged(status, message)
+
+
 def stress_tolerance(pressure) -> float:
     """|σ/σ_target − 1| a box scale is moved to at target pressure p_t: STRESS_TOL, or the
     box's rounding STRESS_ROUNDING ε/p_t where that is larger."""
@@ -321,8 +352,6 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER, pressure=None) -> Refine
         If ``packing`` is not a Packing, has no backbone contact, or an option is out of range
         (a pair ``pressure`` in a periodic box, which has one common scale).
     """
-    from packing.packing import Packing
-
     t0 = time.perf_counter()
     if not isinstance(packing, Packing):
         raise InputError(f"packing must be a packing.Packing, got {type(packing).__name__}")
@@ -360,7 +389,7 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER, pressure=None) -> Refine
                       iterations=len(history) - 1, seconds=time.perf_counter() - t0,
                       wall_loads=_wall_loads(L_r, net, ch), box=(float(L_r[0]), float(L_r[1])),
                       stress_error=math.nan if stress is None else
-                      _stress_error(xh, L_r, net, ch, stress))
+                      _stress_error(xh, L_r, net, ch, stress), source=packing)
 
 
 def _refined(xh, xl, rad, L, net, law, target, max_iter, stress):
@@ -591,4 +620,4 @@ def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Ref
                       status=status, iterations=len(history) - 1,
                       seconds=time.perf_counter() - t0,
                       wall_loads=None if ch.size < net.size else _wall_loads(L, net, ch),
-                      box=(float(L[0]), float(L[1])))
+                      box=(float(L[0]), float(L[1])), source=packing)

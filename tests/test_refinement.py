@@ -91,7 +91,7 @@ def test_refinement_leaves_the_packing_alone_where_it_cannot(periodic_256):
     r = refine(heavy)
     assert r.status is RefineStatus.UNSUPPORTED and "gravity" in r.message
     assert r.positions.tobytes() == before.tobytes() and not np.any(r.positions_lo)
-    assert np.asarray(heavy.positions).tobytes() == before.tobytes()
+    assert np.asarray(heavy.positions).tobytes() == before.tobytes() and r.packing is heavy
     with pytest.raises(InputError, match="packing must be a packing.Packing"):
         refine("p.npz")
     with pytest.raises(InputError, match="target"):
@@ -217,9 +217,13 @@ def test_a_walled_packing_is_refined_below_the_double_floor(walls_low):
     assert r.pressure == pytest.approx(1e-7, rel=10 * p.ptol)
 
 
-def test_a_refined_walled_packing_keeps_its_low_parts_in_its_file(walls_low, tmp_path):
+def test_a_refined_walled_packing_is_judged_and_keeps_its_low_parts_in_its_file(walls_low,
+                                                                              tmp_path):
     r = refine(walls_low)
-    q = dataclasses.replace(walls_low, positions=r.positions, positions_lo=r.positions_lo)
+    q = r.packing
+    assert r.source is walls_low and q.converged, q.message
+    assert q.residual == r.residual and np.array_equal(q.positions_lo, r.positions_lo)
+    assert np.array_equal(q.wall_loads, r.wall_loads) and q.pressure == r.pressure
     path = tmp_path / "walls.npz"
     q.save(path)
     back = packing.Packing.load(path)
@@ -288,3 +292,28 @@ def test_a_periodic_box_is_refined_to_its_pressure(periodic_256_low):
     with pytest.raises(InputError, match=r"pressure in a periodic box must be one number"):
         refine(p, pressure=(1e-6, 2e-6))
     assert np.isnan(refine(p).stress_error) and refine(p).box == tuple(p.box)
+    assert r.packing.converged and tuple(r.packing.box) == r.box, r.packing.message
+
+
+def test_forces_from_geometry_on_refined_walls_agree_with_the_contact_law(walls_low):
+    # the refined walled packing is isostatic (excess 0 with the two stress rows): its forces
+    # from geometry alone (forces.refine_forces on the double-double centres) are the
+    # contact-law forces of the refined centres.  They agree to ~1e-14 <f>: the stress rows'
+    # targets are the law forces' virial stress summed in double (1e-16) and the network's
+    # condition (~1.6e3 here) amplifies them (measured 8.6e-15).  On FIRE's own centres the
+    # two differ by what the jam's residual leaves, 1.7e-6.
+    import forces
+
+    def gap(pk, law_f):
+        net = forces.contact_network(pk)
+        geo = forces.refine_forces(net)
+        c = net.backbone_contacts
+        return float(np.max(np.abs(geo.forces[c] - law_f[c])) / np.mean(law_f[c]))
+
+    p = walls_low
+    r = refine(p, pressure=1e-7)
+    q = r.packing
+    assert q.converged and tuple(q.box) == r.box, q.message
+    assert q.excess == 0 and q.contacts.n_contacts == p.contacts.n_contacts
+    refined, fire = gap(q, q.law_forces()), gap(p, p.law_forces())
+    assert refined < 1e-12 and fire > 1e-9
