@@ -6,7 +6,8 @@ Plain arrays in and out; the arithmetic is :mod:`packing.double_double`.
 
 from __future__ import annotations
 
-from packing.double_double import branch, dd_add, dd_div, dd_mul, two_prod, wall_branch
+from packing.double_double import (branch, dd_add, dd_div, dd_law_force, dd_mul, two_prod,
+                                   two_sum, wall_branch)
 from packing.jit import njit
 
 OK = 0
@@ -128,3 +129,32 @@ def add(xh, xl, step):
     """x ← x + step in double-double ((m,) arrays, step float64), in place."""
     for c in range(xh.shape[0]):
         xh[c], xl[c] = dd_add(xh[c], xl[c], step[c], 0.0)
+
+
+@njit
+def law_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, scale, fh, fl):
+    """The contact-law force of every backbone contact in double-double, times ``scale``.
+
+    f = σ^(−k) (δ/σ)^(α−1) (:func:`packing.double_double.dd_law_force`) with δ = r_a + r_b − d
+    for a pair and δ = r_a − h, σ = 2 r_a for a wall (b = −1 − w), the distances d, h from the
+    double-double centres; ``scale`` a double (the target over the law's own pressure, 1.0
+    for none).  Writes (fh, fl), shape (N_c,); returns OK, or DEGENERATE where a branch
+    vector has length 0.
+    """
+    status = OK
+    for c in range(a.shape[0]):
+        i = a[c]
+        j = b[c]
+        if j >= 0:
+            dxh, dxl, dyh, dyl, dh, dl = branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
+            if not dh > 0.0:
+                status = DEGENERATE
+            sh, sl = two_sum(rad[i], rad[j])
+            oh, ol = dd_add(sh, sl, -dh, -dl)
+        else:
+            nx, ny, dh, dl = wall_branch(xh, xl, L, i, -1 - j)
+            sh, sl = 2.0 * rad[i], 0.0
+            oh, ol = dd_add(rad[i], 0.0, -dh, -dl)
+        gh, gl = dd_law_force(oh, ol, sh, sl, alpha, kexp)
+        fh[c], fl[c] = dd_mul(gh, gl, scale, 0.0)
+    return status

@@ -26,6 +26,7 @@ from forces.network import ContactNetwork, network_arg
 from forces.solution import ForceSolution, ForceStatus
 from forces.solve import _factor, _system, _targets, solve_forces
 from packing.double_double import U_DD
+from packing.law import force_exponents
 
 #: the refinement stops once every row's residual is within this many double-double roundings
 #: of the size of its terms, max_i |r_i| / (|A||f| + |b|)_i ≤ RESIDUAL_GOAL · U_DD (the
@@ -35,6 +36,10 @@ RESIDUAL_GOAL = 64.0
 #: rounding of the residual in the error bound: γ = ROUNDING · U_DD per unit of |A||f|, the
 #: roundings of the branch vector, the normal and the row sum of at most ~10 terms (5.12)
 ROUNDING = 32.0
+#: the self-stress part of a ``nearest_law`` refinement is projected in double: its error is
+#: about NULL_ROUNDING · ε κ₁ ‖f − f_ref‖_∞ (the projector's rounding on a vector that small)
+NULL_ROUNDING = 4.0
+EPS = float(np.finfo(float).eps)
 #: default cap on refinement steps (at κ ≈ 10⁴ each step gains ~12 digits: 3 steps suffice)
 MAX_STEPS = 8
 #: the methods whose solution is refined (the contact-law forces are not a solve; lsmr/lsqr
@@ -183,13 +188,53 @@ def refine_forces(network, *, method="auto", pressure=None,
     square = sol.status is ForceStatus.ISOSTATIC
     solver = _Corrector(sys_.system, net, square)
     geo = _geometry(net)
-    fh = np.ascontiguousarray(sol.backbone_forces, dtype=float)
-    fl = np.zeros_like(fh)
+    nearest = not square and sol.method == "nearest_law"
+    if nearest:
+        fh, fl = _law_reference(net, geo, v.pressure(pressure))
+        ref = (fh.copy(), fl.copy())
+    else:
+        fh = np.ascontiguousarray(sol.backbone_forces, dtype=float)
+        fl = np.zeros_like(fh)
     best, history, status = _iterate(geo, sys_, solver, fh, fl, max_steps)
+    if nearest:
+        best, history, status, drift = _nearest(geo, sys_, solver, best, history, ref,
+                                                max_steps)
     fh, fl, r, t = best[:4]
     fbar = float(np.mean(np.abs(fh))) if fh.size else 1.0
-    bound = solver.error_bound(np.abs(r) + ROUNDING * U_DD * t) / fbar if square else math.nan
+    if square:
+        bound = solver.error_bound(np.abs(r) + ROUNDING * U_DD * t) / fbar
+    elif nearest:
+        bound = (solver.error_bound(np.abs(r) + ROUNDING * U_DD * t)
+                 + NULL_ROUNDING * EPS * sol.condition * drift) / fbar
+    else:
+        bound = math.nan
     return _result(net, sol, best, fbar, bound, history, status, t0)
+
+
+def _law_reference(net, geo, pressure):
+    """(hi, lo): the reference of ``nearest_law`` in double-double, the contact-law forces of
+    the stored centres times p_target / p_law (the double solve's scale, bitwise)."""
+    _, _, p_target = _targets(net, pressure, None)
+    alpha, kexp = force_exponents(net.contact_law)
+    fh, fl = np.empty(geo.a.size), np.empty(geo.a.size)
+    KR.law_forces(geo.xh, geo.xl, np.ascontiguousarray(net.radii, dtype=float), geo.L, geo.a,
+                  geo.b, geo.shift, float(alpha), float(kexp), p_target / net.pressure, fh, fl)
+    return fh, fl
+
+
+def _nearest(geo, sys_, solver, best, history, ref, max_steps):
+    """The self-stress part of a ``nearest_law`` refinement: the balanced forces nearest the
+    reference f_ref satisfy P_N (f − f_ref) = 0 (P_N the projector on the self-stresses);
+    the corrections A⁺r of :func:`_iterate` lie in range Aᵀ only to the double solve's
+    rounding, so that component is removed, f ← f − P_N v with v = f − f_ref (small: the
+    reference's imbalance, so P_N v in double is accurate to ε κ |v|), and the balance
+    refined again.  (best, history, status, ‖v‖_∞)."""
+    fh, fl = best[0].copy(), best[1].copy()
+    v = (fh - ref[0]) + (fl - ref[1])          # the difference of nearby numbers: exact hi
+    drift = v - solver.correct(sys_.system.A @ v)
+    KR.add(fh, fl, -drift)
+    again, more, status = _iterate(geo, sys_, solver, fh, fl, max_steps)
+    return again, history + more[1:], status, float(np.max(np.abs(v))) if v.size else 0.0
 
 
 def _refuse_unsupported(net):
@@ -315,14 +360,30 @@ class _Corrector:
             self.correct = self.bord.pinv
 
     def error_bound(self, g):
-        """‖ |A⁻¹| g ‖_∞ = ‖diag(g) A⁻ᵀ‖₁ for g >= 0, estimated by onenormest (5.12)."""
+        """‖ |A⁻¹| g ‖_∞ = ‖diag(g) A⁻ᵀ‖₁ for g >= 0, estimated by onenormest (5.12); for a
+        hyperstatic A, ‖ |A⁺| g ‖_∞ = ‖diag(g) A⁺ᵀ‖₁ the same way (the operator padded to
+        N_c × N_c with zero rows)."""
         n = g.size
-        lu = self.lu
-        op = spla.LinearOperator(
-            (n, n), dtype=float,
-            matvec=lambda y: g * lu.solve(np.ravel(y), trans="T"),
-            rmatvec=lambda y: lu.solve(g * np.ravel(y)))
-        return _onenormest(op) if n else 0.0
+        if n == 0:
+            return 0.0
+        if hasattr(self, "lu"):
+            lu = self.lu
+            op = spla.LinearOperator(
+                (n, n), dtype=float,
+                matvec=lambda y: g * lu.solve(np.ravel(y), trans="T"),
+                rmatvec=lambda y: lu.solve(g * np.ravel(y)))
+            return _onenormest(op)
+        bord = self.bord
+        nc = bord.B.shape[1]
+
+        def fwd(u):
+            out = np.zeros(nc)
+            out[:n] = g * bord.pinv_T(np.ravel(u))
+            return out
+
+        op = spla.LinearOperator((nc, nc), dtype=float, matvec=fwd,
+                                 rmatvec=lambda x: bord.pinv(g * np.ravel(x)[:n]))
+        return _onenormest(op)
 
 
 def _result(net, sol, best, fbar, bound, history, status, t0):
@@ -339,9 +400,14 @@ def _result(net, sol, best, fbar, bound, history, status, t0):
     double_error = float(np.max(np.abs((sol.backbone_forces - fh) - fl))) / fbar
     steps = len(history) - 1
     where = "double-double centres" if net.positions_lo is not None else "double centres"
-    what = ("isostatic: the unique solution" if sol.status is ForceStatus.ISOSTATIC
-            else f"hyperstatic ({sol.null_dim} self-stresses chosen by {sol.method} in double): "
-                 f"balanced to double-double, no error bound")
+    if sol.status is ForceStatus.ISOSTATIC:
+        what = "isostatic: the unique solution"
+    elif math.isfinite(bound):
+        what = (f"hyperstatic ({sol.null_dim} self-stresses): the balanced forces nearest the "
+                f"contact-law forces, both in double-double")
+    else:
+        what = (f"hyperstatic ({sol.null_dim} self-stresses chosen by {sol.method} in double): "
+                f"balanced to double-double, no error bound")
     bound_str = f", error bound {bound:.2g} <f>" if math.isfinite(bound) else ""
     message = (f"{status.value} after {steps} correction{'s' if steps != 1 else ''} on the "
                f"{where}; {what}; residual {residual:.2g} <f>{bound_str}; the double solve "

@@ -12,26 +12,12 @@ from __future__ import annotations
 
 import math
 
-from packing.double_double import (branch, dd_add, dd_div, dd_mul, dd_sqrt, two_prod,
-                                   two_sum, wall_branch)
+from packing.double_double import (branch, dd_add, dd_div, dd_law_force, dd_mul,
+                                   two_prod, two_sum, wall_branch)
 from packing.jit import njit
 
 OK = 0
 OPENED = 1
-
-
-@njit(inline="always")
-def _law(dh, dl, sh, sl, alpha, kexp):
-    """f = σ^(−k) (δ/σ)^(α−1) for α in {2, 2.5}, k in {0, 1}, in double-double; for δ < 0 the
-    law continued with its sign, f = −σ^(−k) |δ/σ|^(α−1) (a tension)."""
-    xh, xl = dd_div(dh, dl, sh, sl)
-    if alpha == 2.5:
-        ah, al = (-xh, -xl) if xh < 0.0 else (xh, xl)
-        rh, rl = dd_sqrt(ah, al)
-        xh, xl = dd_mul(xh, xl, rh, rl)      # x |x|^(1/2): the sign kept
-    if kexp == 1.0:
-        xh, xl = dd_div(xh, xl, sh, sl)
-    return xh, xl
 
 
 @njit
@@ -81,7 +67,7 @@ def net_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, fh, fl, ch, cl, vir):
         dh, dl = dd_add(sh, sl, -rh, -rl)
         if not dh > 0.0:
             status = OPENED
-        gh, gl = _law(dh, dl, sh, sl, alpha, kexp)
+        gh, gl = dd_law_force(dh, dl, sh, sl, alpha, kexp)
         ch[c] = gh
         cl[c] = gl
         qh, ql = dd_mul(gh, gl, rh, rl)
@@ -187,7 +173,7 @@ def wall_forces(xh, xl, rad, L, disk, wall, alpha, kexp, fh, fl, ch, cl, load):
         dh, dl = dd_add(rad[i], 0.0, -hh, -hl)
         if not dh > 0.0:
             status = OPENED
-        gh, gl = _law(dh, dl, 2.0 * rad[i], 0.0, alpha, kexp)
+        gh, gl = dd_law_force(dh, dl, 2.0 * rad[i], 0.0, alpha, kexp)
         ch[c] = gh
         cl[c] = gl
         load[w, 0], load[w, 1] = dd_add(load[w, 0], load[w, 1], gh, gl)

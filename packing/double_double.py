@@ -128,3 +128,18 @@ def wall_branch(xh, xl, L, i, w):
         return 0.0, -1.0, xh[i, 1], xl[i, 1]
     hh, hl = dd_add(L[1], 0.0, -xh[i, 1], -xl[i, 1])
     return 0.0, 1.0, hh, hl
+
+
+@njit(inline="always")
+def dd_law_force(dh, dl, sh, sl, alpha, kexp):
+    """The contact law f = σ^(−k) (δ/σ)^(α−1) at overlap δ = dh + dl and σ = sh + sl, for
+    α in {2, 2.5} and k in {0, 1} (:func:`packing.law.force_exponents`); for δ < 0 the law
+    continued with its sign, f = −σ^(−k) |δ/σ|^(α−1) (a tension)."""
+    xh, xl = dd_div(dh, dl, sh, sl)
+    if alpha == 2.5:
+        ah, al = (-xh, -xl) if xh < 0.0 else (xh, xl)
+        rh, rl = dd_sqrt(ah, al)
+        xh, xl = dd_mul(xh, xl, rh, rl)      # x |x|^(1/2): the sign kept
+    if kexp == 1.0:
+        xh, xl = dd_div(xh, xl, sh, sl)
+    return xh, xl

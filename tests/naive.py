@@ -556,40 +556,88 @@ def decimal_geometric_forces(xh, xl, box, a, b, shift, backbone, pressure, digit
 
     with localcontext() as ctx:
         ctx.prec = digits
-        x = {int(i): [Decimal(float(xh[i, k])) + Decimal(float(xl[i, k])) for k in range(2)]
-             for i in backbone}
-        L = [Decimal(float(v)) for v in box]
-        row = {int(i): q for q, i in enumerate(backbone)}
-        nc = len(a)
-        n_bal = 2 * (len(backbone) - 1)
-        if n_bal + 1 != nc:
-            raise ValueError(f"not square: {n_bal + 1} equations, {nc} contacts")
-        A = [[Decimal(0)] * nc for _ in range(nc)]
-        rhs = [Decimal(0)] * nc
-        V2 = 2 * L[0] * L[1]
-        for c in range(nc):
-            i, j = int(a[c]), int(b[c])
-            d = [x[j][k] - x[i][k] + int(shift[c][k]) * L[k] for k in range(2)]
-            r = (d[0] * d[0] + d[1] * d[1]).sqrt()
-            for disk, sign in ((i, -1), (j, 1)):
-                for k in range(2):
-                    q = 2 * row[disk] + k
-                    if q < n_bal:
-                        A[q][c] += sign * d[k] / r
-            A[nc - 1][c] = r / V2
-        rhs[nc - 1] = Decimal(float(pressure))
-        for col in range(nc):  # elimination with partial pivoting
-            piv = max(range(col, nc), key=lambda q: abs(A[q][col]))
-            A[col], A[piv] = A[piv], A[col]
-            rhs[col], rhs[piv] = rhs[piv], rhs[col]
-            for q in range(col + 1, nc):
-                if A[q][col] != 0:
-                    m = A[q][col] / A[col][col]
-                    for k in range(col, nc):
-                        A[q][k] -= m * A[col][k]
-                    rhs[q] -= m * rhs[col]
-        f = [Decimal(0)] * nc
-        for q in range(nc - 1, -1, -1):
-            s = rhs[q] - sum(A[q][k] * f[k] for k in range(q + 1, nc))
-            f[q] = s / A[q][q]
-        return f
+        A, _ = _decimal_equations(xh, xl, box, a, b, shift, backbone)
+        if len(A) != len(a):
+            raise ValueError(f"not square: {len(A)} equations, {len(a)} contacts")
+        rhs = [Decimal(0)] * len(A)
+        rhs[-1] = Decimal(float(pressure))
+        return _decimal_solve(A, rhs)
+
+
+def decimal_nearest_forces(xh, xl, radii, box, a, b, shift, backbone, pressure, alpha, kexp,
+                           digits=60):
+    """The balanced forces of a periodic backbone nearest its contact-law forces, in
+    ``decimal`` arithmetic: f* = f_law + Aᵀ (A Aᵀ)⁻¹ (b − A f_law), with A and b the equations
+    of :func:`decimal_geometric_forces` (any number of contacts ≥ equations: a hyperstatic
+    backbone has many solutions, and this is the one nearest f_law in the Euclidean norm),
+    f_law = σ^(−k) (δ/σ)^(α−1) from the same centres.  Returns the forces as Decimals."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = digits
+        A, r = _decimal_equations(xh, xl, box, a, b, shift, backbone)
+        law = []
+        for c in range(len(a)):
+            sig = Decimal(float(radii[int(a[c])])) + Decimal(float(radii[int(b[c])]))
+            q = (sig - r[c]) / sig
+            f = q if alpha == 2.0 else q * q.sqrt()
+            law.append(f / sig if kexp == 1.0 else f)
+        m, nc = len(A), len(a)
+        rhs = [-sum(A[q][c] * law[c] for c in range(nc)) for q in range(m)]
+        rhs[-1] += Decimal(float(pressure))
+        normal = [[sum(A[p][c] * A[q][c] for c in range(nc)) for q in range(m)]
+                  for p in range(m)]
+        mu = _decimal_solve(normal, rhs)
+        return [law[c] + sum(A[q][c] * mu[q] for q in range(m)) for c in range(nc)]
+
+
+def _decimal_equations(xh, xl, box, a, b, shift, backbone):
+    """(A, r): the rows of :func:`decimal_geometric_forces` as lists of Decimals (the balance
+    rows of every backbone disk but the last, then the pressure row), and each contact's
+    centre distance.  Call inside a decimal context."""
+    from decimal import Decimal
+
+    x = {int(i): [Decimal(float(xh[i, k])) + Decimal(float(xl[i, k])) for k in range(2)]
+         for i in backbone}
+    L = [Decimal(float(v)) for v in box]
+    row = {int(i): q for q, i in enumerate(backbone)}
+    nc = len(a)
+    n_bal = 2 * (len(backbone) - 1)
+    A = [[Decimal(0)] * nc for _ in range(n_bal + 1)]
+    V2 = 2 * L[0] * L[1]
+    rs = []
+    for c in range(nc):
+        i, j = int(a[c]), int(b[c])
+        d = [x[j][k] - x[i][k] + int(shift[c][k]) * L[k] for k in range(2)]
+        r = (d[0] * d[0] + d[1] * d[1]).sqrt()
+        for disk, sign in ((i, -1), (j, 1)):
+            for k in range(2):
+                q = 2 * row[disk] + k
+                if q < n_bal:
+                    A[q][c] += sign * d[k] / r
+        A[n_bal][c] = r / V2
+        rs.append(r)
+    return A, rs
+
+
+def _decimal_solve(A, rhs):
+    """Solve the square system A x = rhs (lists of Decimals, changed in place) by Gaussian
+    elimination with partial pivoting."""
+    from decimal import Decimal
+
+    n = len(A)
+    for col in range(n):
+        piv = max(range(col, n), key=lambda q: abs(A[q][col]))
+        A[col], A[piv] = A[piv], A[col]
+        rhs[col], rhs[piv] = rhs[piv], rhs[col]
+        for q in range(col + 1, n):
+            if A[q][col] != 0:
+                m = A[q][col] / A[col][col]
+                for k in range(col, n):
+                    A[q][k] -= m * A[col][k]
+                rhs[q] -= m * rhs[col]
+    x = [Decimal(0)] * n
+    for q in range(n - 1, -1, -1):
+        s = rhs[q] - sum(A[q][k] * x[k] for k in range(q + 1, n))
+        x[q] = s / A[q][q]
+    return x

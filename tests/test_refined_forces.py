@@ -13,6 +13,7 @@ import packing
 import packing._kernels_dd as KD
 from packing.law import force_exponents
 from tests import naive
+from tests import naive_hessian as NH
 
 
 @pytest.fixture(scope="module")
@@ -62,18 +63,88 @@ def test_isostatic_forces_match_a_60_digit_solve_to_1e25(refined_64):
 
 
 def test_double_centres_are_solved_exactly_as_stored(periodic_256):
-    # without positions_lo the centres are the doubles as stored: hyperstatic here, so the 60-digit
-    # solve does not apply; the refined forces must balance to double-double and stay within the
-    # double solve's rounding of it
+    # without positions_lo the centres are the doubles as stored: hyperstatic here, so the
+    # square 60-digit solve does not apply; the refined forces must balance to double-double
+    # and stay within the double solve's rounding of it.  nearest_law (the default) has a
+    # bound, min_norm none (its self-stress part is the double solve's)
     net = forces.contact_network(periodic_256)
     ref = forces.refine_forces(net)
     assert net.positions_lo is None
     assert ref.converged, ref.message
     assert ref.solution.status is forces.ForceStatus.HYPERSTATIC
-    assert np.isnan(ref.error_bound)
+    assert ref.solution.method == "nearest_law" and 0 < ref.error_bound < 1e-12
     assert ref.residual < 1e-26          # measured 3e-28; double's is ~1e-15
     assert ref.solution.residual > 1e3 * ref.residual
-    assert ref.double_error < 1e-12      # corrections are minimum-norm: no new self-stress
+    assert ref.double_error < 1e-12
+    mn = forces.refine_forces(net, method="min_norm")
+    assert mn.converged and np.isnan(mn.error_bound) and "no error bound" in mn.message
+    assert mn.double_error < 1e-12       # corrections are minimum-norm: no new self-stress
+
+
+def _perturbed_crystal(displacement, seed=3):
+    """A 6 x 6 periodic triangular crystal of equal disks (spacing 1, diameter 1 + 1e-3): 108
+    contacts for 71 equations, 37 self-stresses.  Every centre is moved by ~``displacement``
+    (so the contact-law forces do not balance) and given a random low part."""
+    x, box = NH.triangular_crystal(6, 6, 1.0)
+    rng = np.random.default_rng(seed)
+    x = x + rng.normal(size=x.shape) * displacement
+    rad = np.full(len(x), 0.5 * (1 + 1e-3))
+    p = packing.Packing.from_arrays(x, rad, box, warn=False)
+    lo = rng.uniform(-0.5, 0.5, x.shape) * np.spacing(np.asarray(p.positions))
+    return dataclasses.replace(p, positions_lo=lo)
+
+
+def test_hyperstatic_forces_are_the_nearest_to_the_law_in_double_double_within_their_bound():
+    # the exactly known answer: the balanced forces nearest the contact-law forces,
+    # f* = f_law + A^T (A A^T)^-1 (b - A f_law), in 60-digit decimal arithmetic on the same
+    # double-double centres (tests/naive.py).  The double solve picks the self-stresses with
+    # the rounding of f_law in double, ~1e-15 <f> off; the refinement starts from f_law in
+    # double-double and projects out the self-stress drift of its corrections, leaving
+    # ~eps kappa |f - f_law| (measured 1.1e-24 against 1.5e-15 for the double solve).
+    p = _perturbed_crystal(1e-12)
+    net = forces.contact_network(p)
+    ref = forces.refine_forces(net)
+    assert ref.converged and ref.solution.method == "nearest_law", ref.message
+    assert ref.solution.null_dim == 37
+    bc = net.backbone_contacts
+    exact = naive.decimal_nearest_forces(np.asarray(p.positions), np.asarray(p.positions_lo),
+                                         np.asarray(p.radii), tuple(p.box), net.i[bc],
+                                         net.j[bc], net.shift[bc], net.backbone, net.pressure,
+                                         2.0, 1.0)
+    fbar = float(np.mean(ref.forces[bc]))
+    err = max(abs(Decimal(float(ref.forces[c])) + Decimal(float(ref.forces_lo[c])) - e)
+              for c, e in zip(bc, exact))
+    err_double = max(abs(Decimal(float(ref.solution.forces[c])) - e) for c, e in zip(bc, exact))
+    err, err_double = float(err) / fbar, float(err_double) / fbar
+    # the bound holds (its self-stress term, 4 eps kappa |v|, is an estimate: measured 100x
+    # the error here) and is far below double's
+    assert err <= ref.error_bound < 1e-20
+    assert err < 1e-22 and err_double > 1e6 * err
+    assert "nearest the contact-law forces" in ref.message
+
+
+def test_hyperstatic_bound_grows_with_the_imbalance_of_the_law_forces():
+    # moved by 1e-7 instead of 1e-12 the law forces are 1e5 times further from balance: the
+    # self-stress part of the error is eps kappa |f - f_law|, so error and bound grow with it
+    # (measured 8e-20 and 1.1e-17), still far below the double solve's 1.7e-15
+    p = _perturbed_crystal(1e-7)
+    net = forces.contact_network(p)
+    ref = forces.refine_forces(net)
+    bc = net.backbone_contacts
+    exact = naive.decimal_nearest_forces(np.asarray(p.positions), np.asarray(p.positions_lo),
+                                         np.asarray(p.radii), tuple(p.box), net.i[bc],
+                                         net.j[bc], net.shift[bc], net.backbone, net.pressure,
+                                         2.0, 1.0)
+    fbar = float(np.mean(ref.forces[bc]))
+    err = float(max(abs(Decimal(float(ref.forces[c])) + Decimal(float(ref.forces_lo[c])) - e)
+                    for c, e in zip(bc, exact))) / fbar
+    assert err <= ref.error_bound < 1e-15
+    assert ref.error_bound > 1e3 * _bound_at(1e-12)
+
+
+def _bound_at(displacement):
+    return forces.refine_forces(forces.contact_network(_perturbed_crystal(displacement))
+                                ).error_bound
 
 
 def test_refined_geometric_forces_agree_with_the_double_double_contact_law(isostatic_64,
