@@ -43,7 +43,7 @@ def _run(n, p, seed, boundary):
     free = packing.refine(pk, target=1e-30, max_iter=12, pressure=p)
     return [n, p, seed, pk.status.value, t_jam, r.residual_start, r.residual, r.iterations,
             r.seconds, moved, r.status.value, held, free.stress_error, free.residual,
-            free.iterations, free.seconds], np.asarray(r.history)
+            free.iterations, free.seconds, free.status.value], np.asarray(r.history)
 
 
 COLUMNS = [("N", "{}"), ("p", "{:g}"), ("seed", "{}"), ("jam verdict", "{}"),
@@ -51,7 +51,7 @@ COLUMNS = [("N", "{}"), ("p", "{:g}"), ("seed", "{}"), ("jam verdict", "{}"),
            ("steps", "{}"), ("refine s", "{:.2f}"), ("max move / r_min", "{:.1e}"),
            ("refine status", "{}"), ("stress err held", "{:.1e}"),
            ("stress err moved", "{:.1e}"), ("moved: refined", "{:.2g}"), ("steps", "{}"),
-           ("s", "{:.2f}")]
+           ("s", "{:.2f}"), ("status", "{}")]
 
 
 def main(argv=None):
