@@ -237,25 +237,51 @@ def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER
     run = _start(packing)
     p_cur, rungs, status = float(packing.pressure), [], DecompressStatus.REACHED
     full = step = 1.0 / rungs_per_decade          # the rung, in decades
-    tries, caged = 0, None
+    tries, caged, event, idle = 0, None, None, 0
     while True:
         status = _done(p_cur, pressure, lowest, isostatic, rungs)
         if status is not None:
             break
         p_t = max(p_cur * 10.0 ** (-step), pressure if p_cur > _ABOVE * pressure else lowest)
         saved, t1 = run.copy(), time.perf_counter()
-        settled = _settle(run, p_t, may_open=step <= MIN_STEP or tries >= EVENT_TRIES)
+        settled = _settle(run, p_t, may_open=step <= _finest(p_cur) or tries >= EVENT_TRIES,
+                          event=event)
         if isinstance(settled, _Tension):     # a contact opened inside the rung: locate it
             step = _event_step(saved, settled, p_cur, p_t)
-            run, tries = saved, tries + 1
+            run, tries, event = saved, tries + 1, settled
             continue
         if isinstance(settled, tuple):
             return _failed(packing, *settled, rungs, t0, last=saved, at=p_t)
         rungs.append(dict(settled, pressure=p_t, seconds=time.perf_counter() - t1))
         if caged is None and _stuck_rattler(run):    # the first rung to cage a rattler
             caged = (saved, len(rungs) - 1, p_t)
-        p_cur, step, tries = p_t, full, 0
+        idle = idle + 1 if settled["steps"] == 0 and settled["opened"] == 0 else 0
+        if idle > EVENT_TRIES:                       # a guard: rungs that change nothing
+            return _failed(packing, DecompressStatus.STALLED,
+                           f"at p_t = {p_t:.3g}: {idle} rungs in a row changed nothing",
+                           rungs, t0, last=saved, at=p_t)
+        p_cur = p_t
+        step, tries, event = _after_rung(run, event, p_cur, full, tries)
     return _finish(packing, run, rungs, status, target, t0, caged)
+
+
+def _after_rung(run, event, p_cur, full, tries):
+    """(step, tries, event) of the rung after one settled at p_cur: a full rung, or, where
+    the rung was shortened to open ``event`` and it is still in the network (the secant
+    landed short of its zero: forces are not linear in p), the secant again from here to
+    where it was found, with that tension halved (the Illinois rule: a secant kept on one
+    side of a root would creep towards it and never cross)."""
+    if event is None or event.index_in(run.net) is None or not event.at < p_cur:
+        return full, 0, None
+    event = dataclasses.replace(event, force=0.5 * event.force)
+    return _event_step(run, event, p_cur, event.at), tries + 1, event
+
+
+def _finest(p) -> float:
+    """The shortest rung (decades) that changes the state at pressure p: MIN_STEP, or the
+    rung's pressure tolerance where that is coarser (a rung within it takes no Newton step,
+    so a contact located closer than that must be opened where it is)."""
+    return max(MIN_STEP, _pressure_tol(p) / math.log(10.0))
 
 
 def _settle_fire_stop(packing, pressure=None, target=1e-20) -> Decompression:
@@ -350,6 +376,8 @@ class _Tension:
     b: int
     shift: tuple
     force: float
+    #: the rung's target pressure where it was found
+    at: float = math.nan
 
     def index_in(self, net):
         """Its index in the network ``net``, or None where ``net`` does not hold it."""
@@ -359,10 +387,13 @@ class _Tension:
         return int(hit[0]) if hit.size else None
 
 
-def _settle(run, p_t, *, may_open):
+def _settle(run, p_t, *, may_open, event=None):
     """Settle one rung: Newton on the network, then its changes, until none is left.  A dict
     of the rung's numbers; a :class:`_Tension` where a contact's tension exceeds EVENT_TOL ⟨f⟩
-    (unless ``may_open``); or (status, why) where the rung cannot be settled."""
+    (unless ``may_open``); or (status, why) where the rung cannot be settled.  ``event``: the
+    contact whose zero this rung was shortened to reach; with ``may_open`` it opens here if
+    its force is within EVENT_TOL ⟨f⟩ of zero, in tension or not (the rung may be too short
+    for the pressure to move it across)."""
     opened, closed, steps = set(), 0, 0
     for _ in range(MAX_CHANGES):
         why, done = _newton(run, p_t)
@@ -372,12 +403,21 @@ def _settle(run, p_t, *, may_open):
                       else DecompressStatus.STALLED)
             return status, f"at p_t = {p_t:.3g}: {why}"
         f = _forces(run)
+        i = None if event is None or not may_open else event.index_in(run.net)
+        if i is not None and f[i] <= EVENT_TOL * float(np.mean(f)):
+            event = None                            # it opens here, once
+            opened.add(_open_one(run, i))
+            if _excess(run.net) < 0:
+                return DecompressStatus.UNJAMMED, (
+                    f"at p_t = {p_t:.3g}: a contact opened with none in excess "
+                    f"(excess {_excess(run.net)})")
+            continue
         if f.size and f.min() < 0.0:
             i = int(np.argmin(f))
             if not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
                 return _Tension(a=int(run.net.a[i]), b=int(run.net.b[i]),
                                 shift=(int(run.net.shift[i, 0]), int(run.net.shift[i, 1])),
-                                force=float(f[i]))
+                                force=float(f[i]), at=p_t)
             opened.add(_open_one(run, i))
             if _excess(run.net) < 0:
                 return DecompressStatus.UNJAMMED, (

@@ -474,3 +474,64 @@ def test_a_rearrangement_fire_made_below_the_target_is_settled_at_it(monkeypatch
     assert p.converged and p.positions_lo is not None, p.message
     # at p_t to the box's rounding (4 eps / p_t ~ 3e-9), refined to decompress's target
     assert abs(p.pressure / 3e-7 - 1.0) < 1e-8 and p.residual < 1e-20
+
+
+def test_a_rung_shortened_to_a_contacts_zero_opens_that_contact(monkeypatch):
+    # a rung shorter than its own pressure resolution takes no Newton step, so the contact it
+    # was shortened for keeps its (tiny) force: it must open there, or the decompression
+    # would land on it again and again (N = 4096, seed 41 looped so for hours).  Forced here
+    # with EVENT_TOL raised to <f> on a network with one contact in excess: the weakest
+    # contact, named as the event, opens although it is not in tension (it carries a real
+    # force: without it a neighbour becomes a rattler and the excess falls to -1, so the rung
+    # says the network unjams there)
+    from packing import decompression as D
+
+    p = packing.jam(packing.Scene(n=128, pressure=1e-6, seed=10))
+    assert p.excess == 1
+    run = D._start(p)
+    f = D._forces(run)
+    k = int(np.argmin(f))
+    event = D._Tension(a=int(run.net.a[k]), b=int(run.net.b[k]),
+                       shift=(int(run.net.shift[k, 0]), int(run.net.shift[k, 1])),
+                       force=-float(f[k]), at=0.5 * float(p.pressure))
+    monkeypatch.setattr(D, "EVENT_TOL", 1.0)
+    idle = D._settle(run.copy(), float(p.pressure), may_open=True)
+    assert idle["opened"] == 0                          # nothing is in tension ...
+    status, why = D._settle(run, float(p.pressure), may_open=True, event=event)
+    assert status is DecompressStatus.UNJAMMED and "a contact opened" in why   # ... but it opens
+
+
+def test_a_secant_that_lands_short_is_taken_again_with_the_tension_halved(start):
+    # regula falsi from one side creeps towards a root and never crosses it: after a rung
+    # that landed short of its contact's zero, the next rung is the secant again from there
+    # with the far end's tension halved (Illinois), not a full rung
+    from packing import decompression as D
+
+    run = D._start(start)
+    f = D._forces(run)
+    k = int(np.argmin(f))
+    p_cur = float(start.pressure)
+    event = D._Tension(a=int(run.net.a[k]), b=int(run.net.b[k]),
+                       shift=(int(run.net.shift[k, 0]), int(run.net.shift[k, 1])),
+                       force=-0.5 * float(f[k]), at=0.5 * p_cur)
+    step, tries, again = D._after_rung(run, event, p_cur, 0.5, 3)
+    assert tries == 4 and again.force == 0.5 * event.force and again.at == event.at
+    # the secant from f_k at p_cur to the halved tension at p_cur / 2, by hand
+    p_s = p_cur + (event.at - p_cur) * f[k] / (f[k] - again.force)
+    assert step == pytest.approx(math.log10(p_cur / p_s) * (1.0 + D.EVENT_OVERSHOOT),
+                                 rel=1e-12)
+    assert D._after_rung(run, None, p_cur, 0.5, 3) == (0.5, 0, None)   # no event: a full rung
+    gone = dataclasses.replace(event, b=int(run.net.a[k]))              # not in the network
+    assert D._after_rung(run, gone, p_cur, 0.5, 3) == (0.5, 0, None)
+
+
+@pytest.mark.slow     # an N = 4096 jam (~80 s)
+def test_a_decompression_whose_secants_crept_converges():
+    # N = 4096, p = 1e-10, seed 41: from 9.4e-8 every secant on contact 899-1961 landed short
+    # of its zero (its force is not linear in p), the pressure crept down by ever smaller
+    # rungs, and at 6.75e-8 a rung 1e-12 decades long changed nothing and was repeated
+    # without end.  With the Illinois secant the contact is located at 9.2e-8 in six rungs,
+    # the network unjams there, FIRE rearranges it, and the jam converges
+    p = packing.jam(packing.Scene(n=4096, pressure=1e-10, seed=41, precision="double-double"))
+    assert p.converged, p.message
+    assert p.residual < 1e-18
