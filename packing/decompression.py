@@ -406,18 +406,13 @@ def _settle(run, p_t, *, may_open, event=None):
         i = None if event is None or not may_open else event.index_in(run.net)
         if i is not None and f[i] <= EVENT_TOL * float(np.mean(f)):
             event = None                            # it opens here, once
-            opened.add(_open_one(run, i))
-            if _excess(run.net) < 0:
-                return DecompressStatus.UNJAMMED, (
-                    f"at p_t = {p_t:.3g}: a contact opened with none in excess "
-                    f"(excess {_excess(run.net)})")
-            continue
-        if f.size and f.min() < 0.0:
-            i = int(np.argmin(f))
-            if not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
+        else:
+            i = int(np.argmin(f)) if f.size and f.min() < 0.0 else None
+            if i is not None and not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
                 return _Tension(a=int(run.net.a[i]), b=int(run.net.b[i]),
                                 shift=(int(run.net.shift[i, 0]), int(run.net.shift[i, 1])),
                                 force=float(f[i]), at=p_t)
+        if i is not None:
             opened.add(_open_one(run, i))
             if _excess(run.net) < 0:
                 return DecompressStatus.UNJAMMED, (

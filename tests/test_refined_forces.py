@@ -94,18 +94,11 @@ def _perturbed_crystal(displacement, seed=3):
     return dataclasses.replace(p, positions_lo=lo)
 
 
-def test_hyperstatic_forces_are_the_nearest_to_the_law_in_double_double_within_their_bound():
-    # the exactly known answer: the balanced forces nearest the contact-law forces,
-    # f* = f_law + A^T (A A^T)^-1 (b - A f_law), in 60-digit decimal arithmetic on the same
-    # double-double centres (tests/naive.py).  The double solve picks the self-stresses with
-    # the rounding of f_law in double, ~1e-15 <f> off; the refinement starts from f_law in
-    # double-double and projects out the self-stress drift of its corrections, leaving
-    # ~eps kappa |f - f_law| (measured 1.1e-24 against 1.5e-15 for the double solve).
-    p = _perturbed_crystal(1e-12)
+def _against_decimal(p):
+    """(refine_forces of p, its error and the double solve's against the nearest-law forces
+    in 60-digit decimal arithmetic, both relative to <f>)."""
     net = forces.contact_network(p)
     ref = forces.refine_forces(net)
-    assert ref.converged and ref.solution.method == "nearest_law", ref.message
-    assert ref.solution.null_dim == 37
     bc = net.backbone_contacts
     exact = naive.decimal_nearest_forces(np.asarray(p.positions), np.asarray(p.positions_lo),
                                          np.asarray(p.radii), tuple(p.box), net.i[bc],
@@ -115,7 +108,19 @@ def test_hyperstatic_forces_are_the_nearest_to_the_law_in_double_double_within_t
     err = max(abs(Decimal(float(ref.forces[c])) + Decimal(float(ref.forces_lo[c])) - e)
               for c, e in zip(bc, exact))
     err_double = max(abs(Decimal(float(ref.solution.forces[c])) - e) for c, e in zip(bc, exact))
-    err, err_double = float(err) / fbar, float(err_double) / fbar
+    return ref, float(err) / fbar, float(err_double) / fbar
+
+
+def test_hyperstatic_forces_are_the_nearest_to_the_law_in_double_double_within_their_bound():
+    # the exactly known answer: the balanced forces nearest the contact-law forces,
+    # f* = f_law + A^T (A A^T)^-1 (b - A f_law), in 60-digit decimal arithmetic on the same
+    # double-double centres (tests/naive.py).  The double solve picks the self-stresses with
+    # the rounding of f_law in double, ~1e-15 <f> off; the refinement starts from f_law in
+    # double-double and projects out the self-stress drift of its corrections, leaving
+    # ~eps kappa |f - f_law| (measured 1.1e-24 against 1.5e-15 for the double solve).
+    ref, err, err_double = _against_decimal(_perturbed_crystal(1e-12))
+    assert ref.converged and ref.solution.method == "nearest_law", ref.message
+    assert ref.solution.null_dim == 37
     # the bound holds (its self-stress term, 4 eps kappa |v|, is an estimate: measured 100x
     # the error here) and is far below double's
     assert err <= ref.error_bound < 1e-20
@@ -127,18 +132,8 @@ def test_hyperstatic_bound_grows_with_the_imbalance_of_the_law_forces():
     # moved by 1e-7 instead of 1e-12 the law forces are 1e5 times further from balance: the
     # self-stress part of the error is eps kappa |f - f_law|, so error and bound grow with it
     # (measured 8e-20 and 1.1e-17), still far below the double solve's 1.7e-15
-    p = _perturbed_crystal(1e-7)
-    net = forces.contact_network(p)
-    ref = forces.refine_forces(net)
-    bc = net.backbone_contacts
-    exact = naive.decimal_nearest_forces(np.asarray(p.positions), np.asarray(p.positions_lo),
-                                         np.asarray(p.radii), tuple(p.box), net.i[bc],
-                                         net.j[bc], net.shift[bc], net.backbone, net.pressure,
-                                         2.0, 1.0)
-    fbar = float(np.mean(ref.forces[bc]))
-    err = float(max(abs(Decimal(float(ref.forces[c])) + Decimal(float(ref.forces_lo[c])) - e)
-                    for c, e in zip(bc, exact))) / fbar
-    assert err <= ref.error_bound < 1e-15
+    ref, err, err_double = _against_decimal(_perturbed_crystal(1e-7))
+    assert err <= ref.error_bound < 1e-15 and err_double > 10 * ref.error_bound
     assert ref.error_bound > 1e3 * _bound_at(1e-12)
 
 
