@@ -17,8 +17,8 @@ import sys
 from hgrain import __version__
 
 # Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ["pack", "forces", "stats", "layers", "htheorem", "recursion", "ensemble", "demo",
-            "criticality"]
+COMMANDS = ["pack", "refine", "forces", "stats", "layers", "htheorem", "recursion", "ensemble",
+            "demo", "criticality"]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -317,3 +317,29 @@ def test_forces_from_geometry_on_refined_walls_agree_with_the_contact_law(walls_
     assert q.excess == 0 and q.contacts.n_contacts == p.contacts.n_contacts
     refined, fire = gap(q, q.law_forces()), gap(p, p.law_forces())
     assert refined < 1e-12 and fire > 1e-9
+
+
+def test_the_refine_command_saves_the_refined_packing_and_nothing_on_a_fallback(walls_low,
+                                                                               tmp_path,
+                                                                               capsys):
+    import json
+
+    from hgrain.cli import main
+
+    src, out = tmp_path / "w.npz", tmp_path / "w-refined.npz"
+    walls_low.save(src)
+    assert main(["refine", str(src), "--out", str(out), "--pressure", "1e-7", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["status"] == "converged" and summary["converged"]
+    q = packing.Packing.load(out)
+    assert q.positions_lo is not None and q.residual <= 1e-20
+    assert tuple(q.box) == tuple(summary["box"]) != tuple(walls_low.box)   # the pistons moved
+    # gravity is not refined: one line, exit 1, no file
+    heavy = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=2, boundary="walls",
+                                      gravity=1e-3))
+    heavy.save(src)
+    none = tmp_path / "none.npz"
+    assert main(["refine", str(src), "--out", str(none)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("hgrain refine: ") and "nothing written" in err[-1]
+    assert not none.exists()

@@ -845,6 +845,13 @@ CLI_CASES = [
     ("demo workers 0", ["demo", "--workers", "0", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo contact law", ["demo", "--contact-law", "linear", "--out", "{o}/demo"], ["{o}/demo"], None),
     ("demo out file", ["demo", "--n", "16", "--count", "2", "--out", "{d}/file.txt"], [], None),
+    # refine (the output path is checked before the file is read)
+    ("refine target 2", ["refine", "{p}", "--out", "{o}/o.npz", "--target", "2"], ["{o}/o.npz"], None),
+    ("refine pressure -1", ["refine", "{p}", "--out", "{o}/o.npz", "--pressure", "-1"], ["{o}/o.npz"], None),
+    ("refine max-iter 0", ["refine", "{p}", "--out", "{o}/o.npz", "--max-iter", "0"], ["{o}/o.npz"], None),
+    ("refine out ext", ["refine", "{p}", "--out", "{o}/o.txt"], ["{o}/o.txt"], None),
+    ("refine missing file", ["refine", "{d}/no-such.npz", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
+    ("refine no out", ["refine", "{p}"], [], None),
     # top level
     ("unknown command", ["no-such-command"], [], None),
 ]
