@@ -6,9 +6,11 @@ FIRE cannot jam at pressures where its residual, ε L/δ, reaches the weakest co
 (:mod:`packing.convergence`): there it leaves packings a contact or more short of isostatic.
 Decompression starts instead from a packing jammed where double precision resolves it, and
 lowers the target pressure by rungs of a factor ``10**(-1/rungs_per_decade)``.  At each rung the
-positions (double-double, :mod:`packing._kernels_dd`) and the common box scale follow Newton's
-method on the enthalpy ℋ = U + p_t A of the network (:func:`packing.refinement._step`): the
-first step from the rung above is the network's linear response to the change of pressure.
+positions (double-double, :mod:`packing._kernels_dd`) and the box scales (one common scale in a
+periodic box; between walls the two pistons, each at p_t) follow Newton's method on the
+enthalpy ℋ = U + p_t A of the network (:func:`packing.refinement._step`): the first step from
+the rung above is the network's linear response to the change of pressure.  Disk–wall contacts
+are contacts of the network like the pairs.
 The network is an active set:
 
 * a contact whose force reaches zero **opens**: the rung that finds it in tension is shortened
@@ -49,7 +51,7 @@ import numpy as np
 import packing._kernels_dd as KD
 from packing import _kernels as K
 from packing import refinement as R
-from packing.contacts import find_contacts, isostatic_count
+from packing.contacts import WALL_NAMES, find_contacts, isostatic_count
 from packing.convergence import JamStatus
 from packing.law import force_exponents
 from packing.packing import Box, JamStage, Packing
@@ -190,13 +192,14 @@ class _Run:
 
 def decompress(packing, pressure, *, isostatic=False, rungs_per_decade=RUNGS_PER_DECADE,
                target=1e-20, lowest=LOWEST_PRESSURE) -> Decompression:
-    """Decompress a jammed periodic packing in double-double on its contact network.
+    """Decompress a jammed packing in double-double on its contact network.
 
     Parameters
     ----------
     packing : packing.Packing
-        A converged periodic jam without gravity (``packing.converged``), at a pressure above
-        ``pressure``.
+        A converged jam without gravity (``packing.converged``), at a pressure above
+        ``pressure``: periodic (the box scaled to p_t), or between walls (both pistons moved
+        to p_t; the isostatic count has their two rows).
     pressure : float
         The target pressure p_t (the scene's units), below the packing's.
     isostatic : bool
@@ -345,8 +348,8 @@ def _done(p_cur, pressure, lowest, isostatic, rungs):
 def _unsupported(p, *, converged=True) -> str:
     """Why the decompression cannot hold packing ``p`` ('' where it can); a packing that is not
     a converged jam only where ``converged``."""
-    if p.boundary != "periodic" or p.gravity != 0.0:
-        return "decompression holds a periodic box without gravity"
+    if p.gravity != 0.0:
+        return "decompression holds packings without gravity (periodic or walled)"
     if p.scene is not None and p.scene.stress_ratio != 1.0:
         return "decompression holds an isotropic pressure"
     if converged and not p.converged:
@@ -364,7 +367,20 @@ def _start(p) -> _Run:
 
 
 def _excess(net) -> int:
-    return int(net.a.size - isostatic_count(int(np.count_nonzero(~net.rattler)), True))
+    """Contacts beyond the isostatic count: periodic, one pressure row; walls, the two
+    pistons' rows (:func:`packing.contacts.isostatic_count`)."""
+    return int(net.size - isostatic_count(int(np.count_nonzero(~net.rattler)), net.periodic,
+                                          1 if net.periodic else 2))
+
+
+def _tension(net, i, force, p_t) -> "_Tension":
+    """Contact ``i`` of ``net`` (pairs, then walls) found in tension ``force`` at p_t."""
+    if i < net.a.size:
+        return _Tension(a=int(net.a[i]), b=int(net.b[i]),
+                        shift=(int(net.shift[i, 0]), int(net.shift[i, 1])), force=force, at=p_t)
+    k = i - net.a.size
+    return _Tension(a=int(net.wall_disk[k]), b=int(-1 - net.wall[k]), shift=(0, 0), force=force,
+                    at=p_t)
 
 
 @dataclass(frozen=True)
@@ -380,7 +396,11 @@ class _Tension:
     at: float = math.nan
 
     def index_in(self, net):
-        """Its index in the network ``net``, or None where ``net`` does not hold it."""
+        """Its index in the network ``net`` (pairs, then disk–wall contacts, b = −1 − w), or
+        None where ``net`` does not hold it."""
+        if self.b < 0:
+            hit = np.flatnonzero((net.wall_disk == self.a) & (net.wall == -1 - self.b))
+            return int(net.a.size + hit[0]) if hit.size else None
         a, b, shift = net.a, net.b, net.shift
         hit = np.flatnonzero((a == self.a) & (b == self.b) & (shift[:, 0] == self.shift[0])
                              & (shift[:, 1] == self.shift[1]))
@@ -409,9 +429,7 @@ def _settle(run, p_t, *, may_open, event=None):
         else:
             i = int(np.argmin(f)) if f.size and f.min() < 0.0 else None
             if i is not None and not may_open and f[i] < -EVENT_TOL * float(np.mean(f)):
-                return _Tension(a=int(run.net.a[i]), b=int(run.net.b[i]),
-                                shift=(int(run.net.shift[i, 0]), int(run.net.shift[i, 1])),
-                                force=float(f[i]), at=p_t)
+                return _tension(run.net, i, float(f[i]), p_t)
         if i is not None:
             opened.add(_open_one(run, i))
             if _excess(run.net) < 0:
@@ -422,16 +440,15 @@ def _settle(run, p_t, *, may_open, event=None):
         new = _close_new(run)
         if new & opened:
             k = min(new & opened)
-            n = run.xh.shape[0]
             return DecompressStatus.UNJAMMED, (
-                f"at p_t = {p_t:.3g}: the contact of disks {k // n} and {k % n} reached zero "
+                f"at p_t = {p_t:.3g}: the contact of {_named(k, run.xh.shape[0])} reached zero "
                 f"force, and without it the network is not in equilibrium (the pair overlaps "
                 f"again): the packing rearranges here")
         if new:
             closed += len(new)
             continue
         return dict(excess=_excess(run.net), opened=len(opened), closed=closed, steps=steps,
-                    contacts=int(run.net.a.size))
+                    contacts=int(run.net.size))
     return DecompressStatus.STALLED, f"at p_t = {p_t:.3g}: the network kept changing"
 
 
@@ -442,18 +459,22 @@ def _newton(run, p_t) -> tuple[str, int]:
     (why, steps)."""
     ptol = _pressure_tol(p_t)
     steps = 0
+    periodic = run.net.periodic
+    stress = p_t if periodic else (p_t, p_t)          # walls: both pistons at p_t
     for box in (True, False):
         for it in range(RUNG_STEPS + 1):
             _, force, ch, _, res, vir = R._state(run.xh, run.xl, run.rad, run.L, run.net,
                                                  run.law)
-            prel = abs(vir / (2.0 * run.L[0] * run.L[1] * p_t) - 1.0)
+            prel = (abs(vir / (2.0 * run.L[0] * run.L[1] * p_t) - 1.0) if periodic
+                    else R._stress_error(run.xh, run.L, run.net, ch, stress))
             if (prel <= ptol) if box else (res <= RUNG_RESIDUAL):
                 break
             if it == RUNG_STEPS:
                 return (f"{RUNG_STEPS} Newton steps {'with' if box else 'at'} the box left "
                         f"max|F|/<f> = {res:.2g}, |p/p_t - 1| = {prel:.2g}"), steps
+            virial = vir if periodic else R._axis_virial(run.xh, run.L, run.net, ch)
             step = R._step(run.xh, run.rad, run.L, run.net, run.law, force, ch,
-                           p_t if box else None, vir)
+                           stress if box else None, virial)
             if step is None:
                 return SINGULAR, steps
             run.L = R._moved(run.xh, run.xl, run.L, *step)
@@ -472,37 +493,58 @@ def _forces(run) -> np.ndarray:
 
 
 def _key(run, a, b):
+    """One integer per contact: min·n + max for a pair, −1 − (4·disk + w) for disk–wall
+    contact with wall w (:func:`_named` reads it)."""
     n = run.xh.shape[0]
-    return np.minimum(a, b) * n + np.maximum(a, b)
+    a, b = np.asarray(a), np.asarray(b)
+    return np.where(b >= 0, np.minimum(a, b) * n + np.maximum(a, b), -1 - (4 * a + (-1 - b)))
+
+
+def _named(k, n) -> str:
+    """The contact of key ``k`` (:func:`_key`) in words."""
+    if k < 0:
+        disk, wall = divmod(-1 - k, 4)
+        return f"disk {disk} and the {WALL_NAMES[wall]} wall"
+    return f"disks {k // n} and {k % n}"
 
 
 def _open_one(run, i) -> int:
-    """Remove contact ``i`` of the network (the one in the largest tension), and the rattlers
-    it leaves; its pair key."""
-    keep = np.ones(run.net.a.size, dtype=bool)
+    """Remove contact ``i`` of the network (the one in the largest tension; pairs first, then
+    the disk–wall contacts), and the rattlers it leaves; its key (:func:`_key`)."""
+    a, b = R._bodies(run.net)
+    keep = np.ones(a.size, dtype=bool)
     keep[i] = False
-    key = int(_key(run, run.net.a[i], run.net.b[i]))
+    key = int(_key(run, a[i], b[i]))
     _restrict(run, keep)
     return key
 
 
+#: the unit normal from a disk towards each wall (left, right, bottom, top)
+WALL_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+
+
 def _restrict(run, keep) -> None:
-    """Keep the network's contacts ``keep``; disks no longer held become rattlers (their
-    contacts leave, they are moved out of their overlaps)."""
-    a, b, shift, rattler = run.net.a, run.net.b, run.net.shift, run.net.rattler
-    a, b, shift = a[keep], b[keep], shift[keep]
+    """Keep the network's contacts ``keep`` (pairs, then walls); disks no longer held become
+    rattlers (their contacts leave, they are moved out of their overlaps)."""
+    net = run.net
+    m = net.a.size
+    a, b, shift, rattler = net.a[keep[:m]], net.b[keep[:m]], net.shift[keep[:m]], net.rattler
+    wd, ww = net.wall_disk[keep[m:]], net.wall[keep[m:]]
     while True:
-        normal = _normals(run, a, b, shift)
-        loose, _ = K.rattler_mask(run.xh.shape[0], a, b, normal)
+        normal = np.concatenate([_normals(run, a, b, shift), WALL_NORMALS[ww]])
+        loose, _ = K.rattler_mask(run.xh.shape[0], np.concatenate([a, wd]),
+                                  np.concatenate([b, -1 - ww]), np.ascontiguousarray(normal))
         new = loose & ~rattler
         rattler = rattler | loose
         if not new.any():
             break
         stay = ~rattler[a] & ~rattler[b]
         a, b, shift = a[stay], b[stay], shift[stay]
-    run.net = R._Network(np.ascontiguousarray(a), np.ascontiguousarray(b),
-                         np.ascontiguousarray(shift), rattler)
-    R._free_rattlers(run.xh, run.rad, run.L, rattler)
+        wd, ww = wd[~rattler[wd]], ww[~rattler[wd]]
+    run.net = net._replace(a=np.ascontiguousarray(a), b=np.ascontiguousarray(b),
+                           shift=np.ascontiguousarray(shift), rattler=rattler,
+                           wall_disk=np.ascontiguousarray(wd), wall=np.ascontiguousarray(ww))
+    R._free_rattlers(run.xh, run.rad, run.L, rattler, R._boundary(run.net))
 
 
 def _normals(run, a, b, shift):
@@ -511,33 +553,44 @@ def _normals(run, a, b, shift):
 
 
 def _close_new(run) -> set:
-    """Add the backbone pairs that overlap in double-double and are not in the network; push
-    the rattlers out of any overlap.  The pair keys added."""
-    R._free_rattlers(run.xh, run.rad, run.L, run.net.rattler)
+    """Add the backbone contacts (pairs, and disk–wall contacts with walls) that overlap in
+    double-double and are not in the network; push the rattlers out of any overlap.  The
+    keys added."""
+    net = run.net
+    R._free_rattlers(run.xh, run.rad, run.L, net.rattler, R._boundary(net))
     c = _dd_contacts(run)
-    a, b, shift, rattler = run.net.a, run.net.b, run.net.shift, run.net.rattler
+    a, b = R._bodies(net)
     keys = set(_key(run, a, b).tolist())
     ca, cb = np.asarray(c.a), np.asarray(c.b)
     ck = _key(run, ca, cb)
-    new = np.array([k not in keys for k in ck.tolist()], dtype=bool) & (ca != cb) \
-        & ~rattler[ca] & ~rattler[cb]
+    held = ~net.rattler[ca] & ((cb < 0) | ~net.rattler[np.maximum(cb, 0)])
+    new = np.array([k not in keys for k in ck.tolist()], dtype=bool) & (ca != cb) & held
     if not new.any():
         return set()
-    image = _images(run, ca[new], cb[new], np.asarray(c.shift)[new])
-    run.net = R._Network(np.concatenate([a, ca[new]]), np.concatenate([b, cb[new]]),
-                         np.concatenate([shift, image]), rattler)
+    pair, wall = new & (cb >= 0), new & (cb < 0)
+    image = _images(run, ca[pair], cb[pair], np.asarray(c.shift)[pair])
+    run.net = net._replace(a=np.concatenate([net.a, ca[pair]]),
+                           b=np.concatenate([net.b, cb[pair]]),
+                           shift=np.concatenate([net.shift, image]),
+                           wall_disk=np.concatenate([net.wall_disk, ca[wall]]),
+                           wall=np.concatenate([net.wall, -1 - cb[wall]]))
     return set(ck[new].tolist())
 
 
 def _dd_contacts(run):
-    """find_contacts on the run's double-double positions (wrapped into the box)."""
+    """find_contacts on the run's double-double positions (wrapped into a periodic box)."""
+    if not run.net.periodic:
+        return find_contacts(run.xh, run.rad, tuple(run.L), "walls", positions_lo=run.xl)
     xh, xl = run.xh.copy(), run.xl.copy()
     KD.wrap(xh, xl, run.L, np.empty(xh.shape, dtype=np.int64))
     return find_contacts(xh, run.rad, tuple(run.L), "periodic", positions_lo=xl)
 
 
 def _images(run, a, b, shift_wrapped):
-    """The periodic images of pairs found on wrapped positions, for the run's unwrapped ones."""
+    """The periodic images of pairs found on wrapped positions, for the run's unwrapped ones
+    (with walls the positions are not wrapped: the shifts as found)."""
+    if not run.net.periodic:
+        return np.ascontiguousarray(shift_wrapped)
     wrap = np.empty(run.xh.shape, dtype=np.int64)
     KD.wrap(run.xh.copy(), run.xl.copy(), run.L, wrap)
     return np.ascontiguousarray(shift_wrapped - wrap[b] + wrap[a])
@@ -552,7 +605,7 @@ def _finish(packing, run, rungs, status, target, t0, caged=None) -> Decompressio
                                  R.MAX_ITER)
     run.xh, run.xl = best[1], best[2]
     run.steps += len(history) - 1
-    R._free_rattlers(run.xh, run.rad, run.L, run.net.rattler)
+    R._free_rattlers(run.xh, run.rad, run.L, run.net.rattler, R._boundary(run.net))
     stuck = _stuck_rattler(run)
     if stuck and caged is not None:
         saved, k, p_caged = caged
@@ -573,7 +626,8 @@ def _stuck_rattler(run) -> str:
     its normals cannot free it)."""
     c = _dd_contacts(run)
     a, b, rattler = np.asarray(c.a), np.asarray(c.b), run.net.rattler
-    hit = (rattler[a] | rattler[b]) & (a != b) & (np.asarray(c.overlap) > 0)
+    hit = (rattler[a] | rattler[np.maximum(b, 0)]) & (a != b) & (b >= 0) \
+        & (np.asarray(c.overlap) > 0)
     if not hit.any():
         return ""
     k = int(np.flatnonzero(hit)[np.argmax(np.asarray(c.overlap)[hit])])
@@ -593,7 +647,8 @@ def _settled_packing(packing, run, rungs, t0):
     """(the Packing of the run's state, wrapped and judged; its max|F|/⟨f⟩)."""
     _, _, ch, _, res, vir = R._state(run.xh, run.xl, run.rad, run.L, run.net, run.law)
     run = run.copy()
-    KD.wrap(run.xh, run.xl, run.L, np.empty(run.xh.shape, dtype=np.int64))
+    if run.net.periodic:
+        KD.wrap(run.xh, run.xl, run.L, np.empty(run.xh.shape, dtype=np.int64))
     return _packing(packing, run, rungs, res, vir, ch, t0), res
 
 
@@ -609,7 +664,8 @@ def _packing(packing, run, rungs, res, vir, ch, t0) -> Packing:
         box=Box(float(run.L[0]), float(run.L[1])), scene=scene,
         pressure=vir / (2.0 * run.L[0] * run.L[1]), residual=res,
         steps=packing.steps, seconds=packing.seconds + time.perf_counter() - t0,
-        stages=packing.stages + stages, status=JamStatus.IMPORTED, message="decompressed")
+        stages=packing.stages + stages, status=JamStatus.IMPORTED, message="decompressed",
+        wall_loads=R._wall_loads(run.L, run.net, ch))
     return R._with_verdict(q, float(np.mean(ch)))
 
 

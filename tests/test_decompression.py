@@ -153,10 +153,12 @@ def test_a_low_part_above_an_ulp_is_refused(deep, tmp_path):
         packing.Packing.load(path)
 
 
-def test_fallbacks_return_the_packing_itself(walls_128, start):
-    d = decompress(walls_128, 1e-6)
-    assert d.status is DecompressStatus.UNSUPPORTED and d.packing is walls_128
-    assert not d.converged and "periodic" in d.message
+def test_fallbacks_return_the_packing_itself(start):
+    heavy = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=2, boundary="walls",
+                                      gravity=1e-3))
+    d = decompress(heavy, 1e-6)
+    assert d.status is DecompressStatus.UNSUPPORTED and d.packing is heavy
+    assert not d.converged and "without gravity" in d.message
     unconverged = start._judged(packing.JamStatus.STEP_CAP, "step cap reached")
     d = decompress(unconverged, 1e-8)
     assert d.status is DecompressStatus.UNSUPPORTED and d.packing is unconverged
@@ -411,8 +413,12 @@ def test_only_a_fire_stop_at_its_floor_is_handed_to_double_double(fire_floor, st
     assert settled.converged and settled.positions_lo is not None
     not_rigid = dataclasses.replace(fire_floor, status=packing.JamStatus.NOT_RIGID)
     assert P._floor_settled(not_rigid) is not_rigid        # not a floor status: as it is
-    d = D._settle_fire_stop(walls_128)                       # walls: the packing itself
-    assert d.status is DecompressStatus.UNSUPPORTED and d.packing is walls_128
+    d = D._settle_fire_stop(walls_128)                       # walls: settled at p_t as well
+    assert d.status is DecompressStatus.REACHED and d.packing.positions_lo is not None
+    heavy = packing.jam(packing.Scene(n=64, pressure=1e-3, seed=2, boundary="walls",
+                                      gravity=1e-3))
+    d = D._settle_fire_stop(heavy)                           # gravity: the packing itself
+    assert d.status is DecompressStatus.UNSUPPORTED and d.packing is heavy
 
 
 @pytest.fixture(scope="module")
@@ -535,3 +541,66 @@ def test_a_decompression_whose_secants_crept_converges():
     p = packing.jam(packing.Scene(n=4096, pressure=1e-10, seed=41, precision="double-double"))
     assert p.converged, p.message
     assert p.residual < 1e-18
+
+
+# --- walls: the pistons move to each rung's pressure, the disk-wall contacts are in the network
+
+
+@pytest.fixture(scope="module")
+def walls_256():
+    """256 bidisperse disks between walls, pistons at p = 1e-7 (seed 1: excess 0)."""
+    return packing.jam(packing.Scene(n=256, pressure=1e-7, seed=1, boundary="walls"))
+
+
+def test_a_walled_packing_is_decompressed_below_the_double_floor(walls_256):
+    p = walls_256
+    d = decompress(p, 1e-11)
+    assert d.status is DecompressStatus.REACHED and d.converged, d.message
+    q = d.packing
+    assert q.converged and q.positions_lo is not None and q.residual < 1e-18
+    # both pistons at p_t to the box's rounding (4 eps / p_t = 8.9e-5 at 1e-11), opposite
+    # walls equal to the balance
+    tol = packing.refinement.stress_tolerance(1e-11)
+    np.testing.assert_allclose(q.wall_loads, 1e-11, rtol=tol)
+    assert abs(q.wall_loads[0] - q.wall_loads[1]) <= 1e-15 * q.wall_loads[0]
+    # the isostatic count of two pistons, the decompression's own and the packing's
+    from packing import decompression as D
+    assert D._excess(D._start(q).net) == q.excess == 0
+    # forces from geometry on the decompressed centres meet the contact-law forces (the
+    # stress rows' targets are summed in double, times the condition: ~1e-14)
+    import forces
+    net = forces.contact_network(q)
+    geo = forces.refine_forces(net)
+    law = q.law_forces()
+    c = net.backbone_contacts
+    assert geo.solution.status is forces.ForceStatus.ISOSTATIC
+    assert np.max(np.abs(geo.forces[c] - law[c])) / np.mean(law[c]) < 1e-12
+
+
+def test_a_walled_packing_is_decompressed_to_one_state_of_self_stress():
+    # polydisperse between walls: seed 8 at N = 1024 has one contact in excess at 1e-7, which
+    # opens on the way down (measured: isostatic at 1e-9, 7 of 8 seeds; seed 7 unjams)
+    p = packing.jam(packing.Scene(n=1024, pressure=1e-7, seed=8, boundary="walls",
+                                  dispersity="polydisperse"))
+    assert p.excess == 1
+    d = decompress(p, 1e-9, isostatic=True)
+    assert d.status is DecompressStatus.ISOSTATIC, d.message
+    assert d.packing.excess == 0 and d.opened.sum() - d.closed.sum() == 1
+    assert d.packing.converged
+
+
+def test_a_disk_wall_contact_is_opened_and_named_like_a_pair(walls_256):
+    from packing import decompression as D
+
+    run = D._start(walls_256)
+    m = run.net.a.size
+    assert run.net.wall.size > 0
+    f = D._forces(run)
+    t = D._tension(run.net, m, -float(f[m]), 1e-8)      # the first disk-wall contact
+    assert t.b == -1 - int(run.net.wall[0]) and t.index_in(run.net) == m
+    disk, wall = int(run.net.wall_disk[0]), int(run.net.wall[0])
+    key = D._open_one(run, m)
+    assert key < 0 and t.index_in(run.net) is None
+    assert D._named(key, walls_256.n) == \
+        f"disk {disk} and the {packing.contacts.WALL_NAMES[wall]} wall"
+    assert run.net.size < m + len(f)                    # that contact left the network
