@@ -3,10 +3,11 @@ isostatic ones, with what they cost.
 
 ``python -m benchmarks.decompression [--sizes 256 1024 4096] [--seeds 1 2 3] [--start 1e-7]
 [--to 1e-9 1e-10 1e-11 1e-12] [--iso-sizes 256 1024] [--iso-seeds 1 ... 10] [--iso-to 1e-9]
-[--iso-mixtures bidisperse polydisperse]
+[--iso-mixtures bidisperse polydisperse] [--boundary periodic]
 [--fig docs/bench_decompression.png]``
 
-Part 1, the floor moved: for each (N, seed) a periodic packing jammed by FIRE at ``--start``
+Part 1, the floor moved: for each (N, seed) a packing jammed by FIRE at ``--start`` (periodic,
+or with ``--boundary walls`` between walls whose two pistons each rung moves)
 (default law and protocol), then :func:`packing.decompress` down the pressures of ``--to`` in
 turn, each from the last: the verdict of the decompressed packing (the jam's verdict, on
 contacts found in double-double), its excess, max|F|/⟨f⟩ in double-double, |p/p_t − 1|, the
@@ -36,7 +37,7 @@ from benchmarks._report import add_figure_option, header, table, write_figure
 SPREAD = 0.2
 
 
-def _jam(n, p, seed, dispersity="bidisperse"):
+def _jam(n, p, seed, dispersity="bidisperse", boundary="periodic"):
     import packing
 
     t0 = time.perf_counter()
@@ -44,16 +45,16 @@ def _jam(n, p, seed, dispersity="bidisperse"):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", packing.FloorWarning)
         pk = packing.jam(packing.Scene(n=n, pressure=p, seed=seed, dispersity=dispersity,
-                                       **kw))
+                                       boundary=boundary, **kw))
     return pk, time.perf_counter() - t0
 
 
-def _floor_rows(n, seed, start, targets):
+def _floor_rows(n, seed, start, targets, boundary="periodic"):
     """Part 1 for one (N, seed): one row per target pressure."""
     import packing
     from packing.convergence import double_precision_floor
 
-    pk, t_jam = _jam(n, start, seed)
+    pk, t_jam = _jam(n, start, seed, boundary=boundary)
     rows, here = [], pk
     for p_t in sorted(targets, reverse=True):
         if not here.converged:
@@ -62,6 +63,10 @@ def _floor_rows(n, seed, start, targets):
         q = d.packing
         fire_floor = double_precision_floor(tuple(q.box), float(np.mean(q.law_forces()[
             q.contacts.backbone])))
+        if not d.converged:          # the packing came back unchanged: say so, go no lower
+            rows.append([n, seed, pk.status.value, t_jam, p_t, d.status.value, "-", "-",
+                         np.nan, np.nan, int(d.opened.sum()), d.seconds, np.nan])
+            break
         rows.append([n, seed, pk.status.value, t_jam, p_t, d.status.value, q.status.value,
                      q.excess, d.residual, abs(q.pressure / p_t - 1.0), int(d.opened.sum()),
                      d.seconds, fire_floor])
@@ -69,10 +74,10 @@ def _floor_rows(n, seed, start, targets):
     return rows
 
 
-def _iso_row(n, seed, start, to, dispersity):
+def _iso_row(n, seed, start, to, dispersity, boundary="periodic"):
     import packing
 
-    pk, t_jam = _jam(n, start, seed, dispersity)
+    pk, t_jam = _jam(n, start, seed, dispersity, boundary)
     if not pk.converged:
         return [dispersity, n, seed, pk.status.value, pk.excess, "-", np.nan, np.nan, 0, "-",
                 0, np.nan, ""]
@@ -92,9 +97,11 @@ def localized_self_stresses(p) -> str:
     those contacts all join disks of one radius: "12 equal" is a hexagon of equal disks.
 
     The null space of the equilibrium matrix (2N' × N_c, unit normals) at fixed box has
-    dimension excess + 1.  With two states the sparsest combination is found exactly (one
-    vanishing at each contact in turn); with more, a reduced echelon basis (pivoted QR) is
-    reported.  The widest state (the load) is left out.
+    dimension excess + 1 in a periodic box, excess + 2 between walls (a disk–wall contact
+    is a column at its disk alone; the walls carry two loads, σ_xx and σ_yy).  With two states
+    the sparsest combination is found exactly (one vanishing at each contact in turn); with
+    more, a reduced echelon basis (pivoted QR) is reported.  The widest states (the loads)
+    are left out.
     """
     import scipy.linalg as sl
 
@@ -105,12 +112,14 @@ def localized_self_stresses(p) -> str:
     idx = np.full(p.n, -1)
     idx[live] = np.arange(live.size)
     cols = np.arange(a.size)
+    pair = b >= 0
     A = np.zeros((2 * live.size, a.size))
     for u in range(2):
         np.add.at(A, (2 * idx[a] + u, cols), -nrm[:, u])
-        np.add.at(A, (2 * idx[b] + u, cols), nrm[:, u])
+        np.add.at(A, (2 * idx[b[pair]] + u, cols[pair]), nrm[pair, u])
+    loads = 1 if p.boundary == "periodic" else 2
     null = sl.null_space(A, rcond=1e-10)
-    if null.shape[1] < 2:
+    if null.shape[1] <= loads:
         return "-"
     if null.shape[1] == 2:
         combos = null @ np.stack([null[:, 1], -null[:, 0]])      # column k vanishes at k
@@ -120,11 +129,11 @@ def localized_self_stresses(p) -> str:
     big = np.abs(combos) > 1e-8 * np.abs(combos).max(axis=0)
     size = big.sum(axis=0)
     keep = [int(np.argmin(size))] if null.shape[1] == 2 else \
-        [k for k in np.argsort(size)[:-1]]
+        [k for k in np.argsort(size)[:-loads]]
     r = np.asarray(p.radii)
     out = []
     for k in keep:
-        on = big[:, k]
+        on = big[:, k] & pair
         equal = bool(np.all(r[a[on]] == r[b[on]]))
         out.append(f"{int(size[k])}{' equal' if equal else ''}")
     return ", ".join(out)
@@ -151,16 +160,18 @@ def main(argv=None):
     ap.add_argument("--iso-to", type=float, default=1e-9)
     ap.add_argument("--iso-mixtures", nargs="+", default=["bidisperse", "polydisperse"],
                     choices=["bidisperse", "polydisperse"])
+    ap.add_argument("--boundary", choices=("periodic", "walls"), default="periodic",
+                    help="periodic (default), or walls with both pistons moved to each rung")
     add_figure_option(ap, "decompression")
     args = ap.parse_args(argv)
     print(header("hgrain: decompression in double-double",
                  runs=f"N {args.sizes}, seeds {args.seeds}, start {args.start:g}, to "
                       f"{args.to}; isostatic N {args.iso_sizes}, seeds {args.iso_seeds}, "
-                      f"to {args.iso_to:g}"), flush=True)
+                      f"to {args.iso_to:g}, {args.boundary}"), flush=True)
     rows = []
     for n in args.sizes:
         for seed in args.seeds:
-            got = _floor_rows(n, seed, args.start, args.to)
+            got = _floor_rows(n, seed, args.start, args.to, args.boundary)
             rows += got
             print(f"  N = {n}, seed {seed}: " + ", ".join(
                 f"{r[4]:g} {r[6]} ({r[8]:.1g})" for r in got), flush=True)
@@ -168,7 +179,7 @@ def main(argv=None):
     for mix in args.iso_mixtures:
         for n in args.iso_sizes:
             for seed in args.iso_seeds:
-                iso.append(_iso_row(n, seed, args.start, args.iso_to, mix))
+                iso.append(_iso_row(n, seed, args.start, args.iso_to, mix, args.boundary))
                 print(f"  isostatic {mix} N = {n}, seed {seed}: {iso[-1][5]} {iso[-1][9]}",
                       flush=True)
     print()

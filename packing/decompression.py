@@ -288,7 +288,7 @@ def _finest(p) -> float:
 
 
 def _settle_fire_stop(packing, pressure=None, target=1e-20) -> Decompression:
-    """Settle in double-double a periodic packing FIRE stopped, at ``pressure`` (default the
+    """Settle in double-double a packing FIRE stopped, at ``pressure`` (default the
     pressure FIRE was asked for): one rung of :func:`decompress` there on the packing's own
     contacts, contacts in tension opened as found, then refined to ``target`` and judged by
     the verdict.  For a stop at FIRE's double-precision floor short of its tolerances
