@@ -76,8 +76,8 @@ class Scene:
         sets the lowest pressure it resolves.  ``double-double``: below that pressure the scene
         is jammed by FIRE where double resolves it (:func:`packing.convergence.dd_start_pressure`)
         and decompressed to p_t on its contact network in double-double
-        (:func:`packing.decompress`); the packing carries its low parts.  Periodic, enthalpy
-        protocol, no gravity.
+        (:func:`packing.decompress`); the packing carries its low parts.  Periodic or walled
+        (both pistons at p_t), enthalpy protocol, isotropic pressure, no gravity.
     """
 
     n: int = 1024
@@ -132,12 +132,14 @@ class Scene:
         v.real("phi_init", self.phi_init, positive=True, maximum=2.0)
         v.integer("seed", self.seed, minimum=0, maximum=2**63 - 1)
         v.choice("precision", self.precision, PRECISIONS)
-        if self.precision == "double-double" and (self.boundary != "periodic"
-                                                  or self.protocol != "enthalpy"):
+        if self.precision == "double-double" and (self.protocol != "enthalpy"
+                                                  or self.gravity != 0.0
+                                                  or self.stress_ratio != 1.0):
             raise v.InputError(
-                f"precision 'double-double' needs boundary='periodic' and protocol='enthalpy' "
-                f"(the decompression holds a periodic box at an isotropic pressure), got "
-                f"boundary={self.boundary!r}, protocol={self.protocol!r}")
+                f"precision 'double-double' needs protocol='enthalpy', no gravity and an "
+                f"isotropic pressure (the decompression moves the box or both pistons to p_t "
+                f"without weights), got protocol={self.protocol!r}, gravity={self.gravity!r}, "
+                f"stress_ratio={self.stress_ratio!r}")
 
     # -- derived -------------------------------------------------------------------------
     @property

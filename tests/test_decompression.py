@@ -199,9 +199,12 @@ def test_scene_records_carry_precision_only_where_it_is_not_double():
     with pytest.raises(InputError, match=r"precision must be one of 'double', "
                                          r"'double-double', got 'quad'"):
         packing.Scene(precision="quad")
-    with pytest.raises(InputError, match=r"precision 'double-double' needs boundary="
-                                         r"'periodic' and protocol='enthalpy'"):
-        packing.Scene(precision="double-double", boundary="walls")
+    with pytest.raises(InputError, match=r"precision 'double-double' needs protocol="
+                                         r"'enthalpy', no gravity and an isotropic pressure"):
+        packing.Scene(precision="double-double", boundary="walls", gravity=1e-3)
+    with pytest.raises(InputError, match=r"stress_ratio=1\.1"):
+        packing.Scene(precision="double-double", boundary="walls", stress_ratio=1.1)
+    packing.Scene(precision="double-double", boundary="walls")     # walls: both pistons
 
 
 @pytest.fixture(scope="module")
@@ -604,3 +607,16 @@ def test_a_disk_wall_contact_is_opened_and_named_like_a_pair(walls_256):
     assert D._named(key, walls_256.n) == \
         f"disk {disk} and the {packing.contacts.WALL_NAMES[wall]} wall"
     assert run.net.size < m + len(f)                    # that contact left the network
+
+
+def test_a_double_double_scene_between_walls_is_jammed_converged_and_reproducibly():
+    scene = packing.Scene(n=256, pressure=1e-11, seed=1, boundary="walls",
+                          precision="double-double")
+    p = packing.jam(scene)
+    assert p.converged, p.message
+    assert p.positions_lo is not None and p.residual < 1e-18
+    # every wall's load on p_t to ptol (the pistons are doubles: 4 eps/p_t = 9e-5 here)
+    np.testing.assert_allclose(p.wall_loads, 1e-11, rtol=p.ptol)
+    q = packing.jam(scene)
+    assert np.array_equal(q.positions, p.positions)
+    assert np.array_equal(q.positions_lo, p.positions_lo)

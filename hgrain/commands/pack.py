@@ -36,7 +36,7 @@ def add_scene_arguments(p) -> None:
     p.add_argument("--precision", default="double",
                    help="double (default) or double-double: below the pressure double precision "
                         "resolves, jam by FIRE above it and decompress to p_t on the contact "
-                        "network in double-double (periodic, enthalpy protocol)")
+                        "network in double-double (enthalpy protocol, no gravity)")
     p.add_argument("--integrator", default=None,
                    help="FIRE's form: verlet (default; a step from each stage's stiffest mode, "
                         "1.7-2.6x fewer steps) or euler (FIRE 2.0 as published; the default "

@@ -742,7 +742,7 @@ CLI_CASES = [
     ("pack n abc", ["pack", "--n", "abc", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack integrator", ["pack", "--integrator", "rk4", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack precision", ["pack", "--precision", "quad", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
-    ("pack precision walls", ["pack", "--precision", "double-double", "--boundary", "walls", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
+    ("pack precision gravity", ["pack", "--precision", "double-double", "--boundary", "walls", "--gravity", "1e-3", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack pressure nan", ["pack", "--pressure", "nan", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack pressure -1", ["pack", "--pressure", "-1", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
     ("pack boundary", ["pack", "--boundary", "torus", "--out", "{o}/o.npz"], ["{o}/o.npz"], None),
