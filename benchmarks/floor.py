@@ -1,6 +1,7 @@
 """The double-precision floor: the lowest pressure that gives rigid, converged packings.
 
 ``python -m benchmarks.floor [--n 256 1024 4096] [--seeds 3] [--precision double]
+[--boundary periodic]
 [--fig docs/bench_floor.png]``
 
 Positions carry rounding errors ~ε·L, so max|F|/⟨f⟩ cannot go below ~4ε·L/⟨f⟩ ∝ L/p_t
@@ -72,6 +73,7 @@ def main(argv=None):
     ap.add_argument("--above", type=int, default=1,
                     help="start this many decades above the predicted limit (default 1)")
     ap.add_argument("--precision", default="double", choices=["double", "double-double"])
+    ap.add_argument("--boundary", default="periodic", choices=["periodic", "walls"])
     add_figure_option(ap, "floor")
     args = ap.parse_args(argv)
     dd = args.precision == "double-double"
@@ -83,7 +85,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     rows, summary = [], []
     for n in args.n:
-        base = packing.Scene(n=n, seed=1, precision=args.precision)
+        base = packing.Scene(n=n, seed=1, precision=args.precision, boundary=args.boundary)
         ps = (dd_decades(base.replace(pressure=1e-6)) if dd
               else decades(base.replace(pressure=1e-6), above=args.above))
         alive = set(range(1, args.seeds + 1))
@@ -119,7 +121,7 @@ def main(argv=None):
                      else lowest_pressure(base.replace(pressure=1e-6)))
         summary.append([n, predicted, lowest,
                         next((r[9] for r in rows if r[0] == n and r[1] == lowest), None)])
-    print(f"\n1. periodic 50:50 bidisperse 1.4, jam defaults, precision {args.precision}, "
+    print(f"\n1. {args.boundary} 50:50 bidisperse 1.4, jam defaults, precision {args.precision}, "
           f"seeds 1..{args.seeds}; a seed stops at its first failing pressure")
     print(table(rows, [("N", "{}"), ("p_t", "{:.0e}"), ("conv", "{}"), ("of", "{}"),
                        ("not converged", "{}"), ("med res", "{:.1e}"), ("max res", "{:.1e}"),
