@@ -16,6 +16,18 @@ from packing import validation as v
 from packing.rattlers import gravity_rattlers
 
 WALL_NAMES = ("left", "right", "bottom", "top")
+#: the unit normal from a disk towards each wall (in the order of WALL_NAMES)
+WALL_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+WALL_NORMALS.setflags(write=False)
+
+
+def wall_distance(x, L, disk, wall) -> np.ndarray:
+    """h, the centre–wall distance of each disk–wall contact (``disk``, ``wall``: arrays of
+    the disk and its wall, 0 left, 1 right, 2 bottom, 3 top) for centres ``x`` (n, 2) in the
+    box ``L`` = (L_x, L_y), the walls at 0 and L: x, L_x − x, y or L_y − y."""
+    axis = np.asarray(wall) // 2
+    pos = x[disk, axis]
+    return np.where(np.asarray(wall) % 2 == 0, pos, L[axis] - pos)
 
 
 @dataclasses.dataclass(frozen=True)

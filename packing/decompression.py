@@ -51,7 +51,7 @@ import numpy as np
 import packing._kernels_dd as KD
 from packing import _kernels as K
 from packing import refinement as R
-from packing.contacts import WALL_NAMES, find_contacts, isostatic_count
+from packing.contacts import WALL_NAMES, WALL_NORMALS, find_contacts, isostatic_count
 from packing.convergence import JamStatus
 from packing.law import force_exponents
 from packing.packing import Box, JamStage, Packing
@@ -517,10 +517,6 @@ def _open_one(run, i) -> int:
     key = int(_key(run, a[i], b[i]))
     _restrict(run, keep)
     return key
-
-
-#: the unit normal from a disk towards each wall (left, right, bottom, top)
-WALL_NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
 
 
 def _restrict(run, keep) -> None:

@@ -36,7 +36,7 @@ import numpy as np
 
 from packing import newton
 from packing.validation import InputError
-from packing.contacts import find_contacts, with_rattlers
+from packing.contacts import find_contacts, with_rattlers, wall_distance
 from packing.law import contact_sigma, force_exponents, law_force, net_forces
 
 #: a local mode softer than SOFT·λ_σ is a rattler's (its disks hold < SOFT of a mean load)
@@ -436,8 +436,7 @@ def _wall_terms(x, rad, L, law, walls):
     disk, wall = np.asarray(disk, dtype=np.int64), np.asarray(wall, dtype=np.int64)
     axis = wall // 2
     sign = np.where(wall % 2 == 0, 1.0, -1.0)
-    pos = x[disk, axis]
-    h = np.where(wall % 2 == 0, pos, L[axis] - pos)
+    h = wall_distance(x, L, disk, wall)
     dw = rad[disk] - h if dw is None else np.asarray(dw, dtype=float)
     k = _stiffness(np.abs(dw), 2.0 * rad[disk], *law)
     return dict(disk=disk.astype(np.int64), axis=axis.astype(np.int64), sign=sign, h=h,

@@ -35,10 +35,10 @@ from typing import NamedTuple
 import numpy as np
 
 import packing._kernels_dd as KD
-from packing.contacts import find_contacts
+from packing.contacts import find_contacts, wall_distance
 from packing.convergence import JamStatus, verdict
 from packing.hessian import network_hessian
-from packing.law import force_exponents, law_energy
+from packing.law import contact_sigma, force_exponents, law_energy
 from packing.newton import _solve
 from packing.packing import Box, Packing
 from packing.validation import InputError, frozen, integer, pressure_pair, real
@@ -223,20 +223,13 @@ def _state(xh, xl, rad, L, net, law):
         load = np.empty((4, 2))
         code = max(code, KD.wall_forces(xh, xl, rad, L, net.wall_disk, net.wall, law[0],
                                         law[1], fh, fl, wh, wl, load))
-        virial += float(np.sum(wh * _wall_distance(xh, L, net)))
+        virial += float(np.sum(wh * wall_distance(xh, L, net.wall_disk, net.wall)))
         ch, cl = np.concatenate([ch, wh]), np.concatenate([cl, wl])
     net_f = fh + fl
     mean = float(np.mean(ch)) if ch.size else math.nan
     res = float(np.max(np.hypot(net_f[~rattler, 0], net_f[~rattler, 1]))) / mean \
         if ch.size else 0.0
     return code, net_f, ch, cl, res, virial
-
-
-def _wall_distance(x, L, net) -> np.ndarray:
-    """h, the centre–wall distance of each disk–wall contact of ``net`` (double)."""
-    axis = net.wall // 2
-    pos = x[net.wall_disk, axis]
-    return np.where(net.wall % 2 == 0, pos, L[axis] - pos)
 
 
 def _step(x, rad, L, net, law, force, contact_f, pressure=None, virial=0.0):
@@ -288,22 +281,22 @@ def _moved(xh, xl, L, step, lam):
     return L_new
 
 
-def _virial(xh, rad, L, net, ch):
-    """(1/2A) Σ_c f_c r_c over the network (r_c = h for a wall contact); NaN for none."""
-    if net.size == 0 or ch.size == 0:
+def _virial(xh, L, net, ch):
+    """(1/2A) Σ_c f_c r_c over the network (r_c = h for a wall contact), ``ch`` the forces of
+    its contacts (pairs, then walls); NaN where there are none."""
+    if ch.size == 0 or ch.size != net.size:
         return math.nan
+    m = net.a.size
     d = xh[net.b] + net.shift * L - xh[net.a]
-    w = float(np.sum(ch[net.a.size:] * _wall_distance(xh, L, net))) if ch.size > net.a.size \
-        else 0.0
-    return (float(np.sum(ch[:net.a.size] * np.hypot(d[:, 0], d[:, 1]))) + w) \
-        / (2.0 * L[0] * L[1])
+    w = float(np.sum(ch[m:] * wall_distance(xh, L, net.wall_disk, net.wall)))
+    return (float(np.sum(ch[:m] * np.hypot(d[:, 0], d[:, 1]))) + w) / (2.0 * L[0] * L[1])
 
 
 def _with_verdict(q, mean_force) -> Packing:
     """``q`` with its energy from its (double-double) contacts and the verdict of
     :func:`packing.convergence.verdict`, ``mean_force`` the ⟨f⟩ its residual is relative to."""
     c = q.contacts
-    sigma = np.where(c.b < 0, 2.0 * q.radii[c.a], q.radii[c.a] + q.radii[np.maximum(c.b, 0)])
+    sigma = contact_sigma(c.a, c.b, q.radii)
     q = dataclasses.replace(q, energy=float(np.sum(law_energy(c.overlap, sigma,
                                                               q.contact_law))))
     status, message = verdict(q, mean_force)
@@ -385,7 +378,7 @@ def refine(packing, *, target=1e-20, max_iter=MAX_ITER, pressure=None) -> Refine
     return Refinement(positions=frozen(xh), positions_lo=frozen(xl), residual=res,
                       residual_start=history[0], history=frozen(np.array(history)),
                       forces=frozen(ch), forces_lo=frozen(cl), a=frozen(a), b=frozen(b),
-                      pressure=_virial(xh, rad, L_r, net, ch), status=status,
+                      pressure=_virial(xh, L_r, net, ch), status=status,
                       iterations=len(history) - 1, seconds=time.perf_counter() - t0,
                       wall_loads=_wall_loads(L_r, net, ch), box=(float(L_r[0]), float(L_r[1])),
                       stress_error=math.nan if stress is None else
@@ -455,17 +448,16 @@ def _axis_virial(xh, L, net, ch) -> np.ndarray:
     r = np.hypot(d[:, 0], d[:, 1])
     w = np.array([np.sum(ch[:m] * d[:, 0] ** 2 / r), np.sum(ch[:m] * d[:, 1] ** 2 / r)])
     if not net.periodic:
-        np.add.at(w, net.wall // 2, ch[m:] * _wall_distance(xh, L, net))
+        np.add.at(w, net.wall // 2, ch[m:] * wall_distance(xh, L, net.wall_disk, net.wall))
     return w
 
 
 def _stress_error(xh, L, net, ch, stress) -> float:
     """max over the box scales of |σ/σ_target − 1|: p_v against p_t (one common scale), or
     each W_aa/A against σ_aa (two pistons)."""
-    area = L[0] * L[1]
     if np.isscalar(stress):
-        return abs(_virial(xh, None, L, net, ch) / stress - 1.0)
-    w = _axis_virial(xh, L, net, ch) / area
+        return abs(_virial(xh, L, net, ch) / stress - 1.0)
+    w = _axis_virial(xh, L, net, ch) / (L[0] * L[1])
     return float(np.max(np.abs(w / np.asarray(stress) - 1.0)))
 
 
@@ -616,7 +608,7 @@ def _fallback(packing, x0, net, ch, cl, res, history, status, rad, L, t0) -> Ref
                       residual_start=res,
                       history=frozen(np.array(history)), forces=frozen(ch),
                       forces_lo=frozen(cl), a=frozen(_bodies(net)[0]),
-                      b=frozen(_bodies(net)[1]), pressure=_virial(x0, rad, L, net, ch),
+                      b=frozen(_bodies(net)[1]), pressure=_virial(x0, L, net, ch),
                       status=status, iterations=len(history) - 1,
                       seconds=time.perf_counter() - t0,
                       wall_loads=None if ch.size < net.size else _wall_loads(L, net, ch),
