@@ -140,11 +140,13 @@ def main(argv=None):
         lo, hi = c.exponent_ci
         crows.append([kind, _ci(c.exponent, c.exponent_ci), f"{(hi - lo) / 2:.3f}",
                       MEAN_FIELD[kind], "inside" if lo <= MEAN_FIELD[kind] <= hi else "outside",
-                      f"{c.x_range[0]:.2g}-{c.x_range[1]:.2g}", f"{c.mismatch:.2g}"])
+                      f"{c.x_range[0]:.2g}-{c.x_range[1]:.2g}", f"{max(c.floors):.1e}",
+                      "/".join(f"{b:.2g}" for b in c.below_floor), f"{c.mismatch:.2g}"])
     print("\n3. The collapse across N (theta_e, theta_l from the forces, gamma from the gaps)")
     print(table(crows, [("sample", "{}"), ("exponent [95 %]", "{}"), ("half width", "{}"),
                         ("mean field", "{:.5f}"), ("mean field is", "{}"),
-                        ("x = v N^(1/alpha) range", "{}"), ("spread ln x", "{}")]))
+                        ("x = v N^(1/alpha) range", "{}"), ("floor", "{}"),
+                        ("below floor per packing", "{}"), ("spread ln x", "{}")]))
     print("\n4. Corrections to scaling: the collapse of adjacent sizes, and without the smallest")
     print(table(_pairs(ens, args.sizes, args.boot),
                 [("sizes", "{}"), ("theta_e", "{}"), ("theta_l", "{}"), ("gamma", "{}")]))
@@ -194,13 +196,13 @@ def _draw(plt, ens, coll):
     axes = np.atleast_1d(axes)
     for ax, kind in zip(axes, kinds):
         c = coll[kind]
-        for k, (n, (x, y)) in enumerate(collapsed_curves(ens, c.alpha, kind=kind).items()):
+        curves = collapsed_curves(ens, c)
+        for k, (n, (x, y)) in enumerate(curves.items()):
             ax.loglog(x, y, "-", color=f"C{k}", lw=1, label=f"N = {n}")
         x0, x1 = c.x_range
         xs = np.geomspace(x0, x1, 20)
         mf = 1.0 + MEAN_FIELD[kind] if kind != "gaps" else 1.0 - MEAN_FIELD[kind]
         mid = np.sqrt(x0 * x1)
-        curves = collapsed_curves(ens, c.alpha, kind=kind)
         ymid = np.exp(np.mean([np.interp(np.log(mid), np.log(x), np.log(y))
                                for x, y in curves.values()]))
         ax.loglog(xs, ymid * (xs / mid) ** mf, "k--", lw=1, label="mean-field slope")

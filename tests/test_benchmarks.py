@@ -45,7 +45,8 @@ def _collapse_ensembles():
     for n in (256, 1024):
         out[n] = [types.SimpleNamespace(extended=rng.random(2 * n) ** (1 / 1.42),
                                         localized=rng.random(n // 4) ** (1 / 1.17),
-                                        gaps=0.01 * rng.random(2 * n) ** (1 / 0.59))
+                                        gaps=0.01 * rng.random(2 * n) ** (1 / 0.59),
+                                        precision=1e-15, overlap=1e-10)
                   for _ in range(8)]
     return out
 

@@ -292,6 +292,20 @@ def test_criticality_on_packings(two_packings, periodic_256, periodic_256_low):
     assert again.theta_e == crit.theta_e and again.gamma_ci == crit.gamma_ci
 
 
+def test_precision_floors_are_the_largest_error_and_overlap(two_packings):
+    crit = stats.criticality(two_packings, **SMALL)
+    smp = crit.samples
+    force_floor, gap_floor = stats.jamming.precision_floors(smp, 3.0)
+    assert force_floor == 3.0 * max(s.precision for s in smp)
+    assert gap_floor == 3.0 * max(s.overlap for s in smp)
+    # the fit used the same floors (factor 10 by default)
+    assert (crit.force_floor, crit.gap_floor) == stats.jamming.precision_floors(smp)
+    # nothing known: no floor
+    blank = dataclasses.replace(smp[0], residual=math.nan, force_error=math.nan,
+                                solve_residual=math.nan, overlap=math.nan)
+    assert stats.jamming.precision_floors([blank]) == (0.0, 0.0)
+
+
 def test_cli_json_keys(two_packings, capsys):
     rc = main(["criticality", str(two_packings), "--json", "--f-hi", "1", "--h-hi", "0.5",
                "--decades", "1", "--boot", "20"])

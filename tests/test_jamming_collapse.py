@@ -7,6 +7,7 @@ exact; a window fit at one N, which the crossover biases, beside it.
 
 from __future__ import annotations
 
+import math
 import types
 
 import numpy as np
@@ -17,6 +18,12 @@ from stats.jamming.collapse import collapsed_curves
 from stats import InputError
 
 SIZES = (256, 1024, 4096)
+
+
+def _sample(values, *, precision=math.nan, overlap=0.0):
+    """A stand-in for a PackingSample: the same values for every kind, with its floors."""
+    return types.SimpleNamespace(extended=values, localized=values, gaps=values,
+                                 precision=precision, overlap=overlap)
 
 
 def _draws(theta, counts, *, seed, crossover=True):
@@ -37,7 +44,7 @@ def _draws(theta, counts, *, seed, crossover=True):
             f[~low] = (fs ** a + a * (u[~low] - w_lo)) ** (1.0 / a)
             if not crossover:
                 f = rng.random(2 * n) ** (1.0 / a)
-            groups.append(types.SimpleNamespace(extended=f, localized=f, gaps=f))
+            groups.append(_sample(f))
         out[n] = groups
     return out
 
@@ -78,8 +85,7 @@ def test_a_pure_power_law_collapses_at_its_own_exponent():
 def test_curves_that_do_not_move_with_n_do_not_collapse():
     # the same 500 forces per packing at every N: nothing shifts with N, no exponent
     rng = np.random.default_rng(2)
-    ens = {n: [types.SimpleNamespace(extended=rng.random(500) ** (1 / 1.4)) for _ in range(30)]
-           for n in SIZES}
+    ens = {n: [_sample(rng.random(500) ** (1 / 1.4)) for _ in range(30)] for n in SIZES}
     with pytest.raises(InputError, match=r"no collapse of the extended curves of N = "
                                          r"\[256, 1024, 4096\]"):
         size_collapse(ens, n_boot=0)
@@ -88,11 +94,71 @@ def test_curves_that_do_not_move_with_n_do_not_collapse():
 def test_collapsed_curves_lie_on_one_curve_at_the_fitted_exponent():
     ens = _draws(0.42311, (200, 60, 16), seed=11)
     c = size_collapse(ens, n_boot=0)
-    curves = collapsed_curves(ens, c.alpha)
+    curves = collapsed_curves(ens, c)
     x0 = np.sqrt(c.x_range[0] * c.x_range[1])                # the middle of the shared range
     at = [np.interp(np.log(x0), np.log(x), np.log(n)) for x, n in curves.values()]
     # counts of a few hundred pooled forces there: Poisson spread ~0.1 in ln n
     assert np.ptp(at) < 0.3
+
+
+def _with_opened_contacts(ens, overlap, *, seed):
+    """Gap ensembles as a decompression leaves them: each packing's mean overlap ``overlap``,
+    and 3·10⁻⁴ N (Poisson) just-opened contacts with gaps within 5 overlaps, below the floor."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for n, group in ens.items():
+        out[n] = []
+        for s in group:
+            opened = overlap * 5.0 * rng.random(rng.poisson(3e-4 * n))
+            out[n].append(_sample(np.concatenate([s.gaps, opened]), overlap=overlap))
+    return out
+
+
+def test_gaps_below_the_overlap_floor_are_not_counted():
+    # gaps drawn with the collapse exponent 1 - gamma and a finite-size crossover; opened contacts
+    # at h <= 5 overlaps add an offset growing with N.  With the default floor (10 overlaps)
+    # they are dropped and the collapse is the one of the clean draws, exactly; with the floor
+    # at one overlap most of them stay and pull the exponent up (measured here 0.438 against
+    # 0.418, deterministic draws; on the packings of benchmarks.collapse 0.412 against 0.360)
+    gamma = 0.41269
+    clean = _draws(-gamma, (200, 60, 16), seed=13)
+    ov = 1e-12
+    dirty = _with_opened_contacts(clean, ov, seed=2)
+    ref = size_collapse(clean, kind="gaps", v_hi=0.01, n_boot=0)
+    got = size_collapse(dirty, kind="gaps", v_hi=0.01, n_boot=0)
+    opened = [np.mean([np.count_nonzero(s.gaps <= 10 * ov) for s in dirty[n]]) for n in SIZES]
+    assert got.floors == (10 * ov,) * 3
+    np.testing.assert_array_equal(got.below_floor, opened)
+    assert got.exponent == ref.exponent
+    low = size_collapse(dirty, kind="gaps", v_hi=0.01, n_boot=0, floor_factor=1.0)
+    assert low.exponent - ref.exponent > 0.01, (low.exponent, ref.exponent)
+
+
+def test_forces_below_the_precision_floor_are_counted_not_compared():
+    # forces below the floor are real forces whose values are unknown: scrambling them within
+    # [0, floor] changes nothing above the floor (ranks and counts there are the same), so
+    # the collapse with the floor is unchanged; without a floor it is not
+    theta = 0.42311
+    ens = _draws(theta, (200, 60, 16), seed=17)
+    err = 1e-4                                               # floor 1e-3 < f* at N = 4096
+    rng = np.random.default_rng(4)
+
+    def scrambled(values):
+        v = values.copy()
+        low = v <= 10 * err
+        v[low] = 10 * err * rng.random(np.count_nonzero(low))
+        return v
+
+    held = {n: [_sample(s.extended, precision=err) for s in g] for n, g in ens.items()}
+    moved = {n: [_sample(scrambled(s.extended), precision=err) for s in g]
+             for n, g in ens.items()}
+    a = size_collapse(held, n_boot=0)
+    b = size_collapse(moved, n_boot=0)
+    assert a.exponent == b.exponent and a.floors == (10 * err,) * 3
+    assert abs(a.exponent - theta) < 3 * SPREAD[theta]
+    assert min(x for x in a.x_range) >= 10 * err * 256 ** (1 / a.alpha) * (1 - 1e-12)
+    free = [{n: [_sample(s.extended) for s in g] for n, g in e.items()} for e in (held, moved)]
+    assert size_collapse(free[0], n_boot=0).exponent != size_collapse(free[1], n_boot=0).exponent
 
 
 def test_bad_input():
@@ -104,3 +170,7 @@ def test_bad_input():
         size_collapse({256: ens[256]})
     with pytest.raises(InputError, match=r"n_min must be >= 1, got 0"):
         size_collapse(ens, n_min=0)
+    with pytest.raises(InputError, match=r"floor_factor must be >= 1.0, got 0.5"):
+        size_collapse(ens, floor_factor=0.5)
+    with pytest.raises(InputError, match=r"collapse must be a SizeCollapse, got float"):
+        collapsed_curves(ens, 1.4)

@@ -58,7 +58,8 @@ def _collapse(crit, args) -> dict:
         c = stats.jamming.size_collapse(by_n, kind=kind, v_hi=cap, n_boot=args.boot,
                                         seed=args.seed)
         out[key] = dict(value=c.exponent, ci=list(c.exponent_ci), x_range=list(c.x_range),
-                        sizes=list(c.sizes), packings=list(c.n_packings))
+                        sizes=list(c.sizes), packings=list(c.n_packings),
+                        floors=list(c.floors), below_floor=list(c.below_floor))
     return out
 
 

@@ -2,7 +2,8 @@
 
 * :mod:`stats.jamming.sample` -- the measurements of one packing: bucklers, the small forces of
   the extended and the localized populations, the gaps of nearly touching pairs
-  (:func:`packing_sample`, :func:`bucklers`, :func:`contact_gaps`);
+  (:func:`packing_sample`, :func:`bucklers`, :func:`contact_gaps`), and the floors below which
+  an ensemble's values are not resolved (:func:`precision_floors`);
 * :mod:`stats.jamming.powerlaw` -- maximum-likelihood power-law fits in a window chosen by a
   fixed rule (:func:`power_law_fit`, :func:`window_fit`);
 * :mod:`stats.jamming.exponents` -- θ_e, θ_ℓ and γ of an ensemble with bootstrap intervals
@@ -17,10 +18,11 @@ from stats.jamming.collapse import SizeCollapse, size_collapse
 from stats.jamming.exponents import GAMMA, THETA_E, THETA_L, Criticality, criticality
 from stats.jamming.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
 from stats.jamming.sample import (Bucklers, Gaps, PackingSample, bucklers, contact_gaps,
-                                  packing_sample)
+                                  packing_sample, precision_floors)
 from stats.jamming.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
 
 __all__ = ["GAMMA", "THETA_E", "THETA_L", "Bucklers", "Criticality", "EnsembleState", "Gaps",
            "PackingSample", "PowerLawFit", "PressureScaling", "SizeCollapse", "WindowFit",
            "bucklers", "contact_gaps", "criticality", "ensemble_state", "packing_sample",
-           "power_law_fit", "pressure_scaling", "size_collapse", "window_fit"]
+           "power_law_fit", "precision_floors", "pressure_scaling", "size_collapse",
+           "window_fit"]

@@ -17,6 +17,13 @@ weighted by the counts (Poisson), gives 1/α in closed form (:func:`_best`).  Th
 every N at once, through the crossover, and needs no window above it; its interval comes from
 a bootstrap over the packings of each N.  For the gaps h of nearly touching pairs,
 Z(h) ∝ h^(1−γ): the same with α = 1 − γ.
+
+Below a precision floor (:func:`stats.jamming.precision_floors`, per N) the values are not
+those of the scaling law, for two different reasons.  A force below the force error is a real
+force whose value is not known: it is counted, and no level below it is compared.  A gap below
+the compression (a few mean overlaps δ/σ) is not a gap of the hard-disk limit: a decompression
+leaves the contacts it opened there (``below_floor`` counts them); these are left out of the
+counts, which would otherwise carry them as an offset at every level.
 """
 
 from __future__ import annotations
@@ -27,9 +34,12 @@ import math
 import numpy as np
 
 from stats import _validate as V
+from stats.jamming.sample import precision_floors
 
 #: the kinds of sample collapsed, and how the exponent of the cumulative law maps to θ or γ
 KINDS = {"extended": 1.0, "localized": 1.0, "gaps": -1.0}
+#: the kinds whose values below the floor are left out of the counts (not only of the levels)
+DROPPED = ("gaps",)
 #: count levels compared
 GRID = 40
 #: a fitted α outside this range is no collapse (curves that hardly move with N)
@@ -55,6 +65,11 @@ class SizeCollapse:
         Packings per N.
     x_range : (float, float)
         The range of x = value · N^(1/α̂) over which the curves were compared.
+    floors : tuple of float
+        Per N, the precision floor of the values (:func:`stats.jamming.precision_floors`):
+        no level below it is compared, and gaps at or below it are not counted.
+    below_floor : tuple of float
+        Per N, the values at or below the floor, per packing.
     mismatch : float
         The weighted mean square of ln x about the collapsed curve at α̂ (the spread of the
         curves in ln x; the levels are correlated, so it is a guide, not a test).
@@ -69,15 +84,17 @@ class SizeCollapse:
     sizes: tuple
     n_packings: tuple
     x_range: tuple
+    floors: tuple
+    below_floor: tuple
     mismatch: float
     boot: np.ndarray
 
 
-def _pooled(groups):
-    """Sorted pooled values and the number of groups."""
+def _pooled(groups, drop=0.0):
+    """Sorted pooled values above ``drop`` (and above 0) and the number of groups."""
     vals = [np.asarray(g, dtype=float) for g in groups]
     pooled = np.sort(np.concatenate(vals)) if vals else np.empty(0)
-    return pooled[pooled > 0], len(vals)
+    return pooled[pooled > max(drop, 0.0)], len(vals)
 
 
 def _curve(pooled, n_groups):
@@ -87,25 +104,28 @@ def _curve(pooled, n_groups):
     return np.log(pooled), np.log(k / n_groups)
 
 
-def _best(groups_by_size, sizes, v_hi, n_min):
+def _best(groups_by_size, sizes, v_hi, n_min, floors, drop):
     """(α̂, mismatch, x range) of the collapse; (NaN, NaN, None) where the sizes share no
     range of counts.
 
-    At a grid of count levels y = ln n common to every size (from the largest of the n_min
-    floors to the smallest count at v_hi), each size gives l_N(y) = ln v at that count; the
+    At a grid of count levels y = ln n common to every size (from the highest of the n_min
+    floors and the counts at the first value above each size's precision floor, to the
+    smallest count at v_hi), each size gives l_N(y) = ln v at that count (``drop``: counting
+    only values above the floor); the
     collapse asks l_N(y) + β ln N to be one curve, β = 1/α.  With the weights w = the pooled
     count there (var l ≈ 1/(α² count)), least squares in β has the closed form
     β = −Σ w (l − l̄)(L − L̄) / Σ w (L − L̄)², L = ln N, bars the weighted means over N at
     each level.
     """
     curves, lo, hi = [], -math.inf, math.inf
-    for groups in groups_by_size:
-        pooled, G = _pooled(groups)
+    for groups, floor in zip(groups_by_size, floors):
+        pooled, G = _pooled(groups, floor if drop else 0.0)
         lv, ly = _curve(pooled, G)
-        below = lv <= math.log(v_hi)
-        if not below.any() or pooled.size < n_min:
+        below, above = lv <= math.log(v_hi), pooled > floor
+        if not below.any() or not above.any() or pooled.size < n_min:
             return math.nan, math.nan, None
-        lo, hi = max(lo, math.log(n_min / G)), min(hi, ly[below][-1])
+        lo = max(lo, math.log(n_min / G), ly[above][0])
+        hi = min(hi, ly[below][-1])
         curves.append((lv, ly, G))
     if not hi > lo:
         return math.nan, math.nan, None
@@ -125,14 +145,15 @@ def _best(groups_by_size, sizes, v_hi, n_min):
     return 1.0 / beta, m, (float(x.min()), float(x.max()))
 
 
-def size_collapse(ensembles, *, kind="extended", v_hi=0.1, n_min=10, n_boot=200,
-                  seed=0) -> SizeCollapse:
+def size_collapse(ensembles, *, kind="extended", v_hi=0.1, n_min=10, floor_factor=10.0,
+                  n_boot=200, seed=0) -> SizeCollapse:
     """The exponent of the small forces (or gaps) from the finite-size collapse (11.17).
 
     Parameters
     ----------
     ensembles : mapping of int to sequence of PackingSample
-        The packings of each size N (:func:`stats.packing_sample`), at least two sizes.
+        The packings of each size N (:func:`stats.packing_sample`), at least two sizes; any
+        objects with the kind's values, ``precision`` and ``overlap`` will do.
     kind : {"extended", "localized", "gaps"}
         Which sample: extended or localized forces (f/⟨f⟩) or gaps h.
     v_hi : float
@@ -140,6 +161,11 @@ def size_collapse(ensembles, *, kind="extended", v_hi=0.1, n_min=10, n_boot=200,
         for gaps), so the bulk of the distribution does not.
     n_min : int
         Counts below n_min pooled values of a size are left out (>= 1, default 10).
+    floor_factor : float
+        The precision floors of each size (>= 1, default 10, as in :func:`stats.criticality`):
+        forces below ``floor_factor`` × the largest force error of its packings are counted
+        but no level below them is compared; gaps below ``floor_factor`` × the largest mean
+        overlap are not counted.  The floors are held through the bootstrap.
     n_boot, seed : int
         Bootstrap resamples of the packings within each size, and their seed.
 
@@ -158,21 +184,28 @@ def size_collapse(ensembles, *, kind="extended", v_hi=0.1, n_min=10, n_boot=200,
     sizes = tuple(sorted(int(V.integer("N", n, minimum=2)) for n in ensembles))
     v_hi = V.real("v_hi", v_hi, positive=True)
     n_min = V.integer("n_min", n_min, minimum=1)
+    floor_factor = V.real("floor_factor", floor_factor, minimum=1.0)
     n_boot = V.integer("n_boot", n_boot, minimum=0)
     seed = V.integer("seed", seed, minimum=0)
-    groups = [[getattr(s, kind) for s in ensembles[n]] for n in sizes]
-    if any(len(g) == 0 for g in groups):
+    if any(len(ensembles[n]) == 0 for n in sizes):
         raise V.InputError("every size needs at least one packing")
-    alpha, m, rng = _best(groups, sizes, v_hi, n_min)
+    groups = [[getattr(s, kind) for s in ensembles[n]] for n in sizes]
+    drop = kind in DROPPED
+    floors = tuple(precision_floors(ensembles[n], floor_factor)[1 if drop else 0] for n in sizes)
+    fit = dict(v_hi=v_hi, n_min=n_min, floors=floors, drop=drop)
+    alpha, m, rng = _best(groups, sizes, **fit)
     if rng is None:
         raise V.InputError(f"no collapse of the {kind} curves of N = {list(sizes)}: they share "
-                           f"no count range with at least n_min = {n_min} values below v_hi = "
+                           f"no count range with at least n_min = {n_min} values between the "
+                           f"floors ({', '.join(f'{v:.3g}' for v in floors)}) and v_hi = "
                            f"{v_hi:g}, or they do not move to smaller values with N")
+    below = tuple(float(sum(np.count_nonzero(np.asarray(v) <= fl) for v in g) / len(g))
+                  for g, fl in zip(groups, floors))
     gen = np.random.default_rng(seed)
     boot = []
     for _ in range(n_boot):
         res = [[g[i] for i in gen.integers(0, len(g), len(g))] for g in groups]
-        boot.append(_best(res, sizes, v_hi, n_min)[0])
+        boot.append(_best(res, sizes, **fit)[0])
     boot = np.array(boot)
     sign = KINDS[kind]
     to_exp = (lambda a: a - 1.0) if sign > 0 else (lambda a: 1.0 - a)
@@ -181,16 +214,36 @@ def size_collapse(ensembles, *, kind="extended", v_hi=0.1, n_min=10, n_boot=200,
           else (math.nan, math.nan))
     return SizeCollapse(kind=kind, exponent=to_exp(alpha), exponent_ci=ci, alpha=alpha,
                         sizes=sizes, n_packings=tuple(len(g) for g in groups), x_range=rng,
-                        mismatch=m, boot=to_exp(boot))
+                        floors=floors, below_floor=below, mismatch=m, boot=to_exp(boot))
 
 
-def collapsed_curves(ensembles, alpha, *, kind="extended"):
-    """The curves n_N(x) at α, x = value · N^(1/α), for each size: {N: (x, n)}."""
-    V.choice("kind", kind, tuple(KINDS))
-    alpha = V.real("alpha", alpha, positive=True)
+def collapsed_curves(ensembles, collapse):
+    """The curves n_N(x) the collapse compared, x = value · N^(1/α̂), for each size.
+
+    Parameters
+    ----------
+    ensembles : mapping of int to sequence of PackingSample
+        As given to :func:`size_collapse`.
+    collapse : SizeCollapse
+        Its result: α̂, the kind and the floors (gaps at or below the floor are not counted).
+
+    Returns
+    -------
+    dict of int to (ndarray, ndarray)
+        {N: (x, n)}, n the count per packing at or below each value.
+
+    Raises
+    ------
+    InputError
+        ``collapse`` is not a SizeCollapse.
+    """
+    if not isinstance(collapse, SizeCollapse):
+        raise V.InputError(f"collapse must be a SizeCollapse, got {type(collapse).__name__}")
+    drop = collapse.kind in DROPPED
     out = {}
-    for n in sorted(ensembles):
-        pooled, G = _pooled([getattr(s, kind) for s in ensembles[n]])
+    for n, floor in zip(collapse.sizes, collapse.floors):
+        pooled, G = _pooled([getattr(s, collapse.kind) for s in ensembles[n]],
+                            floor if drop else 0.0)
         lv, ly = _curve(pooled, G)
-        out[int(n)] = (np.exp(lv + math.log(n) / alpha), np.exp(ly))
+        out[int(n)] = (np.exp(lv + math.log(n) / collapse.alpha), np.exp(ly))
     return out

@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 from stats import _validate as V
-from stats.jamming.sample import RULES, PackingSample, packing_sample
+from stats.jamming.sample import RULES, PackingSample, packing_sample, precision_floors
 from stats.jamming.powerlaw import PowerLawFit, cumulative, power_law_fit
 
 #: mean-field exponents (Charbonneau et al. 2015, quoting the infinite-d solution)
@@ -235,10 +235,7 @@ def criticality(packings, *, f_hi=0.1, h_hi=0.01, h_max=0.5, rule="weakest", n_f
     if not samples:
         raise V.InputError(f"no usable packing among the inputs ({skipped} left out: not "
                            f"converged or not rigid)")
-    force_floor = floor_factor * _nanmax([s.precision for s in samples])
-    force_floor = force_floor if math.isfinite(force_floor) else 0.0
-    gap_floor = floor_factor * _nanmax([max(s.overlap, 0.0) for s in samples])
-    gap_floor = gap_floor if math.isfinite(gap_floor) else 0.0
+    force_floor, gap_floor = precision_floors(samples, floor_factor)
     opts = dict(n_floor=n_floor, per_group=per_packing, decades=decades, n_boot=n_boot,
                 seed=seed)
     fits = {}

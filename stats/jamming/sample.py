@@ -1,6 +1,7 @@
 """One packing's measurements for jamming criticality (docs/physics.md §4, §11): the bucklers
 and the small forces (:func:`bucklers`), the gaps of nearly touching pairs (:func:`contact_gaps`)
-and both together with Δz and φ (:func:`packing_sample`).
+and both together with Δz and φ (:func:`packing_sample`), with the floors below which an
+ensemble's values are not resolved (:func:`precision_floors`).
 
 Forces are those of :func:`forces.solve_forces`, in units of the packing's mean backbone force
 ⟨f⟩; gaps h = d/σ − 1 with σ = r_i + r_j the sum of the two *radii*.  The ensemble fits and the
@@ -315,6 +316,34 @@ class PackingSample:
         vals = [v for v in (self.residual, self.force_error, self.solve_residual)
                 if math.isfinite(v)]
         return max(vals) if vals else math.nan
+
+
+def precision_floors(samples, factor=10.0) -> tuple:
+    """The values below which an ensemble's forces and gaps are not resolved.
+
+    Parameters
+    ----------
+    samples : sequence of PackingSample
+        Objects with ``precision`` and ``overlap`` (NaN where not known).
+    factor : float
+        Safety factor (>= 1, default 10).
+
+    Returns
+    -------
+    (force_floor, gap_floor) : (float, float)
+        ``factor`` × the largest :attr:`PackingSample.precision` (in ⟨f⟩), and ``factor`` × the
+        largest mean overlap δ/σ: a gap smaller than the compression is not a gap of the
+        hard-disk limit (contacts opened by a decompression sit there).  0 where no sample
+        knows its value.
+    """
+    factor = V.real("factor", factor, minimum=1.0)
+
+    def top(vals):
+        vals = [v for v in vals if math.isfinite(v)]
+        return factor * max(vals) if vals else 0.0
+
+    return (top([s.precision for s in samples]),
+            top([max(s.overlap, 0.0) for s in samples]))
 
 
 def packing_sample(packing, *, rule="weakest", h_max=0.5) -> PackingSample:

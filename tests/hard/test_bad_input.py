@@ -473,6 +473,8 @@ LIB_CASES = [
     ("refine pressure pair", lambda c: packing.refine(c["p"], pressure=(1e-6, 2e-6)), r"pressure in a periodic box must be one number \(one common box scale\), got \(1e-06, 2e-06\)", None),
     ("size_collapse kind", lambda c: stats.jamming.size_collapse({256: [], 1024: []}, kind="big"), r"kind must be one of 'extended', 'localized', 'gaps', got 'big'", None),
     ("size_collapse empty", lambda c: stats.jamming.size_collapse({256: [], 1024: []}), r"every size needs at least one packing", None),
+    ("size_collapse floor_factor", lambda c: stats.jamming.size_collapse({256: [], 1024: []}, floor_factor=0.5), r"floor_factor must be >= 1.0, got 0.5", None),
+    ("precision_floors factor", lambda c: stats.jamming.precision_floors([], factor=0), r"factor must be >= 1.0, got 0", None),
     ("decompress packing", lambda c: packing.decompress("p.npz", 1e-8), r"packing must be a packing\.Packing, got str", None),
     ("decompress pressure", lambda c: packing.decompress(c["p"], 1.0), r"pressure must be below the packing's .*, got 1\.0", None),
     ("decompress rungs", lambda c: packing.decompress(c["p"], 1e-9, rungs_per_decade=0), r"rungs_per_decade must be >= 1, got 0", None),
