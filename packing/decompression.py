@@ -8,9 +8,9 @@ Decompression starts instead from a packing jammed where double precision resolv
 lowers the target pressure by rungs of a factor ``10**(-1/rungs_per_decade)``.  At each rung the
 positions (double-double, :mod:`packing._kernels_dd`) and the box scales (one common scale in a
 periodic box; between walls the two pistons, each at p_t) follow Newton's method on the
-enthalpy ℋ = U + p_t A of the network (:func:`packing.refinement._step`): the first step from
-the rung above is the network's linear response to the change of pressure.  Disk–wall contacts
-are contacts of the network like the pairs.
+enthalpy ℋ = U + p_t A of the network (:func:`packing._fixed_network.newton_step`): the first
+step from the rung above is the network's linear response to the change of pressure.
+Disk–wall contacts are contacts of the network like the pairs.
 The network is an active set:
 
 * a contact whose force reaches zero **opens**: the rung that finds it in tension is shortened
@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import packing._kernels_dd as KD
+from packing import _fixed_network as FN
 from packing import _kernels as K
 from packing import refinement as R
 from packing.contacts import WALL_NAMES, WALL_NORMALS, find_contacts, isostatic_count
@@ -182,7 +183,7 @@ class _Run:
     L: np.ndarray
     rad: np.ndarray
     law: tuple
-    net: R._Network
+    net: FN.Network
     steps: int = 0
 
     def copy(self) -> "_Run":
@@ -359,10 +360,10 @@ def _unsupported(p, *, converged=True) -> str:
 
 def _start(p) -> _Run:
     x = np.array(p.positions, dtype=float)
-    lo = R._low_parts(p)
+    lo = FN.low_parts(p)
     rad = np.asarray(p.radii, dtype=float)
     L = np.array([p.box.Lx, p.box.Ly], dtype=float)
-    net = R._network_of(p.contacts)
+    net = FN.network_of(p.contacts)
     return _Run(xh=x, xl=lo, L=L, rad=rad, law=force_exponents(p.contact_law), net=net)
 
 
@@ -463,21 +464,21 @@ def _newton(run, p_t) -> tuple[str, int]:
     stress = p_t if periodic else (p_t, p_t)          # walls: both pistons at p_t
     for box in (True, False):
         for it in range(RUNG_STEPS + 1):
-            _, force, ch, _, res, vir = R._state(run.xh, run.xl, run.rad, run.L, run.net,
+            _, force, ch, _, res, vir = FN.state(run.xh, run.xl, run.rad, run.L, run.net,
                                                  run.law)
             prel = (abs(vir / (2.0 * run.L[0] * run.L[1] * p_t) - 1.0) if periodic
-                    else R._stress_error(run.xh, run.L, run.net, ch, stress))
+                    else FN.stress_error(run.xh, run.L, run.net, ch, stress))
             if (prel <= ptol) if box else (res <= RUNG_RESIDUAL):
                 break
             if it == RUNG_STEPS:
                 return (f"{RUNG_STEPS} Newton steps {'with' if box else 'at'} the box left "
                         f"max|F|/<f> = {res:.2g}, |p/p_t - 1| = {prel:.2g}"), steps
-            virial = vir if periodic else R._axis_virial(run.xh, run.L, run.net, ch)
-            step = R._step(run.xh, run.rad, run.L, run.net, run.law, force, ch,
+            virial = vir if periodic else FN.axis_virial(run.xh, run.L, run.net, ch)
+            step = FN.newton_step(run.xh, run.rad, run.L, run.net, run.law, force, ch,
                            stress if box else None, virial)
             if step is None:
                 return SINGULAR, steps
-            run.L = R._moved(run.xh, run.xl, run.L, *step)
+            run.L = FN.moved(run.xh, run.xl, run.L, *step)
             run.steps += 1
             steps += 1
     return "", steps
@@ -489,7 +490,7 @@ def _pressure_tol(p_t) -> float:
 
 
 def _forces(run) -> np.ndarray:
-    return R._state(run.xh, run.xl, run.rad, run.L, run.net, run.law)[2]
+    return FN.state(run.xh, run.xl, run.rad, run.L, run.net, run.law)[2]
 
 
 def _key(run, a, b):
@@ -511,7 +512,7 @@ def _named(k, n) -> str:
 def _open_one(run, i) -> int:
     """Remove contact ``i`` of the network (the one in the largest tension; pairs first, then
     the disk–wall contacts), and the rattlers it leaves; its key (:func:`_key`)."""
-    a, b = R._bodies(run.net)
+    a, b = FN.bodies(run.net)
     keep = np.ones(a.size, dtype=bool)
     keep[i] = False
     key = int(_key(run, a[i], b[i]))
@@ -540,7 +541,7 @@ def _restrict(run, keep) -> None:
     run.net = net._replace(a=np.ascontiguousarray(a), b=np.ascontiguousarray(b),
                            shift=np.ascontiguousarray(shift), rattler=rattler,
                            wall_disk=np.ascontiguousarray(wd), wall=np.ascontiguousarray(ww))
-    R._free_rattlers(run.xh, run.rad, run.L, rattler, R._boundary(run.net))
+    FN.free_rattlers(run.xh, run.rad, run.L, rattler, FN.boundary(run.net))
 
 
 def _normals(run, a, b, shift):
@@ -553,9 +554,9 @@ def _close_new(run) -> set:
     double-double and are not in the network; push the rattlers out of any overlap.  The
     keys added."""
     net = run.net
-    R._free_rattlers(run.xh, run.rad, run.L, net.rattler, R._boundary(net))
+    FN.free_rattlers(run.xh, run.rad, run.L, net.rattler, FN.boundary(net))
     c = _dd_contacts(run)
-    a, b = R._bodies(net)
+    a, b = FN.bodies(net)
     keys = set(_key(run, a, b).tolist())
     ca, cb = np.asarray(c.a), np.asarray(c.b)
     ck = _key(run, ca, cb)
@@ -597,11 +598,11 @@ def _finish(packing, run, rungs, status, target, t0, caged=None) -> Decompressio
     still caged at the end, ``caged`` (the run before the first rung that caged one, that
     rung's index and pressure) is the last state settled and the pressure that failed: a
     rearrangement is sought from there, before the cage closed."""
-    _, best, history = R._polish(run.xh, run.xl, run.rad, run.L, run.net, run.law, target,
+    _, best, history = FN.polish(run.xh, run.xl, run.rad, run.L, run.net, run.law, target,
                                  R.MAX_ITER)
     run.xh, run.xl = best[1], best[2]
     run.steps += len(history) - 1
-    R._free_rattlers(run.xh, run.rad, run.L, run.net.rattler, R._boundary(run.net))
+    FN.free_rattlers(run.xh, run.rad, run.L, run.net.rattler, FN.boundary(run.net))
     stuck = _stuck_rattler(run)
     if stuck and caged is not None:
         saved, k, p_caged = caged
@@ -641,7 +642,7 @@ def _record(rungs) -> dict:
 
 def _settled_packing(packing, run, rungs, t0):
     """(the Packing of the run's state, wrapped and judged; its max|F|/⟨f⟩)."""
-    _, _, ch, _, res, vir = R._state(run.xh, run.xl, run.rad, run.L, run.net, run.law)
+    _, _, ch, _, res, vir = FN.state(run.xh, run.xl, run.rad, run.L, run.net, run.law)
     run = run.copy()
     if run.net.periodic:
         KD.wrap(run.xh, run.xl, run.L, np.empty(run.xh.shape, dtype=np.int64))
@@ -661,8 +662,8 @@ def _packing(packing, run, rungs, res, vir, ch, t0) -> Packing:
         pressure=vir / (2.0 * run.L[0] * run.L[1]), residual=res,
         steps=packing.steps, seconds=packing.seconds + time.perf_counter() - t0,
         stages=packing.stages + stages, status=JamStatus.IMPORTED, message="decompressed",
-        wall_loads=R._wall_loads(run.L, run.net, ch))
-    return R._with_verdict(q, float(np.mean(ch)))
+        wall_loads=FN.wall_loads(run.L, run.net, ch))
+    return FN.with_verdict(q, float(np.mean(ch)))
 
 
 def _failed(packing, status, why, rungs, t0, last=None, at=math.nan) -> Decompression:
