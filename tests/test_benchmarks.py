@@ -60,6 +60,24 @@ def _collapse_fits():
             for kind in ("extended", "localized", "gaps")}
 
 
+def test_collapse_relations_are_taken_per_resample():
+    import stats
+    from benchmarks import collapse
+
+    ens = _collapse_ensembles()
+    coll = {kind: stats.jamming.size_collapse(ens, kind=kind, v_hi=1.0 if kind != "gaps" else
+                                              0.01, n_boot=20)
+            for kind in ("extended", "localized", "gaps")}
+    rows = collapse._relations(coll)
+    g, e, ell = (coll[k].exponent for k in ("gaps", "extended", "localized"))
+    assert rows[0][2].startswith(f"{g * (2 + e):.3f} [")
+    assert rows[1][2].startswith(f"{1 - 2 * g - ell:.3f} [")
+    # the same packings were drawn for each kind: the resample's relation, not a mix
+    lo, hi = (float(x) for x in rows[0][2].split("[")[1].rstrip("]").split(","))
+    paired = coll["gaps"].boot * (2 + coll["extended"].boot)
+    assert (lo, hi) == tuple(float(f"{x:.3f}") for x in np.percentile(paired, (2.5, 97.5)))
+
+
 def fire_row(n, pt, ftol, steps, seconds, residual, perr, excess):
     """A row as ``benchmarks.fire._row`` builds it."""
     return [n, pt, ftol, "converged", steps, seconds, 1e6 * seconds / steps, residual, perr,
