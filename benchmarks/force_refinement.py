@@ -15,8 +15,8 @@ with its own relative bound.
 Part 2, ensembles on disk (``--data DIR``, e.g. the packings of ``benchmarks.collapse``): the
 same two solves on every packing, summarised per directory: the largest balance residual of
 each, and how far the double forces were from the refined ones (for hyperstatic packings the
-refinement keeps the double solve's self-stresses and has no bound: it measures the double
-solve's balance error, the error the criticality fits must stay above).
+refined forces are the nearest-law solution, physics.md (5.13): this measures the double
+solve's error, the error the criticality fits must stay above).
 """
 
 from __future__ import annotations

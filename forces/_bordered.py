@@ -125,6 +125,16 @@ class _Bordered:
         top = self._y(self.B @ (u - self.S.T @ w)) if self.m else np.zeros((0,) + u.shape[1:])
         return np.concatenate([top, w])
 
+    def normal_solve(self, y):
+        """(A Aᵀ)⁻¹ y = [u_B; u_S], y of shape (m + k,): the multipliers whose Aᵀu is A⁺y,
+        by block elimination with the factors of BBᵀ and G = S P Sᵀ (the Schur complement of
+        BBᵀ in A Aᵀ): u_S = G⁻¹(y_S − S f₀(y_B)), u_B = (BBᵀ)⁻¹(y_B − B Sᵀ u_S)."""
+        y = np.asarray(y, dtype=float)
+        f0 = self.f0(y[: self.m])
+        u_s = np.linalg.solve(self.G, y[self.m:] - self.S @ f0)
+        u_b = self._y(y[: self.m] - self.B @ (self.S.T @ u_s)) if self.m else np.zeros(0)
+        return np.concatenate([u_b, u_s])
+
     def solve(self, yB, t, f_ref=None):
         """Minimum-norm solution of B f = y_B, S f = t: f₀ + Q G⁻¹(t − S f₀); or, given f_ref,
         the solution nearest it: with base = f₀ + P f_ref, base + Q G⁻¹(t − S base)."""

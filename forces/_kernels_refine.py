@@ -158,3 +158,87 @@ def law_forces(xh, xl, rad, L, a, b, shift, alpha, kexp, scale, fh, fl):
         gh, gl = dd_law_force(oh, ol, sh, sl, alpha, kexp)
         fh[c], fl[c] = dd_mul(gh, gl, scale, 0.0)
     return status
+
+
+@njit
+def transpose(xh, xl, L, a, b, shift, ra, rb, yh, yl, kinds, sh, sl, factor, fh, fl, fabs):
+    """Contact forces f = Aᵀ y of multipliers y on the equations, in double-double.
+
+    The transpose of the rows :func:`balance` computes: f_c = n_c · (y_b − y_a) over the
+    balance rows (a wall contact: −n_c · y_a), plus Σ_s y_s · factor · S_s,c over the scale
+    rows, with S_p,c = d_c / (2V) (the pressure), S_xx,c = n_x r_x / V and S_yy,c = n_y r_y / V
+    (r = d n the branch vector; d the centre–wall distance h for a wall), the normals and
+    distances from the double-double centres.  A force of this form lies in the row space of
+    A, the space of the minimum-norm solution, to double-double rounding.
+
+    Parameters
+    ----------
+    xh, xl, L, a, b, shift, ra, rb
+        As :func:`balance`.
+    yh, yl : (2N′,) float64
+        Multipliers of the balance rows of every backbone disk (0 on rows not imposed).
+    kinds : (k,) int64
+        The scale rows: 0 pressure, 1 σ_xx, 2 σ_yy.
+    sh, sl : (k,) float64
+        Their multipliers.
+    factor : float64
+        The scale rows' factor (the system's row scaling).
+    fh, fl : (N_c,) float64, out
+        The forces, high and low parts.
+    fabs : (N_c,) float64, out
+        Σ |terms| of each force in double: the size of its rounding, for error bounds.
+
+    Returns
+    -------
+    int
+        OK, or DEGENERATE where a branch vector has length 0.
+    """
+    status = OK
+    vh, vl = two_prod(L[0], L[1])             # V exactly
+    for c in range(a.shape[0]):
+        i = a[c]
+        j = b[c]
+        p = 2 * ra[c]
+        if j >= 0:
+            dxh, dxl, dyh, dyl, dh, dl = branch(xh, xl, L, i, j, shift[c, 0], shift[c, 1])
+            if not dh > 0.0:
+                status = DEGENERATE
+                fh[c] = 0.0
+                fl[c] = 0.0
+                fabs[c] = 0.0
+                continue
+            q = 2 * rb[c]
+            ux, uxl = dd_add(yh[q], yl[q], -yh[p], -yl[p])
+            uy, uyl = dd_add(yh[q + 1], yl[q + 1], -yh[p + 1], -yl[p + 1])
+            # n · (y_b − y_a) = (d_x u_x + d_y u_y) / d
+            qh, ql = dd_mul(dxh, dxl, ux, uxl)
+            th, tl = dd_mul(dyh, dyl, uy, uyl)
+            qh, ql = dd_add(qh, ql, th, tl)
+            gh, gl = dd_div(qh, ql, dh, dl)
+            size = (abs(dxh * ux) + abs(dyh * uy)) / dh
+            # the branch vector's components times those of the normal: d_a² / d
+            nxh, nxl = dd_div(dxh, dxl, dh, dl)
+            nyh, nyl = dd_div(dyh, dyl, dh, dl)
+            rxh, rxl = dd_mul(nxh, nxl, dxh, dxl)
+            ryh, ryl = dd_mul(nyh, nyl, dyh, dyl)
+        else:
+            nx, ny, dh, dl = wall_branch(xh, xl, L, i, -1 - j)
+            gh, gl = dd_add(-nx * yh[p], -nx * yl[p], -ny * yh[p + 1], -ny * yl[p + 1])
+            size = abs(nx * yh[p]) + abs(ny * yh[p + 1])
+            rxh, rxl = nx * nx * dh, nx * nx * dl
+            ryh, ryl = ny * ny * dh, ny * ny * dl
+        for s in range(kinds.shape[0]):
+            if kinds[s] == 0:
+                ch, cl = dd_div(dh, dl, 2.0 * vh, 2.0 * vl)
+            elif kinds[s] == 1:
+                ch, cl = dd_div(rxh, rxl, vh, vl)
+            else:
+                ch, cl = dd_div(ryh, ryl, vh, vl)
+            ch, cl = dd_mul(ch, cl, factor, 0.0)
+            th, tl = dd_mul(ch, cl, sh[s], sl[s])
+            gh, gl = dd_add(gh, gl, th, tl)
+            size += abs(th)
+        fh[c] = gh
+        fl[c] = gl
+        fabs[c] = size
+    return status

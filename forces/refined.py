@@ -84,9 +84,10 @@ class RefinedForces:
     error_bound : float
         Bound on max_c |f_c − f*_c| / ⟨|f|⟩, f* the exact solution of the equations on the
         stored centres (5.12): ‖ |A⁻¹| (|r| + γ |A||f|) ‖_∞ / ⟨|f|⟩, its norm estimated like
-        the condition number (a lower estimate, usually within a factor 3 of the truth).
-        Isostatic backbones only; NaN for a hyperstatic one, whose solution is a choice among
-        self-stresses made in double (see ``message``).
+        the condition number (a lower estimate, usually within a factor 3 of the truth).  For
+        a hyperstatic backbone f* is the method's solution, A⁺ takes the place of A⁻¹, and a
+        term is added: the rounding of the self-stress projection (``nearest_law``, (5.13)) or
+        of forming f = Aᵀu (``min_norm``, (5.14)).
     double_error : float
         max_c |f_c^double − f_c| / ⟨|f|⟩: how far the double solve was from the refined one.
     steps : int
@@ -158,10 +159,10 @@ def refine_forces(network, *, method="auto", pressure=None,
         them), without gravity.  With ``positions_lo`` (a decompressed packing) the centres
         are double-double.
     method : {"auto", "splu", "min_norm", "nearest_law"}
-        The double solve refined (:func:`solve_forces`).  An isostatic backbone has one
-        solution, whatever the method.  A hyperstatic one keeps the self-stresses of the
-        double solution: the corrections are minimum-norm, so they balance the forces to
-        double-double without choosing again.
+        The solution refined (:func:`solve_forces`).  An isostatic backbone has one solution,
+        whatever the method.  On a hyperstatic one ``nearest_law`` refines the balanced
+        forces nearest the contact-law forces computed in double-double (5.13), ``min_norm``
+        the minimum-norm balanced forces, carried as f = Aᵀu with u in double-double (5.14).
     pressure : float, optional
         Target virial pressure p_t > 0; default the network's contact-law pressure.
     max_steps : int
@@ -189,26 +190,27 @@ def refine_forces(network, *, method="auto", pressure=None,
     solver = _Corrector(sys_.system, net, square)
     geo = _geometry(net)
     nearest = not square and sol.method == "nearest_law"
-    if nearest:
+    if square:
+        best, history, status = _iterate(geo, sys_, solver, _double(sol), np.zeros(geo.a.size),
+                                         max_steps)
+        extra = 0.0
+    elif nearest:
         fh, fl = _law_reference(net, geo, v.pressure(pressure))
         ref = (fh.copy(), fl.copy())
-    else:
-        fh = np.ascontiguousarray(sol.backbone_forces, dtype=float)
-        fl = np.zeros_like(fh)
-    best, history, status = _iterate(geo, sys_, solver, fh, fl, max_steps)
-    if nearest:
+        best, history, status = _iterate(geo, sys_, solver, fh, fl, max_steps)
         best, history, status, drift = _nearest(geo, sys_, solver, best, history, ref,
                                                 max_steps)
+        extra = NULL_ROUNDING * EPS * sol.condition * drift
+    else:
+        best, history, status, extra = _min_norm(geo, sys_, solver, max_steps)
     fh, fl, r, t = best[:4]
     fbar = float(np.mean(np.abs(fh))) if fh.size else 1.0
-    if square:
-        bound = solver.error_bound(np.abs(r) + ROUNDING * U_DD * t) / fbar
-    elif nearest:
-        bound = (solver.error_bound(np.abs(r) + ROUNDING * U_DD * t)
-                 + NULL_ROUNDING * EPS * sol.condition * drift) / fbar
-    else:
-        bound = math.nan
+    bound = (solver.error_bound(np.abs(r) + ROUNDING * U_DD * t) + extra) / fbar
     return _result(net, sol, best, fbar, bound, history, status, t0)
+
+
+def _double(sol):
+    return np.ascontiguousarray(sol.backbone_forces, dtype=float).copy()
 
 
 def _law_reference(net, geo, pressure):
@@ -235,6 +237,55 @@ def _nearest(geo, sys_, solver, best, history, ref, max_steps):
     KR.add(fh, fl, -drift)
     again, more, status = _iterate(geo, sys_, solver, fh, fl, max_steps)
     return again, history + more[1:], status, float(np.max(np.abs(v))) if v.size else 0.0
+
+
+def _min_norm(geo, sys_, solver, max_steps):
+    """The minimum-norm refinement of a hyperstatic backbone (5.14).  The forces are f = Aᵀu,
+    the multipliers u carried in double-double and f formed from them in double-double
+    (:func:`forces._kernels_refine.transpose`), so that f lies in the row space of A, where
+    f* = A⁺b does, to double-double rounding; u ← u + (A Aᵀ)⁻¹ r with r = b − A f
+    (:func:`_residual`) solved in double by the bordered factors (each step gains about
+    −log₁₀(ε κ²) digits).  (best, history, status, rounding) as :func:`_iterate`, with
+    ``rounding`` = ROUNDING U_DD ‖|Aᵀ||u|‖₂, the bound on the rounding of f = Aᵀu."""
+    m = sys_.system.keep.shape[0]
+    uh = np.zeros(m + sys_.rows.size)
+    ul = np.zeros_like(uh)
+    KR.add(uh, ul, solver.bord.normal_solve(sys_.system.rhs))
+    history = []
+    best = None
+    status = RefinedStatus.MAX_STEPS
+    for step in range(max_steps + 1):
+        fh, fl, size = _transpose(geo, sys_, uh, ul)
+        r, t, balance, scale = _residual(geo, sys_, fh, fl)
+        omega = _backward(r, t)
+        history.append(float(np.max(np.abs(balance))) / max(float(np.mean(np.abs(fh))), 1e-300))
+        if best is not None and not omega < 0.5 * best[0]:
+            status = RefinedStatus.STAGNATED
+            break
+        best = (omega, fh, fl, r, t, balance, scale, size)
+        if omega <= RESIDUAL_GOAL * U_DD:
+            status = RefinedStatus.CONVERGED
+            break
+        if step == max_steps:
+            break
+        KR.add(uh, ul, solver.bord.normal_solve(r))
+    rounding = ROUNDING * U_DD * float(np.linalg.norm(best[7]))
+    return best[1:7], tuple(history), status, rounding
+
+
+def _transpose(geo, sys_, uh, ul):
+    """(f hi, f lo, Σ|terms|) of f = Aᵀu, u = uh + ul (the kept balance rows, then the scale
+    rows), in double-double."""
+    m = sys_.system.keep.shape[0]
+    yh, yl = np.zeros(geo.n_rows), np.zeros(geo.n_rows)
+    yh[:m], yl[:m] = uh[:m], ul[:m]
+    fh, fl, size = np.empty(geo.a.size), np.empty(geo.a.size), np.empty(geo.a.size)
+    if KR.transpose(geo.xh, geo.xl, geo.L, geo.a, geo.b, geo.shift, geo.ra, geo.rb, yh, yl,
+                    sys_.rows // 2, np.ascontiguousarray(uh[m:]), np.ascontiguousarray(ul[m:]),
+                    float(sys_.system.factor), fh, fl, size) != KR.OK:
+        raise v.NotRigidError("a backbone contact joins two coincident centres: it has no "
+                              "normal", n_contacts=fh.size, n_equations=sys_.system.m_rows)
+    return fh, fl, size
 
 
 def _refuse_unsupported(net):
@@ -402,12 +453,12 @@ def _result(net, sol, best, fbar, bound, history, status, t0):
     where = "double-double centres" if net.positions_lo is not None else "double centres"
     if sol.status is ForceStatus.ISOSTATIC:
         what = "isostatic: the unique solution"
-    elif math.isfinite(bound):
+    elif sol.method == "nearest_law":
         what = (f"hyperstatic ({sol.null_dim} self-stresses): the balanced forces nearest the "
                 f"contact-law forces, both in double-double")
     else:
-        what = (f"hyperstatic ({sol.null_dim} self-stresses chosen by {sol.method} in double): "
-                f"balanced to double-double, no error bound")
+        what = (f"hyperstatic ({sol.null_dim} self-stresses): the minimum-norm balanced "
+                f"forces, in double-double")
     bound_str = f", error bound {bound:.2g} <f>" if math.isfinite(bound) else ""
     message = (f"{status.value} after {steps} correction{'s' if steps != 1 else ''} on the "
                f"{where}; {what}; residual {residual:.2g} <f>{bound_str}; the double solve "

@@ -591,6 +591,24 @@ def decimal_nearest_forces(xh, xl, radii, box, a, b, shift, backbone, pressure, 
         return [law[c] + sum(A[q][c] * mu[q] for q in range(m)) for c in range(nc)]
 
 
+def decimal_min_norm_forces(xh, xl, box, a, b, shift, backbone, pressure, digits=60):
+    """The minimum-norm balanced forces of a periodic backbone in ``decimal`` arithmetic:
+    f* = Aᵀ (A Aᵀ)⁻¹ b with A and b the equations of :func:`decimal_geometric_forces` (any
+    number of contacts ≥ equations; the minimum-norm solution does not depend on how the rows
+    are scaled).  Returns the forces as Decimals."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = digits
+        A, _ = _decimal_equations(xh, xl, box, a, b, shift, backbone)
+        m, nc = len(A), len(a)
+        rhs = [Decimal(0)] * (m - 1) + [Decimal(float(pressure))]
+        normal = [[sum(A[p][c] * A[q][c] for c in range(nc)) for q in range(m)]
+                  for p in range(m)]
+        mu = _decimal_solve(normal, rhs)
+        return [sum(A[q][c] * mu[q] for q in range(m)) for c in range(nc)]
+
+
 def _decimal_equations(xh, xl, box, a, b, shift, backbone):
     """(A, r): the rows of :func:`decimal_geometric_forces` as lists of Decimals (the balance
     rows of every backbone disk but the last, then the pressure row), and each contact's

@@ -65,8 +65,7 @@ def test_isostatic_forces_match_a_60_digit_solve_to_1e25(refined_64):
 def test_double_centres_are_solved_exactly_as_stored(periodic_256):
     # without positions_lo the centres are the doubles as stored: hyperstatic here, so the
     # square 60-digit solve does not apply; the refined forces must balance to double-double
-    # and stay within the double solve's rounding of it.  nearest_law (the default) has a
-    # bound, min_norm none (its self-stress part is the double solve's)
+    # and stay within the double solve's rounding of it, each method with its bound
     net = forces.contact_network(periodic_256)
     ref = forces.refine_forces(net)
     assert net.positions_lo is None
@@ -77,8 +76,8 @@ def test_double_centres_are_solved_exactly_as_stored(periodic_256):
     assert ref.solution.residual > 1e3 * ref.residual
     assert ref.double_error < 1e-12
     mn = forces.refine_forces(net, method="min_norm")
-    assert mn.converged and np.isnan(mn.error_bound) and "no error bound" in mn.message
-    assert mn.double_error < 1e-12       # corrections are minimum-norm: no new self-stress
+    assert mn.converged and 0 < mn.error_bound < 1e-20 and "minimum-norm" in mn.message
+    assert mn.double_error < 1e-12       # the double min-norm solve, to its rounding
 
 
 def _perturbed_crystal(displacement, seed=3):
@@ -172,6 +171,62 @@ def test_refined_geometric_forces_agree_with_the_double_double_contact_law(isost
     # 10 for the norm estimate and the 1-norm/max-norm change) and far below double's 1e-16
     assert float(diff) / fbar <= 10.0 * refined_64.solution.condition * residual
     assert float(diff) / fbar < 1e-17
+
+
+def test_min_norm_forces_match_a_60_digit_pseudo_inverse_within_their_bound():
+    # the exactly known answer: f* = A^T (A A^T)^-1 b in 60-digit decimal arithmetic on the
+    # same double-double centres (tests/naive.py).  The double min-norm solve is ~eps kappa
+    # off along the self-stresses (measured 1.2e-15); carried as f = A^T u with u and the
+    # product in double-double, the refined forces are 4.9e-29 off, bound 1.2e-28
+    p = _perturbed_crystal(1e-12)
+    net = forces.contact_network(p)
+    ref = forces.refine_forces(net, method="min_norm")
+    assert ref.converged and ref.solution.null_dim == 37, ref.message
+    bc = net.backbone_contacts
+    exact = naive.decimal_min_norm_forces(np.asarray(p.positions), np.asarray(p.positions_lo),
+                                          tuple(p.box), net.i[bc], net.j[bc], net.shift[bc],
+                                          net.backbone, ref.solution.pressure)
+    err = _decimal_error(ref, exact)
+    err_double = max(abs(Decimal(float(ref.solution.forces[c])) - e) for c, e in zip(bc, exact))
+    err_double = float(err_double) / float(np.mean(ref.forces[bc]))
+    # onenormest is a lower estimate of the norm (a factor 3, as for the isostatic bound)
+    assert err <= 3.0 * ref.error_bound and ref.error_bound < 1e-25
+    assert err_double > 1e10 * err
+
+
+def _decimal_dot(h1, l1, h2, l2):
+    with localcontext() as ctx:
+        ctx.prec = 60
+        return sum((Decimal(float(a)) + Decimal(float(b))) * (Decimal(float(c)) + Decimal(float(d)))
+                   for a, b, c, d in zip(h1, l1, h2, l2))
+
+
+def test_min_norm_forces_between_walls_are_orthogonal_to_the_self_stresses(walls_128):
+    # min-norm means f in range A^T, i.e. orthogonal to every self-stress.  The nearest-law
+    # forces balance the same equations, so z = f_law* - f_mn is a self-stress (to both
+    # residuals, ~1e-30); <f_mn, z> in 60-digit decimal must vanish to double-double rounding
+    # times the condition (1e-32 x 430), where the double min-norm solve leaves ~eps kappa
+    # (measured 6e-32 and 1.6e-16 of |f| |z|)
+    net = forces.contact_network(walls_128)
+    mn = forces.refine_forces(net, method="min_norm")
+    nl = forces.refine_forces(net, method="nearest_law")
+    assert net.stress_rows == 2 and mn.solution.null_dim > 0
+    assert mn.converged and nl.converged, (mn.message, nl.message)
+    bc = net.backbone_contacts
+    fh, fl = mn.forces[bc], mn.forces_lo[bc]
+    with localcontext() as ctx:
+        ctx.prec = 60
+        z = [(Decimal(float(a)) + Decimal(float(b))) - (Decimal(float(c)) + Decimal(float(d)))
+             for a, b, c, d in zip(nl.forces[bc], nl.forces_lo[bc], fh, fl)]
+        zh = np.array([float(x) for x in z])
+        zl = np.array([float(x - Decimal(float(x))) for x in z])
+    norm = float(np.linalg.norm(fh)) * float(np.linalg.norm(zh))
+    assert float(np.linalg.norm(zh)) > 1e-6 * float(np.linalg.norm(fh))   # a real self-stress
+    cos = abs(float(_decimal_dot(fh, fl, zh, zl))) / norm
+    cos_double = abs(float(_decimal_dot(mn.solution.forces[bc], np.zeros(bc.size), zh,
+                                        zl))) / norm
+    assert cos < 1e-24 and cos_double > 1e6 * cos, (cos, cos_double)
+    assert 0 < mn.error_bound < 1e-20
 
 
 def test_walls_with_two_pistons_are_refined_on_their_stress_rows(walls_128):
