@@ -251,26 +251,11 @@ def _min_norm(geo, sys_, solver, max_steps):
     uh = np.zeros(m + sys_.rows.size)
     ul = np.zeros_like(uh)
     KR.add(uh, ul, solver.bord.normal_solve(sys_.system.rhs))
-    history = []
-    best = None
-    status = RefinedStatus.MAX_STEPS
-    for step in range(max_steps + 1):
-        fh, fl, size = _transpose(geo, sys_, uh, ul)
-        r, t, balance, scale = _residual(geo, sys_, fh, fl)
-        omega = _backward(r, t)
-        history.append(float(np.max(np.abs(balance))) / max(float(np.mean(np.abs(fh))), 1e-300))
-        if best is not None and not omega < 0.5 * best[0]:
-            status = RefinedStatus.STAGNATED
-            break
-        best = (omega, fh, fl, r, t, balance, scale, size)
-        if omega <= RESIDUAL_GOAL * U_DD:
-            status = RefinedStatus.CONVERGED
-            break
-        if step == max_steps:
-            break
-        KR.add(uh, ul, solver.bord.normal_solve(r))
-    rounding = ROUNDING * U_DD * float(np.linalg.norm(best[7]))
-    return best[1:7], tuple(history), status, rounding
+    best, history, status = _loop(geo, sys_, lambda: _transpose(geo, sys_, uh, ul),
+                                  lambda r: KR.add(uh, ul, solver.bord.normal_solve(r)),
+                                  max_steps)
+    rounding = ROUNDING * U_DD * float(np.linalg.norm(best[6]))
+    return best[:6], history, status, rounding
 
 
 def _transpose(geo, sys_, uh, ul):
@@ -371,23 +356,34 @@ def _residual(geo, sys_, fh, fl):
 def _iterate(geo, sys_, solver, fh, fl, max_steps):
     """Refine (fh, fl) in place: (best, history, status), best = (fh, fl, r, t, balance,
     scale) of the iterate with the smallest residual (:func:`_residual`'s terms)."""
+    best, history, status = _loop(geo, sys_, lambda: (fh.copy(), fl.copy(), None),
+                                  lambda r: KR.add(fh, fl, solver.correct(r)), max_steps)
+    return best[:6], history, status
+
+
+def _loop(geo, sys_, iterate, correct, max_steps):
+    """The refinement's loop: the residual of ``iterate()`` = (f hi, f lo, extra), then
+    ``correct(r)``, until the backward error reaches RESIDUAL_GOAL · U_DD, stops halving, or
+    ``max_steps`` corrections were made.  (best, history, status): best = (fh, fl, r, t,
+    balance, scale, extra) of the iterate with the smallest backward error."""
     history = []
     best = None
     status = RefinedStatus.MAX_STEPS
     for step in range(max_steps + 1):
+        fh, fl, extra = iterate()
         r, t, balance, scale = _residual(geo, sys_, fh, fl)
         omega = _backward(r, t)
         history.append(float(np.max(np.abs(balance))) / max(float(np.mean(np.abs(fh))), 1e-300))
         if best is not None and not omega < 0.5 * best[0]:
             status = RefinedStatus.STAGNATED
             break
-        best = (omega, fh.copy(), fl.copy(), r, t, balance, scale)
+        best = (omega, fh, fl, r, t, balance, scale, extra)
         if omega <= RESIDUAL_GOAL * U_DD:
             status = RefinedStatus.CONVERGED
             break
         if step == max_steps:
             break
-        KR.add(fh, fl, solver.correct(r))
+        correct(r)
     return best[1:], tuple(history), status
 
 
