@@ -186,20 +186,13 @@ def _caps(ens, sizes, n_boot):
 
 def _relations(coll):
     """Rows of table 6: γ(2 + θ_e) (mean field 1; marginal stability against extended modes
-    needs ≥ 1) and 1 − 2γ against θ_ℓ (mean field equal).  The bootstraps of the three
-    collapses drew the same packings (one seed, the same sizes and counts), so the relation is
-    taken per resample."""
-    e, ell, g = (coll[k].boot for k in ("extended", "localized", "gaps"))
-    rows = []
-    for name, mf, est, boot in (
-            ("gamma (2 + theta_e)", "1 (>= 1 stable)",
-             coll["gaps"].exponent * (2 + coll["extended"].exponent), g * (2 + e)),
-            ("1 - 2 gamma - theta_l", "0",
-             1 - 2 * coll["gaps"].exponent - coll["localized"].exponent, 1 - 2 * g - ell)):
-        ok = boot[np.isfinite(boot)]
-        ci = tuple(np.percentile(ok, (2.5, 97.5))) if ok.size else (math.nan, math.nan)
-        rows.append([name, mf, _ci(est, ci)])
-    return rows
+    needs ≥ 1) and 1 − 2γ − θ_ℓ (mean field 0), per bootstrap resample
+    (:func:`stats.jamming.relations`)."""
+    import stats
+
+    rel = stats.jamming.relations(coll["extended"], coll["localized"], coll["gaps"])
+    return [["gamma (2 + theta_e)", "1 (>= 1 stable)", _ci(rel.stability, rel.stability_ci)],
+            ["1 - 2 gamma - theta_l", "0", _ci(rel.buckling, rel.buckling_ci)]]
 
 
 def _pairs(ens, sizes, n_boot):

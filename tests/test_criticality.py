@@ -401,6 +401,16 @@ def test_cli_collapse_across_two_sizes(two_packings, tmp_path, capsys):
         c = out["collapse"][key]
         assert c["sizes"] == [128, 256] and c["packings"] == [1, 2]
         assert np.isfinite(c["value"]) and len(c["ci"]) == 2
+    rel = out["collapse"]["relations"]
+    col = out["collapse"]
+    assert rel["stability"] == pytest.approx(col["gamma"]["value"]
+                                             * (2 + col["theta_e"]["value"]), rel=1e-12)
+    assert rel["buckling"] == pytest.approx(1 - 2 * col["gamma"]["value"]
+                                            - col["theta_l"]["value"], rel=1e-12, abs=1e-12)
+    # the text form names the relation and what its side of 1 means
+    rc = main(["criticality", str(two_packings), str(tmp_path / "small.npz"), "--f-hi", "1",
+               "--h-hi", "0.5", "--decades", "1", "--boot", "10", "--collapse"])
+    assert rc == 0 and "relations: gamma (2 + theta_e) = " in capsys.readouterr().out
 
 
 def test_packing_sample_solves_double_double_packings_in_double_double(periodic_256):

@@ -13,7 +13,7 @@ import types
 import numpy as np
 import pytest
 
-from stats.jamming import power_law_fit, size_collapse
+from stats.jamming import power_law_fit, relations, size_collapse
 from stats.jamming.collapse import collapsed_curves
 from stats import InputError
 
@@ -159,6 +159,36 @@ def test_forces_below_the_precision_floor_are_counted_not_compared():
     assert min(x for x in a.x_range) >= 10 * err * 256 ** (1 / a.alpha) * (1 - 1e-12)
     free = [{n: [_sample(s.extended) for s in g] for n, g in e.items()} for e in (held, moved)]
     assert size_collapse(free[0], n_boot=0).exponent != size_collapse(free[1], n_boot=0).exponent
+
+
+def test_relations_hold_on_draws_with_the_mean_field_exponents():
+    # forces drawn with theta_e and theta_l, gaps with gamma, all three mean field: the
+    # stability product is 1 and the buckling relation 0 within their paired intervals, taken
+    # per resample (the three bootstraps drew the same packings)
+    te, tl, g = 0.42311, 0.17462, 0.41269
+    draws = {kind: _draws(t, (200, 60, 16), seed=s)
+             for kind, t, s in (("extended", te, 21), ("localized", tl, 22), ("gaps", -g, 23))}
+    ens = {n: [types.SimpleNamespace(extended=e.extended, localized=lo.localized, gaps=h.gaps,
+                                     precision=math.nan, overlap=0.0)
+               for e, lo, h in zip(draws["extended"][n], draws["localized"][n],
+                                   draws["gaps"][n])]
+           for n in SIZES}
+    fits = [size_collapse(ens, kind=k, v_hi=1.0 if k != "gaps" else 0.01, n_boot=60, seed=4)
+            for k in ("extended", "localized", "gaps")]
+    rel = relations(*fits)
+    assert rel.stability_ci[0] <= 1.0 <= rel.stability_ci[1], rel
+    assert rel.buckling_ci[0] <= 0.0 <= rel.buckling_ci[1], rel
+    assert rel.stable is True
+    paired = fits[2].boot * (2 + fits[0].boot)
+    np.testing.assert_array_equal(rel.stability_ci, np.percentile(paired, (2.5, 97.5)))
+    assert rel.stability == fits[2].exponent * (2 + fits[0].exponent)
+    # bootstraps that did not draw alike are not paired
+    other = size_collapse(ens, kind="gaps", v_hi=0.01, n_boot=30, seed=4)
+    with pytest.raises(InputError, match="must share sizes, packing counts and bootstrap"):
+        relations(fits[0], fits[1], other)
+    with pytest.raises(InputError, match="gaps must be the SizeCollapse of kind 'gaps', got "
+                                         "'extended'"):
+        relations(fits[0], fits[1], fits[0])
 
 
 def test_bad_input():

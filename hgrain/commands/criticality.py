@@ -52,15 +52,29 @@ def _collapse(crit, args) -> dict:
     by_n = {}
     for s in crit.samples:
         by_n.setdefault(int(s.n), []).append(s)
-    out = {}
+    out, fits = {}, []
     for kind, key, cap in (("extended", "theta_e", args.f_hi), ("localized", "theta_l", args.f_hi),
                            ("gaps", "gamma", args.h_hi)):
         c = stats.jamming.size_collapse(by_n, kind=kind, v_hi=cap, n_boot=args.boot,
                                         seed=args.seed)
+        fits.append(c)
         out[key] = dict(value=c.exponent, ci=list(c.exponent_ci), x_range=list(c.x_range),
                         sizes=list(c.sizes), packings=list(c.n_packings),
                         floors=list(c.floors), below_floor=list(c.below_floor))
+    out["relations"] = stats.jamming.relations(*fits).summary()
     return out
+
+
+def _relations_line(rel) -> str:
+    """One line on the collapse exponents against the mean-field relations."""
+    lo, hi = rel["stability_ci"]
+    reading = {True: "the stability bound is met",
+               False: "below 1: effective exponents of the range, not asymptotic ones",
+               None: "no interval"}[rel["stable"]]
+    return (f"relations: gamma (2 + theta_e) = {rel['stability']:.3f} [{lo:.3f}, {hi:.3f}] "
+            f"(mean field 1, stable >= 1: {reading}); 1 - 2 gamma - theta_l = "
+            f"{rel['buckling']:.3f} [{rel['buckling_ci'][0]:.3f}, {rel['buckling_ci'][1]:.3f}] "
+            f"(mean field 0)")
 
 
 def run(args) -> int:
@@ -112,10 +126,14 @@ def run(args) -> int:
         print(f"{name:8s} {out[key]:.3f}  95% CI [{lo:.3f}, {hi:.3f}]  theory {theory:.5f} "
               f"({verdict})  window [{w[0]:.3g}, {w[1]:.3g}], {fit.n_window} samples"
               f"{', at the floor' if fit.at_floor else ''}")
-    for key, c in out.get("collapse", {}).items():
+    collapse = dict(out.get("collapse", {}))
+    rel = collapse.pop("relations", None)
+    for key, c in collapse.items():
         theory = out["theory"][key]
         print(f"{key:8s} {c['value']:.3f}  95% CI [{c['ci'][0]:.3f}, {c['ci'][1]:.3f}]  theory "
               f"{theory:.5f}  (collapse of N = {', '.join(map(str, c['sizes']))})")
+    if rel is not None:
+        print(_relations_line(rel))
     if args.plot:
         log(f"wrote {args.plot}")
     return 0

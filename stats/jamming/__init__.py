@@ -11,10 +11,11 @@
 * :mod:`stats.jamming.scaling` -- Δz and φ against pressure and size
   (:func:`ensemble_state`, :func:`pressure_scaling`);
 * :mod:`stats.jamming.collapse` -- the exponents of small forces and gaps from the finite-size
-  collapse across N (:func:`size_collapse`).
+  collapse across N (:func:`size_collapse`), and the mean-field relations between them
+  (:func:`relations`).
 """
 
-from stats.jamming.collapse import SizeCollapse, size_collapse
+from stats.jamming.collapse import Relations, SizeCollapse, relations, size_collapse
 from stats.jamming.exponents import GAMMA, THETA_E, THETA_L, Criticality, criticality
 from stats.jamming.powerlaw import PowerLawFit, WindowFit, power_law_fit, window_fit
 from stats.jamming.sample import (Bucklers, Gaps, PackingSample, bucklers, contact_gaps,
@@ -22,7 +23,8 @@ from stats.jamming.sample import (Bucklers, Gaps, PackingSample, bucklers, conta
 from stats.jamming.scaling import EnsembleState, PressureScaling, ensemble_state, pressure_scaling
 
 __all__ = ["GAMMA", "THETA_E", "THETA_L", "Bucklers", "Criticality", "EnsembleState", "Gaps",
-           "PackingSample", "PowerLawFit", "PressureScaling", "SizeCollapse", "WindowFit",
+           "PackingSample", "PowerLawFit", "PressureScaling", "Relations", "SizeCollapse",
+           "WindowFit",
            "bucklers", "contact_gaps", "criticality", "ensemble_state", "packing_sample",
-           "power_law_fit", "precision_floors", "pressure_scaling", "size_collapse",
+           "power_law_fit", "precision_floors", "pressure_scaling", "relations", "size_collapse",
            "window_fit"]

@@ -247,3 +247,78 @@ def collapsed_curves(ensembles, collapse):
         lv, ly = _curve(pooled, G)
         out[int(n)] = (np.exp(lv + math.log(n) / collapse.alpha), np.exp(ly))
     return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Relations:
+    """The mean-field relations of (11.4) on three collapse exponents (:func:`relations`).
+
+    Attributes
+    ----------
+    stability : float
+        γ(2 + θ_e): 1 in mean field.  Stability against extended soft modes requires
+        γ ≥ 1/(2 + θ_e) of the asymptotic exponents, i.e. ``stability`` ≥ 1; exponents measured
+        over a finite range that break it are effective exponents of that range.
+    stability_ci : (float, float)
+        Its 2.5 … 97.5 % range over the bootstrap resamples.
+    buckling : float
+        1 − 2γ − θ_ℓ: 0 in mean field.
+    buckling_ci : (float, float)
+    stable : bool or None
+        Whether the stability bound is met within the interval (``stability_ci[1]`` ≥ 1); None
+        without bootstrap.
+    """
+
+    stability: float
+    stability_ci: tuple
+    buckling: float
+    buckling_ci: tuple
+    stable: object
+
+    def summary(self) -> dict:
+        return dict(stability=self.stability, stability_ci=list(self.stability_ci),
+                    buckling=self.buckling, buckling_ci=list(self.buckling_ci),
+                    stable=self.stable)
+
+
+def relations(extended, localized, gaps) -> Relations:
+    """γ(2 + θ_e) and 1 − 2γ − θ_ℓ from three collapses, with paired bootstrap intervals.
+
+    The three must have been made on the same packings with the same bootstrap (sizes, packing
+    counts, ``n_boot`` and ``seed``): their resamples then drew the same packings, and each
+    relation is taken per resample, so its interval carries the correlation of the three.
+
+    Parameters
+    ----------
+    extended, localized, gaps : SizeCollapse
+        :func:`size_collapse` of each kind.
+
+    Returns
+    -------
+    Relations
+
+    Raises
+    ------
+    InputError
+        A result of the wrong kind, or three that were not bootstrapped alike.
+    """
+    trio = (extended, localized, gaps)
+    for want, c in zip(("extended", "localized", "gaps"), trio):
+        if not isinstance(c, SizeCollapse) or c.kind != want:
+            got = c.kind if isinstance(c, SizeCollapse) else type(c).__name__
+            raise V.InputError(f"{want} must be the SizeCollapse of kind {want!r}, got {got!r}")
+    if len({(c.sizes, c.n_packings, c.boot.size) for c in trio}) != 1:
+        raise V.InputError("the three collapses must share sizes, packing counts and "
+                           "bootstrap resamples (same n_boot and seed) to be paired")
+    e, ell, g = (c.boot for c in trio)
+    est = (gaps.exponent * (2.0 + extended.exponent),
+           1.0 - 2.0 * gaps.exponent - localized.exponent)
+    cis = []
+    for boot in (g * (2.0 + e), 1.0 - 2.0 * g - ell):
+        ok = boot[np.isfinite(boot)]
+        cis.append(tuple(float(x) for x in np.percentile(ok, (2.5, 97.5))) if ok.size
+                   else (math.nan, math.nan))
+    stable = bool(cis[0][1] >= 1.0) if math.isfinite(cis[0][1]) else None
+    return Relations(stability=float(est[0]), stability_ci=cis[0], buckling=float(est[1]),
+                     buckling_ci=cis[1], stable=stable)
+

@@ -474,6 +474,7 @@ LIB_CASES = [
     ("size_collapse kind", lambda c: stats.jamming.size_collapse({256: [], 1024: []}, kind="big"), r"kind must be one of 'extended', 'localized', 'gaps', got 'big'", None),
     ("size_collapse empty", lambda c: stats.jamming.size_collapse({256: [], 1024: []}), r"every size needs at least one packing", None),
     ("size_collapse floor_factor", lambda c: stats.jamming.size_collapse({256: [], 1024: []}, floor_factor=0.5), r"floor_factor must be >= 1.0, got 0.5", None),
+    ("relations not collapses", lambda c: stats.jamming.relations(1, 2, 3), r"extended must be the SizeCollapse of kind 'extended', got 'int'", None),
     ("precision_floors factor", lambda c: stats.jamming.precision_floors([], factor=0), r"factor must be >= 1.0, got 0", None),
     ("decompress packing", lambda c: packing.decompress("p.npz", 1e-8), r"packing must be a packing\.Packing, got str", None),
     ("decompress pressure", lambda c: packing.decompress(c["p"], 1.0), r"pressure must be below the packing's .*, got 1\.0", None),
