@@ -18,10 +18,10 @@ sample, over one decade of the cumulative distribution, all that is left above i
 exponents of the collapse (:func:`stats.jamming.size_collapse`) of the extended forces, the
 localized forces and the gaps across all N, with 95 % bootstrap intervals over packings, beside
 the mean-field values; then the collapse of each pair of adjacent sizes and of all but the
-smallest, whose drift with N shows the corrections to scaling; the gap collapse with its cap
-lowered from h = 0.01 to 3·10⁻⁴ (an effective exponent moves with it); and the mean-field
-relations γ(2 + θ_e) = 1 and θ_ℓ = 1 − 2γ on the collapse exponents, per bootstrap resample.
-Figure: the collapsed curves.
+smallest, whose drift with N shows the corrections to scaling; each collapse with its cap
+moved (forces 0.3 … 0.01 ⟨f⟩, gaps h = 0.01 … 3·10⁻⁴: an effective exponent moves with it);
+and the mean-field relations γ(2 + θ_e) = 1 and θ_ℓ = 1 − 2γ on the collapse exponents, per
+bootstrap resample.  Figure: the collapsed curves.
 """
 
 from __future__ import annotations
@@ -153,34 +153,40 @@ def main(argv=None):
     print("\n4. Corrections to scaling: the collapse of adjacent sizes, and without the smallest")
     print(table(_pairs(ens, args.sizes, args.boot),
                 [("sizes", "{}"), ("theta_e", "{}"), ("theta_l", "{}"), ("gamma", "{}")]))
-    print("\n5. The gap exponent against the cap: the range moved toward h = 0")
+    print("\n5. The exponents against the cap: the range moved toward 0")
     print(table(_caps(ens, args.sizes, args.boot),
-                [("cap h", "{:g}"), ("sizes", "{}"), ("gamma", "{}"), ("x range", "{}")]))
+                [("sample", "{}"), ("cap", "{:g}"), ("sizes", "{}"), ("exponent [95 %]", "{}"),
+                 ("x range", "{}")]))
     print("\n6. The mean-field relations on the collapse exponents (paired bootstrap)")
     print(table(_relations(coll), [("relation", "{}"), ("mean field", "{}"),
                                    ("measured [95 %]", "{}")]))
     figure(args.fig, ens, coll)
 
 
-#: table 5: the caps on the gaps, from the default down to where the smallest N still collapses
-GAP_CAPS = (0.01, 3e-3, 1e-3, 3e-4)
+#: table 5: the caps of each sample, from above the default down to where the smallest N still
+#: collapses (forces in ⟨f⟩, gaps in σ)
+CAP_SERIES = {"extended": (0.3, 0.1, 0.03, 0.01), "localized": (0.3, 0.1, 0.03, 0.01),
+              "gaps": (0.01, 3e-3, 1e-3, 3e-4)}
 
 
 def _caps(ens, sizes, n_boot):
-    """Rows of table 5: the gap collapse of all sizes and of the largest two at each cap.  An
-    exponent that moves as the cap comes down is an effective exponent, not the asymptote."""
+    """Rows of table 5: the collapse of all sizes and of the largest two at each cap.  An
+    exponent that moves as the cap comes down is an effective exponent of its range, not the
+    asymptote."""
     import stats
 
     rows = []
-    for cap in GAP_CAPS:
-        for group in (tuple(sizes), tuple(sizes[-2:])):
-            try:
-                c = stats.jamming.size_collapse({n: ens[n] for n in group}, kind="gaps",
-                                                v_hi=cap, n_boot=n_boot)
-                rows.append([cap, "/".join(map(str, group)), _ci(c.exponent, c.exponent_ci),
-                             f"{c.x_range[0]:.2g}-{c.x_range[1]:.2g}"])
-            except stats.InputError:
-                rows.append([cap, "/".join(map(str, group)), "no collapse", ""])
+    for kind, caps in CAP_SERIES.items():
+        for cap in caps:
+            for group in (tuple(sizes), tuple(sizes[-2:])):
+                try:
+                    c = stats.jamming.size_collapse({n: ens[n] for n in group}, kind=kind,
+                                                    v_hi=cap, n_boot=n_boot)
+                    rows.append([kind, cap, "/".join(map(str, group)),
+                                 _ci(c.exponent, c.exponent_ci),
+                                 f"{c.x_range[0]:.2g}-{c.x_range[1]:.2g}"])
+                except stats.InputError:
+                    rows.append([kind, cap, "/".join(map(str, group)), "no collapse", ""])
     return rows
 
 
