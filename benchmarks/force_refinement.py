@@ -9,14 +9,15 @@ Part 1, exactly isostatic packings: for each (N, seed) a periodic packing jammed
 excess 0.  On its double-double centres, the double solve (``forces.solve_forces``) and the
 refined one (``forces.refine_forces``): seconds of each, the balance residual of each (the
 double one computed in double, the refined one in double-double), the refined solve's error
-bound (docs/physics.md Eq. 5.12), how far the double solve was from it, and the smallest force
-with its own relative bound.
+bound (docs/physics.md Eq. 5.12; (5.13) for a hyperstatic backbone, whose refined forces are
+the nearest-law ones), how far the double solve was from it, the smallest force with its own
+relative bound, and the bound of the minimum-norm refinement (5.14).
 
 Part 2, ensembles on disk (``--data DIR``, e.g. the packings of ``benchmarks.collapse``): the
 same two solves on every packing, summarised per directory: the largest balance residual of
-each, and how far the double forces were from the refined ones (for hyperstatic packings the
+each, how far the double forces were from the refined ones (for hyperstatic packings the
 refined forces are the nearest-law solution, physics.md (5.13): this measures the double
-solve's error, the error the criticality fits must stay above).
+solve's error, the error the criticality fits must stay above), and the largest error bound.
 """
 
 from __future__ import annotations
@@ -34,11 +35,12 @@ ISO_COLUMNS = [("N", "{}"), ("seed", "{}"), ("decompress", "{}"), ("excess", "{}
                ("p", "{:.2g}"), ("cond", "{:.2g}"), ("t double s", "{:.3f}"),
                ("t refined s", "{:.3f}"), ("steps", "{}"), ("res double", "{:.1e}"),
                ("res dd", "{:.1e}"), ("bound", "{:.1e}"), ("double off", "{:.1e}"),
-               ("f_min/<f>", "{:.1e}"), ("bound/f_min", "{:.1e}")]
+               ("f_min/<f>", "{:.1e}"), ("bound/f_min", "{:.1e}"), ("bound min_norm", "{:.1e}")]
 DATA_COLUMNS = [("data", "{}"), ("N", "{}"), ("packings", "{}"), ("isostatic", "{}"),
                 ("converged", "{}"), ("t double s", "{:.3f}"), ("t refined s", "{:.3f}"),
                 ("max res double", "{:.1e}"), ("max res dd", "{:.1e}"),
-                ("max double off", "{:.1e}"), ("median double off", "{:.1e}")]
+                ("max double off", "{:.1e}"), ("median double off", "{:.1e}"),
+                ("max bound", "{:.1e}")]
 
 
 def _solve_both(net):
@@ -71,9 +73,10 @@ def _iso_row(n, seed, start, to):
     fbar = float(np.mean(f))
     k = int(np.argmin(f))
     f_min = float(f[k]) / fbar
+    mn = forces.refine_forces(net, method="min_norm")
     return [n, seed, d.status.value, q.excess, float(q.pressure), sol.condition, t_d, t_r,
             ref.steps, sol.residual, ref.residual, ref.error_bound, ref.double_error, f_min,
-            ref.error_bound / f_min if f_min > 0 else math.nan]
+            ref.error_bound / f_min if f_min > 0 else math.nan, mn.error_bound]
 
 
 def _data_row(path):
@@ -81,7 +84,7 @@ def _data_row(path):
     import packing
 
     t_d = t_r = 0.0
-    res_d, res_r, off = [], [], []
+    res_d, res_r, off, bound = [], [], [], []
     n_iso = n_conv = 0
     sizes = set()
     for p in packing.iter_packings(path, converged_only=True):
@@ -95,11 +98,12 @@ def _data_row(path):
         res_d.append(sol.residual)
         res_r.append(ref.residual)
         off.append(ref.double_error)
+        bound.append(ref.error_bound)
     if not off:
         return None
     k = len(off)
     return [path, "/".join(str(s) for s in sorted(sizes)), k, n_iso, n_conv, t_d / k, t_r / k,
-            max(res_d), max(res_r), max(off), float(np.median(off))]
+            max(res_d), max(res_r), max(off), float(np.median(off)), max(bound)]
 
 
 def main(argv=None):
@@ -132,7 +136,7 @@ def main(argv=None):
     if rows:
         ratio = [r[7] / r[6] for r in rows]
         print(f"refined / double time: {min(ratio):.1f} to {max(ratio):.1f}; digits gained "
-              f"(log10 of double off / bound, isostatic rows): " + ", ".join(
+              f"(log10 of double off / bound): " + ", ".join(
                   f"{math.log10(r[12] / r[11]):.1f}" for r in rows
                   if r[11] > 0 and math.isfinite(r[11])))
     if data:
@@ -167,14 +171,15 @@ def _draw(plt, rows):
     jit = n * (1.0 + 0.04 * (np.array([r[1] for r in rows]) % 5 - 2))
     for k, (label, marker) in enumerate([("double: balance residual", "s"),
                                          ("double-double: balance residual", "o"),
-                                         ("double-double: error bound (5.12)", "^"),
+                                         ("double-double: error bound (5.12), (5.13)", "^"),
                                          ("double solve's distance to it", "v")]):
         y = np.array([r[[9, 10, 11, 12][k]] for r in rows], dtype=float)
         ax.loglog(jit, y, marker, ms=4, color=f"C{k}", label=label, ls="none")
     bx.loglog(jit, [r[6] for r in rows], "s", ms=4, color="C0", label="double solve")
     bx.loglog(jit, [r[7] for r in rows], "o", ms=4, color="C1", label="refined solve")
-    for axis, ylabel, title in ((ax, "relative to <f>", "forces of isostatic packings, "
-                                 "residual and error"), (bx, "seconds", "what it costs")):
+    for axis, ylabel, title in ((ax, "relative to <f>", "forces decompressed towards "
+                                 "isostatic, residual and error"), (bx, "seconds",
+                                                                    "what it costs")):
         axis.set_xlabel("N")
         axis.set_ylabel(ylabel)
         axis.set_xscale("log", base=2)
