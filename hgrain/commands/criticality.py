@@ -39,7 +39,8 @@ def register(subparsers):
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     p.add_argument("--collapse", action="store_true",
                    help="also the exponents of the finite-size collapse across the sizes N of "
-                        "the packings given (at least two; docs/physics.md (11.17))")
+                        "the packings given (at least two; docs/physics.md (11.17)), and the "
+                        "mean-field relations between them")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plot", metavar="FILE", help="draw the log-log cumulative distributions")
     p.set_defaults(func=run)
