@@ -424,12 +424,15 @@ def _jam_and_decompress(scene, options):
     # packing.ensemble resolves and passes: a member is the jam of its scene, bitwise)
     options = dict(options, ftol=ftol, stall_steps=stall)
     start, here, steps = _first_stage(start, options)
-    prior = ()
-    for _ in range(REARRANGEMENTS + 1):
+    prior, d = (), None
+    for k in range(REARRANGEMENTS + 1):
         if not here.converged:
+            stage = (f"jammed by FIRE at p = {here.pressure:.3g} before the decompression"
+                     if d is None else
+                     f"rearrangement {k} by FIRE at p = {here.pressure:.3g}, after the "
+                     f"decompression stopped ({d.status.value}) at {d.failed_at:.3g}")
             return _failed_stage(scene, ftol, here, prior, steps, t0,
-                                 f"jammed by FIRE at p = {here.pressure:.3g} before the "
-                                 f"decompression: {here.message}")
+                                 f"{stage}: {here.message}")
         if here.pressure > _ABOVE * scene.pressure:
             d = decompress(here, scene.pressure)
         else:          # FIRE rearranged it at or below p_t (a failure near p_t): settle it there

@@ -245,16 +245,18 @@ def test_a_double_double_jam_settles_the_rearrangement_fire_leaves_at_its_floor(
     assert p.stages[i + 1].pressure == p.stages[i].pressure == pytest.approx(3.16e-9, rel=1e-2)
 
 
-def test_a_double_double_jam_says_when_fire_fails_before_the_decompression(monkeypatch):
+def test_a_double_double_jam_says_when_a_fire_rearrangement_fails(monkeypatch):
     from packing import protocols as P
 
     # without the settle in double-double, the FIRE stops at the floor end the jam: the last
-    # try, at the pressure where the network failed, says so
+    # try of the rearrangement, at the pressure where the network failed, says which stage
+    # it was and where the decompression stopped
     monkeypatch.setattr(P, "_floor_settled", lambda here: here)
     p = packing.jam(_unjams_at_8e9(monkeypatch))
     assert not p.converged and p.status is packing.JamStatus.FLOOR
-    assert p.message.startswith("jammed by FIRE at p = 8.22e-09 before the decompression: "
-                                "stagnated at the double-precision floor")
+    assert p.message.startswith("rearrangement 1 by FIRE at p = 8.22e-09, after the "
+                                "decompression stopped (unjammed) at 8.22e-09: "
+                                "stagnated at the double-precision floor"), p.message
     assert p.scene.pressure == 1e-9                  # the scene asked for, the state it reached
     assert any(s.status == "settled" for s in p.stages)
 
