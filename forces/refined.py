@@ -191,8 +191,9 @@ def refine_forces(network, *, method="auto", pressure=None,
     geo = _geometry(net)
     nearest = not square and sol.method == "nearest_law"
     if square:
-        best, history, status = _iterate(geo, sys_, solver, _double(sol), np.zeros(geo.a.size),
-                                         max_steps)
+        best, history, status = _iterate(geo, sys_, solver,
+                                         np.array(sol.backbone_forces, dtype=float),
+                                         np.zeros(geo.a.size), max_steps)
         extra = 0.0
     elif nearest:
         fh, fl = _law_reference(net, geo, v.pressure(pressure))
@@ -207,10 +208,6 @@ def refine_forces(network, *, method="auto", pressure=None,
     fbar = float(np.mean(np.abs(fh))) if fh.size else 1.0
     bound = (solver.error_bound(np.abs(r) + ROUNDING * U_DD * t) + extra) / fbar
     return _result(net, sol, best, fbar, bound, history, status, t0)
-
-
-def _double(sol):
-    return np.ascontiguousarray(sol.backbone_forces, dtype=float).copy()
 
 
 def _law_reference(net, geo, pressure):

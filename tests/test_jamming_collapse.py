@@ -156,7 +156,7 @@ def test_forces_below_the_precision_floor_are_counted_not_compared():
     b = size_collapse(moved, n_boot=0)
     assert a.exponent == b.exponent and a.floors == (10 * err,) * 3
     assert abs(a.exponent - theta) < 3 * SPREAD[theta]
-    assert min(x for x in a.x_range) >= 10 * err * 256 ** (1 / a.alpha) * (1 - 1e-12)
+    assert a.x_range[0] >= 10 * err * 256 ** (1 / a.alpha) * (1 - 1e-12)
     free = [{n: [_sample(s.extended) for s in g] for n, g in e.items()} for e in (held, moved)]
     assert size_collapse(free[0], n_boot=0).exponent != size_collapse(free[1], n_boot=0).exponent
 

@@ -321,4 +321,3 @@ def relations(extended, localized, gaps) -> Relations:
     stable = bool(cis[0][1] >= 1.0) if math.isfinite(cis[0][1]) else None
     return Relations(stability=float(est[0]), stability_ci=cis[0], buckling=float(est[1]),
                      buckling_ci=cis[1], stable=stable)
-
